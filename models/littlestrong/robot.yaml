@@ -1,0 +1,91 @@
+# LittleStrong: the robot's parameter file.
+#
+# Every number that describes LittleStrong lives here (and in the model file generated
+# from it, littlestrong.sdf). The code reads this file and the model; nothing outside
+# models/littlestrong/ holds LittleStrong's numbers. README.md beside this file says where
+# each value comes from. Units: SI, angles in radians.
+#
+# Regenerate the model after editing:  python -m smartgait.robot.model_generator models/littlestrong
+name: littlestrong
+model_file: littlestrong.sdf
+
+body:
+  size: [0.56, 0.22, 0.12]       # box, x y z [m]
+  mass: 12.0                     # [kg]
+  color: [0.30, 0.33, 0.38, 1.0]
+
+# Leg order is the paper's (BR, BL, ML, FL, FR, MR) and is used everywhere.
+legs:
+  order: [BR, BL, ML, FL, FR, MR]
+  # Hip (abduction) joint positions in the BCS [m].
+  hips:
+    BR: [-0.24, -0.11, 0.0]
+    BL: [-0.24, 0.11, 0.0]
+    ML: [0.0, 0.15, 0.0]
+    FL: [0.24, 0.11, 0.0]
+    FR: [0.24, -0.11, 0.0]
+    MR: [0.0, -0.15, 0.0]
+  tripods:
+    A: [FL, MR, BL]
+    B: [FR, ML, BR]
+  tripod_colors:
+    A: [0.85, 0.33, 0.10, 1.0]
+    B: [0.00, 0.45, 0.74, 1.0]
+
+links:
+  hip:   {length: 0.07, mass: 0.6, radius: 0.035}   # lateral offset hip -> thigh joint
+  thigh: {length: 0.18, mass: 1.0, radius: 0.025}
+  shank: {length: 0.18, mass: 0.3, radius: 0.015}
+  foot_radius: 0.02
+
+# Joint position limits [rad]. Thigh and shank pitch about the BCS y axis; a positive
+# shank angle keeps the knee ahead of the hip-foot line (knees bend forward).
+joint_limits:
+  hip:   [-1.4, 1.4]
+  thigh: [-2.0, 1.2]
+  shank: [0.15, 2.7]
+joint_damping: 0.05               # viscous friction at each joint [N m s/rad]
+
+actuator:
+  gear_ratio: 10.0
+  rotor_inertia: 6.0e-5            # [kg m^2], reflected: gear_ratio^2 * rotor_inertia
+  peak_torque: 45.0               # [N m] at the joint
+  max_speed: 12.0                 # [rad/s] at the joint
+
+contact:
+  friction: 0.8
+
+# Poses the stand-up controller and the scenarios use.
+poses:
+  # Nominal stance: body centre height above the ground and footprint in the BCS.
+  standing:
+    body_height: 0.33
+    footprint:
+      BR: [-0.30, -0.18]
+      BL: [-0.30, 0.18]
+      ML: [0.0, 0.22]
+      FL: [0.30, 0.18]
+      FR: [0.30, -0.18]
+      MR: [0.0, -0.22]
+  # Lying on the belly, feet spread out and lifted off the ground (a robot switched off).
+  lying:
+    body_height: 0.062
+    lateral_spread: 0.12          # feet this much farther out than in the footprint [m]
+    foot_lift: 0.03               # feet this much above the ground [m]
+  # Held in the air with the legs hanging straight down.
+  hanging:
+    clearance: 0.05               # lowest foot this much above the ground [m]
+
+# Stand-up controller (start-up mode and safe fallback): joint-space PD about foot
+# targets from inverse kinematics, with a static feed-forward (leg gravity plus the
+# body weight distributed over the supporting feet).
+standup:
+  kp: 150.0                       # [N m/rad]
+  kd: 2.5                         # [N m s/rad]
+  control_period: 0.002           # [s]
+  crouch_time: 1.0                # feet from the start pose to the ground, spread [s]
+  rise_time: 1.2                  # each of the two rises [s]
+  intermediate_height: 0.17       # body height at which the feet are brought in [m]
+  step_time: 0.5                  # each tripod's repositioning step [s]
+  step_height: 0.05               # [m]
+  direct_time: 0.6                # legs-extended start: straight to the stance [s]

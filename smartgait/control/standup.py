@@ -1,0 +1,110 @@
+"""The stand-up controller: the robot's start-up mode and its safe fallback."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from smartgait.control.standup_plan import StandUpPlan
+from smartgait.control.static_support import StaticSupport, make_control_plant
+from smartgait.robot.description import RobotDescription
+
+STATUS_SIZE = 4
+"""status = [segment index (number of segments while holding), progress in the segment,
+holding (1.0 once the plan is done), number of joints at their torque limit]."""
+
+
+class StandUpController(LeafSystem):
+    """Joint-space PD with static feed-forward that brings the robot from a lying,
+    hanging or standing start to the nominal stance and holds it there.
+
+    At initialization it reads the joint angles and builds a StandUpPlan from them;
+    then, every ``control_period`` (from the parameter file), it tracks the plan's joint
+    reference with ``kp``/``kd`` and adds the feed-forward of StaticSupport (leg gravity
+    plus the share of the body weight each supporting foot carries, level body assumed).
+    Torques are clipped at the actuators' limits and the clipped count is reported.
+    Outputs are held in discrete state (zero-order hold): no algebraic loop with the
+    station. The plan lives in abstract state, set once at initialization.
+
+    ::
+
+                                   +-------------------+
+        joint_position_measured -->|                   |--> joint_torque_commanded
+        joint_velocity_measured -->| StandUpController |--> status (4)
+                                   +-------------------+
+    """
+
+    def __init__(self, robot: RobotDescription):
+        super().__init__()
+        self.set_name("standup_controller")
+        self.robot = robot
+        params = robot.params.standup
+        self._kp, self._kd = params.kp, params.kd
+        n = robot.num_joints
+        self._plant = make_control_plant(robot)
+        self._support = StaticSupport(robot, self._plant)
+        # Build one plan now so a robot whose numbers make the stand-up unreachable fails
+        # at construction, not in the middle of a simulation.
+        StandUpPlan(robot, robot.standing_joint_positions())
+        StandUpPlan(robot, np.zeros(n))
+
+        self._q = self.DeclareVectorInputPort("joint_position_measured", n)
+        self._v = self.DeclareVectorInputPort("joint_velocity_measured", n)
+        self._torque_state = self.DeclareDiscreteState(n)
+        self._status_state = self.DeclareDiscreteState(STATUS_SIZE)
+        self.DeclareStateOutputPort("joint_torque_commanded", self._torque_state)
+        self.DeclareStateOutputPort("status", self._status_state)
+        # Start-up anchor (time, plan), set once at initialization. Abstract state, so the
+        # periodic discrete updates never invalidate it and the plan is built once.
+        self._startup_state = self.DeclareAbstractState(AbstractValue.Make((0.0, None)))
+
+        plant_context = self._plant.CreateDefaultContext()
+        self._plant_context_cache = self.DeclareCacheEntry(
+            description="control plant context at the measured joint angles",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(plant_context.Clone()),
+                calc=self._calc_plant_context,
+            ),
+            prerequisites_of_calc={self._q.ticket()},
+        )
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(params.control_period, 0.0, self._update)
+
+    def _calc_plant_context(self, context, value) -> None:
+        plant_context = value.get_mutable_value()
+        self._support.set_joint_positions(plant_context, self._q.Eval(context))
+
+    def _initialize(self, context, state) -> None:
+        plan = StandUpPlan(self.robot, self._q.Eval(context).copy())
+        state.get_mutable_abstract_state(self._startup_state).set_value((context.get_time(), plan))
+        tau, status = self._control(context, plan, 0.0)
+        state.get_mutable_discrete_state(self._torque_state).SetFromVector(tau)
+        state.get_mutable_discrete_state(self._status_state).SetFromVector(status)
+
+    def _update(self, context, discrete_state) -> None:
+        start_time, plan = context.get_abstract_state(self._startup_state).get_value()
+        tau, status = self._control(context, plan, context.get_time() - start_time)
+        discrete_state.set_value(self._torque_state, tau)
+        discrete_state.set_value(self._status_state, status)
+
+    def _control(self, context, plan: StandUpPlan, t: float):
+        q = self._q.Eval(context)
+        v = self._v.Eval(context)
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+            # No trustworthy measurement: command nothing rather than something wild.
+            return np.zeros_like(q), np.array([-1.0, 0.0, 0.0, 0.0])
+        ref = plan.reference(t)
+        plant_context = self._plant_context_cache.Eval(context)
+        tau = self._kp * (ref.q - q) + self._kd * (ref.qdot - v)
+        tau += self._support.torques(plant_context, q, ref.load, ref.support_weights)
+        limits = self.robot.effort_limits
+        clipped = int(np.count_nonzero(np.abs(tau) > limits))
+        tau = np.clip(tau, -limits, limits)
+        holding = 1.0 if ref.segment >= len(plan.segments) else 0.0
+        return tau, np.array([ref.segment, ref.progress, holding, clipped], dtype=float)
+
+
+def standup_duration(robot: RobotDescription, q_start: np.ndarray) -> float:
+    """Seconds the stand-up takes from joint angles ``q_start`` before it holds."""
+    return StandUpPlan(robot, q_start).duration

@@ -1,0 +1,145 @@
+"""Closed-form kinematics of one hip-thigh-shank leg in its Leg Coordinate System (LCS).
+
+The LCS has the BCS axes and its origin at the hip (abduction) joint. The leg is
+``hip (about x) -> lateral offset d -> thigh (about y) -> L1 -> shank (about y) -> L2 ->
+foot``; at zero angles it hangs straight down. With the sagittal-plane coordinates
+
+    x_s = -L1 sin(q2) - L2 sin(q2 + q3),    z_s = -L1 cos(q2) - L2 cos(q2 + q3),
+
+the foot in the LCS is ``Rx(q1) @ [x_s, d, z_s]`` with ``d`` signed (+ for a left leg).
+A positive shank angle puts the knee ahead of the hip-foot line; that is the branch the
+inverse kinematics returns. Every function is written with numpy ufuncs, so it accepts
+float arrays and pydrake AutoDiffXd arrays alike (gradients for the optimizers).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+class WorkspaceError(ValueError):
+    """A foot position the leg cannot reach; the message names the point and the limit."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LegKinematics:
+    """Geometry of one leg, read from the model (see RobotDescription).
+
+    Attributes:
+        name: leg name, e.g. "BR".
+        lateral_offset: signed distance from the hip axis to the thigh joint along y [m].
+        thigh_length: thigh joint to knee [m].
+        shank_length: knee to foot centre [m].
+        lower: lower joint limits (hip, thigh, shank) [rad].
+        upper: upper joint limits [rad].
+    """
+
+    name: str
+    lateral_offset: float
+    thigh_length: float
+    shank_length: float
+    lower: np.ndarray
+    upper: np.ndarray
+
+    @property
+    def reach_max(self) -> float:
+        """Largest thigh-joint-to-foot distance (knee straight)."""
+        return self.thigh_length + self.shank_length
+
+    @property
+    def reach_min(self) -> float:
+        """Smallest thigh-joint-to-foot distance the shank limit allows."""
+        l1, l2 = self.thigh_length, self.shank_length
+        c = np.cos(min(self.upper[2], np.pi))
+        return float(np.sqrt(l1**2 + l2**2 + 2 * l1 * l2 * c))
+
+    def forward(self, q):
+        """Foot position in the LCS for joint angles q = (hip, thigh, shank)."""
+        q1, q2, q3 = q[0], q[1], q[2]
+        l1, l2, d = self.thigh_length, self.shank_length, self.lateral_offset
+        xs = -l1 * np.sin(q2) - l2 * np.sin(q2 + q3)
+        zs = -l1 * np.cos(q2) - l2 * np.cos(q2 + q3)
+        c1, s1 = np.cos(q1), np.sin(q1)
+        return np.array([xs, c1 * d - s1 * zs, s1 * d + c1 * zs])
+
+    def jacobian(self, q):
+        """d(foot position in LCS)/dq, 3x3."""
+        q1, q2, q3 = q[0], q[1], q[2]
+        l1, l2, d = self.thigh_length, self.shank_length, self.lateral_offset
+        s2, c2 = np.sin(q2), np.cos(q2)
+        s23, c23 = np.sin(q2 + q3), np.cos(q2 + q3)
+        zs = -l1 * c2 - l2 * c23
+        dxs = np.array([-l1 * c2 - l2 * c23, -l2 * c23])  # d xs / d(q2, q3)
+        dzs = np.array([l1 * s2 + l2 * s23, l2 * s23])  # d zs / d(q2, q3)
+        c1, s1 = np.cos(q1), np.sin(q1)
+        zero = 0.0 * q1
+        return np.array(
+            [
+                [zero, dxs[0], dxs[1]],
+                [-s1 * d - c1 * zs, -s1 * dzs[0], -s1 * dzs[1]],
+                [c1 * d - s1 * zs, c1 * dzs[0], c1 * dzs[1]],
+            ]
+        )
+
+    def inverse(self, p, check_limits: bool = True) -> np.ndarray:
+        """Joint angles (knee-forward branch) that put the foot at LCS point p.
+
+        Raises:
+            WorkspaceError: p is out of reach, or (with check_limits) the angles leave the
+                joint limits. The message names the point, the distance and the limit.
+        """
+        px, py, pz = (float(v) for v in p)
+        d = self.lateral_offset
+        l1, l2 = self.thigh_length, self.shank_length
+        r_yz_sq = py * py + pz * pz
+        if r_yz_sq < d * d:
+            raise WorkspaceError(
+                f"leg {self.name}: foot {np.round(p, 4).tolist()} is {np.sqrt(r_yz_sq):.4f} m "
+                f"from the hip axis, inside the lateral offset {abs(d):.4f} m"
+            )
+        zs = -np.sqrt(r_yz_sq - d * d)
+        q1 = np.arctan2(pz, py) - np.arctan2(zs, d)
+        q1 = (q1 + np.pi) % (2 * np.pi) - np.pi
+        reach = np.hypot(px, zs)
+        if reach > self.reach_max + 1e-12 or reach < abs(l1 - l2) - 1e-12:
+            raise WorkspaceError(
+                f"leg {self.name}: foot {np.round(p, 4).tolist()} is {reach:.4f} m from the "
+                f"thigh joint; the leg reaches [{abs(l1 - l2):.4f}, {self.reach_max:.4f}] m"
+            )
+        c3 = np.clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+        q3 = np.arccos(c3)
+        alpha = np.arctan2(-px, -zs)
+        q2 = alpha - np.arctan2(l2 * np.sin(q3), l1 + l2 * np.cos(q3))
+        q = np.array([q1, q2, q3])
+        if check_limits:
+            self.check_joint_limits(q, p)
+        return q
+
+    def check_joint_limits(self, q, p=None, tolerance: float = 1e-9) -> None:
+        """Raises WorkspaceError naming the joint, the angle and its limits."""
+        for i, joint in enumerate(("hip", "thigh", "shank")):
+            if not self.lower[i] - tolerance <= q[i] <= self.upper[i] + tolerance:
+                where = f" for foot {np.round(p, 4).tolist()}" if p is not None else ""
+                raise WorkspaceError(
+                    f"leg {self.name}: {self.name}_{joint} = {q[i]:.4f} rad{where} is outside "
+                    f"its limits [{self.lower[i]:.4f}, {self.upper[i]:.4f}]"
+                )
+
+    def in_workspace(self, p, margin: float = 0.0) -> bool:
+        """True if p is reachable within the joint limits, with ``margin`` [m] to spare."""
+        try:
+            q = self.inverse(p)
+        except WorkspaceError:
+            return False
+        if margin <= 0:
+            return True
+        px, py, pz = p
+        zs = -np.sqrt(max(py * py + pz * pz - self.lateral_offset**2, 0.0))
+        reach = np.hypot(px, zs)
+        return bool(
+            self.reach_min + margin <= reach <= self.reach_max - margin
+            and np.all(q >= self.lower)
+            and np.all(q <= self.upper)
+        )

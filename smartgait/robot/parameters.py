@@ -1,0 +1,240 @@
+"""The robot's parameter file (``models/<robot>/robot.yaml``), typed.
+
+The parameter file is the one place a robot's numbers live. The model generator turns it
+into the SDFormat model; the rest of the code reads geometry and inertia from the parsed
+model and takes from here only what a model file cannot say (leg names and order, tripod
+groups, nominal poses, stand-up tuning).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+PARAMETER_FILE_NAME = "robot.yaml"
+
+
+class ParameterError(ValueError):
+    """A robot parameter file is missing a field or holds a value out of range."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LinkParameters:
+    length: float
+    mass: float
+    radius: float
+
+
+@dataclasses.dataclass(frozen=True)
+class StandingPose:
+    body_height: float
+    footprint: dict[str, np.ndarray]  # leg -> (x, y) in the BCS
+
+
+@dataclasses.dataclass(frozen=True)
+class LyingPose:
+    body_height: float
+    lateral_spread: float
+    foot_lift: float
+
+
+@dataclasses.dataclass(frozen=True)
+class HangingPose:
+    clearance: float
+
+
+@dataclasses.dataclass(frozen=True)
+class StandUpParameters:
+    kp: float
+    kd: float
+    control_period: float
+    crouch_time: float
+    rise_time: float
+    intermediate_height: float
+    step_time: float
+    step_height: float
+    direct_time: float
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotParameters:
+    """Everything in ``robot.yaml``, checked."""
+
+    name: str
+    directory: Path
+    model_file: str
+    body_size: np.ndarray
+    body_mass: float
+    body_color: list[float]
+    leg_names: tuple[str, ...]
+    hips: dict[str, np.ndarray]
+    tripods: dict[str, tuple[str, ...]]
+    tripod_colors: dict[str, list[float]]
+    hip_link: LinkParameters
+    thigh: LinkParameters
+    shank: LinkParameters
+    foot_radius: float
+    joint_limits: dict[str, tuple[float, float]]
+    joint_damping: float
+    gear_ratio: float
+    rotor_inertia: float
+    peak_torque: float
+    max_speed: float
+    friction: float
+    standing: StandingPose
+    lying: LyingPose
+    hanging: HangingPose
+    standup: StandUpParameters
+
+    @property
+    def model_path(self) -> Path:
+        return self.directory / self.model_file
+
+    def side(self, leg: str) -> float:
+        """+1 for a leg on the left (hip at +y in the BCS), -1 on the right."""
+        return 1.0 if self.hips[leg][1] > 0 else -1.0
+
+    def tripod_of(self, leg: str) -> str:
+        for group, legs in self.tripods.items():
+            if leg in legs:
+                return group
+        raise ParameterError(f"leg {leg!r} is in no tripod group")
+
+
+def _get(data: dict, key: str, where: str):
+    if not isinstance(data, dict) or key not in data:
+        raise ParameterError(f"{where}: missing field {key!r}")
+    return data[key]
+
+
+def _positive(value, where: str) -> float:
+    value = float(value)
+    if not np.isfinite(value) or value <= 0:
+        raise ParameterError(f"{where} = {value}: must be a positive number")
+    return value
+
+
+def _vector(value, size: int, where: str) -> np.ndarray:
+    array = np.asarray(value, dtype=float)
+    if array.shape != (size,) or not np.all(np.isfinite(array)):
+        raise ParameterError(f"{where} = {value!r}: must be {size} finite numbers")
+    return array
+
+
+def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
+    """Reads and checks ``robot.yaml`` in ``model_directory``.
+
+    Raises:
+        ParameterError: a field is missing or out of range; the message names it.
+        FileNotFoundError: there is no parameter file.
+    """
+    directory = Path(model_directory).resolve()
+    path = directory / PARAMETER_FILE_NAME
+    if not path.exists():
+        raise FileNotFoundError(f"no robot parameter file {path}")
+    data = yaml.safe_load(path.read_text())
+    where = str(path)
+
+    legs = _get(data, "legs", where)
+    leg_names = tuple(str(n) for n in _get(legs, "order", f"{where}: legs"))
+    if len(set(leg_names)) != len(leg_names) or not leg_names:
+        raise ParameterError(f"{where}: legs.order = {leg_names}: names must be unique")
+    hips_raw = _get(legs, "hips", f"{where}: legs")
+    hips = {}
+    for leg in leg_names:
+        hips[leg] = _vector(_get(hips_raw, leg, f"{where}: legs.hips"), 3, f"legs.hips.{leg}")
+        if abs(hips[leg][1]) < 1e-9:
+            raise ParameterError(f"legs.hips.{leg}: a hip on the sagittal plane has no side")
+    tripods = {str(k): tuple(v) for k, v in _get(legs, "tripods", f"{where}: legs").items()}
+    for group, members in tripods.items():
+        for leg in members:
+            if leg not in leg_names:
+                raise ParameterError(
+                    f"legs.tripods.{group}: {leg!r} is not a leg (legs: {', '.join(leg_names)})"
+                )
+    tripod_colors = {str(k): list(map(float, v)) for k, v in legs.get("tripod_colors", {}).items()}
+
+    links = _get(data, "links", where)
+
+    def link(name: str) -> LinkParameters:
+        entry = _get(links, name, f"{where}: links")
+        return LinkParameters(
+            length=_positive(_get(entry, "length", name), f"links.{name}.length"),
+            mass=_positive(_get(entry, "mass", name), f"links.{name}.mass"),
+            radius=_positive(_get(entry, "radius", name), f"links.{name}.radius"),
+        )
+
+    limits_raw = _get(data, "joint_limits", where)
+    joint_limits = {}
+    for joint in ("hip", "thigh", "shank"):
+        lower, upper = map(float, _get(limits_raw, joint, "joint_limits"))
+        if not lower < upper:
+            raise ParameterError(f"joint_limits.{joint} = [{lower}, {upper}]: lower >= upper")
+        joint_limits[joint] = (lower, upper)
+
+    actuator = _get(data, "actuator", where)
+    poses = _get(data, "poses", where)
+    standing_raw = _get(poses, "standing", "poses")
+    footprint_raw = _get(standing_raw, "footprint", "poses.standing")
+    standing = StandingPose(
+        body_height=_positive(standing_raw["body_height"], "poses.standing.body_height"),
+        footprint={
+            leg: _vector(
+                _get(footprint_raw, leg, "poses.standing.footprint"),
+                2,
+                f"poses.standing.footprint.{leg}",
+            )
+            for leg in leg_names
+        },
+    )
+    lying_raw = _get(poses, "lying", "poses")
+    lying = LyingPose(
+        body_height=_positive(lying_raw["body_height"], "poses.lying.body_height"),
+        lateral_spread=float(lying_raw["lateral_spread"]),
+        foot_lift=float(lying_raw["foot_lift"]),
+    )
+    hanging = HangingPose(
+        clearance=_positive(_get(poses, "hanging", "poses")["clearance"], "poses.hanging.clearance")
+    )
+    standup_raw = _get(data, "standup", where)
+    standup = StandUpParameters(
+        **{
+            f.name: _positive(_get(standup_raw, f.name, "standup"), f"standup.{f.name}")
+            for f in dataclasses.fields(StandUpParameters)
+        }
+    )
+    body = _get(data, "body", where)
+    return RobotParameters(
+        name=str(_get(data, "name", where)),
+        directory=directory,
+        model_file=str(_get(data, "model_file", where)),
+        body_size=_vector(_get(body, "size", "body"), 3, "body.size"),
+        body_mass=_positive(_get(body, "mass", "body"), "body.mass"),
+        body_color=list(map(float, body.get("color", [0.5, 0.5, 0.5, 1.0]))),
+        leg_names=leg_names,
+        hips=hips,
+        tripods=tripods,
+        tripod_colors=tripod_colors,
+        hip_link=link("hip"),
+        thigh=link("thigh"),
+        shank=link("shank"),
+        foot_radius=_positive(_get(links, "foot_radius", "links"), "links.foot_radius"),
+        joint_limits=joint_limits,
+        joint_damping=float(data.get("joint_damping", 0.0)),
+        gear_ratio=_positive(_get(actuator, "gear_ratio", "actuator"), "actuator.gear_ratio"),
+        rotor_inertia=_positive(
+            _get(actuator, "rotor_inertia", "actuator"), "actuator.rotor_inertia"
+        ),
+        peak_torque=_positive(_get(actuator, "peak_torque", "actuator"), "actuator.peak_torque"),
+        max_speed=_positive(_get(actuator, "max_speed", "actuator"), "actuator.max_speed"),
+        friction=_positive(
+            _get(_get(data, "contact", where), "friction", "contact"), "contact.friction"
+        ),
+        standing=standing,
+        lying=lying,
+        hanging=hanging,
+        standup=standup,
+    )

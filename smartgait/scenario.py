@@ -1,0 +1,350 @@
+"""Scenarios: everything a run needs, in one typed, documented structure.
+
+A scenario is loaded with Drake's ``yaml_load_typed`` into :class:`Scenario`, starting
+from its defaults, then a scenario file, then ``--scenario-text`` overrides, each laid
+over the last. Before Drake reads the YAML, :func:`check_yaml_against_schema` walks it
+against the dataclasses so that an unknown key or a wrong type fails with the field's
+full name (``terrain.trench.width``); after loading, :func:`validate_scenario` checks the
+values (ranges, leg names). Every error is a :class:`ScenarioError`.
+
+Example::
+
+    scenario = load_scenario(filename="diagrams/scenarios/stand.yaml",
+                             text="initial_pose: {kind: lying}")
+"""
+
+# No "from __future__ import annotations": Drake's yaml_load_typed reads the field
+# types as objects, not strings.
+import dataclasses
+import math
+import typing
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.visualization import VisualizationConfig
+
+from smartgait.robot.description import DEFAULT_ROBOT
+
+
+class ScenarioError(ValueError):
+    """A scenario field is unknown, of the wrong type or out of range (named in the text)."""
+
+
+def _list(*values):
+    return dataclasses.field(default_factory=lambda: list(values))
+
+
+@dataclasses.dataclass
+class Trench:
+    """A trench across the ground: two platforms with a gap between them.
+
+    The platforms' tops are at z = 0; the floor of the trench is ``depth`` below.
+    """
+
+    center: list[float] = _list(1.0, 0.0)
+    """A point [x, y] on the trench's centre line, WCS [m]."""
+    width: float = 0.25
+    """Gap between the platforms [m]."""
+    heading: float = 0.0
+    """Direction one crosses the trench in (normal to the gap), from +x [rad]."""
+    depth: float = 0.5
+    """Depth of the trench floor below the platform tops [m]."""
+    extent: float = 20.0
+    """Size of each platform along and across the heading [m]."""
+
+
+@dataclasses.dataclass
+class TerrainBox:
+    """A box obstacle or step (WCS)."""
+
+    center: list[float] = _list(1.0, 0.0, 0.025)
+    """Box centre [m]."""
+    size: list[float] = _list(0.3, 0.3, 0.05)
+    """Full extents along its own x, y, z [m]."""
+    yaw: float = 0.0
+    """Rotation about the world z axis [rad]."""
+
+
+@dataclasses.dataclass
+class Terrain:
+    """The ground: flat at z = 0, optionally cut by a trench, plus any boxes on it."""
+
+    friction: float = 0.8
+    """Coulomb friction of the ground (combined with the feet's by Drake's rule)."""
+    trench: Trench | None = None
+    """If set, the flat ground is replaced by two platforms with this gap."""
+    boxes: list[TerrainBox] = dataclasses.field(default_factory=list)
+
+
+@dataclasses.dataclass
+class BodyKick:
+    """A push on the body: a constant force of ``impulse / duration`` at the body's centre
+    of mass, over [time, time + duration)."""
+
+    time: float = 1.0
+    """Start [s]."""
+    direction: list[float] = _list(0.0, 1.0, 0.0)
+    """Direction in the WCS (normalized here)."""
+    impulse: float = 5.0
+    """Impulse [N s]."""
+    duration: float = 0.05
+    """[s]; at least one plant time step."""
+
+
+@dataclasses.dataclass
+class FootDrag:
+    """A force on one foot over [start, end), e.g. somebody pulling it out."""
+
+    leg: str = "FR"
+    """Leg name, as in the robot's parameter file."""
+    start: float = 1.0
+    """[s]"""
+    end: float = 1.5
+    """[s]"""
+    force: list[float] = _list(0.0, -30.0, 0.0)
+    """Force on the foot centre, WCS [N]."""
+
+
+@dataclasses.dataclass
+class Disturbances:
+    body_kicks: list[BodyKick] = dataclasses.field(default_factory=list)
+    foot_drags: list[FootDrag] = dataclasses.field(default_factory=list)
+
+
+INITIAL_POSE_KINDS = ("standing", "lying", "hanging")
+
+
+@dataclasses.dataclass
+class InitialPose:
+    """Where and how the robot starts."""
+
+    kind: str = "standing"
+    """``standing`` (nominal stance, feet on the ground), ``lying`` (on the belly, legs
+    spread and lifted) or ``hanging`` (in the air, legs straight down); the numbers for
+    each are in the robot's parameter file."""
+    position: list[float] = _list(0.0, 0.0)
+    """Body x, y in the WCS [m]."""
+    yaw: float = 0.0
+    """Heading [rad]."""
+    joint_noise: float = 0.0
+    """Standard deviation of Gaussian noise on each initial joint angle [rad], drawn
+    from ``random_seed``."""
+
+
+@dataclasses.dataclass
+class Scenario:
+    """One run: the robot, the physics, the world, what happens to the robot, for how
+    long, and how it is shown."""
+
+    robot: str = DEFAULT_ROBOT
+    """Directory of the robot's parameter file and model, as a ``package://`` URL or a
+    path."""
+    plant_config: MultibodyPlantConfig = dataclasses.field(
+        default_factory=lambda: MultibodyPlantConfig(
+            time_step=0.001,
+            discrete_contact_approximation="sap",
+            contact_model="point",
+        )
+    )
+    """Drake's plant configuration: discrete 1 ms, SAP, point contact by default."""
+    simulator_config: SimulatorConfig = dataclasses.field(
+        default_factory=lambda: SimulatorConfig(target_realtime_rate=0.0)
+    )
+    """Drake's simulator configuration (as fast as possible by default)."""
+    visualization: VisualizationConfig = dataclasses.field(
+        default_factory=lambda: VisualizationConfig(
+            publish_period=1.0 / 32.0, publish_contacts=True, enable_alpha_sliders=False
+        )
+    )
+    """Drake's visualization configuration (used when a Meshcat is given)."""
+    terrain: Terrain = dataclasses.field(default_factory=Terrain)
+    disturbances: Disturbances = dataclasses.field(default_factory=Disturbances)
+    initial_pose: InitialPose = dataclasses.field(default_factory=InitialPose)
+    duration: float = 6.0
+    """Simulated time [s]."""
+    random_seed: int = 0
+    """Seeds every random draw of the run (SetRandomContext)."""
+
+
+# --- YAML structure check ----------------------------------------------------------------
+
+
+def _schema_fields(schema) -> dict | None:
+    """Field name -> type for a dataclass or a Drake config struct, else None."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    fields = getattr(schema, "__fields__", None)
+    if isinstance(fields, tuple):
+        return {f.name: f.type for f in fields}
+    return None
+
+
+def _type_name(kind) -> str:
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(
+        kind, getattr(kind, "__name__", str(kind))
+    )
+
+
+def check_yaml_against_schema(data, schema, path: str = "") -> None:
+    """Raises ScenarioError naming the first unknown field or wrong type in ``data``."""
+    name = path or "scenario"
+    origin = typing.get_origin(schema)
+    if origin is typing.Union:
+        options = [a for a in typing.get_args(schema) if a is not type(None)]
+        if data is None:
+            return
+        check_yaml_against_schema(data, options[0], path)
+        return
+    if origin is list:
+        if not isinstance(data, list):
+            raise ScenarioError(f"{name}: expected a list, got {data!r}")
+        (item,) = typing.get_args(schema)
+        for i, value in enumerate(data):
+            check_yaml_against_schema(value, item, f"{path}[{i}]")
+        return
+    fields = _schema_fields(schema)
+    if fields is not None:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{name}: expected a mapping of fields, got {data!r}")
+        for key, value in data.items():
+            if key not in fields:
+                raise ScenarioError(f"{name}: unknown field {key!r} (fields: {', '.join(fields)})")
+            check_yaml_against_schema(value, fields[key], f"{path}.{key}" if path else key)
+        return
+    if schema is float:
+        ok = isinstance(data, (int, float)) and not isinstance(data, bool)
+    elif schema is int:
+        ok = isinstance(data, int) and not isinstance(data, bool)
+    elif schema is bool:
+        ok = isinstance(data, bool)
+    elif schema is str:
+        ok = isinstance(data, str)
+    else:
+        ok = True  # Drake-specific leaf types (e.g. Rgba): Drake checks them.
+    if not ok:
+        raise ScenarioError(f"{name}: expected {_type_name(schema)}, got {data!r}")
+
+
+# --- Loading and validation --------------------------------------------------------------
+
+
+def _overlay(scenario: Scenario, text: str, source: str) -> Scenario:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+    if data is None:
+        return scenario
+    check_yaml_against_schema(data, Scenario)
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+    except (RuntimeError, ValueError) as e:
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def load_scenario(
+    filename: str | Path | None = None,
+    text: str | None = None,
+    validate: bool = True,
+) -> Scenario:
+    """Defaults, overlaid by ``filename`` then by ``text``; validated unless told not to."""
+    scenario = Scenario()
+    if filename is not None:
+        path = Path(filename)
+        if not path.exists():
+            raise ScenarioError(f"scenario file {path} does not exist")
+        scenario = _overlay(scenario, path.read_text(), str(path))
+    if text:
+        scenario = _overlay(scenario, text, "--scenario-text")
+    if validate:
+        validate_scenario(scenario)
+    return scenario
+
+
+def _finite(value, field: str) -> float:
+    if not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{field} = {value!r}: must be a finite number")
+    return float(value)
+
+
+def _positive(value, field: str) -> None:
+    if _finite(value, field) <= 0:
+        raise ScenarioError(f"{field} = {value}: must be > 0")
+
+
+def _non_negative(value, field: str) -> None:
+    if _finite(value, field) < 0:
+        raise ScenarioError(f"{field} = {value}: must be >= 0")
+
+
+def _vector(value, size: int, field: str) -> None:
+    if len(value) != size:
+        raise ScenarioError(f"{field} = {value}: must have {size} entries")
+    for i, v in enumerate(value):
+        _finite(v, f"{field}[{i}]")
+
+
+def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None = None) -> None:
+    """Checks values the types cannot: ranges, sizes, and (given them) leg names.
+
+    Raises:
+        ScenarioError: naming the field, its value and the limit.
+    """
+    _positive(scenario.duration, "duration")
+    _positive(scenario.plant_config.time_step, "plant_config.time_step")
+    if scenario.random_seed < 0:
+        raise ScenarioError(f"random_seed = {scenario.random_seed}: must be >= 0")
+    terrain = scenario.terrain
+    _positive(terrain.friction, "terrain.friction")
+    if terrain.trench is not None:
+        trench = terrain.trench
+        _vector(trench.center, 2, "terrain.trench.center")
+        _positive(trench.width, "terrain.trench.width")
+        _positive(trench.depth, "terrain.trench.depth")
+        _finite(trench.heading, "terrain.trench.heading")
+        if trench.extent <= trench.width:
+            raise ScenarioError(
+                f"terrain.trench.extent = {trench.extent}: must exceed the width {trench.width}"
+            )
+    for i, box in enumerate(terrain.boxes):
+        _vector(box.center, 3, f"terrain.boxes[{i}].center")
+        _vector(box.size, 3, f"terrain.boxes[{i}].size")
+        for j, s in enumerate(box.size):
+            _positive(s, f"terrain.boxes[{i}].size[{j}]")
+        _finite(box.yaw, f"terrain.boxes[{i}].yaw")
+    dt = scenario.plant_config.time_step
+    for i, kick in enumerate(scenario.disturbances.body_kicks):
+        field = f"disturbances.body_kicks[{i}]"
+        _non_negative(kick.time, f"{field}.time")
+        _vector(kick.direction, 3, f"{field}.direction")
+        if math.hypot(*kick.direction) < 1e-9:
+            raise ScenarioError(f"{field}.direction = {kick.direction}: must not be zero")
+        _positive(kick.impulse, f"{field}.impulse")
+        _positive(kick.duration, f"{field}.duration")
+        if kick.duration < dt - 1e-12:
+            raise ScenarioError(
+                f"{field}.duration = {kick.duration}: must be at least the plant time step {dt}"
+            )
+    for i, drag in enumerate(scenario.disturbances.foot_drags):
+        field = f"disturbances.foot_drags[{i}]"
+        _non_negative(drag.start, f"{field}.start")
+        if _finite(drag.end, f"{field}.end") <= drag.start:
+            raise ScenarioError(f"{field}.end = {drag.end}: must be after start = {drag.start}")
+        _vector(drag.force, 3, f"{field}.force")
+        if leg_names is not None and drag.leg not in leg_names:
+            raise ScenarioError(
+                f"{field}.leg = {drag.leg!r}: not a leg of this robot "
+                f"(legs: {', '.join(leg_names)})"
+            )
+    pose = scenario.initial_pose
+    if pose.kind not in INITIAL_POSE_KINDS:
+        raise ScenarioError(
+            f"initial_pose.kind = {pose.kind!r}: must be one of {', '.join(INITIAL_POSE_KINDS)}"
+        )
+    _vector(pose.position, 2, "initial_pose.position")
+    _finite(pose.yaw, "initial_pose.yaw")
+    _non_negative(pose.joint_noise, "initial_pose.joint_noise")

@@ -1,0 +1,83 @@
+"""Names of the station's exported ports, shared by the sim and hardware stations.
+
+Port names follow ``{robot}.{quantity}``, with ``_measured`` for what the robot reports
+and ``_commanded`` for what it is told. The controller connects to these names only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+
+@dataclasses.dataclass(frozen=True)
+class StationPorts:
+    """The port names of a station for the robot called ``robot``.
+
+    Attributes (all port names):
+        joint_torque_commanded: input, joint torques [N m] in the description's joint order.
+        joint_position_measured: output, joint angles [rad].
+        joint_velocity_measured: output, joint speeds [rad/s].
+        joint_torque_measured: output, joint torques the drivers applied (after their
+            saturation at the peak torque) [N m].
+        imu_orientation_measured: output, IMU frame orientation in the WCS, quaternion
+            [w, x, y, z].
+        imu_angular_velocity_measured: output, gyroscope, IMU frame [rad/s].
+        imu_linear_acceleration_measured: output, accelerometer (proper acceleration,
+            so +g up at rest), IMU frame [m/s^2].
+        state_ground_truth: sim only. The robot's full plant state [q; v]: body
+            quaternion wxyz and position (WCS), 18 joint angles, body angular and
+            linear velocity (WCS), 18 joint speeds. For tests and plots, never the
+            controller.
+    """
+
+    robot: str
+
+    def _name(self, quantity: str) -> str:
+        return f"{self.robot}.{quantity}"
+
+    @property
+    def joint_torque_commanded(self) -> str:
+        return self._name("joint_torque_commanded")
+
+    @property
+    def joint_position_measured(self) -> str:
+        return self._name("joint_position_measured")
+
+    @property
+    def joint_velocity_measured(self) -> str:
+        return self._name("joint_velocity_measured")
+
+    @property
+    def joint_torque_measured(self) -> str:
+        return self._name("joint_torque_measured")
+
+    @property
+    def imu_orientation_measured(self) -> str:
+        return self._name("imu_orientation_measured")
+
+    @property
+    def imu_angular_velocity_measured(self) -> str:
+        return self._name("imu_angular_velocity_measured")
+
+    @property
+    def imu_linear_acceleration_measured(self) -> str:
+        return self._name("imu_linear_acceleration_measured")
+
+    @property
+    def state_ground_truth(self) -> str:
+        return self._name("state_ground_truth")
+
+    def robot_ports(self) -> set[str]:
+        """The ports every station has (sim and hardware)."""
+        return {
+            self.joint_torque_commanded,
+            self.joint_position_measured,
+            self.joint_velocity_measured,
+            self.joint_torque_measured,
+            self.imu_orientation_measured,
+            self.imu_angular_velocity_measured,
+            self.imu_linear_acceleration_measured,
+        }
+
+    def sim_only_ports(self) -> set[str]:
+        return {self.state_ground_truth}

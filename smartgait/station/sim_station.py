@@ -1,0 +1,181 @@
+"""The simulated station: LittleStrong (or any robot of the same form) in a Drake world.
+
+``MakeStation(scenario)`` returns a Diagram named ``station`` whose exported ports carry
+only what the real robot has (see ``StationPorts``), plus one clearly named sim-only
+ground-truth output.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common import RandomDistribution
+from pydrake.geometry import Meshcat
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant
+from pydrake.symbolic import Variable
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, MatrixGain, Saturation
+from pydrake.systems.sensors import Accelerometer, Gyroscope
+from pydrake.visualization import ApplyVisualizationConfig
+
+from smartgait.robot.description import (
+    RobotDescription,
+    add_robot_to_plant,
+    resolve_robot_directory,
+)
+from smartgait.robot.parameters import load_robot_parameters
+from smartgait.robot.poses import named_pose
+from smartgait.scenario import Scenario, ScenarioError, validate_scenario
+from smartgait.station.disturbances import DisturbanceInjector
+from smartgait.station.imu import ImuOrientation
+from smartgait.station.ports import StationPorts
+from smartgait.station.terrain import add_terrain
+
+
+def MakeStation(
+    scenario: Scenario, meshcat: Meshcat | None = None, *, hardware: bool = False
+) -> Diagram:
+    """Builds the station for ``scenario``.
+
+    Args:
+        scenario: the run's scenario (validated here against the robot's leg names).
+        meshcat: if given, the station draws the robot, the terrain and contact forces
+            there (per ``scenario.visualization``).
+        hardware: the real robot instead of the simulation. Not available yet: raises.
+
+    Returns:
+        A Diagram named ``station`` with the ports below, ``{robot}`` being the robot's
+        name from its parameter file (``littlestrong``); StationPorts has the names.
+        Joint vectors are in the description's joint order: legs BR, BL, ML, FL, FR, MR,
+        each hip/thigh/shank.
+
+    ::
+
+                                          +---------+
+                                          |         |--> {robot}.joint_position_measured
+                                          |         |--> {robot}.joint_velocity_measured
+                                          |         |--> {robot}.joint_torque_measured
+        {robot}.joint_torque_commanded -->| station |--> {robot}.imu_orientation_measured
+                                          |         |--> {robot}.imu_angular_velocity_measured
+                                          |         |--> {robot}.imu_linear_acceleration_measured
+                                          |         |--> {robot}.state_ground_truth (sim only)
+                                          +---------+
+
+    Inside: a discrete MultibodyPlant (``plant``) with SceneGraph, the terrain, Drake's
+    accelerometer and gyroscope on the ``imu`` frame, driver saturation at the peak
+    torque, and the scenario's disturbances. The robot starts in the scenario's initial
+    pose; ``initial_pose.joint_noise`` is drawn when the context is randomized
+    (``station.SetRandomContext(context, RandomGenerator(scenario.random_seed))``).
+    """
+    if hardware:
+        raise NotImplementedError(
+            "MakeStation(hardware=True): the hardware station is not part of smartgait yet"
+        )
+    params = load_robot_parameters(resolve_robot_directory(scenario.robot))
+    validate_scenario(scenario, leg_names=params.leg_names)
+
+    if scenario.plant_config.discrete_contact_approximation not in ("sap", "similar", "lagged"):
+        raise ScenarioError(
+            "plant_config.discrete_contact_approximation = "
+            f"{scenario.plant_config.discrete_contact_approximation!r}: the station needs a "
+            "convex approximation (sap, similar or lagged) for stiff foot contact"
+        )
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    instance = add_robot_to_plant(plant, params, Parser(plant))
+    add_terrain(plant, scenario.terrain)
+    plant.Finalize()
+    robot = RobotDescription.from_plant(params, plant, instance)
+    _set_initial_pose(plant, instance, robot, scenario)
+
+    ports = StationPorts(params.name)
+    joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
+    joint_indices = [j.index() for j in joints]
+    n = robot.num_joints
+
+    # Torque command -> driver saturation -> plant actuation (in actuator order).
+    saturation = builder.AddNamedSystem(
+        "driver_saturation", Saturation(-robot.effort_limits, robot.effort_limits)
+    )
+    to_actuators = builder.AddNamedSystem(
+        "joint_to_actuator_order", MatrixGain(plant.MakeActuatorSelectorMatrix(joint_indices))
+    )
+    builder.Connect(saturation.get_output_port(), to_actuators.get_input_port())
+    builder.Connect(to_actuators.get_output_port(), plant.get_actuation_input_port(instance))
+    builder.ExportInput(saturation.get_input_port(), ports.joint_torque_commanded)
+    builder.ExportOutput(saturation.get_output_port(), ports.joint_torque_measured)
+
+    # Joint encoders: the joint part of the plant state, in joint order.
+    selector = plant.MakeStateSelectorMatrix(joint_indices)
+    encoders = builder.AddNamedSystem("encoders", MatrixGain(selector))
+    builder.Connect(plant.get_state_output_port(), encoders.get_input_port())
+    split = builder.AddNamedSystem("encoder_split", Demultiplexer([n, n]))
+    builder.Connect(encoders.get_output_port(), split.get_input_port())
+    builder.ExportOutput(split.get_output_port(0), ports.joint_position_measured)
+    builder.ExportOutput(split.get_output_port(1), ports.joint_velocity_measured)
+
+    # IMU: Drake's accelerometer and gyroscope, and the attitude the IMU reports.
+    imu_frame = plant.GetFrameByName("imu", instance)
+    X_BS = imu_frame.GetFixedPoseInBodyFrame()
+    gravity = plant.gravity_field().gravity_vector()
+    accelerometer = builder.AddNamedSystem(
+        "accelerometer", Accelerometer(imu_frame.body(), X_BS, gravity)
+    )
+    gyroscope = builder.AddNamedSystem("gyroscope", Gyroscope(imu_frame.body(), X_BS))
+    orientation = builder.AddNamedSystem("imu_orientation", ImuOrientation(imu_frame))
+    for sensor in (accelerometer, gyroscope):
+        builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
+        builder.Connect(
+            plant.get_body_spatial_velocities_output_port(),
+            sensor.get_body_velocities_input_port(),
+        )
+    builder.Connect(
+        plant.get_body_spatial_accelerations_output_port(),
+        accelerometer.get_body_accelerations_input_port(),
+    )
+    builder.Connect(plant.get_body_poses_output_port(), orientation.get_input_port())
+    builder.ExportOutput(orientation.get_output_port(), ports.imu_orientation_measured)
+    builder.ExportOutput(
+        gyroscope.get_measurement_output_port(), ports.imu_angular_velocity_measured
+    )
+    builder.ExportOutput(
+        accelerometer.get_measurement_output_port(), ports.imu_linear_acceleration_measured
+    )
+
+    # Disturbances.
+    injector = builder.AddSystem(
+        DisturbanceInjector(plant, instance, scenario.disturbances, scenario.plant_config.time_step)
+    )
+    builder.Connect(injector.get_output_port(), plant.get_applied_spatial_force_input_port())
+
+    # Sim-only ground truth.
+    builder.ExportOutput(plant.get_state_output_port(instance), ports.state_ground_truth)
+
+    if meshcat is not None:
+        ApplyVisualizationConfig(
+            scenario.visualization,
+            builder,
+            plant=plant,
+            scene_graph=scene_graph,
+            meshcat=meshcat,
+        )
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return diagram
+
+
+def _set_initial_pose(plant, instance, robot: RobotDescription, scenario: Scenario) -> None:
+    pose_config = scenario.initial_pose
+    pose = named_pose(robot, pose_config.kind)
+    x, y = pose_config.position
+    X_WB = RigidTransform(
+        RotationMatrix.MakeZRotation(pose_config.yaw), np.array([x, y, pose.body_height])
+    )
+    plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("body", instance), X_WB)
+    for name, angle in zip(robot.joint_names, pose.joint_positions, strict=True):
+        joint = plant.GetJointByName(name, instance)
+        joint.set_default_angle(angle)
+        if pose_config.joint_noise > 0:
+            noise = Variable(f"{name}_noise", RandomDistribution.kGaussian)
+            joint.set_random_angle_distribution(angle + pose_config.joint_noise * noise)
