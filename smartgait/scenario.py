@@ -17,6 +17,7 @@ Example::
 # types as objects, not strings.
 import dataclasses
 import math
+import types
 import typing
 from pathlib import Path
 
@@ -193,7 +194,7 @@ def check_yaml_against_schema(data, schema, path: str = "") -> None:
     """Raises ScenarioError naming the first unknown field or wrong type in ``data``."""
     name = path or "scenario"
     origin = typing.get_origin(schema)
-    if origin is typing.Union:
+    if origin is typing.Union or origin is types.UnionType:
         options = [a for a in typing.get_args(schema) if a is not type(None)]
         if data is None:
             return

@@ -11,8 +11,9 @@ from smartgait.control.static_support import StaticSupport, make_control_plant
 from smartgait.robot.description import RobotDescription
 
 STATUS_SIZE = 4
-"""status = [segment index (number of segments while holding), progress in the segment,
-holding (1.0 once the plan is done), number of joints at their torque limit]."""
+"""status = [segment index (number of segments while holding; -1 while a joint measurement
+is NaN), progress in the segment, holding (1.0 once the plan is done), number of joints
+whose torque was clipped at the actuator limit this tick]."""
 
 
 class StandUpController(LeafSystem):
@@ -44,6 +45,7 @@ class StandUpController(LeafSystem):
         n = robot.num_joints
         self._plant = make_control_plant(robot)
         self._support = StaticSupport(robot, self._plant)
+        self._q_stand = robot.standing_joint_positions()
         # Build one plan now so a robot whose numbers make the stand-up unreachable fails
         # at construction, not in the middle of a simulation.
         StandUpPlan(robot, robot.standing_joint_positions())
@@ -73,10 +75,16 @@ class StandUpController(LeafSystem):
 
     def _calc_plant_context(self, context, value) -> None:
         plant_context = value.get_mutable_value()
-        self._support.set_joint_positions(plant_context, self._q.Eval(context))
+        q = self._q.Eval(context)
+        # Drake refuses NaN positions; _control handles bad readings itself.
+        q = np.where(np.isfinite(q), q, self._q_stand)
+        self._support.set_joint_positions(plant_context, q)
 
     def _initialize(self, context, state) -> None:
-        plan = StandUpPlan(self.robot, self._q.Eval(context).copy())
+        q = self._q.Eval(context)
+        # Plan from what is known: a joint that reads NaN is planned from the stance.
+        q = np.where(np.isfinite(q), q, self._q_stand)
+        plan = StandUpPlan(self.robot, q)
         state.get_mutable_abstract_state(self._startup_state).set_value((context.get_time(), plan))
         tau, status = self._control(context, plan, 0.0)
         state.get_mutable_discrete_state(self._torque_state).SetFromVector(tau)
@@ -89,22 +97,26 @@ class StandUpController(LeafSystem):
         discrete_state.set_value(self._status_state, status)
 
     def _control(self, context, plan: StandUpPlan, t: float):
-        q = self._q.Eval(context)
-        v = self._v.Eval(context)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-            # No trustworthy measurement: command nothing rather than something wild.
-            return np.zeros_like(q), np.array([-1.0, 0.0, 0.0, 0.0])
+        q = self._q.Eval(context).copy()
+        v = self._v.Eval(context).copy()
         ref = plan.reference(t)
+        # A joint whose encoder reads NaN cannot be position-controlled: it gets damping if
+        # its speed is known, else nothing, and the status reports it (-1). The other
+        # joints keep tracking, with the bad reading replaced by its reference.
+        bad_q = ~np.isfinite(q)
+        bad_v = ~np.isfinite(v)
+        q[bad_q] = ref.q[bad_q]
+        v[bad_v] = 0.0
         plant_context = self._plant_context_cache.Eval(context)
+        if np.any(bad_q):
+            plant_context = plant_context.Clone()
+            self._support.set_joint_positions(plant_context, q)
         tau = self._kp * (ref.q - q) + self._kd * (ref.qdot - v)
         tau += self._support.torques(plant_context, q, ref.load, ref.support_weights)
+        tau[bad_q] = -self._kd * v[bad_q]
         limits = self.robot.effort_limits
         clipped = int(np.count_nonzero(np.abs(tau) > limits))
         tau = np.clip(tau, -limits, limits)
         holding = 1.0 if ref.segment >= len(plan.segments) else 0.0
-        return tau, np.array([ref.segment, ref.progress, holding, clipped], dtype=float)
-
-
-def standup_duration(robot: RobotDescription, q_start: np.ndarray) -> float:
-    """Seconds the stand-up takes from joint angles ``q_start`` before it holds."""
-    return StandUpPlan(robot, q_start).duration
+        segment = -1.0 if np.any(bad_q | bad_v) else float(ref.segment)
+        return tau, np.array([segment, ref.progress, holding, clipped], dtype=float)

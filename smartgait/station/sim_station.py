@@ -8,16 +8,15 @@ ground-truth output.
 from __future__ import annotations
 
 import numpy as np
-from pydrake.common import RandomDistribution
-from pydrake.geometry import Meshcat
+from pydrake.geometry import Meshcat, MeshcatVisualizer, MeshcatVisualizerParams, Role
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.symbolic import Variable
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, MatrixGain, Saturation
 from pydrake.systems.sensors import Accelerometer, Gyroscope
-from pydrake.visualization import ApplyVisualizationConfig
 
 from smartgait.robot.description import (
     RobotDescription,
@@ -153,16 +152,60 @@ def MakeStation(
     builder.ExportOutput(plant.get_state_output_port(instance), ports.state_ground_truth)
 
     if meshcat is not None:
-        ApplyVisualizationConfig(
-            scenario.visualization,
-            builder,
-            plant=plant,
-            scene_graph=scene_graph,
-            meshcat=meshcat,
-        )
+        _add_visualization(builder, plant, scene_graph, meshcat, scenario, robot)
     diagram = builder.Build()
     diagram.set_name("station")
     return diagram
+
+
+CONTACT_FORCE_SCALE = 4.0
+"""Contact force arrows are drawn this many times the robot's weight per meter, so a foot
+carrying its share of the weight shows an arrow of about 1/(4 x 6) m."""
+
+
+def _add_visualization(builder, plant, scene_graph, meshcat, scenario, robot) -> None:
+    """Meshcat only (no LCM traffic), per the scenario's VisualizationConfig."""
+    config = scenario.visualization
+    if config.publish_illustration:
+        MeshcatVisualizer.AddToBuilder(
+            builder,
+            scene_graph,
+            meshcat,
+            MeshcatVisualizerParams(
+                role=Role.kIllustration,
+                publish_period=config.publish_period,
+                prefix="illustration",
+            ),
+        )
+    if config.publish_proximity:
+        MeshcatVisualizer.AddToBuilder(
+            builder,
+            scene_graph,
+            meshcat,
+            MeshcatVisualizerParams(
+                role=Role.kProximity,
+                publish_period=config.publish_period,
+                prefix="proximity",
+                default_color=config.default_proximity_color,
+                visible_by_default=False,
+            ),
+        )
+    if config.publish_contacts:
+        # Drake's default arrows (10 N per meter) would be metres long on this robot:
+        # scale them to its weight.
+        weight = robot.total_mass * np.linalg.norm(plant.gravity_field().gravity_vector())
+        ContactVisualizer.AddToBuilder(
+            builder,
+            plant,
+            meshcat,
+            ContactVisualizerParams(
+                publish_period=config.publish_period,
+                newtons_per_meter=CONTACT_FORCE_SCALE * weight,
+                radius=0.004,
+            ),
+        )
+    x, y = scenario.initial_pose.position
+    meshcat.SetCameraPose(np.array([x - 0.9, y - 1.6, 0.9]), np.array([x, y, 0.2]))
 
 
 def _set_initial_pose(plant, instance, robot: RobotDescription, scenario: Scenario) -> None:
@@ -177,5 +220,5 @@ def _set_initial_pose(plant, instance, robot: RobotDescription, scenario: Scenar
         joint = plant.GetJointByName(name, instance)
         joint.set_default_angle(angle)
         if pose_config.joint_noise > 0:
-            noise = Variable(f"{name}_noise", RandomDistribution.kGaussian)
+            noise = Variable(f"{name}_noise", Variable.Type.RANDOM_GAUSSIAN)
             joint.set_random_angle_distribution(angle + pose_config.joint_noise * noise)

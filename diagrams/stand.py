@@ -1,0 +1,67 @@
+#!/usr/bin/env python3
+"""Stand the robot up, hold the stance, optionally take a kick.
+
+    python diagrams/stand.py --replay out/stand.html --metrics out/stand.json
+    python diagrams/stand.py --scenario diagrams/scenarios/stand_kick.yaml
+    python diagrams/stand.py --kick 8 --scenario-text "initial_pose: {kind: hanging}"
+
+Prints the headline figures; --metrics writes all of them (README, "Metrics").
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from smartgait.cli import make_argument_parser, scenario_from_args
+from smartgait.metrics import write_metrics
+from smartgait.scenario import BodyKick
+from smartgait.standing import run_stand
+
+SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+KICK_DELAY = 1.0
+"""A --kick lands this long after the stand-up has finished [s]."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = make_argument_parser(__doc__.splitlines()[0], SCENARIOS / "stand.yaml")
+    parser.add_argument(
+        "--kick",
+        type=float,
+        metavar="N_S",
+        help="add a sideways (+y) kick of this impulse [N s], 1 s after standing up "
+        "(the run is lengthened to show the recovery)",
+    )
+    args = parser.parse_args(argv)
+    scenario = scenario_from_args(args)
+    if args.kick is not None:
+        from smartgait.control.standup_plan import StandUpPlan
+        from smartgait.robot.description import RobotDescription
+        from smartgait.robot.poses import named_pose
+
+        robot = RobotDescription.load(scenario.robot)
+        start = named_pose(robot, scenario.initial_pose.kind).joint_positions
+        kick_time = StandUpPlan(robot, start).duration + KICK_DELAY
+        scenario.disturbances.body_kicks.append(
+            BodyKick(time=kick_time, direction=[0.0, 1.0, 0.0], impulse=args.kick)
+        )
+        scenario.duration = max(scenario.duration, kick_time + 2.0)
+    run = run_stand(scenario, replay_path=args.replay)
+    m = run.metrics
+    print(
+        f"stood up ({m['standup']['plan']} plan) in {m['standup']['duration_s']:.2f} s; "
+        f"fell: {m['fell']}; body height {m['body_height']['final_m']:.3f} m "
+        f"(nominal {m['body_height']['nominal_m']:.3f}); "
+        f"max slip {m['slip']['max_m'] * 1e3:.1f} mm; "
+        f"real-time factor {m['realtime_factor']:.2f}"
+    )
+    if args.replay:
+        print(f"wrote replay {args.replay}")
+    if args.metrics:
+        write_metrics(m, args.metrics)
+        print(f"wrote metrics {args.metrics}")
+    return 1 if m["fell"] else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

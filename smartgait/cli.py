@@ -1,0 +1,46 @@
+"""Command-line plumbing shared by the diagram scripts in ``diagrams/``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from smartgait.scenario import Scenario, ScenarioError, load_scenario
+
+
+def make_argument_parser(
+    description: str, default_scenario: Path | None
+) -> argparse.ArgumentParser:
+    """The arguments every diagram script takes: scenario, overrides, replay, metrics."""
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument(
+        "--scenario",
+        type=Path,
+        default=default_scenario,
+        help=f"scenario YAML file (default: {default_scenario})",
+    )
+    parser.add_argument(
+        "--scenario-text",
+        default="",
+        help='YAML laid over the scenario, e.g. "duration: 4.0" or "initial_pose: {kind: lying}"',
+    )
+    parser.add_argument(
+        "--replay",
+        type=Path,
+        metavar="FILE.html",
+        help="record the run and write Meshcat's static HTML replay here",
+    )
+    parser.add_argument(
+        "--metrics", type=Path, metavar="FILE.json", help="write the run's metrics here"
+    )
+    return parser
+
+
+def scenario_from_args(args: argparse.Namespace) -> Scenario:
+    """Loads the scenario; on a bad scenario, prints the reason and exits with status 2."""
+    try:
+        return load_scenario(filename=args.scenario, text=args.scenario_text)
+    except ScenarioError as e:
+        print(f"error: bad scenario: {e}", file=sys.stderr)
+        raise SystemExit(2) from None

@@ -1,0 +1,214 @@
+"""Run metrics: what a person checks after a run, as a JSON-ready dict.
+
+Keys are documented in the README ("Metrics"). All figures over an evaluation window
+``[window_start, end]`` of the run, from the sim-only ground truth and the torques the
+drivers applied.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RollPitchYaw
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
+
+from smartgait.robot.description import RobotDescription
+
+FALL_HEIGHT_FRACTION = 0.6
+"""The robot has fallen when its body drops below this share of the nominal height..."""
+FALL_TILT = 0.3
+"""...or its roll or pitch exceeds this [rad]."""
+CONTACT_MARGIN = 0.003
+"""A foot is on the ground when its centre is within this of its radius above it [m]."""
+
+
+@dataclasses.dataclass
+class RunLoggers:
+    """Vector loggers a run's metrics are computed from."""
+
+    state: VectorLogSink
+    torque: VectorLogSink
+    period: float
+
+    @staticmethod
+    def add(
+        builder: DiagramBuilder, state_port: OutputPort, torque_port: OutputPort, period: float
+    ) -> RunLoggers:
+        return RunLoggers(
+            state=LogVectorOutput(state_port, builder, period),
+            torque=LogVectorOutput(torque_port, builder, period),
+            period=period,
+        )
+
+
+@dataclasses.dataclass
+class RunRecord:
+    """The logged samples of a run, as arrays (time along axis 0)."""
+
+    time: np.ndarray
+    state: np.ndarray  # (n, nq + nv) plant state of the robot
+    torque: np.ndarray  # (n, 18) applied joint torques
+
+    @staticmethod
+    def from_loggers(loggers: RunLoggers, diagram: Diagram, root_context) -> RunRecord:
+        state_log = loggers.state.FindLog(root_context)
+        torque_log = loggers.torque.FindLog(root_context)
+        n = min(state_log.num_samples(), torque_log.num_samples())
+        return RunRecord(
+            time=state_log.sample_times()[:n].copy(),
+            state=state_log.data()[:, :n].T.copy(),
+            torque=torque_log.data()[:, :n].T.copy(),
+        )
+
+
+def _roll_pitch_yaw(quaternion_wxyz: np.ndarray) -> np.ndarray:
+    q = np.asarray(quaternion_wxyz, float)
+    return RollPitchYaw(Quaternion(q / np.linalg.norm(q))).vector()
+
+
+def body_trajectory(record: RunRecord) -> dict[str, np.ndarray]:
+    """Body position, roll/pitch/yaw and velocities from the ground-truth state."""
+    state = record.state
+    rpy = np.array([_roll_pitch_yaw(x[:4]) for x in state])
+    nq = 7 + (state.shape[1] - 13) // 2
+    return {
+        "position": state[:, 4:7],
+        "rpy": rpy,
+        "angular_velocity": state[:, nq : nq + 3],
+        "linear_velocity": state[:, nq + 3 : nq + 6],
+        "joint_velocity": state[:, nq + 6 :],
+    }
+
+
+def foot_positions(
+    plant: MultibodyPlant, robot: RobotDescription, record: RunRecord
+) -> dict[str, np.ndarray]:
+    """Foot centres in the WCS at every sample, leg -> (n, 3)."""
+    instance = plant.GetModelInstanceByName(robot.name)
+    context = plant.CreateDefaultContext()
+    frames = {leg: plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names}
+    nq = plant.num_positions(instance)
+    out = {leg: np.zeros((len(record.time), 3)) for leg in robot.leg_names}
+    for k, x in enumerate(record.state):
+        plant.SetPositions(context, instance, x[:nq])
+        for leg, frame in frames.items():
+            out[leg][k] = frame.CalcPoseInWorld(context).translation()
+    return out
+
+
+def max_stance_slip(
+    feet: dict[str, np.ndarray], foot_radius: float, ground_height: float = 0.0
+) -> tuple[float, dict[str, float]]:
+    """Largest horizontal travel of a foot during any one stretch of ground contact [m]."""
+    per_leg = {}
+    for leg, p in feet.items():
+        on_ground = p[:, 2] < ground_height + foot_radius + CONTACT_MARGIN
+        worst, start = 0.0, None
+        for k in range(len(p)):
+            if on_ground[k]:
+                if start is None:
+                    start = k
+                travel = np.linalg.norm(p[k, :2] - p[start, :2])
+                worst = max(worst, float(travel))
+            else:
+                start = None
+        per_leg[leg] = worst
+    return max(per_leg.values()), per_leg
+
+
+def compute_metrics(
+    robot: RobotDescription,
+    plant: MultibodyPlant,
+    record: RunRecord,
+    *,
+    window_start: float,
+    wall_time_s: float,
+    command: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    swing_mask: np.ndarray | None = None,
+) -> dict:
+    """The run's metrics over ``[window_start, end]``.
+
+    Args:
+        swing_mask: (n, legs) booleans, True where a leg swings; without it there is no
+            swing-torque figure (a standing robot swings no leg).
+    """
+    t = record.time
+    sim_time = float(t[-1]) if len(t) else 0.0
+    window = t >= window_start - 1e-9
+    if not np.any(window):
+        raise ValueError(f"window_start = {window_start} s is after the run's end {sim_time} s")
+    body = body_trajectory(record)
+    height = body["position"][:, 2]
+    rpy = body["rpy"]
+    nominal = robot.params.standing.body_height
+    fall_height = FALL_HEIGHT_FRACTION * nominal
+    fell = bool(np.any(height[window] < fall_height) or np.any(np.abs(rpy[window, :2]) > FALL_TILT))
+    tw = t[window]
+    duration = max(float(tw[-1] - tw[0]), 1e-9)
+    position = body["position"][window]
+    yaw = np.unwrap(rpy[window, 2])
+    # Mean velocity in the body's heading frame (what a velocity command means).
+    c, s = np.cos(yaw[0]), np.sin(yaw[0])
+    displacement = position[-1, :2] - position[0, :2]
+    mean_velocity = [
+        float((c * displacement[0] + s * displacement[1]) / duration),
+        float((-s * displacement[0] + c * displacement[1]) / duration),
+        float((yaw[-1] - yaw[0]) / duration),
+    ]
+    torque = record.torque[window]
+    joint_velocity = body["joint_velocity"][window]
+    power = torque * joint_velocity
+    feet = foot_positions(plant, robot, record)
+    feet_window = {leg: p[window] for leg, p in feet.items()}
+    slip, slip_per_leg = max_stance_slip(feet_window, robot.params.foot_radius)
+    weight = robot.total_mass * 9.81
+    distance = float(np.sum(np.linalg.norm(np.diff(position[:, :2], axis=0), axis=1)))
+    positive_work = float(np.sum(np.maximum(power, 0.0)) * (tw[1] - tw[0])) if len(tw) > 1 else 0
+    metrics = {
+        "sim_time_s": sim_time,
+        "wall_time_s": float(wall_time_s),
+        "realtime_factor": sim_time / wall_time_s if wall_time_s > 0 else None,
+        "window_start_s": float(window_start),
+        "fell": fell,
+        "fall_criteria": {"min_body_height_m": fall_height, "max_tilt_rad": FALL_TILT},
+        "command": [float(v) for v in command],
+        "mean_velocity_mps": mean_velocity,
+        "body_height": {
+            "min_m": float(height[window].min()),
+            "mean_m": float(height[window].mean()),
+            "final_m": float(height[-1]),
+            "nominal_m": nominal,
+        },
+        "max_tilt_rad": {
+            "roll": float(np.abs(rpy[window, 0]).max()),
+            "pitch": float(np.abs(rpy[window, 1]).max()),
+        },
+        "slip": {"max_m": slip, "per_leg_m": slip_per_leg},
+        "energy": {
+            "mean_sq_torque": float(np.mean(np.sum(torque**2, axis=1))),
+            "mean_abs_torque": float(np.mean(np.abs(torque))),
+            "mean_abs_torque_swing": None,
+            "mean_mech_power_w": float(np.mean(np.sum(np.maximum(power, 0.0), axis=1))),
+            "cost_of_transport": positive_work / (weight * distance) if distance > 0.05 else None,
+        },
+        "gait_events": {leg: {"lift_off_s": [], "touch_down_s": []} for leg in robot.leg_names},
+    }
+    if swing_mask is not None:
+        mask = np.asarray(swing_mask, bool)[window]
+        joint_mask = np.repeat(mask, 3, axis=1)
+        if np.any(joint_mask):
+            metrics["energy"]["mean_abs_torque_swing"] = float(np.abs(torque[joint_mask]).mean())
+    return metrics
+
+
+def write_metrics(metrics: dict, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(metrics, indent=2, sort_keys=False) + "\n")
+    return path

@@ -1,0 +1,117 @@
+"""The standing job: stand the robot up from its start pose, hold it, take what the
+scenario throws at it. ``diagrams/stand.py`` is its command line; tests call
+:func:`run_stand` directly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+
+from smartgait.control.standup import StandUpController
+from smartgait.control.standup_plan import StandUpPlan
+from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
+from smartgait.robot.description import RobotDescription
+from smartgait.robot.poses import named_pose
+from smartgait.scenario import Scenario
+from smartgait.station import MakeStation, StationPorts
+from smartgait.visualization.replay import MeshcatReplay
+
+LOG_PERIOD = 0.002
+"""Sampling period of the run's loggers [s]."""
+
+
+@dataclasses.dataclass
+class StandRun:
+    metrics: dict
+    record: RunRecord
+    diagram: Diagram
+    standup_duration: float
+
+
+def build_stand_diagram(
+    scenario: Scenario, meshcat=None
+) -> tuple[Diagram, RobotDescription, RunLoggers]:
+    """station + StandUpController, with loggers on the ground truth and torques.
+
+    ::
+
+        +---------+  joint_position_measured  +-------------------+
+        |         |-------------------------->|                   |
+        | station |  joint_velocity_measured  | StandUpController |
+        |         |-------------------------->|                   |
+        |         |<--------------------------|                   |
+        +---------+  joint_torque_commanded   +-------------------+
+    """
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
+    robot = RobotDescription.load(scenario.robot)
+    ports = StationPorts(robot.name)
+    controller = builder.AddNamedSystem("standup_controller", StandUpController(robot))
+    builder.Connect(
+        station.GetOutputPort(ports.joint_position_measured),
+        controller.GetInputPort("joint_position_measured"),
+    )
+    builder.Connect(
+        station.GetOutputPort(ports.joint_velocity_measured),
+        controller.GetInputPort("joint_velocity_measured"),
+    )
+    builder.Connect(
+        controller.GetOutputPort("joint_torque_commanded"),
+        station.GetInputPort(ports.joint_torque_commanded),
+    )
+    loggers = RunLoggers.add(
+        builder,
+        station.GetOutputPort(ports.state_ground_truth),
+        station.GetOutputPort(ports.joint_torque_measured),
+        LOG_PERIOD,
+    )
+    diagram = builder.Build()
+    diagram.set_name("stand")
+    return diagram, robot, loggers
+
+
+def run_stand(scenario: Scenario, replay_path: Path | None = None) -> StandRun:
+    """Simulates the scenario; metrics are over the time after the stand-up finishes."""
+    replay = MeshcatReplay() if replay_path else None
+    diagram, robot, loggers = build_stand_diagram(
+        scenario, meshcat=replay.meshcat if replay else None
+    )
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    # Defaults where nothing is random; seeded draws (initial_pose.joint_noise) elsewhere.
+    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
+
+    station = diagram.GetSubsystemByName("station")
+    plant = station.GetSubsystemByName("plant")
+    ports = StationPorts(robot.name)
+    q0 = station.GetOutputPort(ports.joint_position_measured).Eval(
+        station.GetMyContextFromRoot(context)
+    )
+    plan = StandUpPlan(robot, q0)  # the plan the controller will build at initialization
+    if replay:
+        replay.start()
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - start
+    if replay:
+        replay.write(replay_path)
+    record = RunRecord.from_loggers(loggers, diagram, context)
+    window_start = min(plan.duration, scenario.duration)
+    metrics = compute_metrics(robot, plant, record, window_start=window_start, wall_time_s=wall)
+    metrics["standup"] = {
+        "start_pose": scenario.initial_pose.kind,
+        "plan": plan.kind,
+        "duration_s": plan.duration,
+        "completed": scenario.duration >= plan.duration,
+    }
+    nominal = named_pose(robot, "standing").body_height
+    metrics["standup"]["height_error_m"] = metrics["body_height"]["final_m"] - nominal
+    return StandRun(metrics, record, diagram, plan.duration)

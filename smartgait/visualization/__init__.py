@@ -1,0 +1,1 @@
+"""Meshcat replays and plots."""

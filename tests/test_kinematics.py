@@ -1,0 +1,111 @@
+"""Closed-form leg kinematics against the MultibodyPlant, and the single-leg model."""
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import MultibodyForces
+
+from smartgait.robot.description import add_robot_to_plant
+from smartgait.robot.leg_kinematics import WorkspaceError
+from smartgait.robot.single_leg import make_single_leg_plant
+
+
+@pytest.fixture(scope="module")
+def full_plant(robot):
+    plant = MultibodyPlant(0.0)
+    add_robot_to_plant(plant, robot.params)
+    plant.Finalize()
+    return plant
+
+
+def random_joint_angles(robot, rng):
+    """Random angles near the stance, inside the limits."""
+    q = robot.standing_joint_positions() + rng.normal(0.0, 0.25, robot.num_joints)
+    return np.clip(q, robot.position_lower + 0.01, robot.position_upper - 0.01)
+
+
+def test_forward_kinematics_matches_the_plant(robot, full_plant):
+    rng = np.random.default_rng(1)
+    context = full_plant.CreateDefaultContext()
+    body = full_plant.GetBodyByName("body")
+    for _ in range(5):
+        q = random_joint_angles(robot, rng)
+        positions = full_plant.GetPositions(context)
+        for name, angle in zip(robot.joint_names, q, strict=True):
+            positions[full_plant.GetJointByName(name).position_start()] = angle
+        full_plant.SetPositions(context, positions)
+        feet = robot.feet_bcs(q)
+        for leg in robot.leg_names:
+            foot = full_plant.GetFrameByName(f"{leg}_foot")
+            expected = foot.CalcPose(context, body.body_frame()).translation()
+            np.testing.assert_allclose(feet[leg], expected, atol=1e-12)
+
+
+def test_inverse_kinematics_round_trip_and_knee_branch(robot):
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        q = random_joint_angles(robot, rng)
+        for leg in robot.leg_names:
+            kin = robot.legs[leg]
+            q_leg = q[robot.leg_slice(leg)]
+            p = kin.forward(q_leg)
+            np.testing.assert_allclose(kin.inverse(p), q_leg, atol=1e-9)
+
+
+def test_jacobian_matches_autodiff(robot):
+    kin = robot.legs["FR"]
+    q = robot.standing_joint_positions()[robot.leg_slice("FR")]
+    q_ad = InitializeAutoDiff(q).flatten()
+    gradient = ExtractGradient(kin.forward(q_ad))
+    np.testing.assert_allclose(kin.jacobian(q), gradient, atol=1e-12)
+
+
+def test_unreachable_foot_is_an_error_naming_it(robot):
+    kin = robot.legs["BL"]
+    with pytest.raises(WorkspaceError, match=r"leg BL: foot \[0.0, 0.07, -0.5\].*reaches"):
+        kin.inverse([0.0, 0.07, -0.5])
+    with pytest.raises(WorkspaceError, match="BL_hip"):
+        kin.inverse(kin.forward([robot.legs["BL"].upper[0] + 0.2, -0.5, 1.0]))
+    with pytest.raises(ValueError, match="'XX' is not a leg"):
+        robot.leg_index("XX")
+
+
+@pytest.mark.parametrize("leg", ["BR", "ML", "FL"])
+def test_single_leg_plant_is_the_same_leg(robot, full_plant, leg):
+    model = make_single_leg_plant(robot, leg)
+    plant = model.plant
+    assert plant.num_velocities() == 9  # 6 base + 3 joints, as the paper's M in R^{9x9}
+    context = plant.CreateDefaultContext()
+    model.set_base_at_rest(context)
+    rng = np.random.default_rng(3)
+    q = robot.standing_joint_positions()[robot.leg_slice(leg)] + rng.normal(0, 0.2, 3)
+    qd, qdd = rng.normal(0, 2, 3), rng.normal(0, 20, 3)
+    positions = plant.GetPositions(context)
+    positions[model.q_joint_index] = q
+    plant.SetPositions(context, positions)
+    v = np.zeros(9)
+    v[model.v_joint_index] = qd
+    plant.SetVelocities(context, v)
+    a = np.zeros(9)
+    a[model.v_joint_index] = qdd
+    tau_leg = plant.CalcInverseDynamics(context, a, MultibodyForces(plant))
+
+    full_context = full_plant.CreateDefaultContext()
+    joints = [full_plant.GetJointByName(name) for name in model.joint_names]
+    positions = full_plant.GetPositions(full_context)
+    v_full = np.zeros(full_plant.num_velocities())
+    a_full = np.zeros_like(v_full)
+    for joint, qi, qdi, qddi in zip(joints, q, qd, qdd, strict=True):
+        positions[joint.position_start()] = qi
+        v_full[joint.velocity_start()] = qdi
+        a_full[joint.velocity_start()] = qddi
+    full_plant.SetPositions(full_context, positions)
+    full_plant.SetVelocities(full_context, v_full)
+    tau_full = full_plant.CalcInverseDynamics(full_context, a_full, MultibodyForces(full_plant))
+    index = [j.velocity_start() for j in joints]
+    np.testing.assert_allclose(tau_leg[model.v_joint_index], tau_full[index], atol=1e-10)
+    # Reflected rotor inertia is in the mass matrix.
+    M = plant.CalcMassMatrix(context)
+    reflected = robot.params.gear_ratio**2 * robot.params.rotor_inertia
+    assert M[model.v_joint_index[2], model.v_joint_index[2]] > reflected
