@@ -102,24 +102,40 @@ def foot_positions(
     return out
 
 
-def max_stance_slip(
-    feet: dict[str, np.ndarray], foot_radius: float, ground_height: float = 0.0
+def contact_slip(
+    plant: MultibodyPlant, robot: RobotDescription, record: RunRecord
 ) -> tuple[float, dict[str, float]]:
-    """Largest horizontal travel of a foot during any one stretch of ground contact [m]."""
-    per_leg = {}
-    for leg, p in feet.items():
-        on_ground = p[:, 2] < ground_height + foot_radius + CONTACT_MARGIN
-        worst, start = 0.0, None
-        for k in range(len(p)):
-            if on_ground[k]:
-                if start is None:
-                    start = k
-                travel = np.linalg.norm(p[k, :2] - p[start, :2])
-                worst = max(worst, float(travel))
-            else:
-                start = None
-        per_leg[leg] = worst
-    return max(per_leg.values()), per_leg
+    """Largest slip of a foot during one stretch of ground contact [m], and per leg.
+
+    Slip is the distance the shank's material point at the ground contact travels
+    horizontally: a foot sphere that rolls (its centre moving while that point stays put)
+    does not slip. A foot is in contact while its centre is within CONTACT_MARGIN of its
+    radius above the ground (z = 0).
+    """
+    instance = plant.GetModelInstanceByName(robot.name)
+    context = plant.CreateDefaultContext()
+    frames = {leg: plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names}
+    radius = robot.params.foot_radius
+    down = np.array([0.0, 0.0, -radius])
+    dt = np.diff(record.time, prepend=record.time[0])
+    travel = {leg: 0.0 for leg in robot.leg_names}
+    worst = {leg: 0.0 for leg in robot.leg_names}
+    for k, x in enumerate(record.state):
+        plant.SetPositionsAndVelocities(context, instance, x)
+        for leg, frame in frames.items():
+            X_WF = frame.CalcPoseInWorld(context)
+            if X_WF.translation()[2] > radius + CONTACT_MARGIN:
+                travel[leg] = 0.0
+                continue
+            V = frame.CalcSpatialVelocityInWorld(context)
+            v_point = V.translational() + np.cross(V.rotational(), down)
+            travel[leg] += float(np.linalg.norm(v_point[:2])) * dt[k]
+            worst[leg] = max(worst[leg], travel[leg])
+    return max(worst.values()), worst
+
+
+def _select(record: RunRecord, mask: np.ndarray) -> RunRecord:
+    return RunRecord(record.time[mask], record.state[mask], record.torque[mask])
 
 
 def compute_metrics(
@@ -164,9 +180,7 @@ def compute_metrics(
     torque = record.torque[window]
     joint_velocity = body["joint_velocity"][window]
     power = torque * joint_velocity
-    feet = foot_positions(plant, robot, record)
-    feet_window = {leg: p[window] for leg, p in feet.items()}
-    slip, slip_per_leg = max_stance_slip(feet_window, robot.params.foot_radius)
+    slip, slip_per_leg = contact_slip(plant, robot, _select(record, window))
     weight = robot.total_mass * 9.81
     distance = float(np.sum(np.linalg.norm(np.diff(position[:, :2], axis=0), axis=1)))
     positive_work = float(np.sum(np.maximum(power, 0.0)) * (tw[1] - tw[0])) if len(tw) > 1 else 0

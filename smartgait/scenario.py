@@ -115,6 +115,86 @@ class Disturbances:
     foot_drags: list[FootDrag] = dataclasses.field(default_factory=list)
 
 
+COMMAND_KINDS = ("constant", "profile", "stroll")
+
+
+@dataclasses.dataclass
+class CommandSegment:
+    """One piece of a scripted command: move toward ``velocity`` and hold it."""
+
+    duration: float = 2.0
+    """[s]"""
+    velocity: list[float] = _list(0.0, 0.0, 0.0)
+    """Target [vx, vy, yaw rate] in the heading frame [m/s, m/s, rad/s]."""
+
+
+@dataclasses.dataclass
+class CommandConfig:
+    """The velocity command the robot walks to. Times count from the start of walking
+    (after the stand-up); the command moves toward each target under the acceleration
+    limits."""
+
+    kind: str = "constant"
+    """``constant`` (hold ``velocity``), ``profile`` (the segments of ``profile`` in turn,
+    then stop) or ``stroll`` (seeded random targets, a new one every
+    ``stroll_segment_time``)."""
+    velocity: list[float] = _list(0.3, 0.0, 0.0)
+    """The constant command [vx, vy, yaw rate]."""
+    profile: list[CommandSegment] = dataclasses.field(default_factory=list)
+    stroll_segment_time: float = 2.5
+    """[s]"""
+    max_velocity: list[float] = _list(1.0, 0.5, 1.0)
+    """Limits on |vx|, |vy|, |yaw rate|; a command beyond them is rejected."""
+    max_acceleration: list[float] = _list(1.0, 1.0, 2.0)
+    """Limits on the command's rate of change [m/s^2, m/s^2, rad/s^2]."""
+
+
+GAIT_PATTERNS = ("tripod", "tetrapod", "wave")
+SWING_TRAJECTORIES = ("cycloid", "polynomial")
+
+
+@dataclasses.dataclass
+class GaitConfig:
+    """The periodic gait (the baseline; the Gait Adaptor replaces it later)."""
+
+    pattern: str = "tripod"
+    """A gait of the robot's parameter file: tripod, tetrapod or wave."""
+    period: float = 0.7
+    """Step period T [s]."""
+    duty: float = 0.55
+    """Share of the period a leg is in stance."""
+    swing_trajectory: str = "cycloid"
+    """Swing foot curve: ``cycloid`` or ``polynomial`` (symmetric cubic)."""
+    step_height: float = 0.06
+    """Swing apex above the lift-off/touch-down line [m]."""
+
+
+@dataclasses.dataclass
+class ControllerConfig:
+    """Whole-body controller weights and gains (accelerations per unit error)."""
+
+    rate: float = 500.0
+    """Control rate [Hz]."""
+    body_kp: list[float] = _list(60.0, 60.0, 150.0)
+    """Body position gains x, y, z [1/s^2]."""
+    body_kd: list[float] = _list(20.0, 20.0, 25.0)
+    """Body velocity gains [1/s]."""
+    orientation_kp: float = 150.0
+    orientation_kd: float = 25.0
+    swing_kp: float = 800.0
+    swing_kd: float = 50.0
+    body_weight: float = 10.0
+    """Cost weight of the body pose task."""
+    swing_weight: float = 3.0
+    """Cost weight of the swing-foot task."""
+    regularization: float = 1e-4
+    """Cost weight on accelerations, forces and torques."""
+    min_normal_force: float = 2.0
+    """Least normal force on a stance foot [N]."""
+    max_position_error: float = 0.05
+    """The horizontal body position target stays within this of the estimate [m]."""
+
+
 INITIAL_POSE_KINDS = ("standing", "lying", "hanging")
 
 
@@ -164,6 +244,9 @@ class Scenario:
     terrain: Terrain = dataclasses.field(default_factory=Terrain)
     disturbances: Disturbances = dataclasses.field(default_factory=Disturbances)
     initial_pose: InitialPose = dataclasses.field(default_factory=InitialPose)
+    command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
+    gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
+    controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
     duration: float = 6.0
     """Simulated time [s]."""
     random_seed: int = 0
@@ -289,6 +372,46 @@ def _vector(value, size: int, field: str) -> None:
         _finite(v, f"{field}[{i}]")
 
 
+AXES = ("vx", "vy", "yaw rate")
+
+
+def validate_velocity_command(
+    velocity: typing.Sequence[float], limits: typing.Sequence[float], field: str
+) -> None:
+    """Raises ScenarioError if a command is NaN or beyond its limits, naming both."""
+    if len(velocity) != 3:
+        raise ScenarioError(f"{field} = {list(velocity)}: must be [vx, vy, yaw rate]")
+    for i, (value, limit) in enumerate(zip(velocity, limits, strict=True)):
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f"{field}[{i}] ({AXES[i]}) = {value}: must be a finite number")
+        if abs(value) > limit + 1e-12:
+            raise ScenarioError(
+                f"{field}[{i}] ({AXES[i]}) = {value}: beyond the limit {limit} "
+                f"(command.max_velocity[{i}])"
+            )
+
+
+def _validate_command(command: CommandConfig) -> None:
+    if command.kind not in COMMAND_KINDS:
+        raise ScenarioError(
+            f"command.kind = {command.kind!r}: must be one of {', '.join(COMMAND_KINDS)}"
+        )
+    _vector(command.max_velocity, 3, "command.max_velocity")
+    _vector(command.max_acceleration, 3, "command.max_acceleration")
+    for i in range(3):
+        _positive(command.max_velocity[i], f"command.max_velocity[{i}]")
+        _positive(command.max_acceleration[i], f"command.max_acceleration[{i}]")
+    validate_velocity_command(command.velocity, command.max_velocity, "command.velocity")
+    for i, segment in enumerate(command.profile):
+        _positive(segment.duration, f"command.profile[{i}].duration")
+        validate_velocity_command(
+            segment.velocity, command.max_velocity, f"command.profile[{i}].velocity"
+        )
+    if command.kind == "profile" and not command.profile:
+        raise ScenarioError("command.kind = 'profile' but command.profile is empty")
+    _positive(command.stroll_segment_time, "command.stroll_segment_time")
+
+
 def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None = None) -> None:
     """Checks values the types cannot: ranges, sizes, and (given them) leg names.
 
@@ -341,6 +464,25 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
                 f"{field}.leg = {drag.leg!r}: not a leg of this robot "
                 f"(legs: {', '.join(leg_names)})"
             )
+    _validate_command(scenario.command)
+    gait = scenario.gait
+    if gait.pattern not in GAIT_PATTERNS:
+        raise ScenarioError(
+            f"gait.pattern = {gait.pattern!r}: must be one of {', '.join(GAIT_PATTERNS)}"
+        )
+    if gait.swing_trajectory not in SWING_TRAJECTORIES:
+        raise ScenarioError(
+            f"gait.swing_trajectory = {gait.swing_trajectory!r}: must be one of "
+            f"{', '.join(SWING_TRAJECTORIES)}"
+        )
+    _positive(gait.period, "gait.period")
+    if not 0.0 < _finite(gait.duty, "gait.duty") < 1.0:
+        raise ScenarioError(f"gait.duty = {gait.duty}: must be in (0, 1)")
+    _non_negative(gait.step_height, "gait.step_height")
+    control = scenario.controller
+    _positive(control.rate, "controller.rate")
+    for name in ("body_kp", "body_kd"):
+        _vector(getattr(control, name), 3, f"controller.{name}")
     pose = scenario.initial_pose
     if pose.kind not in INITIAL_POSE_KINDS:
         raise ScenarioError(

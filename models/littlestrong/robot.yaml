@@ -28,6 +28,12 @@ legs:
   tripods:
     A: [FL, MR, BL]
     B: [FR, ML, BR]
+  # Periodic gaits: each leg's lift-off phase in the cycle [0, 1). A leg lifts when the
+  # gait phase passes its offset and swings for (1 - duty) of the period.
+  gaits:
+    tripod:   {FL: 0.0, MR: 0.0, BL: 0.0, FR: 0.5, ML: 0.5, BR: 0.5}
+    tetrapod: {FR: 0.0, ML: 0.0, BR: 0.3333333333, FL: 0.3333333333, MR: 0.6666666667, BL: 0.6666666667}
+    wave:     {BR: 0.0, MR: 0.1666666667, FR: 0.3333333333, BL: 0.5, ML: 0.6666666667, FL: 0.8333333333}
   tripod_colors:
     A: [0.85, 0.33, 0.10, 1.0]
     B: [0.00, 0.45, 0.74, 1.0]

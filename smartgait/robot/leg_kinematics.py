@@ -83,6 +83,18 @@ class LegKinematics:
             ]
         )
 
+    def shank_angular_velocity(self, q, qdot) -> np.ndarray:
+        """Angular velocity of the shank relative to the body, LCS axes."""
+        c1, s1 = np.cos(q[0]), np.sin(q[0])
+        pitch = qdot[1] + qdot[2]
+        return np.array([qdot[0], c1 * pitch, s1 * pitch])
+
+    def rolling_point_velocity(self, q, qdot, offset) -> np.ndarray:
+        """Velocity relative to the body (LCS axes) of the shank's material point at
+        ``offset`` from the foot centre (e.g. down to the ground contact, -r z_world in
+        LCS axes). A rolling foot's contact point has zero world velocity, its centre not."""
+        return self.jacobian(q) @ qdot + np.cross(self.shank_angular_velocity(q, qdot), offset)
+
     def inverse(self, p, check_limits: bool = True) -> np.ndarray:
         """Joint angles (knee-forward branch) that put the foot at LCS point p.
 

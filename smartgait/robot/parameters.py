@@ -73,6 +73,7 @@ class RobotParameters:
     hips: dict[str, np.ndarray]
     tripods: dict[str, tuple[str, ...]]
     tripod_colors: dict[str, list[float]]
+    gaits: dict[str, dict[str, float]]
     hip_link: LinkParameters
     thigh: LinkParameters
     shank: LinkParameters
@@ -156,6 +157,17 @@ def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
                     f"legs.tripods.{group}: {leg!r} is not a leg (legs: {', '.join(leg_names)})"
                 )
     tripod_colors = {str(k): list(map(float, v)) for k, v in legs.get("tripod_colors", {}).items()}
+    gaits = {}
+    for gait, offsets in legs.get("gaits", {}).items():
+        if set(offsets) != set(leg_names):
+            raise ParameterError(
+                f"legs.gaits.{gait}: needs an offset for every leg ({', '.join(leg_names)})"
+            )
+        gaits[str(gait)] = {}
+        for leg, offset in offsets.items():
+            if not 0.0 <= float(offset) < 1.0:
+                raise ParameterError(f"legs.gaits.{gait}.{leg} = {offset}: must be in [0, 1)")
+            gaits[str(gait)][leg] = float(offset)
 
     links = _get(data, "links", where)
 
@@ -218,6 +230,7 @@ def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
         hips=hips,
         tripods=tripods,
         tripod_colors=tripod_colors,
+        gaits=gaits,
         hip_link=link("hip"),
         thigh=link("thigh"),
         shank=link("shank"),

@@ -1,0 +1,66 @@
+"""The desired body trajectory: the velocity command integrated at the nominal height."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
+
+BODY_REFERENCE_SIZE = 12
+"""[position (3), roll pitch yaw (3), linear velocity (3), angular velocity (3)], WCS."""
+MAX_YAW_ERROR = 0.2  # the yaw target stays within this of the estimate [rad]
+
+
+class BodyTrajectoryPlanner(LeafSystem):
+    """Desired body pose and twist from the velocity command (in the heading frame).
+
+    The horizontal position and yaw targets integrate the command; they are kept within
+    ``max_position_error`` (and 0.2 rad) of the estimate, so a push or a stumble does not
+    wind the target up into a lunge. Height is the nominal standing height; roll and pitch
+    are zero. Held in discrete state; the first update anchors it at the estimate.
+
+    ::
+
+                            +-----------------------+
+        command (3) ------->|                       |
+        body_state (13) --->| BodyTrajectoryPlanner |--> body_reference (12)
+                            +-----------------------+
+    """
+
+    def __init__(self, body_height: float, max_position_error: float, period: float):
+        super().__init__()
+        self.set_name("body_planner")
+        self._height = body_height
+        self._max_error = max_position_error
+        self._dt = period
+        self._command = self.DeclareVectorInputPort("command", 3)
+        self._body = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
+        self._reference = self.DeclareDiscreteState(BODY_REFERENCE_SIZE)
+        self._anchored = self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("body_reference", self._reference)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _update(self, context, discrete_state) -> None:
+        body = BodyState.from_vector(self._body.Eval(context))
+        reference = context.get_discrete_state(self._reference).get_value().copy()
+        if context.get_discrete_state(self._anchored).get_value()[0] < 0.5:
+            reference[:2] = body.position[:2]
+            reference[5] = body.yaw
+            discrete_state.set_value(self._anchored, [1.0])
+        command = np.nan_to_num(self._command.Eval(context))
+        yaw = reference[5]
+        c, s = np.cos(yaw), np.sin(yaw)
+        velocity = np.array([c * command[0] - s * command[1], s * command[0] + c * command[1], 0])
+        xy = reference[:2] + velocity[:2] * self._dt
+        error = xy - body.position[:2]
+        norm = np.linalg.norm(error)
+        if norm > self._max_error:
+            xy = body.position[:2] + error * (self._max_error / norm)
+        yaw_next = yaw + command[2] * self._dt
+        yaw_error = np.arctan2(np.sin(yaw_next - body.yaw), np.cos(yaw_next - body.yaw))
+        yaw_next = body.yaw + np.clip(yaw_error, -MAX_YAW_ERROR, MAX_YAW_ERROR)
+        reference = np.concatenate(
+            [[*xy, self._height], [0.0, 0.0, yaw_next], velocity, [0.0, 0.0, command[2]]]
+        )
+        discrete_state.set_value(self._reference, reference)

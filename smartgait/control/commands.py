@@ -1,0 +1,88 @@
+"""Velocity commands: scripted or random targets, shaped by speed and acceleration limits."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from smartgait.scenario import CommandConfig, validate_velocity_command
+
+
+def command_targets(
+    config: CommandConfig, duration: float, seed: int
+) -> list[tuple[float, np.ndarray]]:
+    """The command as (start time, target) pairs, times from the start of walking."""
+    if config.kind == "constant":
+        return [(0.0, np.asarray(config.velocity, float))]
+    if config.kind == "profile":
+        targets, t = [], 0.0
+        for segment in config.profile:
+            targets.append((t, np.asarray(segment.velocity, float)))
+            t += segment.duration
+        targets.append((t, np.zeros(3)))  # a profile ends with a stop
+        return targets
+    # stroll: seeded random targets within 60% of the limits, sometimes a pause.
+    rng = np.random.default_rng(seed)
+    limits = 0.6 * np.asarray(config.max_velocity, float)
+    targets, t = [], 0.0
+    while t < duration:
+        target = rng.uniform(-limits, limits)
+        target[0] = abs(target[0]) if rng.random() < 0.7 else target[0]  # mostly forward
+        if rng.random() < 0.15:
+            target[:] = 0.0
+        targets.append((t, target))
+        t += config.stroll_segment_time
+    return targets
+
+
+def target_at(targets: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:
+    current = np.zeros(3)
+    for start, target in targets:
+        if t >= start:
+            current = target
+    return current
+
+
+class VelocityCommandSource(LeafSystem):
+    """The commanded body velocity [vx, vy, yaw rate] in the heading frame.
+
+    Zero until ``start_time`` (walking starts after the stand-up); then it moves toward the
+    scenario's current target no faster than ``max_acceleration``. The output is held in
+    discrete state, updated every ``period``.
+
+    ::
+
+                              +-----------------------+
+                              | VelocityCommandSource |--> command (3)
+                              +-----------------------+
+    """
+
+    def __init__(
+        self,
+        config: CommandConfig,
+        start_time: float,
+        duration: float,
+        period: float,
+        seed: int = 0,
+    ):
+        super().__init__()
+        self.set_name("command_source")
+        self._targets = command_targets(config, duration, seed)
+        for t, target in self._targets:
+            validate_velocity_command(target, config.max_velocity, f"command target at {t} s")
+        self._start = start_time
+        self._step = np.asarray(config.max_acceleration, float) * period
+        self._state = self.DeclareDiscreteState(3)
+        self.DeclareStateOutputPort("command", self._state)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def target(self, t: float) -> np.ndarray:
+        """The target (before shaping) at simulation time t."""
+        if t < self._start:
+            return np.zeros(3)
+        return target_at(self._targets, t - self._start)
+
+    def _update(self, context, discrete_state) -> None:
+        current = context.get_discrete_state(self._state).get_value()
+        step = np.clip(self.target(context.get_time()) - current, -self._step, self._step)
+        discrete_state.set_value(self._state, current + step)

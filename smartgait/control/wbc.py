@@ -1,0 +1,337 @@
+"""The Whole-Body Controller: one weighted QP per tick over accelerations, contact forces
+and joint torques."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RollPitchYaw, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from smartgait.control.body_planner import BODY_REFERENCE_SIZE
+from smartgait.control.static_support import StaticSupport, make_control_plant
+from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
+from smartgait.gait.scheduler import GaitRhythm
+from smartgait.gait.swing_planner import FOOT_REFERENCE_SIZE
+from smartgait.robot.description import RobotDescription
+from smartgait.scenario import ControllerConfig
+
+STATUS_SIZE = 5
+"""status = [last solve succeeded (1/0), failed solves so far, consecutive failures,
+in fallback hold (1/0), solve time of the last tick (s)]."""
+FRICTION_MARGIN = 0.8
+"""The QP's friction pyramid uses this share of the ground's friction coefficient."""
+MAX_FORCE_PER_WEIGHT = 2.0
+"""A foot's normal force is bounded by this many times the robot's weight."""
+TOUCH_DOWN_RAMP = 0.03
+"""A foot's force bound ramps up over this long after touch-down [s]."""
+CONTACT_DAMPING = 20.0
+"""Stance feet: commanded foot acceleration = -this x foot velocity [1/s]."""
+
+
+def rotation_log(R: RotationMatrix) -> np.ndarray:
+    """The rotation vector (axis x angle) of R."""
+    angle_axis = R.ToAngleAxis()
+    return angle_axis.axis() * angle_axis.angle()
+
+
+class WholeBodyController(LeafSystem):
+    """Floating-base whole-body control as one QP, built once, updated in place.
+
+    Decision variables: generalized accelerations (nv), a contact force per foot (3 per
+    leg, WCS) and joint torques (18). Constraints: floating-base dynamics
+    M vdot + C v = tau_g + B tau + sum J_i^T f_i; stance feet do not accelerate (with a
+    damping term on their velocity); friction pyramid (FRICTION_MARGIN x mu); normal
+    force between min_normal_force and a bound that ramps up after touch-down; swinging
+    feet carry no force; joint torques within the actuator limits. Costs: body pose and
+    twist tracking (PD to the body reference), swing-foot tracking (PD to the foot
+    reference plus its acceleration), and a small regularization. Any subset of legs may
+    be in stance.
+
+    The MathematicalProgram and its constraint and cost objects are made once; every tick
+    updates their coefficients and bounds and solves with OSQP, warm-started from the
+    previous tick's solution.
+
+    A failed solve never raises: the previous torques are sent for one tick, then the
+    stand-up controller's hold (joint PD to the stance plus static feed-forward) until a
+    solve succeeds again. Failures are counted in ``status``.
+
+    Inputs use the estimate, never the ground truth. Outputs are discrete state.
+
+    ::
+
+                                 +---------------------+
+        body_state (13) -------->|                     |
+        body_reference (12) ---->|                     |
+        joint_position (18) ---->|                     |--> joint_torque_commanded (18)
+        joint_velocity (18) ---->| WholeBodyController |--> status (5)
+        rhythm ----------------->|                     |
+        foot_reference (9xlegs)->|                     |
+                                 +---------------------+
+    """
+
+    def __init__(self, robot: RobotDescription, config: ControllerConfig, friction: float):
+        super().__init__()
+        self.set_name("whole_body_controller")
+        self.robot = robot
+        self.config = config
+        self._period = 1.0 / config.rate
+        plant = make_control_plant(robot)
+        self._plant = plant
+        instance = plant.GetModelInstanceByName(robot.name)
+        self._body = plant.GetBodyByName("body", instance)
+        self._feet = [plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names]
+        joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
+        self._q_joint = np.array([j.position_start() for j in joints])
+        self._v_joint = np.array([j.velocity_start() for j in joints])
+        self._q_base = self._body.floating_positions_start()
+        self._v_base = self._body.floating_velocities_start_in_v()
+        self._nv = plant.num_velocities()
+        self._nl = len(robot.leg_names)
+        self._nj = robot.num_joints
+        self._B = plant.MakeActuationMatrix() @ plant.MakeActuatorSelectorMatrix(
+            [j.index() for j in joints]
+        )
+        self._mu = FRICTION_MARGIN * friction
+        g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
+        self._max_force = MAX_FORCE_PER_WEIGHT * robot.total_mass * g
+        self._support = StaticSupport(robot, plant)
+        self._q_stand = robot.standing_joint_positions()
+        self._hold_kp = robot.params.standup.kp
+        self._hold_kd = robot.params.standup.kd
+        self._build_program()
+
+        self._body_state = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
+        self._body_reference = self.DeclareVectorInputPort("body_reference", BODY_REFERENCE_SIZE)
+        self._q = self.DeclareVectorInputPort("joint_position", self._nj)
+        self._v = self.DeclareVectorInputPort("joint_velocity", self._nj)
+        self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(GaitRhythm()))
+        self._foot_reference = self.DeclareVectorInputPort(
+            "foot_reference", FOOT_REFERENCE_SIZE * self._nl
+        )
+        self._torque = self.DeclareDiscreteState(self._nj)
+        self._status = self.DeclareDiscreteState(STATUS_SIZE)
+        self._warm_start = self.DeclareDiscreteState(self._n)
+        self.DeclareStateOutputPort("joint_torque_commanded", self._torque)
+        self.DeclareStateOutputPort("status", self._status)
+        self._plant_context_cache = self._declare_plant_context_cache(level=False)
+        self._hold_context_cache = self._declare_plant_context_cache(level=True)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+
+    # -- set-up --------------------------------------------------------------------------
+    def _declare_plant_context_cache(self, level: bool):
+        model = self._plant.CreateDefaultContext()
+        calc = self._calc_level_context if level else self._calc_plant_context
+        return self.DeclareCacheEntry(
+            description="control plant at the " + ("level stance" if level else "estimate"),
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make(model.Clone()), calc=calc
+            ),
+            prerequisites_of_calc={self.all_input_ports_ticket()},
+        )
+
+    def _build_program(self) -> None:
+        nv, nl, nj = self._nv, self._nl, self._nj
+        self._n = nv + 3 * nl + nj
+        self._prog = prog = MathematicalProgram()
+        x = prog.NewContinuousVariables(self._n, "x")
+        self._x = x
+        n_eq = nv + 3 * nl
+        self._dynamics = prog.AddLinearEqualityConstraint(
+            np.zeros((n_eq, self._n)), np.zeros(n_eq), x
+        )
+        friction_rows = []
+        for i in range(nl):
+            for axis in (0, 1):
+                for sign in (1.0, -1.0):
+                    row = np.zeros(self._n)
+                    row[nv + 3 * i + axis] = sign
+                    row[nv + 3 * i + 2] = -self._mu
+                    friction_rows.append(row)
+        prog.AddLinearConstraint(
+            np.array(friction_rows),
+            np.full(len(friction_rows), -np.inf),
+            np.zeros(len(friction_rows)),
+            x,
+        )
+        self._bounds = prog.AddBoundingBoxConstraint(
+            np.full(self._n, -np.inf), np.full(self._n, np.inf), x
+        )
+        self._cost = prog.AddQuadraticCost(np.eye(self._n), np.zeros(self._n), x, is_convex=True)
+        self._solver = OsqpSolver()
+        self._options = SolverOptions()
+        solver_id = self._solver.solver_id()
+        for name, value in (
+            ("eps_abs", 1e-5),
+            ("eps_rel", 1e-5),
+            ("max_iter", 4000),
+            ("polishing", 1),
+            ("verbose", 0),
+        ):
+            self._options.SetOption(solver_id, name, value)
+
+    # -- cached plant contexts -------------------------------------------------------------
+    def _positions_velocities(self, context):
+        body = BodyState.from_vector(np.nan_to_num(self._body_state.Eval(context)))
+        q = np.zeros(self._plant.num_positions())
+        q[self._q_base : self._q_base + 4] = body.rotation.ToQuaternion().wxyz()
+        q[self._q_base + 4 : self._q_base + 7] = body.position
+        q[self._q_joint] = np.nan_to_num(self._q.Eval(context))
+        v = np.zeros(self._nv)
+        v[self._v_base : self._v_base + 3] = body.angular_velocity
+        v[self._v_base + 3 : self._v_base + 6] = body.linear_velocity
+        v[self._v_joint] = np.nan_to_num(self._v.Eval(context))
+        return q, v
+
+    def _calc_plant_context(self, context, value) -> None:
+        q, v = self._positions_velocities(context)
+        plant_context = value.get_mutable_value()
+        self._plant.SetPositions(plant_context, q)
+        self._plant.SetVelocities(plant_context, v)
+
+    def _calc_level_context(self, context, value) -> None:
+        q = np.nan_to_num(self._q.Eval(context))
+        self._support.set_joint_positions(value.get_mutable_value(), q)
+
+    # -- the control law -----------------------------------------------------------------
+    def hold_torque(self, context) -> np.ndarray:
+        """The stand-up controller's hold: joint PD to the stance plus static support."""
+        q = np.nan_to_num(self._q.Eval(context))
+        v = np.nan_to_num(self._v.Eval(context))
+        legs = {leg: 1.0 for leg in self.robot.leg_names}
+        tau = self._hold_kp * (self._q_stand - q) - self._hold_kd * v
+        tau += self._support.torques(self._hold_context_cache.Eval(context), q, 1.0, legs)
+        return np.clip(tau, -self.robot.effort_limits, self.robot.effort_limits)
+
+    def _update(self, context, discrete_state) -> None:
+        start = time.perf_counter()
+        status = context.get_discrete_state(self._status).get_value().copy()
+        inputs_ok = all(
+            np.all(np.isfinite(port.Eval(context)))
+            for port in (
+                self._body_state,
+                self._body_reference,
+                self._q,
+                self._v,
+                self._foot_reference,
+            )
+        )
+        try:
+            solution = self._solve(context) if inputs_ok else None
+        except (RuntimeError, ValueError, np.linalg.LinAlgError):
+            # A solver or dynamics error is a failed solve like any other: never let it
+            # escape into the simulator and leave the robot without a command.
+            solution = None
+        if solution is not None:
+            tau = solution[-self._nj :]
+            discrete_state.set_value(self._warm_start, solution)
+            status[0], status[2], status[3] = 1.0, 0.0, 0.0
+        else:
+            status[0] = 0.0
+            status[1] += 1.0
+            status[2] += 1.0
+            if status[2] <= 1.0:  # one tick: keep the previous command
+                tau = context.get_discrete_state(self._torque).get_value().copy()
+            else:
+                tau = self.hold_torque(context)
+                status[3] = 1.0
+        status[4] = time.perf_counter() - start
+        discrete_state.set_value(self._torque, tau)
+        discrete_state.set_value(self._status, status)
+
+    def _solve(self, context) -> np.ndarray | None:
+        plant, cfg = self._plant, self.config
+        nv, nl, n = self._nv, self._nl, self._n
+        plant_context = self._plant_context_cache.Eval(context)
+        _, v = self._positions_velocities(context)
+        body = BodyState.from_vector(self._body_state.Eval(context))
+        reference = self._body_reference.Eval(context)
+        foot_reference = self._foot_reference.Eval(context).reshape(nl, FOOT_REFERENCE_SIZE)
+        rhythm: GaitRhythm = self._rhythm.Eval(context)
+        t = context.get_time()
+
+        M = plant.CalcMassMatrix(plant_context)
+        Cv = plant.CalcBiasTerm(plant_context)
+        tau_g = plant.CalcGravityGeneralizedForces(plant_context)
+        world = plant.world_frame()
+        A_eq = np.zeros((nv + 3 * nl, n))
+        b_eq = np.zeros(nv + 3 * nl)
+        A_eq[:nv, :nv] = M
+        A_eq[:nv, nv + 3 * nl :] = -self._B
+        b_eq[:nv] = tau_g - Cv
+        lower = np.full(n, -np.inf)
+        upper = np.full(n, np.inf)
+        lower[nv + 3 * nl :] = -self.robot.effort_limits
+        upper[nv + 3 * nl :] = self.robot.effort_limits
+        Q = np.zeros((n, n))
+        b = np.zeros(n)
+
+        def add_task(A, target, weight):  # weight * |A x - target|^2 (x 2 for 1/2 x'Qx)
+            Q[: A.shape[1], : A.shape[1]] += 2.0 * weight * A.T @ A
+            b[: A.shape[1]] -= 2.0 * weight * A.T @ target
+
+        down = np.array([0.0, 0.0, -self.robot.params.foot_radius])
+        for i, (leg, foot) in enumerate(zip(self.robot.leg_names, self._feet, strict=True)):
+            leg_rhythm = rhythm.legs.get(leg)
+            swinging = leg_rhythm is not None and leg_rhythm.swinging
+            # Stance: the shank's material point at the ground contact (the sphere rolls,
+            # its centre moves); swing: the foot centre.
+            R_WF = foot.CalcPoseInWorld(plant_context).rotation()
+            point = np.zeros(3) if swinging else R_WF.inverse() @ down
+            J = plant.CalcJacobianTranslationalVelocity(
+                plant_context, JacobianWrtVariable.kV, foot, point, world, world
+            )
+            Jdv = plant.CalcBiasTranslationalAcceleration(
+                plant_context, JacobianWrtVariable.kV, foot, point, world, world
+            ).ravel()
+            force = slice(nv + 3 * i, nv + 3 * i + 3)
+            A_eq[:nv, force] = -J.T
+            if swinging:
+                lower[force] = upper[force] = 0.0
+                p = foot.CalcPoseInWorld(plant_context).translation()
+                foot_v = J @ v
+                ref = foot_reference[i]
+                a_des = (
+                    ref[6:9] + cfg.swing_kp * (ref[0:3] - p) + cfg.swing_kd * (ref[3:6] - foot_v)
+                )
+                add_task(J, a_des - Jdv, cfg.swing_weight)
+            else:
+                rows = slice(nv + 3 * i, nv + 3 * i + 3)
+                A_eq[rows, :nv] = J
+                b_eq[rows] = -Jdv - CONTACT_DAMPING * (J @ v)
+                since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else np.inf
+                ramp = min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0)
+                f_max = cfg.min_normal_force + ramp * (self._max_force - cfg.min_normal_force)
+                lower[force] = [-self._mu * f_max, -self._mu * f_max, cfg.min_normal_force]
+                upper[force] = [self._mu * f_max, self._mu * f_max, f_max]
+
+        # Body task: PD on pose and twist, in the floating base's own coordinates
+        # (angular velocity then linear velocity, WCS).
+        p_des, rpy_des = reference[0:3], reference[3:6]
+        v_des, w_des = reference[6:9], reference[9:12]
+        R_des = RollPitchYaw(rpy_des).ToRotationMatrix()
+        angular = cfg.orientation_kp * rotation_log(R_des @ body.rotation.inverse())
+        angular += cfg.orientation_kd * (w_des - body.angular_velocity)
+        linear = np.asarray(cfg.body_kp) * (p_des - body.position)
+        linear += np.asarray(cfg.body_kd) * (v_des - body.linear_velocity)
+        selector = np.zeros((6, nv))
+        selector[:, self._v_base : self._v_base + 6] = np.eye(6)
+        add_task(selector, np.concatenate([angular, linear]), cfg.body_weight)
+        Q[np.diag_indices(n)] += 2.0 * cfg.regularization
+
+        self._dynamics.evaluator().UpdateCoefficients(A_eq, b_eq)
+        self._bounds.evaluator().UpdateLowerBound(lower)
+        self._bounds.evaluator().UpdateUpperBound(upper)
+        self._cost.evaluator().UpdateCoefficients(Q, b, 0.0, is_convex=True)
+        guess = context.get_discrete_state(self._warm_start).get_value()
+        result = self._solver.Solve(self._prog, guess, self._options)
+        if not result.is_success():
+            return None
+        solution = result.GetSolution(self._x)
+        if not np.all(np.isfinite(solution)):
+            return None
+        return solution

@@ -1,0 +1,1 @@
+"""State estimation: the body's pose and twist from the robot's own sensors."""

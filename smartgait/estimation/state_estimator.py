@@ -1,0 +1,152 @@
+"""The State Estimator: body pose and twist from the IMU and stance-leg kinematics."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from smartgait.estimation.body_state import BODY_STATE_SIZE
+from smartgait.gait.scheduler import GaitRhythm
+from smartgait.robot.description import RobotDescription
+
+GRAVITY = np.array([0.0, 0.0, -9.81])
+ACCEL_NOISE = 1.0  # process noise of the accelerometer-driven prediction [m/s^2]
+VELOCITY_NOISE = 0.08  # leg-odometry velocity measurement, per axis [m/s]
+HEIGHT_NOISE = 0.005  # stance-foot height measurement [m]
+HEIGHT_ROW = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
+
+
+class StateEstimator(LeafSystem):
+    """Orientation and angular velocity from the IMU; body position and velocity from a
+    Kalman filter that predicts with the accelerometer and corrects with the stance legs.
+
+    The filter state is [position, velocity] (WCS, 6). Prediction integrates the world
+    acceleration R a_imu + g. Each stance leg (per the gait rhythm) gives two
+    measurements. Velocity: the shank's material point at the ground contact is at rest
+    (the foot sphere rolls, so its centre is not), which gives
+    v = -w x (R r_c) - R v_c(q, q_dot), r_c the contact point and v_c its velocity relative
+    to the body. Height: the foot centre stands at the foot radius above flat ground,
+    so p_z = r_foot - (R r)_z; terrain that is not flat needs a terrain height here.
+    Horizontal position is the integral of the velocity (odometry): it drifts, slowly;
+    height and velocity do not.
+
+    The estimate's frame is the start-up odometry frame: yaw from the IMU, x = y = 0 where
+    the robot started. No ground truth enters.
+
+    ::
+
+                                 +----------------+
+        imu_orientation (4) ---->|                |
+        imu_angular_velocity (3)>|                |
+        imu_acceleration (3) --->| StateEstimator |--> body_state (13)
+        joint_position (18) ---->|                |    [p, quat wxyz, v, w], WCS
+        joint_velocity (18) ---->|                |
+        rhythm ----------------->|                |
+                                 +----------------+
+    """
+
+    def __init__(self, robot: RobotDescription, period: float):
+        super().__init__()
+        self.set_name("state_estimator")
+        self.robot = robot
+        self._dt = period
+        n_legs = len(robot.leg_names)
+        self._orientation = self.DeclareVectorInputPort("imu_orientation", 4)
+        self._gyro = self.DeclareVectorInputPort("imu_angular_velocity", 3)
+        self._accel = self.DeclareVectorInputPort("imu_acceleration", 3)
+        self._q = self.DeclareVectorInputPort("joint_position", robot.num_joints)
+        self._v = self.DeclareVectorInputPort("joint_velocity", robot.num_joints)
+        self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(GaitRhythm()))
+        self._estimate = self.DeclareDiscreteState(BODY_STATE_SIZE)
+        # Filter covariance (6x6) and footholds (3 per leg, the foot centre at touch-down)
+        # with stance flags (1 per leg).
+        self._covariance = self.DeclareDiscreteState(36)
+        self._footholds = self.DeclareDiscreteState(4 * n_legs)
+        self.DeclareStateOutputPort("body_state", self._estimate)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    def _rotation(self, context) -> RotationMatrix:
+        q = np.asarray(self._orientation.Eval(context), float)
+        norm = np.linalg.norm(q)
+        if not np.isfinite(norm) or norm < 1e-6:
+            return RotationMatrix()
+        return RotationMatrix(Quaternion(q / norm))
+
+    def _initialize(self, context, discrete_state) -> None:
+        R = self._rotation(context)
+        feet = self.robot.feet_bcs(self._q.Eval(context))
+        # Start on flat ground: the lowest foot stands at the foot radius.
+        lowest = min((R @ r)[2] for r in feet.values())
+        position = np.array([0.0, 0.0, self.robot.params.foot_radius - lowest])
+        estimate = np.concatenate([position, R.ToQuaternion().wxyz(), np.zeros(6)])
+        discrete_state.set_value(self._estimate, estimate)
+        discrete_state.set_value(self._covariance, (np.eye(6) * 1e-4).flatten())
+        holds = []
+        for leg in self.robot.leg_names:
+            foothold = position + R @ feet[leg]
+            foothold[2] = self.robot.params.foot_radius
+            holds += [*foothold, 1.0]
+        discrete_state.set_value(self._footholds, np.array(holds))
+
+    def _update(self, context, discrete_state) -> None:
+        robot = self.robot
+        x_prev = context.get_discrete_state(self._estimate).get_value()
+        P = context.get_discrete_state(self._covariance).get_value().reshape(6, 6)
+        holds = context.get_discrete_state(self._footholds).get_value().reshape(-1, 4).copy()
+        R = self._rotation(context)
+        Rm = R.matrix()
+        omega = Rm @ np.nan_to_num(self._gyro.Eval(context))
+        accel = np.nan_to_num(self._accel.Eval(context))
+        q = self._q.Eval(context)
+        qd = self._v.Eval(context)
+        rhythm: GaitRhythm = self._rhythm.Eval(context)
+        dt = self._dt
+
+        # Predict.
+        x = x_prev[[0, 1, 2, 7, 8, 9]].copy()
+        a_world = Rm @ accel + GRAVITY
+        F = np.eye(6)
+        F[:3, 3:] = np.eye(3) * dt
+        x = F @ x + np.concatenate([0.5 * dt * dt * a_world, dt * a_world])
+        G = np.vstack([0.5 * dt * dt * np.eye(3), dt * np.eye(3)])
+        P = F @ P @ F.T + G @ G.T * ACCEL_NOISE**2
+
+        # Correct with every stance leg whose readings are finite.
+        measurements, rows, noise = [], [], []
+        if np.all(np.isfinite(q)) and np.all(np.isfinite(qd)):
+            for i, leg in enumerate(robot.leg_names):
+                stance = not rhythm.legs[leg].swinging if rhythm.legs else True
+                r = robot.hip_positions[leg] + robot.legs[leg].forward(q[robot.leg_slice(leg)])
+                r_world = Rm @ r
+                if stance and holds[i, 3] < 0.5:  # touched down: record the foothold
+                    holds[i, :2] = (x[:3] + r_world)[:2]
+                    holds[i, 2] = robot.params.foot_radius  # flat ground: see the docstring
+                holds[i, 3] = 1.0 if stance else 0.0
+                if not stance:
+                    continue
+                # The foot sphere rolls: the shank's point at the ground contact is the
+                # one at rest, not the sphere's centre.
+                down_world = np.array([0.0, 0.0, -robot.params.foot_radius])
+                down_body = Rm.T @ down_world
+                sl = robot.leg_slice(leg)
+                v_rel = robot.legs[leg].rolling_point_velocity(q[sl], qd[sl], down_body)
+                v_leg = -np.cross(omega, r_world + down_world) - Rm @ v_rel
+                measurements += [v_leg, [holds[i, 2] - r_world[2]]]
+                rows += [np.hstack([np.zeros((3, 3)), np.eye(3)]), HEIGHT_ROW]
+                noise += [np.full(3, VELOCITY_NOISE**2), [HEIGHT_NOISE**2]]
+        if measurements:
+            H = np.vstack(rows)
+            z = np.concatenate(measurements)
+            S = H @ P @ H.T + np.diag(np.concatenate(noise))
+            K = np.linalg.solve(S, H @ P).T
+            x = x + K @ (z - H @ x)
+            P = (np.eye(6) - K @ H) @ P
+        P = 0.5 * (P + P.T)
+        estimate = np.concatenate([x[:3], R.ToQuaternion().wxyz(), x[3:], omega])
+        discrete_state.set_value(self._estimate, estimate)
+        discrete_state.set_value(self._covariance, P.flatten())
+        discrete_state.set_value(self._footholds, holds.flatten())

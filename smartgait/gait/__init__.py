@@ -1,0 +1,1 @@
+"""Gait timing: the scheduler and the swing-foot planner."""

@@ -1,0 +1,259 @@
+"""The Gait Scheduler: turns a gait (periodic phase offsets, or lift requests from the
+Gait Adaptor) plus the period and duty into the gait rhythm every leg follows."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
+from smartgait.robot.description import RobotDescription
+
+FOOTHOLD_VELOCITY_GAIN = 0.08
+"""Raibert-style correction [s]: a foothold moves this far per m/s of velocity error."""
+MIN_STANCE_TIME = 0.06
+"""A leg stays on the ground at least this long after touch-down [s]."""
+WORKSPACE_MARGIN = 0.01
+"""Planned footholds keep this much [m] inside the leg's reach at both ends of stance."""
+TOUCH_DOWN_DEPTH = 0.005
+"""Swings aim this far below the ground [m], so the foot meets the ground by the end of
+its swing even when it lags its reference, instead of hovering when stance begins."""
+
+
+@dataclasses.dataclass
+class LegRhythm:
+    """One leg's place in the gait.
+
+    Attributes:
+        swinging: the leg is in the air.
+        progress: swing progress r in [0, 1] (0 in stance).
+        swing_duration: T_sw of the current (or last) swing [s].
+        lift_off_time: when the current (or last) swing began [s].
+        lift_off_position: foot centre at lift-off, WCS [m].
+        touch_down_position: planned foot centre at touch-down, WCS [m] (updated every
+            tick of a swing from the body's motion; the stance foothold after landing).
+        touch_down_time: when the last swing ended [s].
+    """
+
+    swinging: bool = False
+    progress: float = 0.0
+    swing_duration: float = 0.0
+    lift_off_time: float = -np.inf
+    lift_off_position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    touch_down_position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
+    touch_down_time: float = -np.inf
+
+
+@dataclasses.dataclass
+class GaitRhythm:
+    """The gait rhythm: the Gait Scheduler's output.
+
+    Attributes:
+        time: when it was computed [s].
+        phase: periodic gait phase in [0, 1).
+        period, duty: the gait period [s] and duty in force.
+        legs: leg name -> LegRhythm, in the robot's leg order.
+        clamped_footholds: footholds pulled back into the leg workspace so far.
+        lift_offs: lift-off events so far, (time, leg).
+        touch_downs: touch-down events so far, (time, leg).
+    """
+
+    time: float = 0.0
+    phase: float = 0.0
+    period: float = 0.7
+    duty: float = 0.5
+    legs: dict[str, LegRhythm] = dataclasses.field(default_factory=dict)
+    clamped_footholds: int = 0
+    lift_offs: int = 0
+    touch_downs: int = 0
+
+    def stance_mask(self, leg_names) -> np.ndarray:
+        return np.array([not self.legs[leg].swinging for leg in leg_names])
+
+
+class GaitScheduler(LeafSystem):
+    """Leg stages, swing progress, lift-off and planned touch-down positions.
+
+    Periodic mode (``offsets`` given, e.g. the tripod of the robot's parameter file): a
+    gait phase advances at 1/T; a leg lifts when the phase passes its offset and swings
+    for (1 - duty) T. Because each swing keeps the T_sw it lifted with and the phase only
+    changes its rate, new period and duty values take effect without a jump in any leg.
+    Event mode (``offsets=None``): a leg in stance lifts when ``lift_request`` asks, for
+    the ``swing_time`` given with it (the Gait Adaptor's s* and T_sw*).
+
+    Touch-down positions follow a Raibert-style rule: the nominal foothold under the
+    hip's predicted position at touch-down, plus half the stance stroke, plus a
+    correction proportional to the velocity error; then pulled back, if needed, so that
+    the foot stays in the leg's workspace over the whole coming stance (counted).
+
+    Before ``start_time`` every leg stands. The rhythm is abstract state, updated every
+    ``period``: a zero-order hold with no algebraic loop.
+
+    ::
+
+                            +---------------+
+        period_duty (2) --->|               |
+        command (3) ------->|               |
+        body_state (13) --->| GaitScheduler |--> rhythm (GaitRhythm)
+        joint_position (18)>|               |
+        lift_request (6) -->|               |
+        swing_time (6) ---->|               |
+                            +---------------+
+
+    ``lift_request`` and ``swing_time`` may stay unconnected in periodic mode.
+    """
+
+    def __init__(
+        self,
+        robot: RobotDescription,
+        offsets: dict[str, float] | None,
+        period: float,
+        start_time: float = 0.0,
+    ):
+        super().__init__()
+        self.set_name("gait_scheduler")
+        self.robot = robot
+        self._legs = robot.leg_names
+        if offsets is not None:
+            missing = set(self._legs) - set(offsets)
+            if missing:
+                raise ValueError(f"gait offsets lack legs {sorted(missing)}")
+        self._offsets = offsets
+        self._dt = period
+        self._start = start_time
+        n_legs = len(self._legs)
+        self._period_duty = self.DeclareVectorInputPort("period_duty", 2)
+        self._command = self.DeclareVectorInputPort("command", 3)
+        self._body = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
+        self._q = self.DeclareVectorInputPort("joint_position", robot.num_joints)
+        self._lift_request = self.DeclareVectorInputPort("lift_request", n_legs)
+        self._swing_time = self.DeclareVectorInputPort("swing_time", n_legs)
+        initial = GaitRhythm(legs={leg: LegRhythm() for leg in self._legs})
+        self._rhythm = self.DeclareAbstractState(AbstractValue.Make(initial))
+        self.DeclareStateOutputPort("rhythm", self._rhythm)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+
+    # -- helpers -------------------------------------------------------------------------
+    def _feet_world(self, context) -> dict[str, np.ndarray]:
+        body = BodyState.from_vector(self._body.Eval(context))
+        feet = self.robot.feet_bcs(self._q.Eval(context))
+        return {leg: body.position + body.rotation @ p for leg, p in feet.items()}
+
+    def plan_foothold(
+        self, leg: str, body: BodyState, command: np.ndarray, remaining: float, stance: float
+    ) -> tuple[np.ndarray, bool]:
+        """Planned touch-down foot centre (WCS) and whether it had to be clamped."""
+        yaw = body.yaw
+        yaw_td = yaw + command[2] * remaining
+
+        def rz(angle):
+            c, s = np.cos(angle), np.sin(angle)
+            return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+        v_cmd = rz(yaw) @ np.array([command[0], command[1], 0.0])
+        body_td = body.position + v_cmd * remaining
+        xy = self.robot.params.standing.footprint[leg]
+        r = rz(yaw_td) @ np.array([xy[0], xy[1], 0.0])
+        v_foot = v_cmd + command[2] * np.array([-r[1], r[0], 0.0])
+        v_error = np.array([*body.linear_velocity[:2], 0.0]) - v_cmd
+        nominal = body_td + r
+        offset = 0.5 * stance * v_foot + FOOTHOLD_VELOCITY_GAIN * v_error
+        offset[2] = 0.0
+        # Keep the foot reachable at touch-down and at the end of its stance stroke.
+        kin = self.robot.legs[leg]
+        hip = self.robot.hip_positions[leg]
+        height = self.robot.params.standing.body_height
+        foot_z = self.robot.params.foot_radius - height - hip[2]
+        rotation = rz(-yaw_td)
+        clamped = False
+        for scale in (1.0, 0.8, 0.6, 0.4, 0.2, 0.0):
+            p_td = rotation @ (nominal + scale * offset - body_td) - hip
+            stroke = rotation @ (v_foot * stance)
+            ends = [p_td, p_td - stroke]
+            if all(kin.in_workspace([e[0], e[1], foot_z], WORKSPACE_MARGIN) for e in ends):
+                break
+            clamped = True
+        foothold = nominal + scale * offset
+        foothold[2] = self.robot.params.foot_radius - TOUCH_DOWN_DEPTH
+        return foothold, clamped
+
+    # -- events --------------------------------------------------------------------------
+    def _initialize(self, context, state) -> None:
+        rhythm = GaitRhythm(legs={leg: LegRhythm() for leg in self._legs})
+        feet = self._feet_world(context)
+        period, duty = self._period_duty.Eval(context)
+        rhythm.period, rhythm.duty = float(period), float(duty)
+        rhythm.phase = 1.0 - 1e-9  # the first group lifts as soon as walking starts
+        for leg in self._legs:
+            rhythm.legs[leg].lift_off_position = feet[leg].copy()
+            rhythm.legs[leg].touch_down_position = feet[leg].copy()
+        rhythm.time = context.get_time()
+        state.get_mutable_abstract_state(self._rhythm).set_value(rhythm)
+
+    def _update(self, context, state) -> None:
+        t = context.get_time()
+        previous = context.get_abstract_state(self._rhythm).get_value()
+        rhythm = copy.deepcopy(previous)
+        rhythm.time = t
+        period, duty = (float(v) for v in self._period_duty.Eval(context))
+        if not (np.isfinite(period) and period > 0 and np.isfinite(duty) and 0 < duty < 1):
+            period, duty = previous.period, previous.duty  # keep the last good pair
+        rhythm.period, rhythm.duty = period, duty
+        walking = t >= self._start
+        command = self._command.Eval(context)
+        body = BodyState.from_vector(self._body.Eval(context))
+        feet = None
+
+        lifts = set()
+        if walking and self._offsets is not None:
+            phase = (previous.phase + self._dt / period) % 1.0
+            for leg in self._legs:
+                before = (previous.phase - self._offsets[leg]) % 1.0
+                after = (phase - self._offsets[leg]) % 1.0
+                if after < before:  # the phase passed this leg's lift-off offset
+                    lifts.add((leg, (1.0 - duty) * period))
+            rhythm.phase = phase
+        elif walking:
+            requests = self._lift_request.Eval(context)
+            swing_times = self._swing_time.Eval(context)
+            for i, leg in enumerate(self._legs):
+                if requests[i] > 0.5 and np.isfinite(swing_times[i]) and swing_times[i] > 0:
+                    lifts.add((leg, float(swing_times[i])))
+
+        for leg in self._legs:
+            leg_rhythm = rhythm.legs[leg]
+            if leg_rhythm.swinging:
+                leg_rhythm.progress = min(
+                    leg_rhythm.progress + self._dt / leg_rhythm.swing_duration, 1.0
+                )
+                if leg_rhythm.progress >= 1.0 - 1e-9:
+                    leg_rhythm.swinging = False
+                    leg_rhythm.progress = 0.0
+                    leg_rhythm.touch_down_time = t
+                    rhythm.touch_downs += 1
+                    continue
+                remaining = (1.0 - leg_rhythm.progress) * leg_rhythm.swing_duration
+                foothold, clamped = self.plan_foothold(leg, body, command, remaining, duty * period)
+                leg_rhythm.touch_down_position = foothold
+                rhythm.clamped_footholds += int(clamped)
+        for leg, swing_time in lifts:
+            leg_rhythm = rhythm.legs[leg]
+            if leg_rhythm.swinging or t - leg_rhythm.touch_down_time < MIN_STANCE_TIME:
+                continue
+            if feet is None:
+                feet = self._feet_world(context)
+            leg_rhythm.swinging = True
+            leg_rhythm.progress = 0.0
+            leg_rhythm.swing_duration = swing_time
+            leg_rhythm.lift_off_time = t
+            leg_rhythm.lift_off_position = feet[leg].copy()
+            foothold, clamped = self.plan_foothold(leg, body, command, swing_time, duty * period)
+            leg_rhythm.touch_down_position = foothold
+            rhythm.clamped_footholds += int(clamped)
+            rhythm.lift_offs += 1
+        state.get_mutable_abstract_state(self._rhythm).set_value(rhythm)

@@ -1,0 +1,315 @@
+"""The walking job: stand up, then walk the scenario's velocity command.
+
+``MakeController`` builds the controller Diagram (it sees only station ports);
+``build_walk_diagram`` wires it to a station with loggers; ``run_walk`` simulates and
+computes the metrics. ``diagrams/walk.py`` is the command line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+import numpy as np
+from pydrake.common import RandomGenerator
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from smartgait.control.body_planner import BodyTrajectoryPlanner
+from smartgait.control.commands import VelocityCommandSource
+from smartgait.control.standup import StandUpController
+from smartgait.control.standup_plan import StandUpPlan
+from smartgait.control.torque_switch import TorqueSwitch
+from smartgait.control.wbc import WholeBodyController
+from smartgait.estimation.state_estimator import StateEstimator
+from smartgait.gait.rhythm_vector import RhythmToVector
+from smartgait.gait.scheduler import GaitScheduler
+from smartgait.gait.swing_planner import SwingPlanner
+from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
+from smartgait.robot.description import RobotDescription
+from smartgait.robot.poses import named_pose
+from smartgait.scenario import Scenario
+from smartgait.station import MakeStation, StationPorts
+from smartgait.visualization.replay import MeshcatReplay
+
+HANDOVER_DELAY = 0.1
+"""The walking controller takes the joints this long after the stand-up ends [s]..."""
+WALK_DELAY = 0.5
+"""...and starts walking this long after the stand-up ends [s]."""
+LOG_PERIOD = 0.002
+
+
+@dataclasses.dataclass(frozen=True)
+class WalkTiming:
+    """When the phases of a walk begin (simulation time, s)."""
+
+    standup_end: float
+    handover: float
+    walk_start: float
+
+    @staticmethod
+    def for_scenario(robot: RobotDescription, scenario: Scenario) -> WalkTiming:
+        start = named_pose(robot, scenario.initial_pose.kind).joint_positions
+        end = StandUpPlan(robot, start).duration
+        return WalkTiming(end, end + HANDOVER_DELAY, end + WALK_DELAY)
+
+
+def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTiming) -> Diagram:
+    """The controller Diagram, with the station's port names.
+
+    ::
+
+                 +--------------------------- controller ---------------------------+
+                 | command_source --> body_planner -----------------------+          |
+                 |        |                                               v          |
+      joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+  |
+      imu_*   -->|        ^                  |  rhythm                             |  |
+                 |        +------------------+                                     v  |
+                 | standup_controller -------------------------------> torque_switch |--> torque
+                 +-------------------------------------------------------------------+
+
+    Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
+    ``imu_orientation_measured``, ``imu_angular_velocity_measured``,
+    ``imu_linear_acceleration_measured``; outputs ``{robot}.joint_torque_commanded``,
+    ``command``, ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status``,
+    ``standup_status``.
+    """
+    ports = StationPorts(robot.name)
+    period = 1.0 / scenario.controller.rate
+    gait = scenario.gait
+    builder = DiagramBuilder()
+    command = builder.AddSystem(
+        VelocityCommandSource(
+            scenario.command, timing.walk_start, scenario.duration, period, scenario.random_seed
+        )
+    )
+    estimator = builder.AddSystem(StateEstimator(robot, period))
+    offsets = robot.params.gaits[gait.pattern]
+    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, timing.walk_start))
+    swing = builder.AddSystem(
+        SwingPlanner(robot.leg_names, gait.swing_trajectory, gait.step_height)
+    )
+    body_planner = builder.AddSystem(
+        BodyTrajectoryPlanner(
+            robot.params.standing.body_height, scenario.controller.max_position_error, period
+        )
+    )
+    wbc = builder.AddSystem(
+        WholeBodyController(robot, scenario.controller, scenario.terrain.friction)
+    )
+    standup = builder.AddSystem(StandUpController(robot))
+    switch = builder.AddSystem(TorqueSwitch(robot.num_joints, timing.handover))
+    period_duty = builder.AddNamedSystem(
+        "period_duty", ConstantVectorSource(np.array([gait.period, gait.duty]))
+    )
+    n_legs = len(robot.leg_names)
+    no_lifts = builder.AddNamedSystem("no_lift_requests", ConstantVectorSource(np.zeros(n_legs)))
+    rhythm_vector = builder.AddSystem(RhythmToVector(robot.leg_names))
+
+    def export_input(name, *destinations):
+        port = builder.ExportInput(destinations[0], name)
+        for destination in destinations[1:]:
+            builder.ConnectInput(port, destination)
+
+    export_input(
+        ports.joint_position_measured,
+        estimator.GetInputPort("joint_position"),
+        scheduler.GetInputPort("joint_position"),
+        wbc.GetInputPort("joint_position"),
+        standup.GetInputPort("joint_position_measured"),
+    )
+    export_input(
+        ports.joint_velocity_measured,
+        estimator.GetInputPort("joint_velocity"),
+        wbc.GetInputPort("joint_velocity"),
+        standup.GetInputPort("joint_velocity_measured"),
+    )
+    export_input(ports.imu_orientation_measured, estimator.GetInputPort("imu_orientation"))
+    export_input(
+        ports.imu_angular_velocity_measured, estimator.GetInputPort("imu_angular_velocity")
+    )
+    export_input(ports.imu_linear_acceleration_measured, estimator.GetInputPort("imu_acceleration"))
+
+    body_state = estimator.GetOutputPort("body_state")
+    rhythm = scheduler.GetOutputPort("rhythm")
+    for system in (scheduler, body_planner, wbc):
+        builder.Connect(body_state, system.GetInputPort("body_state"))
+    for system in (estimator, swing, wbc, rhythm_vector):
+        builder.Connect(rhythm, system.GetInputPort("rhythm"))
+    builder.Connect(command.get_output_port(), scheduler.GetInputPort("command"))
+    builder.Connect(command.get_output_port(), body_planner.GetInputPort("command"))
+    builder.Connect(period_duty.get_output_port(), scheduler.GetInputPort("period_duty"))
+    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("lift_request"))
+    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
+    builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
+    builder.Connect(swing.get_output_port(), wbc.GetInputPort("foot_reference"))
+    builder.Connect(
+        standup.GetOutputPort("joint_torque_commanded"), switch.GetInputPort("startup_torque")
+    )
+    builder.Connect(
+        wbc.GetOutputPort("joint_torque_commanded"), switch.GetInputPort("walking_torque")
+    )
+    builder.ExportOutput(switch.get_output_port(), ports.joint_torque_commanded)
+    builder.ExportOutput(command.get_output_port(), "command")
+    builder.ExportOutput(body_state, "body_state_estimate")
+    builder.ExportOutput(rhythm, "rhythm")
+    builder.ExportOutput(rhythm_vector.get_output_port(), "rhythm_vector")
+    builder.ExportOutput(wbc.GetOutputPort("status"), "wbc_status")
+    builder.ExportOutput(standup.GetOutputPort("status"), "standup_status")
+    diagram = builder.Build()
+    diagram.set_name("controller")
+    return diagram
+
+
+@dataclasses.dataclass
+class WalkLoggers:
+    run: RunLoggers
+    command: object
+    estimate: object
+    rhythm: object
+    wbc_status: object
+
+
+def build_walk_diagram(scenario: Scenario, meshcat=None):
+    """station + controller, connected port by port, with loggers."""
+    robot = RobotDescription.load(scenario.robot)
+    timing = WalkTiming.for_scenario(robot, scenario)
+    ports = StationPorts(robot.name)
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
+    controller = builder.AddNamedSystem("controller", MakeController(robot, scenario, timing))
+    for i in range(controller.num_input_ports()):
+        name = controller.get_input_port(i).get_name()
+        builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(
+        controller.GetOutputPort(ports.joint_torque_commanded),
+        station.GetInputPort(ports.joint_torque_commanded),
+    )
+    loggers = WalkLoggers(
+        run=RunLoggers.add(
+            builder,
+            station.GetOutputPort(ports.state_ground_truth),
+            station.GetOutputPort(ports.joint_torque_measured),
+            LOG_PERIOD,
+        ),
+        command=LogVectorOutput(controller.GetOutputPort("command"), builder, LOG_PERIOD),
+        estimate=LogVectorOutput(
+            controller.GetOutputPort("body_state_estimate"), builder, LOG_PERIOD
+        ),
+        rhythm=LogVectorOutput(controller.GetOutputPort("rhythm_vector"), builder, LOG_PERIOD),
+        wbc_status=LogVectorOutput(controller.GetOutputPort("wbc_status"), builder, LOG_PERIOD),
+    )
+    diagram = builder.Build()
+    diagram.set_name("walk")
+    return diagram, robot, timing, loggers
+
+
+@dataclasses.dataclass
+class WalkRun:
+    metrics: dict
+    record: RunRecord
+    timing: WalkTiming
+    logs: dict  # name -> (times, samples) arrays
+
+
+def run_walk(
+    scenario: Scenario, replay_path: Path | None = None, settle_time: float | None = None
+) -> WalkRun:
+    """Simulates the walk; metrics cover the time from ``settle_time`` after walking
+    starts (default: once the command has had time to reach its first target)."""
+    replay = MeshcatReplay() if replay_path else None
+    diagram, robot, timing, loggers = build_walk_diagram(
+        scenario, meshcat=replay.meshcat if replay else None
+    )
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    context = simulator.get_mutable_context()
+    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
+    if replay:
+        replay.start()
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - start
+    if replay:
+        replay.write(replay_path)
+    record = RunRecord.from_loggers(loggers.run, diagram, context)
+    logs = {}
+    for name in ("command", "estimate", "rhythm", "wbc_status"):
+        log = getattr(loggers, name).FindLog(context)
+        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    n = len(record.time)
+    n_legs = len(robot.leg_names)
+    swing_mask = logs["rhythm"][1][:n, :n_legs] > 0.5
+    if settle_time is None:
+        first = np.abs(np.asarray(scenario.command.velocity, float))
+        ramp = float(np.max(first / np.asarray(scenario.command.max_acceleration, float)))
+        settle_time = ramp + scenario.gait.period
+    window_start = min(timing.walk_start + settle_time, scenario.duration - LOG_PERIOD)
+    window = record.time >= window_start
+    command_log = logs["command"][1][:n]
+    mean_command = command_log[window].mean(axis=0)
+    station = diagram.GetSubsystemByName("station")
+    plant = station.GetSubsystemByName("plant")
+    metrics = compute_metrics(
+        robot,
+        plant,
+        record,
+        window_start=window_start,
+        wall_time_s=wall,
+        command=tuple(mean_command),
+        swing_mask=swing_mask,
+    )
+    metrics["walk"] = {
+        "standup_end_s": timing.standup_end,
+        "walk_start_s": timing.walk_start,
+        "gait": scenario.gait.pattern,
+        "period_s": scenario.gait.period,
+        "duty": scenario.gait.duty,
+        "swing_trajectory": scenario.gait.swing_trajectory,
+    }
+    status = logs["wbc_status"][1]
+    after = logs["wbc_status"][0] >= timing.handover
+    metrics["wbc"] = {
+        "failed_solves": int(status[-1, 1]) if len(status) else 0,
+        "fallback_ticks": int(np.count_nonzero(status[after, 3] > 0.5)),
+    }
+    metrics["gait_events"] = gait_events(robot.leg_names, record.time, swing_mask)
+    metrics["estimator"] = estimator_errors(record, logs["estimate"][1][:n], window)
+    return WalkRun(metrics, record, timing, logs)
+
+
+def gait_events(leg_names, times, swing_mask) -> dict:
+    """Lift-off and touch-down times per leg from the logged swing flags."""
+    events = {}
+    for i, leg in enumerate(leg_names):
+        flags = swing_mask[:, i].astype(int)
+        change = np.diff(flags)
+        events[leg] = {
+            "lift_off_s": [float(times[k + 1]) for k in np.flatnonzero(change == 1)],
+            "touch_down_s": [float(times[k + 1]) for k in np.flatnonzero(change == -1)],
+        }
+    return events
+
+
+def estimator_errors(record: RunRecord, estimate: np.ndarray, window: np.ndarray) -> dict:
+    """RMS errors of the estimated body velocity, height and tilt against ground truth."""
+    from smartgait.estimation.body_state import BodyState
+
+    truth = [BodyState.from_plant_state(x) for x in record.state[window]]
+    est = [BodyState.from_vector(x) for x in estimate[window]]
+    v_err = np.array(
+        [e.linear_velocity - t.linear_velocity for e, t in zip(est, truth, strict=True)]
+    )
+    z_err = np.array([e.position[2] - t.position[2] for e, t in zip(est, truth, strict=True)])
+    w_err = np.array(
+        [e.angular_velocity - t.angular_velocity for e, t in zip(est, truth, strict=True)]
+    )
+    return {
+        "velocity_rms_mps": float(np.sqrt(np.mean(np.sum(v_err[:, :2] ** 2, axis=1)))),
+        "velocity_rms_per_axis_mps": np.sqrt(np.mean(v_err**2, axis=0)).tolist(),
+        "height_rms_m": float(np.sqrt(np.mean(z_err**2))),
+        "angular_velocity_rms_radps": float(np.sqrt(np.mean(np.sum(w_err**2, axis=1)))),
+    }
