@@ -86,22 +86,6 @@ def body_trajectory(record: RunRecord) -> dict[str, np.ndarray]:
     }
 
 
-def foot_positions(
-    plant: MultibodyPlant, robot: RobotDescription, record: RunRecord
-) -> dict[str, np.ndarray]:
-    """Foot centres in the WCS at every sample, leg -> (n, 3)."""
-    instance = plant.GetModelInstanceByName(robot.name)
-    context = plant.CreateDefaultContext()
-    frames = {leg: plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names}
-    nq = plant.num_positions(instance)
-    out = {leg: np.zeros((len(record.time), 3)) for leg in robot.leg_names}
-    for k, x in enumerate(record.state):
-        plant.SetPositions(context, instance, x[:nq])
-        for leg, frame in frames.items():
-            out[leg][k] = frame.CalcPoseInWorld(context).translation()
-    return out
-
-
 def contact_slip(
     plant: MultibodyPlant, robot: RobotDescription, record: RunRecord
 ) -> tuple[float, dict[str, float]]:
@@ -212,6 +196,15 @@ def compute_metrics(
             "cost_of_transport": positive_work / (weight * distance) if distance > 0.05 else None,
         },
         "gait_events": {leg: {"lift_off_s": [], "touch_down_s": []} for leg in robot.leg_names},
+        "joints": {
+            name: {
+                "mean_abs_torque_nm": float(np.mean(np.abs(torque[:, j]))),
+                "rms_velocity_radps": float(np.sqrt(np.mean(joint_velocity[:, j] ** 2))),
+                "mean_positive_power_w": float(np.mean(np.maximum(power[:, j], 0.0))),
+                "mean_power_w": float(np.mean(power[:, j])),
+            }
+            for j, name in enumerate(robot.joint_names)
+        },
     }
     if swing_mask is not None:
         mask = np.asarray(swing_mask, bool)[window]

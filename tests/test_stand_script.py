@@ -92,3 +92,33 @@ def test_replay_renders_in_a_browser(stand_run, tmp_path):
     orange = np.count_nonzero((r > 0.5) & (g < 0.5) & (b < 0.3) & (r - b > 0.35))
     blue = np.count_nonzero((b > 0.45) & (r < 0.25) & (b - r > 0.3))
     assert orange > 100 and blue > 100, (orange, blue)
+
+
+def test_walk_script_writes_metrics_and_gait_plot(tmp_path):
+    from matplotlib import image
+
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "diagrams" / "walk.py"),
+            "--scenario",
+            str(ROOT / "diagrams" / "scenarios" / "walk_turn.yaml"),
+            "--scenario-text",
+            "duration: 3.0",
+            "--metrics",
+            str(tmp_path / "walk.json"),
+            "--gait-plot",
+            str(tmp_path / "gait.png"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    metrics = json.loads((tmp_path / "walk.json").read_text())
+    for key in ("walk", "wbc", "estimator", "joints", "gait_events"):
+        assert key in metrics, key
+    assert len(metrics["gait_events"]["BR"]["lift_off_s"]) >= 2
+    assert metrics["energy"]["mean_abs_torque_swing"] > 0
+    picture = image.imread(str(tmp_path / "gait.png"))
+    assert picture.shape[0] > 200 and picture.std() > 0.1

@@ -17,6 +17,8 @@ FOOTHOLD_VELOCITY_GAIN = 0.08
 """Raibert-style correction [s]: a foothold moves this far per m/s of velocity error."""
 MIN_STANCE_TIME = 0.06
 """A leg stays on the ground at least this long after touch-down [s]."""
+MIN_STANCE_LEGS = 3
+"""A lift that would leave fewer legs than this on the ground is refused (and counted)."""
 WORKSPACE_MARGIN = 0.01
 """Planned footholds keep this much [m] inside the leg's reach at both ends of stance."""
 TOUCH_DOWN_DEPTH = 0.005
@@ -58,8 +60,9 @@ class GaitRhythm:
         period, duty: the gait period [s] and duty in force.
         legs: leg name -> LegRhythm, in the robot's leg order.
         clamped_footholds: footholds pulled back into the leg workspace so far.
-        lift_offs: lift-off events so far, (time, leg).
-        touch_downs: touch-down events so far, (time, leg).
+        lift_offs: lift-off events so far.
+        touch_downs: touch-down events so far.
+        refused_lifts: lifts refused because too few legs would have stayed down.
     """
 
     time: float = 0.0
@@ -70,6 +73,7 @@ class GaitRhythm:
     clamped_footholds: int = 0
     lift_offs: int = 0
     touch_downs: int = 0
+    refused_lifts: int = 0
 
     def stance_mask(self, leg_names) -> np.ndarray:
         return np.array([not self.legs[leg].swinging for leg in leg_names])
@@ -80,8 +84,9 @@ class GaitScheduler(LeafSystem):
 
     Periodic mode (``offsets`` given, e.g. the tripod of the robot's parameter file): a
     gait phase advances at 1/T; a leg lifts when the phase passes its offset and swings
-    for (1 - duty) T. Because each swing keeps the T_sw it lifted with and the phase only
-    changes its rate, new period and duty values take effect without a jump in any leg.
+    for (1 - duty) T. A swing's progress advances at 1/((1 - duty) T) with the current
+    values, so new period and duty values change rates, never a leg's phase or progress:
+    no jumps. A lift that would leave fewer than MIN_STANCE_LEGS on the ground is refused.
     Event mode (``offsets=None``): a leg in stance lifts when ``lift_request`` asks, for
     the ``swing_time`` given with it (the Gait Adaptor's s* and T_sw*).
 
@@ -228,6 +233,10 @@ class GaitScheduler(LeafSystem):
         for leg in self._legs:
             leg_rhythm = rhythm.legs[leg]
             if leg_rhythm.swinging:
+                if self._offsets is not None:
+                    # Periodic swings run on the gait phase: a new period or duty changes
+                    # the rate of progress, never the progress itself.
+                    leg_rhythm.swing_duration = (1.0 - duty) * period
                 leg_rhythm.progress = min(
                     leg_rhythm.progress + self._dt / leg_rhythm.swing_duration, 1.0
                 )
@@ -241,9 +250,13 @@ class GaitScheduler(LeafSystem):
                 foothold, clamped = self.plan_foothold(leg, body, command, remaining, duty * period)
                 leg_rhythm.touch_down_position = foothold
                 rhythm.clamped_footholds += int(clamped)
-        for leg, swing_time in lifts:
+        for leg, swing_time in sorted(lifts):
             leg_rhythm = rhythm.legs[leg]
             if leg_rhythm.swinging or t - leg_rhythm.touch_down_time < MIN_STANCE_TIME:
+                continue
+            standing = sum(not r.swinging for r in rhythm.legs.values())
+            if standing - 1 < MIN_STANCE_LEGS:
+                rhythm.refused_lifts += 1  # never leave the body on fewer feet
                 continue
             if feet is None:
                 feet = self._feet_world(context)

@@ -1,0 +1,132 @@
+"""Gait scheduler, swing curves and the WBC's safe fallback, as unit tests."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
+from pydrake.trajectories import PiecewisePolynomial
+
+from smartgait.control.wbc import WholeBodyController
+from smartgait.estimation.body_state import BodyState
+from smartgait.gait.rhythm_vector import RhythmToVector
+from smartgait.gait.scheduler import GaitRhythm, GaitScheduler, LegRhythm
+from smartgait.gait.swing_trajectories import swing_reference
+from smartgait.scenario import ControllerConfig
+
+
+@pytest.mark.parametrize("kind", ["cycloid", "polynomial"])
+def test_swing_curves_join_the_stance_at_rest(kind):
+    p0, p1, T, h = np.array([0.1, 0.2, 0.02]), np.array([0.3, 0.25, 0.015]), 0.3, 0.06
+    start, v0, _ = swing_reference(kind, p0, p1, T, 0.0, h)
+    end, v1, _ = swing_reference(kind, p0, p1, T, 1.0, h)
+    mid, _, _ = swing_reference(kind, p0, p1, T, 0.5, h)
+    np.testing.assert_allclose(start, p0, atol=1e-12)
+    np.testing.assert_allclose(end, p1, atol=1e-12)
+    np.testing.assert_allclose(v0, 0, atol=1e-12)
+    np.testing.assert_allclose(v1, 0, atol=1e-12)
+    assert mid[2] == pytest.approx(0.5 * (p0[2] + p1[2]) + h)
+    # Velocity is the derivative of position (finite difference).
+    ds = 1e-6
+    a, _, _ = swing_reference(kind, p0, p1, T, 0.3, h)
+    b, v, _ = swing_reference(kind, p0, p1, T, 0.3 + ds, h)
+    np.testing.assert_allclose((b - a) / (ds * T), v, rtol=1e-4, atol=1e-6)
+
+
+def scheduler_run(robot, period_schedule, duration=3.0):
+    """Runs the scheduler alone on a standing robot whose period changes at given times."""
+    dt = 0.002
+    builder = DiagramBuilder()
+    scheduler = builder.AddSystem(GaitScheduler(robot, robot.params.gaits["tripod"], dt, 0.1))
+    body = BodyState(np.array([0, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
+    for name, value in (
+        ("command", np.zeros(3)),
+        ("body_state", body.to_vector()),
+        ("joint_position", robot.standing_joint_positions()),
+        ("lift_request", np.zeros(6)),
+        ("swing_time", np.zeros(6)),
+    ):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), scheduler.GetInputPort(name))
+    times = [t for t, _ in period_schedule] + [duration + 1]
+    values = [p for _, p in period_schedule] + [period_schedule[-1][1]]
+    traj = PiecewisePolynomial.ZeroOrderHold(times, np.array([[v, 0.55] for v in values]).T)
+    period_source = builder.AddSystem(TrajectorySource(traj))
+    builder.Connect(period_source.get_output_port(), scheduler.GetInputPort("period_duty"))
+    vector = builder.AddSystem(RhythmToVector(robot.leg_names))
+    builder.Connect(scheduler.get_output_port(), vector.get_input_port())
+    log = LogVectorOutput(vector.get_output_port(), builder, dt)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(duration)
+    data = log.FindLog(simulator.get_context()).data().T
+    return data
+
+
+def test_period_change_keeps_every_leg_phase_continuous(robot):
+    data = scheduler_run(robot, [(0.0, 0.7), (1.23, 0.45), (2.1, 0.9)])
+    progress = data[:, 6:12]
+    swinging = data[:, :6] > 0.5
+    steps = np.diff(progress, axis=0)
+    in_swing = swinging[1:] & swinging[:-1]
+    # While a leg swings its progress only advances by one tick's worth: no jumps.
+    max_step = 0.002 / ((1 - 0.55) * 0.45)
+    assert np.all(steps[in_swing] > 0)
+    assert np.all(steps[in_swing] <= max_step + 1e-9)
+    # Tripods alternate: the legs of one tripod never swing with the other's.
+    a = [robot.leg_index(leg) for leg in robot.tripod("A")]
+    b = [robot.leg_index(leg) for leg in robot.tripod("B")]
+    assert not np.any(swinging[:, a].any(axis=1) & swinging[:, b].any(axis=1))
+    assert np.all(swinging[:, a] == swinging[:, [a[0]]])
+
+
+class FailingSolver:
+    """Stands in for OSQP: every solve fails."""
+
+    class Result:
+        def is_success(self):
+            return False
+
+    def Solve(self, *args):  # noqa: N802 (Drake's name)
+        return self.Result()
+
+
+def test_failed_solves_fall_back_to_the_standup_hold(robot):
+    wbc = WholeBodyController(robot, ControllerConfig(), friction=0.8)
+    context = wbc.CreateDefaultContext()
+    body = BodyState(np.array([0, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
+    q = robot.standing_joint_positions()
+    wbc.GetInputPort("body_state").FixValue(context, body.to_vector())
+    wbc.GetInputPort("body_reference").FixValue(context, np.r_[0, 0, 0.33, np.zeros(9)])
+    wbc.GetInputPort("joint_position").FixValue(context, q)
+    wbc.GetInputPort("joint_velocity").FixValue(context, np.zeros(18))
+    wbc.GetInputPort("foot_reference").FixValue(context, np.zeros(54))
+    rhythm = GaitRhythm(legs={leg: LegRhythm() for leg in robot.leg_names})
+    wbc.GetInputPort("rhythm").FixValue(context, AbstractValue.Make(rhythm))
+
+    # A healthy solve first: the robot standing on six feet.
+    good = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    tau_good = good.get_vector(0).get_value().copy()
+    assert good.get_vector(1).get_value()[0] == 1.0
+    context.SetDiscreteState(good)
+    # Torques hold the robot: they match the static stance feed-forward's scale.
+    assert 1.0 < np.abs(tau_good).max() < 20.0
+
+    wbc._solver = FailingSolver()
+    first = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    np.testing.assert_allclose(first.get_vector(0).get_value(), tau_good)  # previous torques
+    status = first.get_vector(1).get_value()
+    assert status[0] == 0 and status[1] == 1 and status[3] == 0
+    context.SetDiscreteState(first)
+    second = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    status = second.get_vector(1).get_value()
+    assert status[1] == 2 and status[3] == 1  # in the hold now, both failures counted
+    np.testing.assert_allclose(second.get_vector(0).get_value(), wbc.hold_torque(context))
+
+    # A NaN input is a failed tick too, never an exception.
+    wbc._solver = FailingSolver()
+    wbc.GetInputPort("joint_velocity").FixValue(context, np.full(18, np.nan))
+    third = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    assert np.all(np.isfinite(third.get_vector(0).get_value()))

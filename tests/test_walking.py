@@ -1,0 +1,111 @@
+"""Closed-loop walking on diagram simulations: tracking, balance, slip, estimation."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from smartgait.scenario import ScenarioError, load_scenario
+from smartgait.walking import run_walk
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "diagrams" / "scenarios"
+MIN_HEIGHT = 0.2  # [m] the body stays above this throughout the walk
+MAX_TILT = 0.3  # [rad] roll and pitch stay under this throughout
+MAX_SLIP = 0.01  # [m] no stance foot slips more than this
+
+
+def walk(name, text=""):
+    return run_walk(load_scenario(filename=SCENARIOS / name, text=text))
+
+
+def assert_balanced(run):
+    m = run.metrics
+    assert not m["fell"]
+    walking = run.record.time >= run.timing.walk_start
+    z = run.record.state[walking, 6]
+    assert z.min() > MIN_HEIGHT
+    assert max(m["max_tilt_rad"].values()) < MAX_TILT
+    assert m["wbc"]["fallback_ticks"] == 0
+
+
+def mean_velocity(run, start, end):
+    """Mean ground-truth [vx, vy] in the heading frame and yaw rate over [start, end]."""
+    from smartgait.metrics import body_trajectory
+
+    keep = (run.record.time >= start) & (run.record.time <= end)
+    body = body_trajectory(run.record)
+    p, yaw = body["position"][keep], np.unwrap(body["rpy"][keep, 2])
+    dt = run.record.time[keep][-1] - run.record.time[keep][0]
+    d = p[-1, :2] - p[0, :2]
+    c, s = np.cos(yaw[0]), np.sin(yaw[0])
+    return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], yaw[-1] - yaw[0]]) / dt
+
+
+@pytest.fixture(scope="module")
+def forward():
+    return walk("walk_forward.yaml")
+
+
+def test_forward_walk_tracks_the_command(forward):
+    m = forward.metrics
+    vx, vy, _ = m["mean_velocity_mps"]
+    assert m["command"][0] == pytest.approx(0.3)
+    assert abs(vx - 0.3) < 0.1 * 0.3
+    assert abs(vy) < 0.03
+    assert_balanced(forward)
+    assert m["slip"]["max_m"] < MAX_SLIP
+
+
+def test_forward_walk_estimator_is_accurate(forward):
+    assert forward.metrics["estimator"]["velocity_rms_mps"] < 0.05
+
+
+def test_forward_walk_is_a_tripod_gait(forward):
+    events = forward.metrics["gait_events"]
+    lifts = {leg: np.array(e["lift_off_s"]) for leg, e in events.items()}
+    assert all(len(v) >= 6 for v in lifts.values())
+    # Legs of a tripod lift together; the two tripods alternate half a period apart.
+    np.testing.assert_allclose(lifts["FL"][:6], lifts["MR"][:6], atol=0.003)
+    np.testing.assert_allclose(lifts["FL"][:6], lifts["BL"][:6], atol=0.003)
+    offset = (lifts["FR"][1] - lifts["FL"][1]) % 0.7
+    assert offset == pytest.approx(0.35, abs=0.01)
+    assert forward.metrics["energy"]["mean_abs_torque_swing"] > 0
+
+
+@pytest.mark.parametrize(
+    "name, axis, target",
+    [("walk_lateral.yaml", 1, 0.2), ("walk_backward.yaml", 0, -0.3), ("walk_turn.yaml", 2, 0.5)],
+)
+def test_lateral_backward_and_turning_walks_track_within_15_percent(name, axis, target):
+    run = walk(name)
+    achieved = run.metrics["mean_velocity_mps"][axis]
+    assert abs(achieved - target) < 0.15 * abs(target), achieved
+    assert_balanced(run)
+    assert run.metrics["slip"]["max_m"] < MAX_SLIP
+
+
+def test_speed_ramp_tracks_at_cruise_and_stops():
+    run = walk("walk_ramp.yaml")
+    assert_balanced(run)
+    t0 = run.timing.walk_start
+    ramp = 0.8 / 0.5  # target over the scenario's acceleration limit
+    cruise = mean_velocity(run, t0 + ramp + 0.5, t0 + 4.0)
+    assert abs(cruise[0] - 0.8) < 0.15 * 0.8, cruise
+    final = run.record.state[-200:, 25 + 3]  # body vx over the last 0.4 s
+    assert np.abs(final).max() < 0.1
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("command: {velocity: [.nan, 0, 0]}", r"command.velocity\[0\] \(vx\) = nan"),
+        ("command: {velocity: [0, 0.9, 0]}", r"command.velocity\[1\] \(vy\) = 0.9: beyond"),
+        (
+            "command: {kind: profile, profile: [{duration: 1, velocity: [0, 0, .inf]}]}",
+            r"command.profile\[0\].velocity\[2\] \(yaw rate\) = inf",
+        ),
+    ],
+)
+def test_bad_commands_are_rejected_naming_them(text, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(text=text)
