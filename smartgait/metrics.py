@@ -211,6 +211,11 @@ def compute_metrics(
         joint_mask = np.repeat(mask, 3, axis=1)
         if np.any(joint_mask):
             metrics["energy"]["mean_abs_torque_swing"] = float(np.abs(torque[joint_mask]).mean())
+        per_leg = {}
+        for i, leg in enumerate(robot.leg_names):
+            leg_torque = torque[mask[:, i], 3 * i : 3 * i + 3]
+            per_leg[leg] = float(np.abs(leg_torque).mean()) if len(leg_torque) else None
+        metrics["energy"]["mean_abs_torque_swing_per_leg"] = per_leg
     return metrics
 
 

@@ -159,6 +159,8 @@ class GaitConfig:
 
     pattern: str = "tripod"
     """A gait of the robot's parameter file: tripod, tetrapod or wave."""
+    offsets: dict[str, float] = dataclasses.field(default_factory=dict)
+    """Any phase-offset table instead of ``pattern``: leg -> lift-off phase in [0, 1)."""
     period: float = 0.7
     """Step period T [s]."""
     duty: float = 0.55
@@ -282,6 +284,13 @@ def check_yaml_against_schema(data, schema, path: str = "") -> None:
         if data is None:
             return
         check_yaml_against_schema(data, options[0], path)
+        return
+    if origin is dict:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{name}: expected a mapping, got {data!r}")
+        _, value_type = typing.get_args(schema)
+        for key, value in data.items():
+            check_yaml_against_schema(value, value_type, f"{path}.{key}")
         return
     if origin is list:
         if not isinstance(data, list):
@@ -466,6 +475,17 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
             )
     _validate_command(scenario.command)
     gait = scenario.gait
+    for leg, offset in gait.offsets.items():
+        if not 0.0 <= _finite(offset, f"gait.offsets.{leg}") < 1.0:
+            raise ScenarioError(f"gait.offsets.{leg} = {offset}: must be in [0, 1)")
+        if leg_names is not None and leg not in leg_names:
+            raise ScenarioError(
+                f"gait.offsets.{leg}: not a leg of this robot (legs: {', '.join(leg_names)})"
+            )
+    if gait.offsets and leg_names is not None and set(gait.offsets) != set(leg_names):
+        raise ScenarioError(
+            f"gait.offsets: needs every leg ({', '.join(leg_names)}), has {', '.join(gait.offsets)}"
+        )
     if gait.pattern not in GAIT_PATTERNS:
         raise ScenarioError(
             f"gait.pattern = {gait.pattern!r}: must be one of {', '.join(GAIT_PATTERNS)}"

@@ -86,7 +86,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
         )
     )
     estimator = builder.AddSystem(StateEstimator(robot, period))
-    offsets = robot.params.gaits[gait.pattern]
+    offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
     scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, timing.walk_start))
     swing = builder.AddSystem(
         SwingPlanner(robot.leg_names, gait.swing_trajectory, gait.step_height)
@@ -265,7 +265,7 @@ def run_walk(
     metrics["walk"] = {
         "standup_end_s": timing.standup_end,
         "walk_start_s": timing.walk_start,
-        "gait": scenario.gait.pattern,
+        "gait": "custom" if scenario.gait.offsets else scenario.gait.pattern,
         "period_s": scenario.gait.period,
         "duty": scenario.gait.duty,
         "swing_trajectory": scenario.gait.swing_trajectory,

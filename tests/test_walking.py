@@ -109,3 +109,23 @@ def test_speed_ramp_tracks_at_cruise_and_stops():
 def test_bad_commands_are_rejected_naming_them(text, message):
     with pytest.raises(ScenarioError, match=message):
         load_scenario(text=text)
+
+
+@pytest.mark.parametrize(
+    "gait, speed",
+    [
+        ("{pattern: tetrapod, period: 0.9, duty: 0.7}", 0.2),
+        (
+            "{offsets: {BR: 0.0, MR: 0.1667, FR: 0.3333, BL: 0.5, ML: 0.6667, FL: 0.8333}, "
+            "period: 1.2, duty: 0.85}",
+            0.15,
+        ),
+    ],
+    ids=["tetrapod", "wave_as_offset_table"],
+)
+def test_other_gaits_walk(gait, speed):
+    run = walk(
+        "walk_forward.yaml", f"duration: 4.5\ngait: {gait}\ncommand: {{velocity: [{speed}, 0, 0]}}"
+    )
+    assert abs(run.metrics["mean_velocity_mps"][0] - speed) < 0.15 * speed
+    assert_balanced(run)
