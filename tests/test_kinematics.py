@@ -89,7 +89,9 @@ def test_single_leg_plant_is_the_same_leg(robot, full_plant, leg):
     plant.SetVelocities(context, v)
     a = np.zeros(9)
     a[model.v_joint_index] = qdd
-    tau_leg = plant.CalcInverseDynamics(context, a, MultibodyForces(plant))
+    forces = MultibodyForces(plant)
+    plant.CalcForceElementsContribution(context, forces)  # gravity and damping
+    tau_leg = plant.CalcInverseDynamics(context, a, forces)
 
     full_context = full_plant.CreateDefaultContext()
     joints = [full_plant.GetJointByName(name) for name in model.joint_names]
@@ -102,9 +104,17 @@ def test_single_leg_plant_is_the_same_leg(robot, full_plant, leg):
         a_full[joint.velocity_start()] = qddi
     full_plant.SetPositions(full_context, positions)
     full_plant.SetVelocities(full_context, v_full)
-    tau_full = full_plant.CalcInverseDynamics(full_context, a_full, MultibodyForces(full_plant))
+    full_forces = MultibodyForces(full_plant)
+    full_plant.CalcForceElementsContribution(full_context, full_forces)
+    tau_full = full_plant.CalcInverseDynamics(full_context, a_full, full_forces)
     index = [j.velocity_start() for j in joints]
     np.testing.assert_allclose(tau_leg[model.v_joint_index], tau_full[index], atol=1e-10)
+    # Held at rest, the base carries the leg's weight (its force is up, about m g).
+    leg_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(
+        plant.GetModelInstanceByName(f"{robot.name}_{leg}_leg")))
+    assert leg_mass == pytest.approx(
+        robot.params.hip_link.mass + robot.params.thigh.mass + robot.params.shank.mass
+    )
     # Reflected rotor inertia is in the mass matrix.
     M = plant.CalcMassMatrix(context)
     reflected = robot.params.gear_ratio**2 * robot.params.rotor_inertia

@@ -19,6 +19,17 @@ import dataclasses
 import numpy as np
 
 
+def _clamp(x, lower: float, upper: float):
+    """x limited to [lower, upper], keeping its scalar type (a clamped AutoDiffXd has
+    zero derivatives)."""
+    value = x.value() if hasattr(x, "value") else x
+    if value < lower:
+        return 0.0 * x + lower
+    if value > upper:
+        return 0.0 * x + upper
+    return x
+
+
 class WorkspaceError(ValueError):
     """A foot position the leg cannot reach; the message names the point and the limit."""
 
@@ -128,6 +139,23 @@ class LegKinematics:
         if check_limits:
             self.check_joint_limits(q, p)
         return q
+
+    def inverse_any(self, p):
+        """The knee-forward inverse kinematics for any scalar type (float or AutoDiffXd),
+        without reach or limit checks: for optimizers that keep p in the workspace by
+        constraints of their own (use ``inverse`` everywhere else). Out of reach, the
+        square root and arccosine arguments are clamped, so a solver exploring outside
+        the workspace gets finite values (with zero slope there), never NaN."""
+        from pydrake.math import acos, atan2, cos, sin, sqrt
+
+        px, py, pz = p[0], p[1], p[2]
+        d, l1, l2 = self.lateral_offset, self.thigh_length, self.shank_length
+        zs = -sqrt(_clamp(py * py + pz * pz - d * d, 1e-12, np.inf))
+        q1 = atan2(pz, py) - atan2(zs, 0.0 * zs + d)
+        reach_sq = px * px + zs * zs
+        q3 = acos(_clamp((reach_sq - l1 * l1 - l2 * l2) / (2.0 * l1 * l2), -1 + 1e-9, 1 - 1e-9))
+        q2 = atan2(-px, -zs) - atan2(l2 * sin(q3), l1 + l2 * cos(q3))
+        return np.array([q1, q2, q3])
 
     def check_joint_limits(self, q, p=None, tolerance: float = 1e-9) -> None:
         """Raises WorkspaceError naming the joint, the angle and its limits."""

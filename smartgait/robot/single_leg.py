@@ -37,6 +37,8 @@ class SingleLegModel:
         q_joint_index, v_joint_index: the joints' entries in q and v.
         v_base_index: the base's 6 entries in v ([angular; linear], base frame = world
             while the base is at the identity pose).
+        q_base_quaternion_w: index of the base quaternion's w in q (x, y, z, then the
+            position, follow).
     """
 
     plant: MultibodyPlant
@@ -45,6 +47,7 @@ class SingleLegModel:
     q_joint_index: np.ndarray
     v_joint_index: np.ndarray
     v_base_index: np.ndarray
+    q_base_quaternion_w: int
 
     def set_base_at_rest(self, context) -> None:
         """Base at the identity pose with zero velocity (the LCS never moves in itself)."""
@@ -122,6 +125,7 @@ def make_single_leg_plant(robot: RobotDescription, leg: str) -> SingleLegModel:
         q_joint_index=np.array([j.position_start() for j in joints]),
         v_joint_index=np.array([j.velocity_start() for j in joints]),
         v_base_index=np.arange(base_joint_v, base_joint_v + 6),
+        q_base_quaternion_w=plant.GetBodyByName(BASE_NAME).floating_positions_start(),
     )
 
 

@@ -1,0 +1,1 @@
+"""Module A: swing-leg trajectory optimization and the swing library."""
