@@ -110,8 +110,10 @@ def test_single_leg_plant_is_the_same_leg(robot, full_plant, leg):
     index = [j.velocity_start() for j in joints]
     np.testing.assert_allclose(tau_leg[model.v_joint_index], tau_full[index], atol=1e-10)
     # Held at rest, the base carries the leg's weight (its force is up, about m g).
-    leg_mass = sum(plant.get_body(b).default_mass() for b in plant.GetBodyIndices(
-        plant.GetModelInstanceByName(f"{robot.name}_{leg}_leg")))
+    leg_mass = sum(
+        plant.get_body(b).default_mass()
+        for b in plant.GetBodyIndices(plant.GetModelInstanceByName(f"{robot.name}_{leg}_leg"))
+    )
     assert leg_mass == pytest.approx(
         robot.params.hip_link.mass + robot.params.thigh.mass + robot.params.shank.mass
     )
