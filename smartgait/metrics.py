@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder, OutputPort
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from smartgait.robot.description import RobotDescription
@@ -24,8 +24,8 @@ FALL_HEIGHT_FRACTION = 0.6
 """The robot has fallen when its body drops below this share of the nominal height..."""
 FALL_TILT = 0.3
 """...or its roll or pitch exceeds this [rad]."""
-CONTACT_MARGIN = 0.003
-"""A foot is on the ground when its centre is within this of its radius above it [m]."""
+CONTACT_FORCE = 1.0
+"""A foot is on the ground while the ground pushes it up with more than this [N]."""
 
 
 @dataclasses.dataclass
@@ -34,15 +34,20 @@ class RunLoggers:
 
     state: VectorLogSink
     torque: VectorLogSink
+    foot_forces: VectorLogSink
     period: float
 
     @staticmethod
-    def add(
-        builder: DiagramBuilder, state_port: OutputPort, torque_port: OutputPort, period: float
-    ) -> RunLoggers:
+    def add(builder: DiagramBuilder, station, ports, period: float) -> RunLoggers:
+        """Loggers on a station's ground-truth state and foot forces and its torques."""
         return RunLoggers(
-            state=LogVectorOutput(state_port, builder, period),
-            torque=LogVectorOutput(torque_port, builder, period),
+            state=LogVectorOutput(station.GetOutputPort(ports.state_ground_truth), builder, period),
+            torque=LogVectorOutput(
+                station.GetOutputPort(ports.joint_torque_measured), builder, period
+            ),
+            foot_forces=LogVectorOutput(
+                station.GetOutputPort(ports.foot_forces_ground_truth), builder, period
+            ),
             period=period,
         )
 
@@ -54,16 +59,19 @@ class RunRecord:
     time: np.ndarray
     state: np.ndarray  # (n, nq + nv) plant state of the robot
     torque: np.ndarray  # (n, 18) applied joint torques
+    foot_forces: np.ndarray  # (n, 3 x legs) contact force on each foot, WCS
 
     @staticmethod
     def from_loggers(loggers: RunLoggers, diagram: Diagram, root_context) -> RunRecord:
         state_log = loggers.state.FindLog(root_context)
         torque_log = loggers.torque.FindLog(root_context)
-        n = min(state_log.num_samples(), torque_log.num_samples())
+        force_log = loggers.foot_forces.FindLog(root_context)
+        n = min(state_log.num_samples(), torque_log.num_samples(), force_log.num_samples())
         return RunRecord(
             time=state_log.sample_times()[:n].copy(),
             state=state_log.data()[:, :n].T.copy(),
             torque=torque_log.data()[:, :n].T.copy(),
+            foot_forces=force_log.data()[:, :n].T.copy(),
         )
 
 
@@ -93,8 +101,8 @@ def contact_slip(
 
     Slip is the distance the shank's material point at the ground contact travels
     horizontally: a foot sphere that rolls (its centre moving while that point stays put)
-    does not slip. A foot is in contact while its centre is within CONTACT_MARGIN of its
-    radius above the ground (z = 0).
+    does not slip. A foot is in contact while the ground pushes it up by more than
+    CONTACT_FORCE.
     """
     instance = plant.GetModelInstanceByName(robot.name)
     context = plant.CreateDefaultContext()
@@ -106,9 +114,8 @@ def contact_slip(
     worst = {leg: 0.0 for leg in robot.leg_names}
     for k, x in enumerate(record.state):
         plant.SetPositionsAndVelocities(context, instance, x)
-        for leg, frame in frames.items():
-            X_WF = frame.CalcPoseInWorld(context)
-            if X_WF.translation()[2] > radius + CONTACT_MARGIN:
+        for i, (leg, frame) in enumerate(frames.items()):
+            if record.foot_forces[k, 3 * i + 2] <= CONTACT_FORCE:
                 travel[leg] = 0.0
                 continue
             V = frame.CalcSpatialVelocityInWorld(context)
@@ -119,7 +126,9 @@ def contact_slip(
 
 
 def _select(record: RunRecord, mask: np.ndarray) -> RunRecord:
-    return RunRecord(record.time[mask], record.state[mask], record.torque[mask])
+    return RunRecord(
+        record.time[mask], record.state[mask], record.torque[mask], record.foot_forces[mask]
+    )
 
 
 def compute_metrics(

@@ -150,7 +150,7 @@ class CommandConfig:
 
 
 GAIT_PATTERNS = ("tripod", "tetrapod", "wave")
-SWING_TRAJECTORIES = ("cycloid", "polynomial")
+SWING_TRAJECTORIES = ("optimized", "cycloid", "polynomial")
 
 
 @dataclasses.dataclass
@@ -165,8 +165,11 @@ class GaitConfig:
     """Step period T [s]."""
     duty: float = 0.55
     """Share of the period a leg is in stance."""
-    swing_trajectory: str = "cycloid"
-    """Swing foot curve: ``cycloid`` or ``polynomial`` (symmetric cubic)."""
+    swing_trajectory: str = "optimized"
+    """Swing foot curve: ``optimized`` (module A's swing library of the robot), or the
+    baselines ``cycloid`` and ``polynomial`` (symmetric cubic)."""
+    swing_library: str = ""
+    """The swing library file; empty: the robot's own (models/<robot>/swing_library.npz)."""
     step_height: float = 0.06
     """Swing apex above the lift-off/touch-down line [m]."""
 

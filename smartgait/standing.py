@@ -65,12 +65,7 @@ def build_stand_diagram(
         controller.GetOutputPort("joint_torque_commanded"),
         station.GetInputPort(ports.joint_torque_commanded),
     )
-    loggers = RunLoggers.add(
-        builder,
-        station.GetOutputPort(ports.state_ground_truth),
-        station.GetOutputPort(ports.joint_torque_measured),
-        LOG_PERIOD,
-    )
+    loggers = RunLoggers.add(builder, station, ports, LOG_PERIOD)
     diagram = builder.Build()
     diagram.set_name("stand")
     return diagram, robot, loggers

@@ -26,12 +26,13 @@ from smartgait.control.wbc import WholeBodyController
 from smartgait.estimation.state_estimator import StateEstimator
 from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
-from smartgait.gait.swing_planner import SwingPlanner
+from smartgait.gait.swing_planner import OPTIMIZED, SwingPlanner
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.robot.poses import named_pose
 from smartgait.scenario import Scenario
 from smartgait.station import MakeStation, StationPorts
+from smartgait.swing.library import SwingLibrary
 from smartgait.visualization.replay import MeshcatReplay
 
 HANDOVER_DELAY = 0.1
@@ -74,7 +75,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     ``imu_orientation_measured``, ``imu_angular_velocity_measured``,
     ``imu_linear_acceleration_measured``; outputs ``{robot}.joint_torque_commanded``,
     ``command``, ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status``,
-    ``standup_status``.
+    ``library_fallback``, ``standup_status``.
     """
     ports = StationPorts(robot.name)
     period = 1.0 / scenario.controller.rate
@@ -88,8 +89,11 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     estimator = builder.AddSystem(StateEstimator(robot, period))
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
     scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, timing.walk_start))
+    library = None
+    if gait.swing_trajectory == OPTIMIZED:
+        library = SwingLibrary.load(robot, gait.swing_library or None)
     swing = builder.AddSystem(
-        SwingPlanner(robot.leg_names, gait.swing_trajectory, gait.step_height)
+        SwingPlanner(robot.leg_names, gait.swing_trajectory, gait.step_height, library)
     )
     body_planner = builder.AddSystem(
         BodyTrajectoryPlanner(
@@ -144,7 +148,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("lift_request"))
     builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
     builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
-    builder.Connect(swing.get_output_port(), wbc.GetInputPort("foot_reference"))
+    builder.Connect(swing.GetOutputPort("foot_reference"), wbc.GetInputPort("foot_reference"))
     builder.Connect(
         standup.GetOutputPort("joint_torque_commanded"), switch.GetInputPort("startup_torque")
     )
@@ -157,6 +161,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     builder.ExportOutput(rhythm, "rhythm")
     builder.ExportOutput(rhythm_vector.get_output_port(), "rhythm_vector")
     builder.ExportOutput(wbc.GetOutputPort("status"), "wbc_status")
+    builder.ExportOutput(swing.GetOutputPort("library_fallback"), "library_fallback")
     builder.ExportOutput(standup.GetOutputPort("status"), "standup_status")
     diagram = builder.Build()
     diagram.set_name("controller")
@@ -170,6 +175,7 @@ class WalkLoggers:
     estimate: object
     rhythm: object
     wbc_status: object
+    library_fallback: object
 
 
 def build_walk_diagram(scenario: Scenario, meshcat=None):
@@ -188,18 +194,16 @@ def build_walk_diagram(scenario: Scenario, meshcat=None):
         station.GetInputPort(ports.joint_torque_commanded),
     )
     loggers = WalkLoggers(
-        run=RunLoggers.add(
-            builder,
-            station.GetOutputPort(ports.state_ground_truth),
-            station.GetOutputPort(ports.joint_torque_measured),
-            LOG_PERIOD,
-        ),
+        run=RunLoggers.add(builder, station, ports, LOG_PERIOD),
         command=LogVectorOutput(controller.GetOutputPort("command"), builder, LOG_PERIOD),
         estimate=LogVectorOutput(
             controller.GetOutputPort("body_state_estimate"), builder, LOG_PERIOD
         ),
         rhythm=LogVectorOutput(controller.GetOutputPort("rhythm_vector"), builder, LOG_PERIOD),
         wbc_status=LogVectorOutput(controller.GetOutputPort("wbc_status"), builder, LOG_PERIOD),
+        library_fallback=LogVectorOutput(
+            controller.GetOutputPort("library_fallback"), builder, LOG_PERIOD
+        ),
     )
     diagram = builder.Build()
     diagram.set_name("walk")
@@ -237,7 +241,7 @@ def run_walk(
         replay.write(replay_path)
     record = RunRecord.from_loggers(loggers.run, diagram, context)
     logs = {}
-    for name in ("command", "estimate", "rhythm", "wbc_status"):
+    for name in ("command", "estimate", "rhythm", "wbc_status", "library_fallback"):
         log = getattr(loggers, name).FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     n = len(record.time)
@@ -269,6 +273,10 @@ def run_walk(
         "period_s": scenario.gait.period,
         "duty": scenario.gait.duty,
         "swing_trajectory": scenario.gait.swing_trajectory,
+        # Share of swinging samples that the swing library did not cover (cycloid used).
+        "library_fallback_share": float(
+            np.sum(logs["library_fallback"][1][:n] > 0.5) / max(np.sum(swing_mask), 1)
+        ),
     }
     status = logs["wbc_status"][1]
     after = logs["wbc_status"][0] >= timing.handover

@@ -39,6 +39,8 @@ class LegRhythm:
         touch_down_position: planned foot centre at touch-down, WCS [m] (updated every
             tick of a swing from the body's motion; the stance foothold after landing).
         touch_down_time: when the last swing ended [s].
+        lift_off_velocity: commanded body (vx, vy) in the heading frame at lift-off.
+        lift_off_yaw: body heading at lift-off [rad].
     """
 
     swinging: bool = False
@@ -48,6 +50,8 @@ class LegRhythm:
     lift_off_position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     touch_down_position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
     touch_down_time: float = -np.inf
+    lift_off_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
+    lift_off_yaw: float = 0.0
 
 
 @dataclasses.dataclass
@@ -265,6 +269,8 @@ class GaitScheduler(LeafSystem):
             leg_rhythm.swing_duration = swing_time
             leg_rhythm.lift_off_time = t
             leg_rhythm.lift_off_position = feet[leg].copy()
+            leg_rhythm.lift_off_velocity = np.array(command[:2], float)
+            leg_rhythm.lift_off_yaw = body.yaw
             foothold, clamped = self.plan_foothold(leg, body, command, swing_time, duty * period)
             leg_rhythm.touch_down_position = foothold
             rhythm.clamped_footholds += int(clamped)

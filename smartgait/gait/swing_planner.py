@@ -4,61 +4,132 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
 
-from smartgait.gait.scheduler import GaitRhythm
+from smartgait.gait.scheduler import GaitRhythm, LegRhythm
 from smartgait.gait.swing_trajectories import SWING_FAMILIES, swing_reference
+from smartgait.swing.bezier import TwoSegmentBezier
 
 FOOT_REFERENCE_SIZE = 9
 """Per leg: position (3), velocity (3), acceleration (3), WCS."""
+OPTIMIZED = "optimized"
+FALLBACK_FAMILY = "cycloid"
+"""Used for a swing the library does not cover (reported on ``library_fallback``)."""
+
+
+def library_swing_reference(nodes, leg_rhythm: LegRhythm, duration: float, s: float):
+    """A library curve (LCS) placed in the WCS between the actual lift-off and touch-down
+    points (paper eq. 10, with the body moving at the commanded velocity).
+
+    The LCS curve plus the body's travel gives the WCS curve, at rest at both ends; the
+    difference between where it ends and the planned touch-down is blended in with
+    3 s^2 - 2 s^3, whose zero end slopes keep both ends at rest."""
+    curve = TwoSegmentBezier(nodes, duration)
+    t = s * duration
+    p_l, v_l, a_l = curve.evaluate(t)
+    p_l0 = curve.position(0.0)
+    p_lT = curve.position(duration)
+    c, sn = np.cos(leg_rhythm.lift_off_yaw), np.sin(leg_rhythm.lift_off_yaw)
+    R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
+    v_b = np.array([*leg_rhythm.lift_off_velocity, 0.0])
+    p0 = leg_rhythm.lift_off_position
+    raw_end = p0 + R @ (p_lT - p_l0 + v_b * duration)
+    delta = leg_rhythm.touch_down_position - raw_end
+    blend, dblend, ddblend = 3 * s**2 - 2 * s**3, 6 * s - 6 * s**2, 6 - 12 * s
+    position = p0 + R @ (p_l - p_l0 + v_b * t) + blend * delta
+    velocity = R @ (v_l + v_b) + dblend / duration * delta
+    acceleration = R @ a_l + ddblend / duration**2 * delta
+    return position, velocity, acceleration
 
 
 class SwingPlanner(LeafSystem):
     """Foot references from the gait rhythm and a swing-curve family.
 
-    A swinging leg follows the family's curve from its lift-off point to its planned
-    touch-down point (paper eq. 10 maps LCS curves to the WCS; the baseline families are
-    defined directly in the WCS, see swing_trajectories). A stance leg's reference is its
-    foothold, at rest. Output: legs in the robot's order, 9 numbers each.
+    A swinging leg follows its curve from its lift-off point to its planned touch-down
+    point. ``optimized`` (module A): the swing library's curve for the leg, the commanded
+    velocity at lift-off, the swing time and the duty, mapped from the LCS to the WCS
+    (paper eq. 10, see library_swing_reference); a swing outside the library falls back
+    to the cycloid and raises its ``library_fallback`` flag. ``cycloid`` and
+    ``polynomial``: the baseline families, defined in the WCS (swing_trajectories). A
+    stance leg's reference is its foothold, at rest. Legs in the robot's order.
 
     ::
 
-                        +--------------+
-        rhythm -------->| SwingPlanner |--> foot_reference (9 x legs)
-                        +--------------+
+                        +--------------+--> foot_reference (9 x legs)
+        rhythm -------->| SwingPlanner |
+                        +--------------+--> library_fallback (legs)
     """
 
-    def __init__(self, leg_names, kind: str, step_height: float):
+    def __init__(self, leg_names, kind: str, step_height: float, library=None):
         super().__init__()
         self.set_name("swing_planner")
-        if kind not in SWING_FAMILIES:
-            raise ValueError(
-                f"swing trajectory {kind!r} is unknown (known: {', '.join(SWING_FAMILIES)})"
-            )
+        known = (*SWING_FAMILIES, OPTIMIZED)
+        if kind not in known:
+            raise ValueError(f"swing trajectory {kind!r} is unknown (known: {', '.join(known)})")
+        if kind == OPTIMIZED and library is None:
+            raise ValueError("the optimized swing trajectory needs a swing library")
         self._legs = tuple(leg_names)
         self._kind = kind
         self._height = step_height
+        self._library = library
         self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(GaitRhythm()))
         self.DeclareVectorOutputPort(
             "foot_reference", BasicVector(FOOT_REFERENCE_SIZE * len(self._legs)), self._calc
         )
+        self.DeclareVectorOutputPort(
+            "library_fallback", BasicVector(len(self._legs)), self._calc_fallback
+        )
+        # Both outputs come from one evaluation of the curves per rhythm.
+        self._references = self.DeclareCacheEntry(
+            description="foot references and library fallback flags",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make((None, None)), calc=self._calc_references
+            ),
+            prerequisites_of_calc={self._rhythm.ticket()},
+        )
 
-    def _calc(self, context, output) -> None:
+    def _swing(self, leg: str, leg_rhythm: LegRhythm, duty: float):
+        """(p, v, a, fell back to the cycloid)."""
+        if self._kind == OPTIMIZED:
+            vx, vy = leg_rhythm.lift_off_velocity
+            nodes, _ = self._library.lookup(leg, vx, vy, leg_rhythm.swing_duration, duty)
+            if nodes is not None:
+                return (
+                    *library_swing_reference(
+                        nodes, leg_rhythm, leg_rhythm.swing_duration, leg_rhythm.progress
+                    ),
+                    False,
+                )
+            kind = FALLBACK_FAMILY
+        else:
+            kind = self._kind
+        p, v, a = swing_reference(
+            kind,
+            leg_rhythm.lift_off_position,
+            leg_rhythm.touch_down_position,
+            leg_rhythm.swing_duration,
+            leg_rhythm.progress,
+            self._height,
+        )
+        return p, v, a, self._kind == OPTIMIZED
+
+    def _calc_references(self, context, value) -> None:
         rhythm: GaitRhythm = self._rhythm.Eval(context)
         out = np.zeros(FOOT_REFERENCE_SIZE * len(self._legs))
+        fallback = np.zeros(len(self._legs))
         for i, leg in enumerate(self._legs):
             leg_rhythm = rhythm.legs[leg]
             block = slice(FOOT_REFERENCE_SIZE * i, FOOT_REFERENCE_SIZE * (i + 1))
             if leg_rhythm.swinging:
-                p, v, a = swing_reference(
-                    self._kind,
-                    leg_rhythm.lift_off_position,
-                    leg_rhythm.touch_down_position,
-                    leg_rhythm.swing_duration,
-                    leg_rhythm.progress,
-                    self._height,
-                )
+                p, v, a, fell_back = self._swing(leg, leg_rhythm, rhythm.duty)
                 out[block] = np.concatenate([p, v, a])
+                fallback[i] = float(fell_back)
             else:
                 out[block] = np.concatenate([leg_rhythm.touch_down_position, np.zeros(6)])
-        output.SetFromVector(out)
+        value.set_value((out, fallback))
+
+    def _calc(self, context, output) -> None:
+        output.SetFromVector(self._references.Eval(context)[0])
+
+    def _calc_fallback(self, context, output) -> None:
+        output.SetFromVector(self._references.Eval(context)[1])

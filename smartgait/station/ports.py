@@ -28,6 +28,8 @@ class StationPorts:
             quaternion wxyz and position (WCS), 18 joint angles, body angular and
             linear velocity (WCS), 18 joint speeds. For tests and plots, never the
             controller.
+        foot_forces_ground_truth: sim only. The contact force on each foot (WCS, 3 per
+            leg), for slip and gait checks.
     """
 
     robot: str
@@ -67,6 +69,10 @@ class StationPorts:
     def state_ground_truth(self) -> str:
         return self._name("state_ground_truth")
 
+    @property
+    def foot_forces_ground_truth(self) -> str:
+        return self._name("foot_forces_ground_truth")
+
     def robot_ports(self) -> set[str]:
         """The ports every station has (sim and hardware)."""
         return {
@@ -80,4 +86,4 @@ class StationPorts:
         }
 
     def sim_only_ports(self) -> set[str]:
-        return {self.state_ground_truth}
+        return {self.state_ground_truth, self.foot_forces_ground_truth}

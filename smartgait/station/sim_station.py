@@ -26,6 +26,7 @@ from smartgait.robot.description import (
 from smartgait.robot.parameters import load_robot_parameters
 from smartgait.robot.poses import named_pose
 from smartgait.scenario import Scenario, ScenarioError, validate_scenario
+from smartgait.station.contact_forces import FootContactForces
 from smartgait.station.disturbances import DisturbanceInjector
 from smartgait.station.imu import ImuOrientation
 from smartgait.station.ports import StationPorts
@@ -59,6 +60,7 @@ def MakeStation(
                                           |         |--> {robot}.imu_angular_velocity_measured
                                           |         |--> {robot}.imu_linear_acceleration_measured
                                           |         |--> {robot}.state_ground_truth (sim only)
+                                          |         |--> {robot}.foot_forces_ground_truth (sim only)
                                           +---------+
 
     Inside: a discrete MultibodyPlant (``plant``) with SceneGraph, the terrain, Drake's
@@ -150,6 +152,10 @@ def MakeStation(
 
     # Sim-only ground truth.
     builder.ExportOutput(plant.get_state_output_port(instance), ports.state_ground_truth)
+    feet = [plant.GetFrameByName(f"{leg}_foot", instance).body().index() for leg in robot.leg_names]
+    foot_forces = builder.AddSystem(FootContactForces(feet))
+    builder.Connect(plant.get_contact_results_output_port(), foot_forces.get_input_port())
+    builder.ExportOutput(foot_forces.get_output_port(), ports.foot_forces_ground_truth)
 
     if meshcat is not None:
         _add_visualization(builder, plant, scene_graph, meshcat, scenario, robot)

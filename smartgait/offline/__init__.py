@@ -1,0 +1,1 @@
+"""Offline sweeps: executors shared by the module A and module B builds."""
