@@ -113,3 +113,37 @@ def test_bad_problems_are_refused(robot):
         solve_swing(robot, SwingProblem(leg="BR", velocity=(0.3, 0), swing_time=0, stance_time=0.4))
     with pytest.raises(ValueError, match="solver 'lm' is unknown"):
         solve_swing(robot, FORWARD, solver="lm")
+
+
+def test_swing_comparison_script_writes_the_table_keys(tmp_path):
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    result = subprocess.run(
+        [
+            sys.executable,
+            str(root / "diagrams" / "swing_comparison.py"),
+            "--speeds",
+            "0.3",
+            "--skip-closed-loop",
+            "--metrics",
+            str(tmp_path / "swing.json"),
+            "--plots",
+            str(tmp_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stdout + result.stderr
+    figures = json.loads((tmp_path / "swing.json").read_text())
+    assert figures["offline"]["cycloid"]["relative_pct"] == pytest.approx(100.0)
+    assert (
+        figures["offline"]["optimized"]["relative_pct"]
+        < figures["offline"]["polynomial"]["relative_pct"]
+        < 100.0
+    )
+    assert (tmp_path / "swing_paths.png").exists() and (tmp_path / "swing_joints.png").exists()
