@@ -36,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     m = run.metrics
     v, c = m["mean_velocity_mps"], m["command"]
     print(
-        f"walked {m['walk']['gait']} (T = {m['walk']['period_s']} s, duty {m['walk']['duty']}, "
+        f"walked {m['walk']['gait']} (T = {m['walk']['period_s']['mean']:.3f} s, duty "
+        f"{m['walk']['duty']['mean']:.3f}, period & duty {m['walk']['period_duty']}, "
         f"{m['walk']['swing_trajectory']} swings); fell: {m['fell']}\n"
         f"mean velocity [vx, vy, wz] = [{v[0]:.3f}, {v[1]:.3f}, {v[2]:.3f}] for command "
         f"[{c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}] (from {m['window_start_s']:.1f} s)\n"

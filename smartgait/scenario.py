@@ -151,6 +151,7 @@ class CommandConfig:
 
 GAIT_PATTERNS = ("tripod", "tetrapod", "wave")
 SWING_TRAJECTORIES = ("optimized", "cycloid", "polynomial")
+PERIOD_DUTY_SOURCES = ("table", "fixed")
 
 
 @dataclasses.dataclass
@@ -161,10 +162,15 @@ class GaitConfig:
     """A gait of the robot's parameter file: tripod, tetrapod or wave."""
     offsets: dict[str, float] = dataclasses.field(default_factory=dict)
     """Any phase-offset table instead of ``pattern``: leg -> lift-off phase in [0, 1)."""
+    period_duty: str = "table"
+    """``table``: period and duty from module B's table at the commanded speed;
+    ``fixed``: the ``period`` and ``duty`` below."""
+    period_duty_table: str = ""
+    """The table file; empty: the robot's own (models/<robot>/period_duty_table.json)."""
     period: float = 0.7
-    """Step period T [s]."""
+    """Step period T [s] (``period_duty: fixed``)."""
     duty: float = 0.55
-    """Share of the period a leg is in stance."""
+    """Share of the period a leg is in stance (``period_duty: fixed``)."""
     swing_trajectory: str = "optimized"
     """Swing foot curve: ``optimized`` (module A's swing library of the robot), or the
     baselines ``cycloid`` and ``polynomial`` (symmetric cubic)."""
@@ -497,6 +503,11 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
         raise ScenarioError(
             f"gait.swing_trajectory = {gait.swing_trajectory!r}: must be one of "
             f"{', '.join(SWING_TRAJECTORIES)}"
+        )
+    if gait.period_duty not in PERIOD_DUTY_SOURCES:
+        raise ScenarioError(
+            f"gait.period_duty = {gait.period_duty!r}: must be one of "
+            f"{', '.join(PERIOD_DUTY_SOURCES)}"
         )
     _positive(gait.period, "gait.period")
     if not 0.0 < _finite(gait.duty, "gait.duty") < 1.0:

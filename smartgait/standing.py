@@ -6,11 +6,8 @@ scenario throws at it. ``diagrams/stand.py`` is its command line; tests call
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
-from pydrake.common import RandomGenerator
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from smartgait.control.standup import StandUpController
@@ -19,6 +16,7 @@ from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.robot.poses import named_pose
 from smartgait.scenario import Scenario
+from smartgait.simulation import make_simulator, simulate
 from smartgait.station import MakeStation, StationPorts
 from smartgait.visualization.replay import MeshcatReplay
 
@@ -77,11 +75,8 @@ def run_stand(scenario: Scenario, replay_path: Path | None = None) -> StandRun:
     diagram, robot, loggers = build_stand_diagram(
         scenario, meshcat=replay.meshcat if replay else None
     )
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator = make_simulator(diagram, scenario)
     context = simulator.get_mutable_context()
-    # Defaults where nothing is random; seeded draws (initial_pose.joint_noise) elsewhere.
-    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
 
     station = diagram.GetSubsystemByName("station")
     plant = station.GetSubsystemByName("plant")
@@ -90,14 +85,7 @@ def run_stand(scenario: Scenario, replay_path: Path | None = None) -> StandRun:
         station.GetMyContextFromRoot(context)
     )
     plan = StandUpPlan(robot, q0)  # the plan the controller will build at initialization
-    if replay:
-        replay.start()
-    start = time.perf_counter()
-    simulator.Initialize()
-    simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - start
-    if replay:
-        replay.write(replay_path)
+    wall = simulate(simulator, scenario.duration, replay, replay_path)
     record = RunRecord.from_loggers(loggers, diagram, context)
     window_start = min(plan.duration, scenario.duration)
     metrics = compute_metrics(robot, plant, record, window_start=window_start, wall_time_s=wall)

@@ -8,12 +8,9 @@ computes the metrics. ``diagrams/walk.py`` is the command line.
 from __future__ import annotations
 
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.common import RandomGenerator
-from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
@@ -23,6 +20,8 @@ from smartgait.control.standup import StandUpController
 from smartgait.control.standup_plan import StandUpPlan
 from smartgait.control.torque_switch import TorqueSwitch
 from smartgait.control.wbc import WholeBodyController
+from smartgait.cycle.period_duty_schedule import PeriodDutySchedule
+from smartgait.cycle.table import PeriodDutyTable
 from smartgait.estimation.state_estimator import StateEstimator
 from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
@@ -31,6 +30,7 @@ from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.robot.poses import named_pose
 from smartgait.scenario import Scenario
+from smartgait.simulation import make_simulator, simulate
 from smartgait.station import MakeStation, StationPorts
 from smartgait.swing.library import SwingLibrary
 from smartgait.visualization.replay import MeshcatReplay
@@ -90,7 +90,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
     scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, timing.walk_start))
     library = None
-    if gait.swing_trajectory == OPTIMIZED:
+    if gait.swing_trajectory == OPTIMIZED or gait.period_duty == "table":
         library = SwingLibrary.load(robot, gait.swing_library or None)
     swing = builder.AddSystem(
         SwingPlanner(robot.leg_names, gait.swing_trajectory, gait.step_height, library)
@@ -105,9 +105,16 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     )
     standup = builder.AddSystem(StandUpController(robot))
     switch = builder.AddSystem(TorqueSwitch(robot.num_joints, timing.handover))
-    period_duty = builder.AddNamedSystem(
-        "period_duty", ConstantVectorSource(np.array([gait.period, gait.duty]))
-    )
+    if gait.period_duty == "table":
+        table = PeriodDutyTable.load(robot, gait.period_duty_table or None, library)
+        period_duty = builder.AddSystem(PeriodDutySchedule(robot, table))
+        builder.Connect(command.get_output_port(), period_duty.GetInputPort("command"))
+        period_duty_port = period_duty.GetOutputPort("period_duty")
+    else:
+        period_duty = builder.AddNamedSystem(
+            "period_duty", ConstantVectorSource(np.array([gait.period, gait.duty]))
+        )
+        period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)
     no_lifts = builder.AddNamedSystem("no_lift_requests", ConstantVectorSource(np.zeros(n_legs)))
     rhythm_vector = builder.AddSystem(RhythmToVector(robot.leg_names))
@@ -144,7 +151,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
         builder.Connect(rhythm, system.GetInputPort("rhythm"))
     builder.Connect(command.get_output_port(), scheduler.GetInputPort("command"))
     builder.Connect(command.get_output_port(), body_planner.GetInputPort("command"))
-    builder.Connect(period_duty.get_output_port(), scheduler.GetInputPort("period_duty"))
+    builder.Connect(period_duty_port, scheduler.GetInputPort("period_duty"))
     builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("lift_request"))
     builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
     builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
@@ -227,18 +234,9 @@ def run_walk(
     diagram, robot, timing, loggers = build_walk_diagram(
         scenario, meshcat=replay.meshcat if replay else None
     )
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(scenario.simulator_config, simulator)
+    simulator = make_simulator(diagram, scenario)
     context = simulator.get_mutable_context()
-    diagram.SetRandomContext(context, RandomGenerator(scenario.random_seed))
-    if replay:
-        replay.start()
-    start = time.perf_counter()
-    simulator.Initialize()
-    simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - start
-    if replay:
-        replay.write(replay_path)
+    wall = simulate(simulator, scenario.duration, replay, replay_path)
     record = RunRecord.from_loggers(loggers.run, diagram, context)
     logs = {}
     for name in ("command", "estimate", "rhythm", "wbc_status", "library_fallback"):
@@ -266,12 +264,15 @@ def run_walk(
         command=tuple(mean_command),
         swing_mask=swing_mask,
     )
+    walking_samples = logs["rhythm"][0] >= timing.walk_start
     metrics["walk"] = {
         "standup_end_s": timing.standup_end,
         "walk_start_s": timing.walk_start,
         "gait": "custom" if scenario.gait.offsets else scenario.gait.pattern,
-        "period_s": scenario.gait.period,
-        "duty": scenario.gait.duty,
+        "period_duty": scenario.gait.period_duty,
+        # Period and duty in force while walking (the table's change with speed).
+        "period_s": _range(logs["rhythm"][1][walking_samples, 2 * n_legs]),
+        "duty": _range(logs["rhythm"][1][walking_samples, 2 * n_legs + 1]),
         "swing_trajectory": scenario.gait.swing_trajectory,
         # Share of swinging samples that the swing library did not cover (cycloid used).
         "library_fallback_share": float(
@@ -287,6 +288,13 @@ def run_walk(
     metrics["gait_events"] = gait_events(robot.leg_names, record.time, swing_mask)
     metrics["estimator"] = estimator_errors(record, logs["estimate"][1][:n], window)
     return WalkRun(metrics, record, timing, logs)
+
+
+def _range(values: np.ndarray) -> dict:
+    values = np.asarray(values, float)
+    if not len(values):
+        return {"mean": None, "min": None, "max": None}
+    return {"mean": float(values.mean()), "min": float(values.min()), "max": float(values.max())}
 
 
 def gait_events(leg_names, times, swing_mask) -> dict:

@@ -6,4 +6,4 @@ command:
   kind: stroll
   stroll_segment_time: 2.5
   max_velocity: [0.5, 0.3, 0.6]
-gait: {pattern: tripod, period: 0.6, duty: 0.55}
+gait: {pattern: tripod}   # period and duty from the module B table

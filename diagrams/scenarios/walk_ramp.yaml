@@ -9,4 +9,4 @@ command:
   profile:
     - {duration: 4.0, velocity: [0.8, 0.0, 0.0]}   # ramp (1.6 s) and cruise
     - {duration: 2.0, velocity: [0.0, 0.0, 0.0]}   # ramp down and rest
-gait: {pattern: tripod, period: 0.45, duty: 0.55}
+gait: {pattern: tripod, period_duty: fixed, period: 0.45, duty: 0.55}

@@ -17,6 +17,29 @@ from smartgait.swing.optimization import SwingCost, SwingProblem, baseline_curve
 KINDS = ("cycloid", "polynomial", "optimized")
 
 
+def solve_with_baselines(
+    robot: RobotDescription,
+    leg: str,
+    speed: float,
+    swing_time: float,
+    stance_time: float,
+    step_height: float,
+):
+    """(cost, optimized solution, kind -> curve(t) in the LCS) for a forward swing."""
+    problem = SwingProblem(
+        leg=leg,
+        velocity=(float(speed), 0.0),
+        swing_time=swing_time,
+        stance_time=stance_time,
+        step_height=step_height,
+    )
+    cost = SwingCost(robot, problem)
+    solution = solve_swing(robot, problem, dynamics=cost.dynamics)
+    curves = {kind: baseline_curve(cost, kind) for kind in KINDS[:2]}
+    curves["optimized"] = TwoSegmentBezier(solution.nodes, swing_time).evaluate
+    return cost, solution, curves
+
+
 def offline_comparison(
     robot: RobotDescription,
     leg: str,
@@ -29,17 +52,9 @@ def offline_comparison(
     vertical plane through its end points."""
     rows = {}
     for speed in speeds:
-        problem = SwingProblem(
-            leg=leg,
-            velocity=(float(speed), 0.0),
-            swing_time=swing_time,
-            stance_time=stance_time,
-            step_height=step_height,
+        cost, solution, curves = solve_with_baselines(
+            robot, leg, speed, swing_time, stance_time, step_height
         )
-        cost = SwingCost(robot, problem)
-        solution = solve_swing(robot, problem, dynamics=cost.dynamics)
-        curves = {kind: baseline_curve(cost, kind) for kind in KINDS[:2]}
-        curves["optimized"] = TwoSegmentBezier(solution.nodes, swing_time).evaluate
         row = {
             "converged": solution.success,
             "status": solution.status,
@@ -83,17 +98,7 @@ def curves_for_plot(
     samples: int = 80,
 ) -> dict:
     """Sampled WCS foot paths, tip x, joint speeds and torques of each kind."""
-    problem = SwingProblem(
-        leg=leg,
-        velocity=(speed, 0.0),
-        swing_time=swing_time,
-        stance_time=stance_time,
-        step_height=step_height,
-    )
-    cost = SwingCost(robot, problem)
-    solution = solve_swing(robot, problem, dynamics=cost.dynamics)
-    curves = {kind: baseline_curve(cost, kind) for kind in KINDS[:2]}
-    curves["optimized"] = TwoSegmentBezier(solution.nodes, swing_time).evaluate
+    cost, _, curves = solve_with_baselines(robot, leg, speed, swing_time, stance_time, step_height)
     out = {}
     hip = robot.hip_positions[leg]
     v = np.array([speed, 0.0, 0.0])

@@ -45,8 +45,8 @@ class StaleLibraryError(RuntimeError):
 class LibraryGrid:
     vx: tuple[float, ...] = tuple(np.round(np.linspace(-1.0, 1.0, 9), 6))
     vy: tuple[float, ...] = tuple(np.round(np.linspace(-0.5, 0.5, 5), 6))
-    swing_time: tuple[float, ...] = (0.15, 0.25, 0.35, 0.5)
-    duty: tuple[float, ...] = (0.5, 0.6, 0.75)
+    swing_time: tuple[float, ...] = (0.1, 0.15, 0.2, 0.3, 0.4, 0.55)
+    duty: tuple[float, ...] = (0.5, 0.6, 0.7, 0.8, 0.9)
 
     def axes(self) -> list[np.ndarray]:
         return [np.asarray(a, float) for a in (self.vx, self.vy, self.swing_time, self.duty)]
@@ -323,8 +323,8 @@ class SwingLibrary:
                 )
         return SwingLibrary(robot, data, path)
 
-    def lookup(self, leg: str, vx: float, vy: float, swing_time: float, duty: float):
-        """(nodes 9x3 in the leg's LCS, None) interpolated at the query, or (None, why)."""
+    def _interpolate(self, leg: str, vx, vy, swing_time, duty, values):
+        """(value, None) of the per-cell ``values`` at the query, or (None, why)."""
         source = self._source[leg]
         mirrored = source != leg
         query = [vx, -vy if mirrored else vy, swing_time, duty]
@@ -339,14 +339,13 @@ class SwingLibrary:
             corners.append(i)
             fractions.append((value - axis[i]) / (axis[i + 1] - axis[i]))
         leg_index = self._solved.index(source)
-        nodes = np.zeros((NUM_NODES, 3))
-        covered = 0.0
+        total, covered = 0.0, 0.0
         for offsets in itertools.product((0, 1), repeat=4):
             weight = np.prod([f if o else 1 - f for f, o in zip(fractions, offsets, strict=True)])
             key = (leg_index, *(c + o for c, o in zip(corners, offsets, strict=True)))
             if weight < 1e-12 or not self.success[key]:
                 continue
-            nodes += weight * self.nodes[key]
+            total = total + weight * values[key]
             covered += weight
         # Near the workspace boundary some corners have no solution (their stroke does not
         # fit): interpolate over the others, renormalized. On a face between two cells
@@ -356,7 +355,22 @@ class SwingLibrary:
                 f"only {covered:.0%} of the neighbouring library cells have solutions "
                 "(the stance stroke nears the leg's workspace)"
             )
-        nodes /= covered
-        if mirrored:
-            nodes = nodes * np.array([1.0, -1.0, 1.0])
-        return nodes, None
+        value = total / covered
+        if mirrored and np.ndim(value) == 2:
+            value = value * np.array([1.0, -1.0, 1.0])
+        return value, None
+
+    def lookup(self, leg: str, vx: float, vy: float, swing_time: float, duty: float):
+        """(nodes 9x3 in the leg's LCS, None) interpolated at the query, or (None, why)."""
+        return self._interpolate(leg, vx, vy, swing_time, duty, self.nodes)
+
+    def swing_cost(self, leg: str, vx: float, vy: float, swing_time: float, duty: float):
+        """(J_sw, None) interpolated at the query, or (None, why)."""
+        return self._interpolate(leg, vx, vy, swing_time, duty, self.cost)
+
+    def identity(self) -> str:
+        """A hash of the library's contents (for tables built on it)."""
+        digest = hashlib.sha256()
+        for array in (self.nodes, self.cost, self.success):
+            digest.update(np.ascontiguousarray(array).tobytes())
+        return digest.hexdigest()[:16]

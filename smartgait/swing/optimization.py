@@ -14,7 +14,8 @@ P+ = sum_i (P_i + sqrt(P_i^2 + eps^2)) / 2, which keeps the cost differentiable.
 Constraints (eq. 8): start and end positions, start and end velocities equal to the
 stance foot's LCS velocity -v, the mid-swing height -h_body + h_step, velocity continuity
 at the junction (all linear in the nodes), and, at sample times along the whole curve,
-the leg's reach and joint limits (nonlinear, through the inverse kinematics).
+the leg's reach, joint limits and joint speed limits (nonlinear, through the inverse
+kinematics and the Jacobian).
 
 Eq. (9) places the end points at +-v T_sw / 2, which is only right for duty 0.5: the
 foot's stance stroke is v T_c, so here the swing starts at the rear end of the stance
@@ -42,7 +43,7 @@ from pydrake.solvers import (
 from smartgait.gait.swing_trajectories import swing_reference
 from smartgait.robot.description import RobotDescription
 from smartgait.swing.bezier import NUM_NODES, weights, weights_at_junction
-from smartgait.swing.leg_dynamics import SwingLegDynamics
+from smartgait.swing.leg_dynamics import SwingLegDynamics, solve3
 
 SOLVERS = ("snopt", "ipopt")
 
@@ -243,6 +244,8 @@ def solve_swing(
 
     samples = np.linspace(0.0, problem.swing_time, problem.constraint_samples + 2)[1:-1]
     sample_weights = np.array([weights(t, problem.swing_time, 0) for t in samples])
+    sample_speeds = np.array([weights(t, problem.swing_time, 1) for t in samples])
+    speed_limit = robot.velocity_limits[robot.leg_slice(problem.leg)]
     d = abs(kin.lateral_offset)
     margin = problem.workspace_margin
 
@@ -253,15 +256,17 @@ def solve_swing(
             yz = p[1] * p[1] + p[2] * p[2]
             out.append(yz)  # outside the hip's lateral offset
             out.append(p[0] * p[0] + yz - d * d)  # squared reach from the thigh joint
-        for p in sample_weights @ nodes:
-            out.extend(kin.inverse_any(p))
+        for p, v in zip(sample_weights @ nodes, sample_speeds @ nodes, strict=True):
+            q = kin.inverse_any(p)
+            out.extend(q)
+            out.extend(solve3(kin.jacobian(q), v))  # joint speeds, within the motors' limits
         return np.array(out)
 
     n = len(samples)
     lower = [((d + margin) ** 2, (kin.reach_min + margin) ** 2)] * n
     upper = [(np.inf, (kin.reach_max - margin) ** 2)] * n
-    lower = [v for pair in lower for v in pair] + list(np.tile(kin.lower, n))
-    upper = [v for pair in upper for v in pair] + list(np.tile(kin.upper, n))
+    lower = [v for pair in lower for v in pair] + list(np.tile(np.r_[kin.lower, -speed_limit], n))
+    upper = [v for pair in upper for v in pair] + list(np.tile(np.r_[kin.upper, speed_limit], n))
     prog.AddConstraint(workspace, np.array(lower), np.array(upper), x)
 
     guess = initial_nodes(cost) if initial_guess is None else np.asarray(initial_guess)

@@ -58,8 +58,13 @@ def plot_gait(
     ax.set_xlabel("time [s]")
     ax.set_title(f"{title} (coloured: stance by tripod group; white: swing)")
     fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def save_figure(fig, path: str | Path, dpi: int = 110) -> Path:
+    """Writes a matplotlib figure (making its folder) and closes it."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path

@@ -1,0 +1,1 @@
+"""Module B: gait period and duty optimization, and the period & duty table."""
