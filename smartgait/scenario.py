@@ -200,6 +200,8 @@ class ControllerConfig:
     """Cost weight of the swing-foot task."""
     regularization: float = 1e-4
     """Cost weight on accelerations, forces and torques."""
+    torque_weight: float = 0.0
+    """Extra cost weight on joint torques (energy: the squared-torque electric loss)."""
     min_normal_force: float = 2.0
     """Least normal force on a stance foot [N]."""
     max_position_error: float = 0.05

@@ -108,7 +108,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     if gait.period_duty == "table":
         table = PeriodDutyTable.load(robot, gait.period_duty_table or None, library)
         period_duty = builder.AddSystem(PeriodDutySchedule(robot, table))
-        builder.Connect(command.get_output_port(), period_duty.GetInputPort("command"))
+        builder.Connect(command.GetOutputPort("command"), period_duty.GetInputPort("command"))
+        builder.Connect(command.GetOutputPort("target"), period_duty.GetInputPort("target"))
         period_duty_port = period_duty.GetOutputPort("period_duty")
     else:
         period_duty = builder.AddNamedSystem(
@@ -149,8 +150,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
         builder.Connect(body_state, system.GetInputPort("body_state"))
     for system in (estimator, swing, wbc, rhythm_vector):
         builder.Connect(rhythm, system.GetInputPort("rhythm"))
-    builder.Connect(command.get_output_port(), scheduler.GetInputPort("command"))
-    builder.Connect(command.get_output_port(), body_planner.GetInputPort("command"))
+    builder.Connect(command.GetOutputPort("command"), scheduler.GetInputPort("command"))
+    builder.Connect(command.GetOutputPort("command"), body_planner.GetInputPort("command"))
     builder.Connect(period_duty_port, scheduler.GetInputPort("period_duty"))
     builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("lift_request"))
     builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
@@ -163,7 +164,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
         wbc.GetOutputPort("joint_torque_commanded"), switch.GetInputPort("walking_torque")
     )
     builder.ExportOutput(switch.get_output_port(), ports.joint_torque_commanded)
-    builder.ExportOutput(command.get_output_port(), "command")
+    builder.ExportOutput(command.GetOutputPort("command"), "command")
     builder.ExportOutput(body_state, "body_state_estimate")
     builder.ExportOutput(rhythm, "rhythm")
     builder.ExportOutput(rhythm_vector.get_output_port(), "rhythm_vector")

@@ -121,9 +121,17 @@ def test_schedule_reads_the_table_at_the_commanded_speed(robot):
     schedule = PeriodDutySchedule(robot, table)
     context = schedule.CreateDefaultContext()
     port = schedule.GetInputPort("command")
+    target = schedule.GetInputPort("target")
     port.FixValue(context, [0.3, 0.0, 0.0])
+    target.FixValue(context, [0.3, 0.0, 0.0])
     period, duty = schedule.GetOutputPort("period_duty").Eval(context)
     expected = table.at_speed(0.3)
     assert (period, duty) == pytest.approx(expected[:2])
+    target.FixValue(context, [0.5, 0.0, 0.0])  # speeding up: the pair for 0.5 m/s
+    assert tuple(schedule.GetOutputPort("period_duty").Eval(context)) == pytest.approx(
+        table.at_speed(0.5)[:2]
+    )
+    target.FixValue(context, [0.0, 0.0, 0.0])  # slowing down: the current speed's pair
+    assert tuple(schedule.GetOutputPort("period_duty").Eval(context)) == pytest.approx(expected[:2])
     port.FixValue(context, [0.0, 0.0, 0.0])  # standing still: the slowest entry, flagged
     assert schedule.GetOutputPort("clamped").Eval(context)[0] == 1.0

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from smartgait.scenario import CommandConfig, validate_velocity_command
 
@@ -52,9 +52,11 @@ class VelocityCommandSource(LeafSystem):
 
     ::
 
-                              +-----------------------+
-                              | VelocityCommandSource |--> command (3)
-                              +-----------------------+
+                              +-----------------------+--> command (3)
+                              | VelocityCommandSource |
+                              +-----------------------+--> target (3)
+
+    ``target`` is the unshaped target the command is moving toward.
     """
 
     def __init__(
@@ -74,6 +76,11 @@ class VelocityCommandSource(LeafSystem):
         self._step = np.asarray(config.max_acceleration, float) * period
         self._state = self.DeclareDiscreteState(3)
         self.DeclareStateOutputPort("command", self._state)
+        self.DeclareVectorOutputPort(
+            "target",
+            BasicVector(3),
+            lambda context, output: output.SetFromVector(self.target(context.get_time())),
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def target(self, t: float) -> np.ndarray:

@@ -322,6 +322,10 @@ class WholeBodyController(LeafSystem):
         selector[:, self._v_base : self._v_base + 6] = np.eye(6)
         add_task(selector, np.concatenate([angular, linear]), cfg.body_weight)
         Q[np.diag_indices(n)] += 2.0 * cfg.regularization
+        # Torques cost energy: weigh them apart, so that among the force distributions
+        # that track equally well the controller picks the one needing least torque.
+        torques = np.arange(nv + 3 * nl, n)
+        Q[torques, torques] += 2.0 * cfg.torque_weight
 
         self._dynamics.evaluator().UpdateCoefficients(A_eq, b_eq)
         self._bounds.evaluator().UpdateLowerBound(lower)

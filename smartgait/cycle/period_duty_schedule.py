@@ -18,14 +18,20 @@ def turning_radius(robot: RobotDescription) -> float:
 class PeriodDutySchedule(LeafSystem):
     """Period and duty from the table at the commanded speed.
 
-    The speed is |(vx, vy)| plus |yaw rate| x turning_radius. Outside the table's speeds
-    the nearest end's pair is used (``clamped`` output = 1). The command is already
-    rate-limited, so the pair changes smoothly, and the scheduler changes rates only.
+    The speed is |(vx, vy)| plus |yaw rate| x turning_radius, taken as the larger of the
+    current command's and the target's. The table's pairs assume a constant speed; its
+    long stances at low speed would let a leg run out of reach while the robot speeds
+    up, so when accelerating the pair for the speed being accelerated to is used (its
+    stance is shorter); when slowing down the current speed's pair is used, whose stroke
+    only shrinks as the robot slows. Outside the table's speeds the nearest end's pair is
+    used (``clamped`` output = 1). The command is rate-limited, so the pair changes
+    smoothly, and the scheduler changes rates only.
 
     ::
 
                           +--------------------+--> period_duty (2)
-        command (3) ----->| PeriodDutySchedule |
+        command (3) ----->|                    |
+        target (3) ------>| PeriodDutySchedule |
                           +--------------------+--> clamped (1)
     """
 
@@ -35,12 +41,20 @@ class PeriodDutySchedule(LeafSystem):
         self._table = table
         self._radius = turning_radius(robot)
         self._command = self.DeclareVectorInputPort("command", 3)
+        self._target = self.DeclareVectorInputPort("target", 3)
         self.DeclareVectorOutputPort("period_duty", BasicVector(2), self._calc)
         self.DeclareVectorOutputPort("clamped", BasicVector(1), self._calc_clamped)
 
+    def equivalent_speed(self, command) -> float:
+        vx, vy, wz = np.nan_to_num(np.asarray(command, float))
+        return float(np.hypot(vx, vy) + abs(wz) * self._radius)
+
     def _lookup(self, context):
-        vx, vy, wz = np.nan_to_num(self._command.Eval(context))
-        return self._table.at_speed(float(np.hypot(vx, vy) + abs(wz) * self._radius))
+        speed = max(
+            self.equivalent_speed(self._command.Eval(context)),
+            self.equivalent_speed(self._target.Eval(context)),
+        )
+        return self._table.at_speed(speed)
 
     def _calc(self, context, output) -> None:
         period, duty, _ = self._lookup(context)
