@@ -27,6 +27,7 @@ from smartgait.cycle.table import (  # noqa: E402
     PeriodDutyGrid,
     PeriodDutyTable,
     _walking_cost,
+    cell_tasks,
     evaluate_cell,
     save_table,
     summarize,
@@ -43,9 +44,7 @@ def build(
     dask_scheduler=None,
     show_progress=True,
 ) -> dict:
-    tasks = [
-        (robot_location, s, t, d) for s in grid.speeds for t in grid.periods for d in grid.duties
-    ]
+    tasks = cell_tasks(robot_location, grid)
     executor = make_executor(dask_scheduler, workers)
     start = time.perf_counter()
     stream = executor.map_unordered(evaluate_cell, tasks)
@@ -76,25 +75,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dask-scheduler", metavar="ADDRESS")
     default = PeriodDutyGrid()
     parser.add_argument("--speeds", type=float, nargs="+", default=list(default.speeds))
+    parser.add_argument(
+        "--lateral-speeds", type=float, nargs="+", default=list(default.lateral_speeds)
+    )
     parser.add_argument("--periods", type=float, nargs="+", default=list(default.periods))
     parser.add_argument("--duties", type=float, nargs="+", default=list(default.duties))
     args = parser.parse_args(argv)
-    grid = PeriodDutyGrid(tuple(args.speeds), tuple(args.periods), tuple(args.duties))
+    grid = PeriodDutyGrid(
+        tuple(args.speeds), tuple(args.lateral_speeds), tuple(args.periods), tuple(args.duties)
+    )
     table = build(args.robot, grid, workers=args.workers, dask_scheduler=args.dask_scheduler)
     robot = RobotDescription.load(args.robot)
     output = args.output or PeriodDutyTable.default_path(robot)
     save_table(output, table)
-    print("speed  period  duty   cost rate   1% region: period, duty")
-    for row in table["speeds"]:
-        if "optimum" not in row:
-            print(f"{row['speed']:.2f}   infeasible ({', '.join(row['infeasible_reasons'])})")
-            continue
-        o = row["optimum"]
-        print(
-            f"{row['speed']:.2f}   {o['period']:.3f}   {o['duty']:.3f}  {o['cost_rate']:9.2f}"
-            f"   [{o['region']['period'][0]:.2f}, {o['region']['period'][1]:.2f}], "
-            f"[{o['region']['duty'][0]:.3f}, {o['region']['duty'][1]:.3f}]"
-        )
+    for key, title in (("speeds", "forward"), ("lateral", "sideways")):
+        print(f"{title}: speed  period  duty   cost rate   1% region: period, duty")
+        for row in table[key]:
+            if "optimum" not in row:
+                print(f"  {row['speed']:.2f}   infeasible ({', '.join(row['infeasible_reasons'])})")
+                continue
+            o = row["optimum"]
+            print(
+                f"  {row['speed']:.2f}   {o['period']:.3f}   {o['duty']:.3f}  {o['cost_rate']:9.2f}"
+                f"   [{o['region']['period'][0]:.2f}, {o['region']['period'][1]:.2f}], "
+                f"[{o['region']['duty'][0]:.3f}, {o['region']['duty'][1]:.3f}]"
+            )
     m = table["metadata"]
     print(
         f"wrote {output}: {m['cells']} cells; maps {m['maps_wall_time_s']:.0f} s, "
@@ -103,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.plots:
         print(f"wrote {plot_cost_maps(table, args.plots / 'cost_maps.png')}")
+        print(f"wrote {plot_cost_maps(table, args.plots / 'cost_maps_lateral.png', 'lateral')}")
         print(f"wrote {plot_optimum_vs_speed(table, args.plots / 'optimum_vs_speed.png')}")
     return 0
 

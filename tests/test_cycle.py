@@ -94,16 +94,20 @@ def test_stored_table_regenerates_one_speed(robot):
     rebuilt = build(
         ROBOT,
         PeriodDutyGrid(
-            speeds=(speed,), periods=tuple(grid["periods"]), duties=tuple(grid["duties"])
+            speeds=(speed,),
+            lateral_speeds=(speed,),
+            periods=tuple(grid["periods"]),
+            duties=tuple(grid["duties"]),
         ),
         workers=2,
         show_progress=False,
     )
-    new = rebuilt["speeds"][0]["optimum"]
-    old = next(s for s in stored.data["speeds"] if abs(s["speed"] - speed) < 1e-9)["optimum"]
-    assert new["period"] == pytest.approx(old["period"], abs=1e-4)
-    assert new["duty"] == pytest.approx(old["duty"], abs=1e-4)
-    assert new["cost_rate"] == pytest.approx(old["cost_rate"], rel=1e-6)
+    for key in ("speeds", "lateral"):
+        new = rebuilt[key][0]["optimum"]
+        old = next(s for s in stored.data[key] if abs(s["speed"] - speed) < 1e-9)["optimum"]
+        assert new["period"] == pytest.approx(old["period"], abs=1e-4)
+        assert new["duty"] == pytest.approx(old["duty"], abs=1e-4)
+        assert new["cost_rate"] == pytest.approx(old["cost_rate"], rel=1e-6)
 
 
 def test_table_for_another_library_is_refused(robot, tmp_path):
@@ -133,5 +137,11 @@ def test_schedule_reads_the_table_at_the_commanded_speed(robot):
     )
     target.FixValue(context, [0.0, 0.0, 0.0])  # slowing down: the current speed's pair
     assert tuple(schedule.GetOutputPort("period_duty").Eval(context)) == pytest.approx(expected[:2])
+    target.FixValue(context, [0.0, 0.2, 0.0])  # sideways: the lateral pair
+    port.FixValue(context, [0.0, 0.2, 0.0])
+    assert tuple(schedule.GetOutputPort("period_duty").Eval(context)) == pytest.approx(
+        table.at(0.2, 1.0)[:2]
+    )
+    target.FixValue(context, [0.0, 0.0, 0.0])
     port.FixValue(context, [0.0, 0.0, 0.0])  # standing still: the slowest entry, flagged
     assert schedule.GetOutputPort("clamped").Eval(context)[0] == 1.0

@@ -19,7 +19,9 @@ class PeriodDutySchedule(LeafSystem):
     """Period and duty from the table at the commanded speed.
 
     The speed is |(vx, vy)| plus |yaw rate| x turning_radius, taken as the larger of the
-    current command's and the target's. The table's pairs assume a constant speed; its
+    current command's and the target's; the forward and sideways pairs of the table are
+    blended by the command's sideways share |vy| / (|vx| + |vy|) (turning counts as
+    forward). The table's pairs assume a constant speed; its
     long stances at low speed would let a leg run out of reach while the robot speeds
     up, so when accelerating the pair for the speed being accelerated to is used (its
     stance is shorter); when slowing down the current speed's pair is used, whose stroke
@@ -45,16 +47,18 @@ class PeriodDutySchedule(LeafSystem):
         self.DeclareVectorOutputPort("period_duty", BasicVector(2), self._calc)
         self.DeclareVectorOutputPort("clamped", BasicVector(1), self._calc_clamped)
 
-    def equivalent_speed(self, command) -> float:
+    def equivalent_speed(self, command) -> tuple[float, float]:
+        """(speed, sideways share) of a command: |(vx, vy)| + |yaw rate| x radius."""
         vx, vy, wz = np.nan_to_num(np.asarray(command, float))
-        return float(np.hypot(vx, vy) + abs(wz) * self._radius)
+        speed = float(np.hypot(vx, vy) + abs(wz) * self._radius)
+        share = float(abs(vy) / (abs(vx) + abs(vy))) if abs(vx) + abs(vy) > 1e-9 else 0.0
+        return speed, share
 
     def _lookup(self, context):
-        speed = max(
-            self.equivalent_speed(self._command.Eval(context)),
-            self.equivalent_speed(self._target.Eval(context)),
-        )
-        return self._table.at_speed(speed)
+        current = self.equivalent_speed(self._command.Eval(context))
+        target = self.equivalent_speed(self._target.Eval(context))
+        speed, share = max(current, target)
+        return self._table.at(speed, share)
 
     def _calc(self, context, output) -> None:
         period, duty, _ = self._lookup(context)

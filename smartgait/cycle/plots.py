@@ -15,10 +15,11 @@ from matplotlib.colors import LogNorm  # noqa: E402
 from smartgait.visualization.gait_plot import save_figure  # noqa: E402
 
 
-def plot_cost_maps(table: dict, path: Path) -> Path:
+def plot_cost_maps(table: dict, path: Path, key: str = "speeds") -> Path:
+    """One map per speed of ``key`` (``speeds``: forward, ``lateral``: sideways)."""
     grid = table["metadata"]["grid"]
     periods, duties = np.asarray(grid["periods"]), np.asarray(grid["duties"])
-    rows = table["speeds"]
+    rows = table[key]
     columns = 5
     fig, axes = plt.subplots(
         int(np.ceil(len(rows) / columns)),
@@ -42,7 +43,7 @@ def plot_cost_maps(table: dict, path: Path) -> Path:
         if "optimum" in row:
             o = row["optimum"]
             ax.plot(o["duty"], o["period"], "r*", markersize=10)
-        ax.set_title(f"{row['speed']:.1f} m/s")
+        ax.set_title(f"{row['speed']:.1f} m/s" + (" sideways" if key == "lateral" else ""))
         ax.set_xlabel("duty")
         ax.set_ylabel("period [s]")
     for ax in list(axes.flat)[len(rows) :]:

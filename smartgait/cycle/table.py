@@ -26,7 +26,7 @@ from smartgait.robot.description import RobotDescription
 from smartgait.swing.library import SwingLibrary, leg_model_hash
 
 TABLE_FILE = "period_duty_table.json"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 BUILD_COMMAND = "python diagrams/build_period_duty_table.py"
 REGION_TOLERANCE = 0.01  # the adjustment region: within 1% of the optimum
 
@@ -38,6 +38,7 @@ class StaleTableError(RuntimeError):
 @dataclasses.dataclass(frozen=True)
 class PeriodDutyGrid:
     speeds: tuple[float, ...] = tuple(np.round(np.arange(0.1, 1.01, 0.1), 6))
+    lateral_speeds: tuple[float, ...] = tuple(np.round(np.arange(0.1, 0.501, 0.1), 6))
     periods: tuple[float, ...] = tuple(np.round(np.arange(0.3, 1.201, 0.05), 6))
     duties: tuple[float, ...] = tuple(np.round(np.arange(0.5, 0.901, 0.025), 6))
 
@@ -48,11 +49,27 @@ def _walking_cost(robot_location: str) -> WalkingCost:
     return WalkingCost(robot, SwingLibrary.load(robot))
 
 
+DIRECTIONS = {"forward": (1.0, 0.0), "lateral": (0.0, 1.0)}
+
+
+def cell_tasks(robot_location: str, grid: PeriodDutyGrid) -> list[tuple]:
+    """Every (direction, speed, period, duty) of the maps."""
+    tasks = []
+    for direction, speeds in (("forward", grid.speeds), ("lateral", grid.lateral_speeds)):
+        for speed in speeds:
+            for period in grid.periods:
+                for duty in grid.duties:
+                    tasks.append((robot_location, direction, speed, period, duty))
+    return tasks
+
+
 def evaluate_cell(task: tuple) -> dict:
-    """One map cell (module-level, for process pools and Dask): forward walking."""
-    robot_location, speed, period, duty = task
-    cost = _walking_cost(robot_location).evaluate((speed, 0.0), period, duty)
+    """One map cell (module-level, for process pools and Dask)."""
+    robot_location, direction, speed, period, duty = task
+    ux, uy = DIRECTIONS[direction]
+    cost = _walking_cost(robot_location).evaluate((speed * ux, speed * uy), period, duty)
     return {
+        "direction": direction,
         "speed": speed,
         "period": period,
         "duty": duty,
@@ -63,7 +80,9 @@ def evaluate_cell(task: tuple) -> dict:
     }
 
 
-def refine(walking: WalkingCost, speed: float, periods, duties, costs: np.ndarray) -> dict:
+def refine(
+    walking: WalkingCost, velocity: tuple[float, float], periods, duties, costs: np.ndarray
+) -> dict:
     """The optimum over continuous (T, duty) near the best grid cell."""
     i, j = np.unravel_index(np.nanargmin(np.where(np.isfinite(costs), costs, np.nan)), costs.shape)
     best = {
@@ -120,11 +139,42 @@ def refine(walking: WalkingCost, speed: float, periods, duties, costs: np.ndarra
         return best
     z = result.GetSolution(x)
     period, duty = float(t0 + z[0] * ts), float(d0 + z[1] * ds)
-    refined = walking.evaluate((speed, 0.0), period, duty)
+    refined = walking.evaluate(velocity, period, duty)
     best["refine_status"] = result.get_solution_result().name
     if refined.feasible and refined.cost_rate < best["cost_rate"]:
         best.update(period=period, duty=duty, cost_rate=float(refined.cost_rate), refined=True)
     return best
+
+
+def _optimum_at(
+    walking: WalkingCost, direction: str, speed: float, periods, duties, cells: list[dict]
+) -> dict:
+    """The map, refined optimum and 1% region of one direction and speed."""
+    costs = np.full((len(periods), len(duties)), np.inf)
+    reasons = set()
+    for c in cells:
+        if c["direction"] == direction and abs(c["speed"] - speed) < 1e-9:
+            a = int(np.argmin(np.abs(periods - c["period"])))
+            b = int(np.argmin(np.abs(duties - c["duty"])))
+            costs[a, b] = c["cost_rate"] if c["feasible"] else np.inf
+            if not c["feasible"]:
+                reasons.add(c["reason"].split(":")[-1].strip())
+    entry = {
+        "speed": float(speed),
+        "costs": np.where(np.isfinite(costs), costs, None).tolist(),
+        "infeasible_reasons": sorted(reasons),
+    }
+    if np.any(np.isfinite(costs)):
+        ux, uy = DIRECTIONS[direction]
+        optimum = refine(walking, (speed * ux, speed * uy), periods, duties, costs)
+        near = np.isfinite(costs) & (costs <= (1 + REGION_TOLERANCE) * optimum["cost_rate"])
+        a, b = np.nonzero(near)
+        optimum["region"] = {
+            "period": [float(periods[a].min()), float(periods[a].max())],
+            "duty": [float(duties[b].min()), float(duties[b].max())],
+        }
+        entry["optimum"] = optimum
+    return entry
 
 
 def summarize(
@@ -134,46 +184,24 @@ def summarize(
     walking: WalkingCost,
     build_info: dict,
 ) -> dict:
-    """Maps, optimum, adjustment region and metadata from evaluated cells."""
+    """Maps, optima, adjustment regions and metadata from evaluated cells, forward
+    (``speeds``) and sideways (``lateral``)."""
     periods, duties = np.asarray(grid.periods), np.asarray(grid.duties)
-    speeds = []
-    for speed in grid.speeds:
-        costs = np.full((len(periods), len(duties)), np.inf)
-        reasons = {}
-        for c in cells:
-            if abs(c["speed"] - speed) < 1e-9:
-                a = int(np.argmin(np.abs(periods - c["period"])))
-                b = int(np.argmin(np.abs(duties - c["duty"])))
-                costs[a, b] = c["cost_rate"] if c["feasible"] else np.inf
-                if not c["feasible"]:
-                    reasons[c["reason"].split(":")[-1].strip()] = True
-        entry = {
-            "speed": float(speed),
-            "costs": np.where(np.isfinite(costs), costs, None).tolist(),
-            "infeasible_reasons": sorted(reasons),
-        }
-        if np.any(np.isfinite(costs)):
-            optimum = refine(walking, speed, periods, duties, costs)
-            near = np.isfinite(costs) & (costs <= (1 + REGION_TOLERANCE) * optimum["cost_rate"])
-            a, b = np.nonzero(near)
-            optimum["region"] = {
-                "period": [float(periods[a].min()), float(periods[a].max())],
-                "duty": [float(duties[b].min()), float(duties[b].max())],
-            }
-            entry["optimum"] = optimum
-        speeds.append(entry)
-    library = walking.library
+    forward = [_optimum_at(walking, "forward", v, periods, duties, cells) for v in grid.speeds]
+    lateral = [
+        _optimum_at(walking, "lateral", v, periods, duties, cells) for v in grid.lateral_speeds
+    ]
     metadata = {
         "format_version": FORMAT_VERSION,
         "robot": robot.name,
         "gait": "tripod",
         "grid": {k: list(v) for k, v in dataclasses.asdict(grid).items()},
         "leg_hashes": {leg: leg_model_hash(robot, leg) for leg in robot.leg_names},
-        "swing_library": library.identity(),
+        "swing_library": walking.library.identity(),
         "compared": "cost rate J_st / T at a fixed speed",
         **build_info,
     }
-    return {"metadata": metadata, "speeds": speeds}
+    return {"metadata": metadata, "speeds": forward, "lateral": lateral}
 
 
 def save_table(path: Path, data: dict) -> Path:
@@ -182,16 +210,21 @@ def save_table(path: Path, data: dict) -> Path:
 
 
 class PeriodDutyTable:
-    """The optimum period and duty against speed, checked against the robot."""
+    """The optimum period and duty against speed, forward and sideways, checked against
+    the robot."""
 
     def __init__(self, data: dict):
         self.data = data
-        rows = [s for s in data["speeds"] if "optimum" in s]
-        if not rows:
-            raise ValueError("the period & duty table has no feasible speed")
-        self.speeds = np.array([s["speed"] for s in rows])
-        self.periods = np.array([s["optimum"]["period"] for s in rows])
-        self.duties = np.array([s["optimum"]["duty"] for s in rows])
+        self._curves = {}
+        for key in ("speeds", "lateral"):
+            rows = [s for s in data.get(key, []) if "optimum" in s]
+            if not rows:
+                raise ValueError(f"the period & duty table has no feasible {key} entry")
+            self._curves[key] = tuple(
+                np.array([row["optimum"][k] if k != "speed" else row[k] for row in rows])
+                for k in ("speed", "period", "duty")
+            )
+        self.speeds, self.periods, self.duties = self._curves["speeds"]
 
     @staticmethod
     def default_path(robot: RobotDescription) -> Path:
@@ -226,10 +259,26 @@ class PeriodDutyTable:
             )
         return PeriodDutyTable(data)
 
+    def _at(self, key: str, speed: float) -> tuple[float, float, bool]:
+        speeds, periods, duties = self._curves[key]
+        clamped = bool(speed < speeds[0] or speed > speeds[-1])
+        return (
+            float(np.interp(speed, speeds, periods)),
+            float(np.interp(speed, speeds, duties)),
+            clamped,
+        )
+
     def at_speed(self, speed: float) -> tuple[float, float, bool]:
-        """(period, duty, clamped) at a speed; outside the table's speeds the nearest
-        end's values are used and ``clamped`` says so."""
-        clamped = bool(speed < self.speeds[0] or speed > self.speeds[-1])
-        period = float(np.interp(speed, self.speeds, self.periods))
-        duty = float(np.interp(speed, self.speeds, self.duties))
-        return period, duty, clamped
+        """(period, duty, clamped) walking forward at a speed; outside the table's speeds
+        the nearest end's values are used and ``clamped`` says so."""
+        return self._at("speeds", speed)
+
+    def at(self, speed: float, lateral_share: float) -> tuple[float, float, bool]:
+        """(period, duty, clamped) at a speed whose share ``lateral_share`` in [0, 1] is
+        sideways: the forward and sideways pairs blended by that share."""
+        w = float(np.clip(lateral_share, 0.0, 1.0))
+        t_f, d_f, c_f = self._at("speeds", speed)
+        if w == 0.0:
+            return t_f, d_f, c_f
+        t_l, d_l, c_l = self._at("lateral", speed)
+        return (1 - w) * t_f + w * t_l, (1 - w) * d_f + w * d_l, c_f or c_l
