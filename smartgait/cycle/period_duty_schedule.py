@@ -9,6 +9,35 @@ from smartgait.cycle.table import PeriodDutyTable
 from smartgait.robot.description import RobotDescription
 
 
+STROKE_DIRECTIONS = 72
+STROKE_MARGIN = 0.0
+"""How far [m] inside the reach the stroke keeps: 0, as in the walking cost that made the
+table, so that straight walking at the table's own pairs is never capped."""
+
+
+def stance_stroke_limits(robot: RobotDescription) -> dict[str, np.ndarray]:
+    """leg -> the longest stance stroke [m] centred on the nominal foothold, for each of
+    STROKE_DIRECTIONS horizontal directions of the foot's motion (in the BCS)."""
+    limits = {}
+    nominal = robot.standing_feet_lcs()
+    for leg in robot.leg_names:
+        kin, p0 = robot.legs[leg], nominal[leg]
+        strokes = np.zeros(STROKE_DIRECTIONS)
+        for k, angle in enumerate(np.linspace(0, 2 * np.pi, STROKE_DIRECTIONS, endpoint=False)):
+            u = np.array([np.cos(angle), np.sin(angle), 0.0])
+            low, high = 0.0, 1.0
+            for _ in range(30):  # bisection on the stroke length
+                mid = 0.5 * (low + high)
+                ends = (p0 + 0.5 * mid * u, p0 - 0.5 * mid * u)
+                if all(kin.in_workspace(e, STROKE_MARGIN) for e in ends):
+                    low = mid
+                else:
+                    high = mid
+            strokes[k] = low
+        limits[leg] = strokes
+    return limits
+
+
 def turning_radius(robot: RobotDescription) -> float:
     """Mean distance of the nominal footholds from the body centre: a yaw rate w moves
     the feet like a translation of w times this (the paper's equivalent translation)."""
@@ -27,7 +56,10 @@ class PeriodDutySchedule(LeafSystem):
     stance is shorter); when slowing down the current speed's pair is used, whose stroke
     only shrinks as the robot slows. Outside the table's speeds the nearest end's pair is
     used (``clamped`` output = 1). The command is rate-limited, so the pair changes
-    smoothly, and the scheduler changes rates only.
+    smoothly, and the scheduler changes rates only. Last, the stance time is capped so that
+    every foot's stroke (its speed over the ground, turning included, times the stance
+    time) fits its leg's reach in that direction (``max_stance_time``); a cap shortens
+    the period, keeps the duty, and raises ``clamped``.
 
     ::
 
@@ -42,6 +74,8 @@ class PeriodDutySchedule(LeafSystem):
         self.set_name("period_duty_schedule")
         self._table = table
         self._radius = turning_radius(robot)
+        self._strokes = stance_stroke_limits(robot)
+        self._footholds = robot.params.standing.footprint
         self._command = self.DeclareVectorInputPort("command", 3)
         self._target = self.DeclareVectorInputPort("target", 3)
         self.DeclareVectorOutputPort("period_duty", BasicVector(2), self._calc)
@@ -54,11 +88,37 @@ class PeriodDutySchedule(LeafSystem):
         share = float(abs(vy) / (abs(vx) + abs(vy))) if abs(vx) + abs(vy) > 1e-9 else 0.0
         return speed, share
 
+    def max_stance_time(self, command) -> float:
+        """The longest stance whose stroke fits every leg at this command: the table's
+        pairs are for straight walking, and a command that also turns or goes diagonally
+        moves some feet faster or in a shorter-reaching direction."""
+        vx, vy, wz = np.nan_to_num(np.asarray(command, float))
+        longest = np.inf
+        for leg, strokes in self._strokes.items():
+            x, y = self._footholds[leg]
+            foot = np.array([vx - wz * y, vy + wz * x])  # the foot's speed over the ground
+            speed = float(np.hypot(*foot))
+            if speed < 1e-6:
+                continue
+            angle = np.arctan2(foot[1], foot[0]) % (2 * np.pi)
+            k = angle / (2 * np.pi) * len(strokes)
+            i = int(k) % len(strokes)
+            frac = k - int(k)
+            stroke = (1 - frac) * strokes[i] + frac * strokes[(i + 1) % len(strokes)]
+            longest = min(longest, stroke / speed)
+        return longest
+
     def _lookup(self, context):
-        current = self.equivalent_speed(self._command.Eval(context))
-        target = self.equivalent_speed(self._target.Eval(context))
-        speed, share = max(current, target)
-        return self._table.at(speed, share)
+        command = self._command.Eval(context)
+        target = self._target.Eval(context)
+        current = self.equivalent_speed(command)
+        aimed = self.equivalent_speed(target)
+        speed, share = max(current, aimed)
+        period, duty, clamped = self._table.at(speed, share)
+        longest = min(self.max_stance_time(command), self.max_stance_time(target))
+        if duty * period > longest:  # shorten the period, keep the duty
+            period, clamped = longest / duty, True
+        return period, duty, clamped
 
     def _calc(self, context, output) -> None:
         period, duty, _ = self._lookup(context)
