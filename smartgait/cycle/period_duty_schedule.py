@@ -8,7 +8,6 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from smartgait.cycle.table import PeriodDutyTable
 from smartgait.robot.description import RobotDescription
 
-
 STROKE_DIRECTIONS = 72
 STROKE_MARGIN = 0.0
 """How far [m] inside the reach the stroke keeps: 0, as in the walking cost that made the
