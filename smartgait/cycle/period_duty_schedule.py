@@ -6,12 +6,13 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from smartgait.cycle.table import PeriodDutyTable
+from smartgait.cycle.walking_cost import STANCE_MARGIN
 from smartgait.robot.description import RobotDescription
 
 STROKE_DIRECTIONS = 72
-STROKE_MARGIN = 0.0
-"""How far [m] inside the reach the stroke keeps: 0, as in the walking cost that made the
-table, so that straight walking at the table's own pairs is never capped."""
+STROKE_MARGIN = STANCE_MARGIN
+"""The stroke keeps the same margin inside the reach as the walking cost that made the
+table, so straight walking at the table's own pairs is never capped."""
 
 
 def stance_stroke_limits(robot: RobotDescription) -> dict[str, np.ndarray]:

@@ -30,6 +30,9 @@ from smartgait.robot.description import RobotDescription
 from smartgait.swing.leg_dynamics import SwingLegDynamics
 from smartgait.swing.library import SwingLibrary
 
+STANCE_MARGIN = 0.02
+"""Stance feet keep this far [m] inside the leg's reach: at the very edge the knee is
+straight, the leg singular, and a walking controller cannot hold it there."""
 BALANCE_TOLERANCE = 1e-3
 """A support solution must balance the weight to this share of it."""
 
@@ -91,7 +94,7 @@ class WalkingCost:
                 u = (phase - (1.0 - duty)) / duty  # 0 at touch-down, 1 at lift-off
                 p = nominal[leg] + v * stance_time * (0.5 - u)
                 kin = robot.legs[leg]
-                if not kin.in_workspace(p):
+                if not kin.in_workspace(p, STANCE_MARGIN):
                     return self._infeasible(f"{leg} stance stroke leaves the workspace")
                 state = self.dynamics[leg].evaluate(p, -v, np.zeros(3))
                 q[robot.leg_slice(leg)] = state.q
