@@ -13,8 +13,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from smartgait.cli import make_argument_parser, scenario_from_args
-from smartgait.metrics import write_metrics
+from smartgait.cli import make_argument_parser, scenario_from_args, write_outputs
 from smartgait.scenario import BodyKick
 from smartgait.standing import run_stand
 
@@ -55,11 +54,7 @@ def main(argv: list[str] | None = None) -> int:
         f"max slip {m['slip']['max_m'] * 1e3:.1f} mm; "
         f"real-time factor {m['realtime_factor']:.2f}"
     )
-    if args.replay:
-        print(f"wrote replay {args.replay}")
-    if args.metrics:
-        write_metrics(m, args.metrics)
-        print(f"wrote metrics {args.metrics}")
+    write_outputs(args, m)
     return 1 if m["fell"] else 0
 
 

@@ -13,8 +13,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from smartgait.cli import make_argument_parser, scenario_from_args
-from smartgait.metrics import write_metrics
+from smartgait.cli import make_argument_parser, scenario_from_args, write_outputs
 from smartgait.robot.description import RobotDescription
 from smartgait.visualization.gait_plot import plot_gait
 from smartgait.walking import run_walk
@@ -59,11 +58,7 @@ def main(argv: list[str] | None = None) -> int:
             start=run.timing.walk_start,
         )
         print(f"wrote gait diagram {args.gait_plot}")
-    if args.replay:
-        print(f"wrote replay {args.replay}")
-    if args.metrics:
-        write_metrics(m, args.metrics)
-        print(f"wrote metrics {args.metrics}")
+    write_outputs(args, m)
     return 1 if m["fell"] else 0
 
 

@@ -44,3 +44,14 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
     except ScenarioError as e:
         print(f"error: bad scenario: {e}", file=sys.stderr)
         raise SystemExit(2) from None
+
+
+def write_outputs(args: argparse.Namespace, metrics: dict) -> None:
+    """Reports the replay and writes the metrics file, as the user asked on the command line."""
+    from smartgait.metrics import write_metrics
+
+    if args.replay:
+        print(f"wrote replay {args.replay}")
+    if args.metrics:
+        write_metrics(metrics, args.metrics)
+        print(f"wrote metrics {args.metrics}")

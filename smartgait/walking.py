@@ -64,9 +64,10 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
 
                  +--------------------------- controller ---------------------------+
                  | command_source --> body_planner -----------------------+          |
-                 |        |                                               v          |
+                 |        +----> period_duty_schedule (table) or fixed    |          |
+                 |        |                  | T, duty                    v          |
       joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+  |
-      imu_*   -->|        ^                  |  rhythm                             |  |
+      imu_*   -->|        ^                  |  rhythm     (swing library)        |  |
                  |        +------------------+                                     v  |
                  | standup_controller -------------------------------> torque_switch |--> torque
                  +-------------------------------------------------------------------+
