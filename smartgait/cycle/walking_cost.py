@@ -80,6 +80,11 @@ class WalkingCost:
             swing_total += float(cost)
         v = np.array([vx, vy, 0.0])
         nominal = robot.standing_feet_lcs()
+        for leg in robot.leg_names:  # both ends of every stance stroke must be in reach
+            for end in (0.5, -0.5):
+                p = nominal[leg] + v * stance_time * end
+                if not robot.legs[leg].in_workspace(p, STANCE_MARGIN):
+                    return self._infeasible(f"{leg} stance stroke leaves the workspace")
         stance_total, torque_sq = 0.0, 0.0
         dt = period / self.samples
         for k in range(self.samples):
