@@ -1,0 +1,172 @@
+"""The robot link's messages: robot state up, joint commands down (docs/hardware_protocol.md).
+
+Each message is one MessagePack map with a protocol version, a message type, a sequence
+number and a timestamp. ``decode_state`` and ``decode_command`` accept only well-formed
+messages of the current version with finite values of the right sizes; anything else
+raises ProtocolError naming what is wrong, so a receiver can count it and drop it rather
+than apply it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import msgpack
+import numpy as np
+
+PROTOCOL_VERSION = 1
+STATE = "state"
+COMMAND = "command"
+MODES = ("torque", "pd", "damping")
+
+
+class ProtocolError(ValueError):
+    """A message that must not be used: malformed, wrong version, NaN, wrong sizes."""
+
+
+@dataclasses.dataclass
+class RobotState:
+    """What the robot reports, joint vectors in the robot's joint order.
+
+    Attributes:
+        seq: sender's sequence number (increments by one per message).
+        stamp: sender's clock at sampling [s].
+        q, v, tau: joint angles [rad], speeds [rad/s], measured torques [N m].
+        imu_orientation: quaternion [w, x, y, z] of the IMU frame in the world.
+        imu_angular_velocity: gyroscope [rad/s], IMU frame.
+        imu_linear_acceleration: accelerometer (proper acceleration) [m/s^2], IMU frame.
+    """
+
+    seq: int
+    stamp: float
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+    imu_orientation: np.ndarray
+    imu_angular_velocity: np.ndarray
+    imu_linear_acceleration: np.ndarray
+
+
+@dataclasses.dataclass
+class JointCommand:
+    """What the controller sends.
+
+    Modes: ``torque`` applies ``tau_ff``; ``pd`` applies
+    tau_ff + kp (q - q_measured) + kd (qd - qd_measured) at the driver; ``damping`` applies
+    -kd qd_measured (the safe command: ``kd`` only is used).
+    """
+
+    seq: int
+    stamp: float
+    mode: str
+    tau_ff: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    kp: np.ndarray
+    kd: np.ndarray
+
+
+def _vector(value, size: int, name: str) -> list[float]:
+    array = np.asarray(value, float).ravel()
+    if array.shape != (size,):
+        raise ProtocolError(f"{name}: {array.size} values, expected {size}")
+    if not np.all(np.isfinite(array)):
+        raise ProtocolError(f"{name}: not finite ({array.tolist()})")
+    return array.tolist()
+
+
+def encode_state(state: RobotState, num_joints: int) -> bytes:
+    return msgpack.packb(
+        {
+            "version": PROTOCOL_VERSION,
+            "type": STATE,
+            "seq": int(state.seq),
+            "stamp": float(state.stamp),
+            "q": _vector(state.q, num_joints, "q"),
+            "v": _vector(state.v, num_joints, "v"),
+            "tau": _vector(state.tau, num_joints, "tau"),
+            "imu": {
+                "orientation": _vector(state.imu_orientation, 4, "imu.orientation"),
+                "angular_velocity": _vector(state.imu_angular_velocity, 3, "imu.angular_velocity"),
+                "linear_acceleration": _vector(
+                    state.imu_linear_acceleration, 3, "imu.linear_acceleration"
+                ),
+            },
+        }
+    )
+
+
+def encode_command(command: JointCommand, num_joints: int) -> bytes:
+    if command.mode not in MODES:
+        raise ProtocolError(f"mode {command.mode!r}: must be one of {', '.join(MODES)}")
+    return msgpack.packb(
+        {
+            "version": PROTOCOL_VERSION,
+            "type": COMMAND,
+            "seq": int(command.seq),
+            "stamp": float(command.stamp),
+            "mode": command.mode,
+            **{
+                name: _vector(getattr(command, name), num_joints, name)
+                for name in ("tau_ff", "q", "qd", "kp", "kd")
+            },
+        }
+    )
+
+
+def _unpack(data: bytes, kind: str) -> dict:
+    try:
+        message = msgpack.unpackb(data, raw=False, strict_map_key=True)
+    except Exception as e:  # msgpack raises several types for garbage
+        raise ProtocolError(f"not a MessagePack message ({type(e).__name__})") from None
+    if not isinstance(message, dict):
+        raise ProtocolError(f"expected a map, got {type(message).__name__}")
+    if message.get("version") != PROTOCOL_VERSION:
+        raise ProtocolError(
+            f"version {message.get('version')!r}, this side speaks {PROTOCOL_VERSION}"
+        )
+    if message.get("type") != kind:
+        raise ProtocolError(f"type {message.get('type')!r}, expected {kind!r}")
+    seq, stamp = message.get("seq"), message.get("stamp")
+    if not isinstance(seq, int) or isinstance(seq, bool) or seq < 0:
+        raise ProtocolError(f"seq {seq!r}: must be a non-negative integer")
+    if not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
+        raise ProtocolError(f"stamp {stamp!r}: must be a finite number")
+    return message
+
+
+def _field(message: dict, key: str, size: int, name: str | None = None) -> np.ndarray:
+    if key not in message:
+        raise ProtocolError(f"missing field {name or key!r}")
+    return np.asarray(_vector(message[key], size, name or key))
+
+
+def decode_state(data: bytes, num_joints: int) -> RobotState:
+    message = _unpack(data, STATE)
+    imu = message.get("imu")
+    if not isinstance(imu, dict):
+        raise ProtocolError("missing field 'imu'")
+    return RobotState(
+        seq=message["seq"],
+        stamp=float(message["stamp"]),
+        q=_field(message, "q", num_joints),
+        v=_field(message, "v", num_joints),
+        tau=_field(message, "tau", num_joints),
+        imu_orientation=_field(imu, "orientation", 4, "imu.orientation"),
+        imu_angular_velocity=_field(imu, "angular_velocity", 3, "imu.angular_velocity"),
+        imu_linear_acceleration=_field(imu, "linear_acceleration", 3, "imu.linear_acceleration"),
+    )
+
+
+def decode_command(data: bytes, num_joints: int) -> JointCommand:
+    message = _unpack(data, COMMAND)
+    mode = message.get("mode")
+    if mode not in MODES:
+        raise ProtocolError(f"mode {mode!r}: must be one of {', '.join(MODES)}")
+    return JointCommand(
+        seq=message["seq"],
+        stamp=float(message["stamp"]),
+        mode=mode,
+        **{name: _field(message, name, num_joints) for name in ("tau_ff", "q", "qd", "kp", "kd")},
+    )

@@ -1,0 +1,89 @@
+"""The robot link's messages: round trips, and rejection of anything malformed."""
+
+import msgpack
+import numpy as np
+import pytest
+
+from smartgait.hardware.protocol import (
+    JointCommand,
+    ProtocolError,
+    RobotState,
+    decode_command,
+    decode_state,
+    encode_command,
+    encode_state,
+)
+
+N = 18
+
+
+def state(seq=7):
+    rng = np.random.default_rng(seq)
+    return RobotState(
+        seq,
+        12.5,
+        rng.normal(size=N),
+        rng.normal(size=N),
+        rng.normal(size=N),
+        np.array([1.0, 0, 0, 0]),
+        rng.normal(size=3),
+        np.array([0, 0, 9.81]),
+    )
+
+
+def command(mode="pd"):
+    return JointCommand(
+        3, 1.25, mode, np.ones(N), np.zeros(N), np.zeros(N), np.full(N, 150.0), np.full(N, 2.5)
+    )
+
+
+def test_state_and_command_round_trip():
+    s = state()
+    back = decode_state(encode_state(s, N), N)
+    assert back.seq == s.seq and back.stamp == s.stamp
+    for name in (
+        "q",
+        "v",
+        "tau",
+        "imu_orientation",
+        "imu_angular_velocity",
+        "imu_linear_acceleration",
+    ):
+        np.testing.assert_array_equal(getattr(back, name), getattr(s, name))
+    c = decode_command(encode_command(command(), N), N)
+    assert c.mode == "pd" and c.kp[0] == 150.0
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        (b"\xc1garbage", "not a MessagePack message"),
+        (msgpack.packb([1, 2, 3]), "expected a map"),
+        (msgpack.packb({"version": 2, "type": "state"}), "version 2, this side speaks 1"),
+        (
+            msgpack.packb({"version": 1, "type": "command", "seq": 1, "stamp": 0.0}),
+            "type 'command', expected 'state'",
+        ),
+        (msgpack.packb({"version": 1, "type": "state", "seq": -1, "stamp": 0.0}), "seq -1"),
+    ],
+)
+def test_malformed_states_are_rejected(data, message):
+    with pytest.raises(ProtocolError, match=message):
+        decode_state(data, N)
+
+
+def test_nan_and_wrong_sizes_are_rejected_on_both_ends():
+    bad = state()
+    bad.q[4] = np.nan
+    with pytest.raises(ProtocolError, match="q: not finite"):
+        encode_state(bad, N)
+    message = msgpack.unpackb(encode_state(state(), N))
+    message["v"] = message["v"][:17]
+    with pytest.raises(ProtocolError, match="v: 17 values, expected 18"):
+        decode_state(msgpack.packb(message), N)
+    message = msgpack.unpackb(encode_command(command(), N))
+    message["tau_ff"][0] = float("inf")
+    with pytest.raises(ProtocolError, match="tau_ff: not finite"):
+        decode_command(msgpack.packb(message), N)
+    with pytest.raises(ProtocolError, match="mode 'brake'"):
+        encode_command(command("brake"), N)
