@@ -14,6 +14,8 @@ import sys
 from pathlib import Path
 
 from smartgait.cli import make_argument_parser, scenario_from_args, write_outputs
+from smartgait.control.standup_plan import planned_standup_duration
+from smartgait.robot.description import RobotDescription
 from smartgait.scenario import BodyKick
 from smartgait.standing import run_stand
 
@@ -34,13 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     scenario = scenario_from_args(args)
     if args.kick is not None:
-        from smartgait.control.standup_plan import StandUpPlan
-        from smartgait.robot.description import RobotDescription
-        from smartgait.robot.poses import named_pose
-
         robot = RobotDescription.load(scenario.robot)
-        start = named_pose(robot, scenario.initial_pose.kind).joint_positions
-        kick_time = StandUpPlan(robot, start).duration + KICK_DELAY
+        kick_time = planned_standup_duration(robot, scenario.initial_pose.kind) + KICK_DELAY
         scenario.disturbances.body_kicks.append(
             BodyKick(time=kick_time, direction=[0.0, 1.0, 0.0], impulse=args.kick)
         )

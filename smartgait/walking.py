@@ -17,7 +17,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from smartgait.control.body_planner import BodyTrajectoryPlanner
 from smartgait.control.commands import VelocityCommandSource
 from smartgait.control.standup import StandUpController
-from smartgait.control.standup_plan import StandUpPlan
+from smartgait.control.standup_plan import planned_standup_duration
 from smartgait.control.torque_switch import TorqueSwitch
 from smartgait.control.wbc import WholeBodyController
 from smartgait.cycle.period_duty_schedule import PeriodDutySchedule
@@ -28,7 +28,6 @@ from smartgait.gait.scheduler import GaitScheduler
 from smartgait.gait.swing_planner import OPTIMIZED, SwingPlanner
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
 from smartgait.robot.description import RobotDescription
-from smartgait.robot.poses import named_pose
 from smartgait.scenario import Scenario
 from smartgait.simulation import make_simulator, simulate
 from smartgait.station import MakeStation, StationPorts
@@ -52,8 +51,7 @@ class WalkTiming:
 
     @staticmethod
     def for_scenario(robot: RobotDescription, scenario: Scenario) -> WalkTiming:
-        start = named_pose(robot, scenario.initial_pose.kind).joint_positions
-        end = StandUpPlan(robot, start).duration
+        end = planned_standup_duration(robot, scenario.initial_pose.kind)
         return WalkTiming(end, end + HANDOVER_DELAY, end + WALK_DELAY)
 
 

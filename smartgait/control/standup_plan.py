@@ -69,6 +69,14 @@ class Reference:
     progress: float  # 0..1 within the segment
 
 
+def planned_standup_duration(robot: RobotDescription, pose_kind: str) -> float:
+    """Seconds the stand-up takes from a named start pose (``lying``, ``hanging``,
+    ``standing``) before the robot holds its stance."""
+    from smartgait.robot.poses import named_pose
+
+    return StandUpPlan(robot, named_pose(robot, pose_kind).joint_positions).duration
+
+
 class StandUpPlan:
     """A stand-up plan for ``robot`` starting from the joint angles ``q_start``."""
 

@@ -247,7 +247,7 @@ class WholeBodyController(LeafSystem):
         plant, cfg = self._plant, self.config
         nv, nl, n = self._nv, self._nl, self._n
         plant_context = self._plant_context_cache.Eval(context)
-        _, v = self._positions_velocities(context)
+        v = plant.GetVelocities(plant_context)  # the estimate, as the cache set it
         body = BodyState.from_vector(self._body_state.Eval(context))
         reference = self._body_reference.Eval(context)
         foot_reference = self._foot_reference.Eval(context).reshape(nl, FOOT_REFERENCE_SIZE)

@@ -27,7 +27,7 @@ import numpy as np
 
 from smartgait.robot.description import RobotDescription
 from smartgait.robot.single_leg import make_single_leg_plant
-from smartgait.swing.bezier import NUM_NODES
+from smartgait.swing.bezier import NUM_NODES, TwoSegmentBezier
 from smartgait.swing.optimization import CostWeights, SwingCost, SwingProblem, solve_swing
 
 LIBRARY_FILE = "swing_library.npz"
@@ -203,8 +203,6 @@ def solve_cell(task: tuple) -> dict:
             "mean_abs_torque": np.nan,
         }
     solution = solve_swing(robot, problem, solver=settings.solver, dynamics=cost.dynamics)
-    from smartgait.swing.bezier import TwoSegmentBezier
-
     curve = TwoSegmentBezier(solution.nodes, swing_time)
     return {
         "leg": leg,
