@@ -53,6 +53,15 @@ class LegRhythm:
     lift_off_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     lift_off_yaw: float = 0.0
 
+    def __deepcopy__(self, memo) -> LegRhythm:
+        # Drake copies abstract state and values by deepcopy every tick: the generic
+        # deepcopy was a fifth of the controller's time.
+        copied = copy.copy(self)
+        copied.lift_off_position = self.lift_off_position.copy()
+        copied.touch_down_position = self.touch_down_position.copy()
+        copied.lift_off_velocity = self.lift_off_velocity.copy()
+        return copied
+
 
 @dataclasses.dataclass
 class GaitRhythm:
@@ -78,6 +87,11 @@ class GaitRhythm:
     lift_offs: int = 0
     touch_downs: int = 0
     refused_lifts: int = 0
+
+    def __deepcopy__(self, memo) -> GaitRhythm:
+        copied = copy.copy(self)
+        copied.legs = {leg: copy.deepcopy(rhythm) for leg, rhythm in self.legs.items()}
+        return copied
 
     def stance_mask(self, leg_names) -> np.ndarray:
         return np.array([not self.legs[leg].swinging for leg in leg_names])

@@ -17,14 +17,19 @@ FALLBACK_FAMILY = "cycloid"
 """Used for a swing the library does not cover (reported on ``library_fallback``)."""
 
 
-def library_swing_reference(nodes, leg_rhythm: LegRhythm, duration: float, s: float):
-    """A library curve (LCS) placed in the WCS between the actual lift-off and touch-down
-    points (paper eq. 10, with the body moving at the commanded velocity).
+CURVE_CACHE_SIZE = 256
+
+
+def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: float):
+    """A library curve (LCS; its nodes or a TwoSegmentBezier) placed in the WCS between
+    the actual lift-off and touch-down points (paper eq. 10, with the body moving at the
+    commanded velocity).
 
     The LCS curve plus the body's travel gives the WCS curve, at rest at both ends; the
     difference between where it ends and the planned touch-down is blended in with
     3 s^2 - 2 s^3, whose zero end slopes keep both ends at rest."""
-    curve = TwoSegmentBezier(nodes, duration)
+    if not isinstance(curve, TwoSegmentBezier):
+        curve = TwoSegmentBezier(curve, duration)
     t = s * duration
     p_l, v_l, a_l = curve.evaluate(t)
     p_l0 = curve.position(0.0)
@@ -72,6 +77,9 @@ class SwingPlanner(LeafSystem):
         self._kind = kind
         self._height = step_height
         self._library = library
+        # Library curves by (leg, vx, vy, T_sw, duty): a swing's query is the same on
+        # every tick, and the interpolation is the planner's largest cost.
+        self._curves: dict[tuple, tuple] = {}
         self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(GaitRhythm()))
         self.DeclareVectorOutputPort(
             "foot_reference", BasicVector(FOOT_REFERENCE_SIZE * len(self._legs)), self._calc
@@ -91,12 +99,11 @@ class SwingPlanner(LeafSystem):
     def _swing(self, leg: str, leg_rhythm: LegRhythm, duty: float):
         """(p, v, a, fell back to the cycloid)."""
         if self._kind == OPTIMIZED:
-            vx, vy = leg_rhythm.lift_off_velocity
-            nodes, _ = self._library.lookup(leg, vx, vy, leg_rhythm.swing_duration, duty)
-            if nodes is not None:
+            curve = self._library_curve(leg, leg_rhythm, duty)
+            if curve is not None:
                 return (
                     *library_swing_reference(
-                        nodes, leg_rhythm, leg_rhythm.swing_duration, leg_rhythm.progress
+                        curve, leg_rhythm, leg_rhythm.swing_duration, leg_rhythm.progress
                     ),
                     False,
                 )
@@ -112,6 +119,18 @@ class SwingPlanner(LeafSystem):
             self._height,
         )
         return p, v, a, self._kind == OPTIMIZED
+
+    def _library_curve(self, leg: str, leg_rhythm: LegRhythm, duty: float):
+        vx, vy = leg_rhythm.lift_off_velocity
+        key = (leg, float(vx), float(vy), float(leg_rhythm.swing_duration), float(duty))
+        if key not in self._curves:
+            if len(self._curves) >= CURVE_CACHE_SIZE:
+                self._curves.clear()
+            nodes, _ = self._library.lookup(leg, vx, vy, leg_rhythm.swing_duration, duty)
+            self._curves[key] = (
+                None if nodes is None else TwoSegmentBezier(nodes, leg_rhythm.swing_duration)
+            )
+        return self._curves[key]
 
     def _calc_references(self, context, value) -> None:
         rhythm: GaitRhythm = self._rhythm.Eval(context)
