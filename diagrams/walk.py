@@ -4,8 +4,12 @@
     python diagrams/walk.py --scenario diagrams/scenarios/walk_forward.yaml \
         --replay out/walk.html --metrics out/walk.json --gait-plot out/gait.png
     python diagrams/walk.py --scenario diagrams/scenarios/stroll.yaml --replay out/stroll.html
+    python diagrams/walk.py --hardware --scenario diagrams/scenarios/hardware_walk.yaml
 
-Prints the headline figures; --metrics writes all of them (README, "Metrics").
+Prints the headline figures; --metrics writes all of them (README, "Metrics"). With
+--hardware the controller drives the robot at ``hardware.*`` (the real one, or
+smartgait-bridge started first) and reports what the controller side knows; the robot's
+ground truth and replay are then the bridge's (its own --metrics and --replay).
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from pathlib import Path
 from smartgait.cli import make_argument_parser, scenario_from_args, write_outputs
 from smartgait.robot.description import RobotDescription
 from smartgait.visualization.gait_plot import plot_gait
-from smartgait.walking import run_walk
+from smartgait.walking import run_walk, run_walk_on_hardware
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 
@@ -29,8 +33,15 @@ def main(argv: list[str] | None = None) -> int:
         metavar="FILE.png",
         help="write the gait diagram (legs against time, swing and stance) here",
     )
+    parser.add_argument(
+        "--hardware",
+        action="store_true",
+        help="drive the robot over the link (MakeStation(hardware=True)) instead of the sim",
+    )
     args = parser.parse_args(argv)
     scenario = scenario_from_args(args)
+    if args.hardware:
+        return walk_on_hardware(args, scenario)
     run = run_walk(scenario, replay_path=args.replay)
     m = run.metrics
     v, c = m["mean_velocity_mps"], m["command"]
@@ -60,6 +71,30 @@ def main(argv: list[str] | None = None) -> int:
         print(f"wrote gait diagram {args.gait_plot}")
     write_outputs(args, m)
     return 1 if m["fell"] else 0
+
+
+def walk_on_hardware(args, scenario) -> int:
+    if args.replay or args.gait_plot:
+        print("error: --replay and --gait-plot need the simulation (the bridge has --replay)")
+        return 2
+    try:
+        m = run_walk_on_hardware(scenario)
+    except ConnectionError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
+    v, c, s = m["estimated_velocity_mps"], m["command"], m["station"]
+    print(
+        f"walked on the robot for {m['sim_time_s']:.2f} s of its clock "
+        f"({m['wall_time_s']:.1f} s wall); estimated velocity [{v[0]:.3f}, {v[1]:.3f}, "
+        f"{v[2]:.3f}] for command [{c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}]\n"
+        f"safety events {m['safety']['events']} (final mode {m['safety']['final_mode']}); "
+        f"states received {s['states_received']:.0f}, malformed {s['states_malformed']:.0f}, "
+        f"missed {s['states_missed']:.0f}; commands rejected {s['commands_rejected']:.0f}; "
+        f"damping sent {s['damping_sent']:.0f}; largest clock lag "
+        f"{1e3 * s['max_clock_lag_s']:.1f} ms"
+    )
+    write_outputs(args, m)
+    return 0 if m["safety"]["final_mode"] == "NORMAL" else 1
 
 
 if __name__ == "__main__":

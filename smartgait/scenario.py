@@ -115,7 +115,7 @@ class Disturbances:
     foot_drags: list[FootDrag] = dataclasses.field(default_factory=list)
 
 
-COMMAND_KINDS = ("constant", "profile", "stroll")
+COMMAND_KINDS = ("constant", "profile", "stroll", "remote")
 
 
 @dataclasses.dataclass
@@ -136,8 +136,9 @@ class CommandConfig:
 
     kind: str = "constant"
     """``constant`` (hold ``velocity``), ``profile`` (the segments of ``profile`` in turn,
-    then stop) or ``stroll`` (seeded random targets, a new one every
-    ``stroll_segment_time``)."""
+    then stop), ``stroll`` (seeded random targets, a new one every
+    ``stroll_segment_time``) or ``remote`` (velocity commands over ZeroMQ at
+    ``hardware.remote_command_endpoint``, e.g. from ``smartgait-teleop``)."""
     velocity: list[float] = _list(0.3, 0.0, 0.0)
     """The constant command [vx, vy, yaw rate]."""
     profile: list[CommandSegment] = dataclasses.field(default_factory=list)
@@ -208,6 +209,50 @@ class ControllerConfig:
     """The horizontal body position target stays within this of the estimate [m]."""
 
 
+@dataclasses.dataclass
+class HardwareConfig:
+    """The link to the robot (``MakeStation(hardware=True)``, docs/hardware_protocol.md).
+
+    Durations are robot-clock seconds. The robot clock runs at ``real_time_rate`` times
+    the wall clock: 1 on the real robot; the robot-side bridge can run the simulated
+    robot slower, for a controller that is not real-time on the machine at hand."""
+
+    state_endpoint: str = "tcp://127.0.0.1:5601"
+    """The robot publishes its state here (the robot binds, the controller connects)."""
+    command_endpoint: str = "tcp://127.0.0.1:5602"
+    """The robot takes joint commands here (the robot binds, the controller connects)."""
+    remote_command_endpoint: str = "tcp://127.0.0.1:5603"
+    """Remote velocity commands (``command.kind: remote``) arrive here (the controller
+    binds, a teleop connects)."""
+    state_timeout: float = 0.02
+    """A state older than this is a fault: damping goes out [s]."""
+    connect_timeout: float = 5.0
+    """How long to wait for the first state message [s]."""
+    healthy_messages_to_clear: int = 10
+    """Consecutive good states that clear a malformed-message fault."""
+    remote_command_timeout: float = 0.5
+    """A remote velocity command older than this is stale: the robot stops [s]."""
+    robot_command_timeout: float = 0.05
+    """The robot side applies damping when no command came for this long [s]."""
+    damping_gain: float = 2.5
+    """Joint damping of the safe command [N m s/rad]."""
+    real_time_rate: float = 1.0
+    """Robot clock / wall clock (1 on the real robot)."""
+    max_clock_lag: float = 0.1
+    """The controller is at fault when its clock falls this far behind the robot's [s]."""
+
+
+@dataclasses.dataclass
+class SafetyConfig:
+    """The controller's safety mode: what it does on a station fault or a stale
+    command, and when it resumes."""
+
+    damping_delay: float = 0.1
+    """A station fault that lasts this long turns standing still into damping [s]."""
+    resume_delay: float = 0.5
+    """Healthy this long before resuming [s]."""
+
+
 INITIAL_POSE_KINDS = ("standing", "lying", "hanging")
 
 
@@ -260,6 +305,8 @@ class Scenario:
     command: CommandConfig = dataclasses.field(default_factory=CommandConfig)
     gait: GaitConfig = dataclasses.field(default_factory=GaitConfig)
     controller: ControllerConfig = dataclasses.field(default_factory=ControllerConfig)
+    safety: SafetyConfig = dataclasses.field(default_factory=SafetyConfig)
+    hardware: HardwareConfig = dataclasses.field(default_factory=HardwareConfig)
     duration: float = 6.0
     """Simulated time [s]."""
     random_seed: int = 0
@@ -519,6 +566,31 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
     _positive(control.rate, "controller.rate")
     for name in ("body_kp", "body_kd"):
         _vector(getattr(control, name), 3, f"controller.{name}")
+    hardware = scenario.hardware
+    for name in ("state_endpoint", "command_endpoint", "remote_command_endpoint"):
+        endpoint = getattr(hardware, name)
+        if "://" not in endpoint:
+            raise ScenarioError(
+                f"hardware.{name} = {endpoint!r}: must be a ZeroMQ endpoint such as "
+                "tcp://127.0.0.1:5601"
+            )
+    for name in (
+        "state_timeout",
+        "connect_timeout",
+        "remote_command_timeout",
+        "robot_command_timeout",
+        "damping_gain",
+        "real_time_rate",
+        "max_clock_lag",
+    ):
+        _positive(getattr(hardware, name), f"hardware.{name}")
+    if hardware.healthy_messages_to_clear < 1:
+        raise ScenarioError(
+            f"hardware.healthy_messages_to_clear = {hardware.healthy_messages_to_clear}: "
+            "must be >= 1"
+        )
+    _non_negative(scenario.safety.damping_delay, "safety.damping_delay")
+    _non_negative(scenario.safety.resume_delay, "safety.resume_delay")
     pose = scenario.initial_pose
     if pose.kind not in INITIAL_POSE_KINDS:
         raise ScenarioError(

@@ -98,3 +98,41 @@ def run_stand(scenario: Scenario, replay_path: Path | None = None) -> StandRun:
     nominal = named_pose(robot, "standing").body_height
     metrics["standup"]["height_error_m"] = metrics["body_height"]["final_m"] - nominal
     return StandRun(metrics, record, diagram, plan.duration)
+
+
+def run_stand_on_hardware(scenario: Scenario) -> dict:
+    """The stand-up controller on the hardware station (the robot or smartgait-bridge) for
+    ``scenario.duration`` robot-clock seconds; returns the controller side's logs, as
+    name -> (times, samples): the measured joint angles, the station's fault code and
+    status (STATION_STATUS_FIELDS)."""
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from smartgait.station.hardware_station import run_realtime
+
+    robot = RobotDescription.load(scenario.robot)
+    ports = StationPorts(robot.name)
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario, hardware=True))
+    controller = builder.AddNamedSystem("standup_controller", StandUpController(robot))
+    for quantity in ("joint_position_measured", "joint_velocity_measured"):
+        builder.Connect(
+            station.GetOutputPort(getattr(ports, quantity)), controller.GetInputPort(quantity)
+        )
+    builder.Connect(
+        controller.GetOutputPort("joint_torque_commanded"),
+        station.GetInputPort(ports.joint_torque_commanded),
+    )
+    loggers = {
+        name: LogVectorOutput(station.GetOutputPort(getattr(ports, name)), builder, LOG_PERIOD)
+        for name in ("joint_position_measured", "station_fault", "station_status")
+    }
+    diagram = builder.Build()
+    simulator = make_simulator(diagram, scenario)
+    with station:
+        wall = run_realtime(simulator, station, scenario.duration)
+    context = simulator.get_context()
+    logs = {"wall_time_s": wall}
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    return logs

@@ -16,6 +16,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from smartgait.control.body_planner import BodyTrajectoryPlanner
 from smartgait.control.commands import VelocityCommandSource
+from smartgait.control.safety import SafetySupervisor
 from smartgait.control.standup import StandUpController
 from smartgait.control.standup_plan import planned_standup_duration
 from smartgait.control.torque_switch import TorqueSwitch
@@ -26,6 +27,7 @@ from smartgait.estimation.state_estimator import StateEstimator
 from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.gait.swing_planner import OPTIMIZED, SwingPlanner
+from smartgait.hardware.remote_command import RemoteCommandReceiver
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Scenario
@@ -80,11 +82,16 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     period = 1.0 / scenario.controller.rate
     gait = scenario.gait
     builder = DiagramBuilder()
-    command = builder.AddSystem(
-        VelocityCommandSource(
-            scenario.command, timing.walk_start, scenario.duration, period, scenario.random_seed
+    if scenario.command.kind == "remote":
+        command = builder.AddSystem(
+            RemoteCommandReceiver(scenario.command, scenario.hardware, timing.walk_start, period)
         )
-    )
+    else:
+        command = builder.AddSystem(
+            VelocityCommandSource(
+                scenario.command, timing.walk_start, scenario.duration, period, scenario.random_seed
+            )
+        )
     estimator = builder.AddSystem(StateEstimator(robot, period))
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
     scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, timing.walk_start))
@@ -104,6 +111,9 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     )
     standup = builder.AddSystem(StandUpController(robot))
     switch = builder.AddSystem(TorqueSwitch(robot.num_joints, timing.handover))
+    safety = builder.AddSystem(
+        SafetySupervisor(robot.num_joints, period, scenario.safety, scenario.hardware.damping_gain)
+    )
     if gait.period_duty == "table":
         table = PeriodDutyTable.load(robot, gait.period_duty_table or None, library)
         period_duty = builder.AddSystem(PeriodDutySchedule(robot, table))
@@ -136,7 +146,9 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
         estimator.GetInputPort("joint_velocity"),
         wbc.GetInputPort("joint_velocity"),
         standup.GetInputPort("joint_velocity_measured"),
+        safety.GetInputPort("joint_velocity"),
     )
+    export_input(ports.station_fault, safety.GetInputPort("station_fault"))
     export_input(ports.imu_orientation_measured, estimator.GetInputPort("imu_orientation"))
     export_input(
         ports.imu_angular_velocity_measured, estimator.GetInputPort("imu_angular_velocity")
@@ -162,7 +174,20 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     builder.Connect(
         wbc.GetOutputPort("joint_torque_commanded"), switch.GetInputPort("walking_torque")
     )
-    builder.ExportOutput(switch.get_output_port(), ports.joint_torque_commanded)
+    builder.Connect(switch.get_output_port(), safety.GetInputPort("torque"))
+    builder.Connect(
+        standup.GetOutputPort("joint_torque_commanded"), safety.GetInputPort("standup_torque")
+    )
+    builder.Connect(standup.GetOutputPort("status"), safety.GetInputPort("standup_status"))
+    builder.Connect(command.GetOutputPort("command_fresh"), safety.GetInputPort("command_fresh"))
+    builder.Connect(safety.GetOutputPort("walk_enable"), command.GetInputPort("enable"))
+    builder.Connect(safety.GetOutputPort("stand"), scheduler.GetInputPort("stand"))
+    builder.Connect(safety.GetOutputPort("standup_restart"), standup.GetInputPort("restart"))
+    builder.ExportOutput(
+        safety.GetOutputPort("joint_torque_commanded"), ports.joint_torque_commanded
+    )
+    builder.ExportOutput(safety.GetOutputPort("safety_status"), "safety_status")
+    builder.ExportOutput(command.GetOutputPort("command_fresh"), "command_fresh")
     builder.ExportOutput(command.GetOutputPort("command"), "command")
     builder.ExportOutput(body_state, "body_state_estimate")
     builder.ExportOutput(rhythm, "rhythm")
@@ -215,6 +240,96 @@ def build_walk_diagram(scenario: Scenario, meshcat=None):
     diagram = builder.Build()
     diagram.set_name("walk")
     return diagram, robot, timing, loggers
+
+
+def build_hardware_walk_diagram(scenario: Scenario):
+    """The controller on the hardware station (the real robot or smartgait-bridge), with
+    loggers on what the controller side knows (no ground truth here)."""
+    robot = RobotDescription.load(scenario.robot)
+    timing = WalkTiming.for_scenario(robot, scenario)
+    ports = StationPorts(robot.name)
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario, hardware=True))
+    controller = builder.AddNamedSystem("controller", MakeController(robot, scenario, timing))
+    for i in range(controller.num_input_ports()):
+        name = controller.get_input_port(i).get_name()
+        builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(
+        controller.GetOutputPort(ports.joint_torque_commanded),
+        station.GetInputPort(ports.joint_torque_commanded),
+    )
+    logs = {
+        name: LogVectorOutput(port, builder, LOG_PERIOD)
+        for name, port in (
+            ("command", controller.GetOutputPort("command")),
+            ("estimate", controller.GetOutputPort("body_state_estimate")),
+            ("safety_status", controller.GetOutputPort("safety_status")),
+            ("wbc_status", controller.GetOutputPort("wbc_status")),
+            ("station_fault", station.GetOutputPort(ports.station_fault)),
+            ("station_status", station.GetOutputPort(ports.station_status)),
+        )
+    }
+    diagram = builder.Build()
+    diagram.set_name("hardware_walk")
+    return diagram, station, controller, timing, logs
+
+
+def run_walk_on_hardware(scenario: Scenario) -> dict:
+    """Runs the walk against the robot at ``scenario.hardware`` for ``scenario.duration``
+    (robot-clock seconds) and returns the controller side's metrics: safety mode,
+    link figures, the estimated velocity, QP failures."""
+    from smartgait.control.safety import SafetyMode
+    from smartgait.station.hardware_station import run_realtime
+    from smartgait.station.ports import STATION_STATUS_FIELDS
+
+    diagram, station, controller, timing, loggers = build_hardware_walk_diagram(scenario)
+    simulator = make_simulator(diagram, scenario)
+    command_source = controller.GetSubsystemByName("command_source")
+    with station:
+        try:
+            wall = run_realtime(simulator, station, scenario.duration)
+        finally:
+            if hasattr(command_source, "close"):
+                command_source.close()
+    context = simulator.get_context()
+    logs = {}
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    times, estimate = logs["estimate"]
+    first = np.abs(np.asarray(scenario.command.velocity, float))
+    ramp = float(np.max(first / np.asarray(scenario.command.max_acceleration, float)))
+    window = times >= min(timing.walk_start + ramp + scenario.gait.period, times[-1])
+    safety_times, safety = logs["safety_status"]
+    status = logs["station_status"][1][-1]
+    modes = safety[:, 0].astype(int)
+    dt = np.diff(safety_times, append=safety_times[-1])
+    lag = logs["station_status"][1][:, STATION_STATUS_FIELDS.index("clock_lag")]
+    return {
+        "wall_time_s": wall,
+        "sim_time_s": float(times[-1]),
+        "realtime_factor": float(times[-1]) / wall if wall > 0 else None,
+        "walk_start_s": timing.walk_start,
+        "window_start_s": float(times[window][0]),
+        "estimated_velocity_mps": estimate[window, 7:10].mean(axis=0).tolist(),
+        "estimated_travel_m": float(np.linalg.norm(estimate[-1, 0:2] - estimate[0, 0:2])),
+        "command": logs["command"][1][window].mean(axis=0).tolist(),
+        "safety": {
+            "events": int(safety[-1, 2]),
+            "final_mode": SafetyMode(modes[-1]).name,
+            "seconds_in_mode": {m.name: float(np.sum(dt[modes == m])) for m in SafetyMode},
+            "first_entry_s": {
+                m.name: float(safety_times[np.argmax(modes == m)]) if np.any(modes == m) else None
+                for m in SafetyMode
+            },
+        },
+        "station": {
+            **{name: float(v) for name, v in zip(STATION_STATUS_FIELDS, status, strict=True)},
+            "max_clock_lag_s": float(np.max(lag)),
+            "fault_codes_seen": sorted({int(v) for v in logs["station_fault"][1][:, 0]}),
+        },
+        "wbc": {"failed_solves": int(logs["wbc_status"][1][-1, 1])},
+    }
 
 
 @dataclasses.dataclass

@@ -8,10 +8,13 @@ from smartgait.hardware.protocol import (
     JointCommand,
     ProtocolError,
     RobotState,
+    VelocityCommand,
     decode_command,
     decode_state,
+    decode_velocity_command,
     encode_command,
     encode_state,
+    encode_velocity_command,
 )
 
 N = 18
@@ -33,7 +36,15 @@ def state(seq=7):
 
 def command(mode="pd"):
     return JointCommand(
-        3, 1.25, mode, np.ones(N), np.zeros(N), np.zeros(N), np.full(N, 150.0), np.full(N, 2.5)
+        3,
+        1.25,
+        mode,
+        41,
+        np.ones(N),
+        np.zeros(N),
+        np.zeros(N),
+        np.full(N, 150.0),
+        np.full(N, 2.5),
     )
 
 
@@ -52,6 +63,9 @@ def test_state_and_command_round_trip():
         np.testing.assert_array_equal(getattr(back, name), getattr(s, name))
     c = decode_command(encode_command(command(), N), N)
     assert c.mode == "pd" and c.kp[0] == 150.0
+    assert c.state_seq == 41
+    v = decode_velocity_command(encode_velocity_command(VelocityCommand(2, 3.5, [0.3, 0, 0.1])))
+    assert v.seq == 2 and v.velocity.tolist() == [0.3, 0.0, 0.1]
 
 
 @pytest.mark.parametrize(
@@ -87,3 +101,14 @@ def test_nan_and_wrong_sizes_are_rejected_on_both_ends():
         decode_command(msgpack.packb(message), N)
     with pytest.raises(ProtocolError, match="mode 'brake'"):
         encode_command(command("brake"), N)
+
+
+def test_commands_need_the_state_they_answer_and_finite_velocities():
+    message = msgpack.unpackb(encode_command(command(), N))
+    del message["state_seq"]
+    with pytest.raises(ProtocolError, match="state_seq None"):
+        decode_command(msgpack.packb(message), N)
+    with pytest.raises(ProtocolError, match="velocity: not finite"):
+        encode_velocity_command(VelocityCommand(0, 0.0, [np.nan, 0, 0]))
+    with pytest.raises(ProtocolError, match="type 'state', expected 'velocity_command'"):
+        decode_velocity_command(encode_state(state(), N))

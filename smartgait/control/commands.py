@@ -47,16 +47,18 @@ class VelocityCommandSource(LeafSystem):
     """The commanded body velocity [vx, vy, yaw rate] in the heading frame.
 
     Zero until ``start_time`` (walking starts after the stand-up); then it moves toward the
-    scenario's current target no faster than ``max_acceleration``. The output is held in
-    discrete state, updated every ``period``.
+    scenario's current target no faster than ``max_acceleration``, toward zero while
+    ``enable`` (from the safety supervisor) is off. The output is held in discrete state,
+    updated every ``period``.
 
     ::
 
                               +-----------------------+--> command (3)
-                              | VelocityCommandSource |
-                              +-----------------------+--> target (3)
+        enable (1) ---------->| VelocityCommandSource |--> target (3)
+                              +-----------------------+--> command_fresh (1)
 
-    ``target`` is the unshaped target the command is moving toward.
+    ``target`` is the unshaped target the command is moving toward; a scripted command is
+    always fresh (``command_fresh`` = 1, unlike the RemoteCommandReceiver's).
     """
 
     def __init__(
@@ -74,12 +76,20 @@ class VelocityCommandSource(LeafSystem):
             validate_velocity_command(target, config.max_velocity, f"command target at {t} s")
         self._start = start_time
         self._step = np.asarray(config.max_acceleration, float) * period
+        self._enable = self.DeclareVectorInputPort("enable", 1)
         self._state = self.DeclareDiscreteState(3)
         self.DeclareStateOutputPort("command", self._state)
+        self.DeclareVectorOutputPort(
+            "command_fresh",
+            BasicVector(1),
+            lambda context, output: output.SetFromVector([1.0]),
+            prerequisites_of_calc={self.nothing_ticket()},
+        )
         self.DeclareVectorOutputPort(
             "target",
             BasicVector(3),
             lambda context, output: output.SetFromVector(self.target(context.get_time())),
+            prerequisites_of_calc={self.time_ticket()},
         )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
@@ -89,7 +99,11 @@ class VelocityCommandSource(LeafSystem):
             return np.zeros(3)
         return target_at(self._targets, t - self._start)
 
+    def _enabled(self, context) -> bool:
+        return not self._enable.HasValue(context) or self._enable.Eval(context)[0] > 0.5
+
     def _update(self, context, discrete_state) -> None:
         current = context.get_discrete_state(self._state).get_value()
-        step = np.clip(self.target(context.get_time()) - current, -self._step, self._step)
+        goal = self.target(context.get_time()) if self._enabled(context) else np.zeros(3)
+        step = np.clip(goal - current, -self._step, self._step)
         discrete_state.set_value(self._state, current + step)

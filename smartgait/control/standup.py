@@ -25,14 +25,17 @@ class StandUpController(LeafSystem):
     reference with ``kp``/``kd`` and adds the feed-forward of StaticSupport (leg gravity
     plus the share of the body weight each supporting foot carries, level body assumed).
     Torques are clipped at the actuators' limits and the clipped count is reported.
-    Outputs are held in discrete state (zero-order hold): no algebraic loop with the
-    station. The plan lives in abstract state, set once at initialization.
+    Outputs are held in state (zero-order hold): no algebraic loop with the station. The
+    plan lives in abstract state, built at initialization and again whenever the
+    optional ``restart`` input (a counter) goes up: the safety supervisor's way to stand
+    the robot up again from wherever damping left it.
 
     ::
 
                                    +-------------------+
         joint_position_measured -->|                   |--> joint_torque_commanded
         joint_velocity_measured -->| StandUpController |--> status (4)
+        restart (1, optional) ---->|                   |
                                    +-------------------+
     """
 
@@ -53,13 +56,14 @@ class StandUpController(LeafSystem):
 
         self._q = self.DeclareVectorInputPort("joint_position_measured", n)
         self._v = self.DeclareVectorInputPort("joint_velocity_measured", n)
+        self._restart = self.DeclareVectorInputPort("restart", 1)
         self._torque_state = self.DeclareDiscreteState(n)
         self._status_state = self.DeclareDiscreteState(STATUS_SIZE)
         self.DeclareStateOutputPort("joint_torque_commanded", self._torque_state)
         self.DeclareStateOutputPort("status", self._status_state)
-        # Start-up anchor (time, plan), set once at initialization. Abstract state, so the
-        # periodic discrete updates never invalidate it and the plan is built once.
-        self._startup_state = self.DeclareAbstractState(AbstractValue.Make((0.0, None)))
+        # Start-up anchor (time, plan, restart count it answers). Abstract state: the plan
+        # is built at initialization and at a restart only (plans are shared, not copied).
+        self._startup_state = self.DeclareAbstractState(AbstractValue.Make((0.0, None, 0.0)))
 
         plant_context = self._plant.CreateDefaultContext()
         self._plant_context_cache = self.DeclareCacheEntry(
@@ -71,7 +75,7 @@ class StandUpController(LeafSystem):
             prerequisites_of_calc={self._q.ticket()},
         )
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(params.control_period, 0.0, self._update)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(params.control_period, 0.0, self._update)
 
     def _calc_plant_context(self, context, value) -> None:
         plant_context = value.get_mutable_value()
@@ -80,21 +84,29 @@ class StandUpController(LeafSystem):
         q = np.where(np.isfinite(q), q, self._q_stand)
         self._support.set_joint_positions(plant_context, q)
 
-    def _initialize(self, context, state) -> None:
+    def _restart_count(self, context) -> float:
+        return float(self._restart.Eval(context)[0]) if self._restart.HasValue(context) else 0.0
+
+    def _plan_now(self, context, state) -> StandUpPlan:
         q = self._q.Eval(context)
         # Plan from what is known: a joint that reads NaN is planned from the stance.
         q = np.where(np.isfinite(q), q, self._q_stand)
         plan = StandUpPlan(self.robot, q)
-        state.get_mutable_abstract_state(self._startup_state).set_value((context.get_time(), plan))
-        tau, status = self._control(context, plan, 0.0)
+        anchor = (context.get_time(), plan, self._restart_count(context))
+        state.get_mutable_abstract_state(self._startup_state).set_value(anchor)
+        return plan
+
+    def _initialize(self, context, state) -> None:
+        self._update(context, state, initializing=True)
+
+    def _update(self, context, state, initializing: bool = False) -> None:
+        start_time, plan, answered = context.get_abstract_state(self._startup_state).get_value()
+        if initializing or self._restart_count(context) > answered:
+            plan = self._plan_now(context, state)
+            start_time = context.get_time()
+        tau, status = self._control(context, plan, context.get_time() - start_time)
         state.get_mutable_discrete_state(self._torque_state).SetFromVector(tau)
         state.get_mutable_discrete_state(self._status_state).SetFromVector(status)
-
-    def _update(self, context, discrete_state) -> None:
-        start_time, plan = context.get_abstract_state(self._startup_state).get_value()
-        tau, status = self._control(context, plan, context.get_time() - start_time)
-        discrete_state.set_value(self._torque_state, tau)
-        discrete_state.set_value(self._status_state, status)
 
     def _control(self, context, plan: StandUpPlan, t: float):
         q = self._q.Eval(context).copy()

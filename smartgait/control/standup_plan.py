@@ -112,6 +112,11 @@ class StandUpPlan:
             self.segments = self._full_plan(np.asarray(q_start, float))
         self.duration = sum(seg.duration for seg in self.segments)
 
+    def __deepcopy__(self, memo) -> StandUpPlan:
+        # A plan never changes once built: contexts may share it (Drake copies abstract
+        # state every update).
+        return self
+
     def _full_plan(self, q_start: np.ndarray) -> list[Segment]:
         robot, p = self.robot, self.robot.params
         s = p.standup

@@ -17,6 +17,8 @@ FOOTHOLD_VELOCITY_GAIN = 0.08
 """Raibert-style correction [s]: a foothold moves this far per m/s of velocity error."""
 MIN_STANCE_TIME = 0.06
 """A leg stays on the ground at least this long after touch-down [s]."""
+STAND_STILL_SPEED = 1e-3
+"""A command below this on every axis [m/s, rad/s] counts as zero for ``stand``."""
 MIN_STANCE_LEGS = 3
 """A lift that would leave fewer legs than this on the ground is refused (and counted)."""
 WORKSPACE_MARGIN = 0.01
@@ -125,9 +127,13 @@ class GaitScheduler(LeafSystem):
         joint_position (18)>|               |
         lift_request (6) -->|               |
         swing_time (6) ---->|               |
+        stand (1) --------->|               |
                             +---------------+
 
-    ``lift_request`` and ``swing_time`` may stay unconnected in periodic mode.
+    ``lift_request`` and ``swing_time`` may stay unconnected in periodic mode. ``stand``
+    (optional; the safety supervisor's stop): while it is set and the command is zero,
+    no leg lifts (swings under way finish) and the gait phase waits, so the robot comes
+    to stand on all its legs; it walks on from the same phase when ``stand`` clears.
     """
 
     def __init__(
@@ -155,6 +161,7 @@ class GaitScheduler(LeafSystem):
         self._q = self.DeclareVectorInputPort("joint_position", robot.num_joints)
         self._lift_request = self.DeclareVectorInputPort("lift_request", n_legs)
         self._swing_time = self.DeclareVectorInputPort("swing_time", n_legs)
+        self._stand = self.DeclareVectorInputPort("stand", 1)
         initial = GaitRhythm(legs={leg: LegRhythm() for leg in self._legs})
         self._rhythm = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.DeclareStateOutputPort("rhythm", self._rhythm)
@@ -227,8 +234,13 @@ class GaitScheduler(LeafSystem):
         if not (np.isfinite(period) and period > 0 and np.isfinite(duty) and 0 < duty < 1):
             period, duty = previous.period, previous.duty  # keep the last good pair
         rhythm.period, rhythm.duty = period, duty
-        walking = t >= self._start
         command = self._command.Eval(context)
+        standing_still = (
+            self._stand.HasValue(context)
+            and self._stand.Eval(context)[0] > 0.5
+            and np.all(np.abs(command) < STAND_STILL_SPEED)
+        )
+        walking = t >= self._start and not standing_still
         body = BodyState.from_vector(self._body.Eval(context))
         feet = None
 

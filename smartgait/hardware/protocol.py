@@ -18,7 +18,9 @@ import numpy as np
 PROTOCOL_VERSION = 1
 STATE = "state"
 COMMAND = "command"
+VELOCITY_COMMAND = "velocity_command"
 MODES = ("torque", "pd", "damping")
+TORQUE, PD, DAMPING = MODES
 
 
 class ProtocolError(ValueError):
@@ -54,12 +56,15 @@ class JointCommand:
 
     Modes: ``torque`` applies ``tau_ff``; ``pd`` applies
     tau_ff + kp (q - q_measured) + kd (qd - qd_measured) at the driver; ``damping`` applies
-    -kd qd_measured (the safe command: ``kd`` only is used).
+    -kd qd_measured (the safe command: ``kd`` only is used). ``state_seq`` is the ``seq``
+    of the newest robot state the controller had when it made the command (-1 before the
+    first), so the robot side can measure the loop's latency.
     """
 
     seq: int
     stamp: float
     mode: str
+    state_seq: int
     tau_ff: np.ndarray
     q: np.ndarray
     qd: np.ndarray
@@ -107,6 +112,7 @@ def encode_command(command: JointCommand, num_joints: int) -> bytes:
             "seq": int(command.seq),
             "stamp": float(command.stamp),
             "mode": command.mode,
+            "state_seq": int(command.state_seq),
             **{
                 name: _vector(getattr(command, name), num_joints, name)
                 for name in ("tau_ff", "q", "qd", "kp", "kd")
@@ -164,9 +170,48 @@ def decode_command(data: bytes, num_joints: int) -> JointCommand:
     mode = message.get("mode")
     if mode not in MODES:
         raise ProtocolError(f"mode {mode!r}: must be one of {', '.join(MODES)}")
+    state_seq = message.get("state_seq")
+    if not isinstance(state_seq, int) or isinstance(state_seq, bool) or state_seq < -1:
+        raise ProtocolError(f"state_seq {state_seq!r}: must be an integer >= -1")
     return JointCommand(
         seq=message["seq"],
         stamp=float(message["stamp"]),
         mode=mode,
+        state_seq=state_seq,
         **{name: _field(message, name, num_joints) for name in ("tau_ff", "q", "qd", "kp", "kd")},
+    )
+
+
+@dataclasses.dataclass
+class VelocityCommand:
+    """A remote body velocity command (teleop to controller), heading frame.
+
+    Attributes:
+        seq, stamp: as in every message (the sender's clock).
+        velocity: [vx, vy, yaw rate] [m/s, m/s, rad/s].
+    """
+
+    seq: int
+    stamp: float
+    velocity: np.ndarray
+
+
+def encode_velocity_command(command: VelocityCommand) -> bytes:
+    return msgpack.packb(
+        {
+            "version": PROTOCOL_VERSION,
+            "type": VELOCITY_COMMAND,
+            "seq": int(command.seq),
+            "stamp": float(command.stamp),
+            "velocity": _vector(command.velocity, 3, "velocity"),
+        }
+    )
+
+
+def decode_velocity_command(data: bytes) -> VelocityCommand:
+    message = _unpack(data, VELOCITY_COMMAND)
+    return VelocityCommand(
+        seq=message["seq"],
+        stamp=float(message["stamp"]),
+        velocity=_field(message, "velocity", 3),
     )

@@ -8,6 +8,22 @@ from __future__ import annotations
 
 import dataclasses
 
+STATION_STATUS_FIELDS = (
+    "state_age",
+    "states_received",
+    "states_malformed",
+    "states_missed",
+    "commands_sent",
+    "commands_rejected",
+    "damping_sent",
+    "fault_onsets",
+    "clock_lag",
+)
+"""The entries of the ``station_status`` output, in order (all zero in simulation):
+the newest state's age [s], counts of states received, rejected as malformed and missed
+(sequence gaps), of commands sent and rejected (NaN, beyond a limit), of damping commands
+sent and of faults begun, and how far the controller's clock is behind the robot's [s]."""
+
 
 @dataclasses.dataclass(frozen=True)
 class StationPorts:
@@ -28,6 +44,9 @@ class StationPorts:
             quaternion wxyz and position (WCS), 18 joint angles, body angular and
             linear velocity (WCS), 18 joint speeds. For tests and plots, never the
             controller.
+        station_fault: output (1), the link's fault code (smartgait.hardware.link
+            LinkFault), 0 when healthy; always 0 in simulation.
+        station_status: output, the link's figures (STATION_STATUS_FIELDS).
         foot_forces_ground_truth: sim only. The contact force on each foot (WCS, 3 per
             leg), for slip and gait checks.
     """
@@ -66,6 +85,14 @@ class StationPorts:
         return self._name("imu_linear_acceleration_measured")
 
     @property
+    def station_fault(self) -> str:
+        return self._name("station_fault")
+
+    @property
+    def station_status(self) -> str:
+        return self._name("station_status")
+
+    @property
     def state_ground_truth(self) -> str:
         return self._name("state_ground_truth")
 
@@ -83,6 +110,8 @@ class StationPorts:
             self.imu_orientation_measured,
             self.imu_angular_velocity_measured,
             self.imu_linear_acceleration_measured,
+            self.station_fault,
+            self.station_status,
         }
 
     def sim_only_ports(self) -> set[str]:

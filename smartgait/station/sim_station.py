@@ -15,7 +15,12 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant
 from pydrake.symbolic import Variable
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, MatrixGain, Saturation
+from pydrake.systems.primitives import (
+    ConstantVectorSource,
+    Demultiplexer,
+    MatrixGain,
+    Saturation,
+)
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
 from smartgait.robot.description import (
@@ -29,7 +34,7 @@ from smartgait.scenario import Scenario, ScenarioError, validate_scenario
 from smartgait.station.contact_forces import FootContactForces
 from smartgait.station.disturbances import DisturbanceInjector
 from smartgait.station.imu import ImuOrientation
-from smartgait.station.ports import StationPorts
+from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
 from smartgait.station.terrain import add_terrain
 
 
@@ -42,7 +47,10 @@ def MakeStation(
         scenario: the run's scenario (validated here against the robot's leg names).
         meshcat: if given, the station draws the robot, the terrain and contact forces
             there (per ``scenario.visualization``).
-        hardware: the real robot instead of the simulation. Not available yet: raises.
+        hardware: the real robot instead of the simulation: a HardwareStation with the
+            same ports (the sim-only ones aside), talking to the robot over ZeroMQ per
+            ``scenario.hardware``. Use it as a context manager (it owns sockets and a
+            thread); ``meshcat`` is not used.
 
     Returns:
         A Diagram named ``station`` with the ports below, ``{robot}`` being the robot's
@@ -59,6 +67,8 @@ def MakeStation(
         {robot}.joint_torque_commanded -->| station |--> {robot}.imu_orientation_measured
                                           |         |--> {robot}.imu_angular_velocity_measured
                                           |         |--> {robot}.imu_linear_acceleration_measured
+                                          |         |--> {robot}.station_fault
+                                          |         |--> {robot}.station_status
                                           |         |--> {robot}.state_ground_truth (sim only)
                                           |         |--> {robot}.foot_forces_ground_truth (sim only)
                                           +---------+
@@ -70,9 +80,9 @@ def MakeStation(
     (``station.SetRandomContext(context, RandomGenerator(scenario.random_seed))``).
     """
     if hardware:
-        raise NotImplementedError(
-            "MakeStation(hardware=True): the hardware station is not part of smartgait yet"
-        )
+        from smartgait.station.hardware_station import HardwareStation
+
+        return HardwareStation(scenario)
     params = load_robot_parameters(resolve_robot_directory(scenario.robot))
     validate_scenario(scenario, leg_names=params.leg_names)
 
@@ -149,6 +159,14 @@ def MakeStation(
         DisturbanceInjector(plant, instance, scenario.disturbances, scenario.plant_config.time_step)
     )
     builder.Connect(injector.get_output_port(), plant.get_applied_spatial_force_input_port())
+
+    # The link's fault and figures: a simulation is always healthy.
+    fault = builder.AddNamedSystem("station_fault", ConstantVectorSource(np.zeros(1)))
+    builder.ExportOutput(fault.get_output_port(), ports.station_fault)
+    status = builder.AddNamedSystem(
+        "station_status", ConstantVectorSource(np.zeros(len(STATION_STATUS_FIELDS)))
+    )
+    builder.ExportOutput(status.get_output_port(), ports.station_status)
 
     # Sim-only ground truth.
     builder.ExportOutput(plant.get_state_output_port(instance), ports.state_ground_truth)

@@ -1,0 +1,338 @@
+"""The controller's end of the robot link: ZeroMQ sockets, a receiver thread, a watchdog.
+
+The thread drains the robot's state stream as it arrives, keeps the newest good state,
+counts what it rejects, and watches the state's age. When the state is older than the
+limit, or a malformed message arrived, the link is at fault and the thread itself sends
+the damping command every control period, so the safe command goes out even while the
+diagram is busy or stuck. Commands from the diagram pass through ``send_torque``, which
+refuses NaN and out-of-limit values (the damping command goes out instead).
+
+Durations are robot-clock seconds: wall seconds times ``real_time_rate``
+(HardwareConfig).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import enum
+import sys
+import threading
+import time
+
+import numpy as np
+import zmq
+
+from smartgait.hardware.protocol import (
+    DAMPING,
+    TORQUE,
+    JointCommand,
+    ProtocolError,
+    RobotState,
+    decode_state,
+    encode_command,
+)
+from smartgait.scenario import HardwareConfig
+
+POLL_PERIOD_MS = 1
+"""The thread wakes at least this often to check the state's age."""
+GIL_SWITCH_INTERVAL = 0.0005
+"""[s] Python hands the interpreter lock between threads this often (default 5 ms):
+the watchdog thread must get to run within a few milliseconds of a timeout while the
+controller computes."""
+
+
+class LinkFault(enum.IntEnum):
+    """The station's fault code (``station_fault`` output); 0 is healthy."""
+
+    OK = 0
+    NO_STATE = 1
+    """No state has arrived yet."""
+    STALE_STATE = 2
+    """The newest state is older than ``state_timeout``."""
+    MALFORMED_STATE = 3
+    """A malformed message arrived, and fewer than ``healthy_messages_to_clear`` good
+    ones since."""
+    REJECTED_COMMAND = 4
+    """The controller's last command was NaN or beyond a joint's limit (damping sent)."""
+    CLOCK_LAG = 5
+    """The controller's clock fell more than ``max_clock_lag`` behind the robot's."""
+
+
+@dataclasses.dataclass
+class LinkCounters:
+    states_received: int = 0
+    states_malformed: int = 0
+    states_missed: int = 0
+    """Sequence numbers skipped (messages lost on the way)."""
+    commands_sent: int = 0
+    commands_rejected: int = 0
+    damping_sent: int = 0
+    fault_onsets: int = 0
+
+    def as_list(self) -> list[float]:
+        return [float(v) for v in dataclasses.astuple(self)]
+
+
+@dataclasses.dataclass(frozen=True)
+class LinkSnapshot:
+    """What the diagram reads each tick."""
+
+    state: RobotState | None
+    fault: LinkFault
+    age: float
+    """Robot-clock seconds since the newest good state arrived (inf before the first)."""
+    robot_time: float
+    """The robot's clock now, extrapolated from the newest state's stamp (nan before)."""
+    counters: LinkCounters
+    last_error: str
+
+
+class RobotLink:
+    """Receives robot states and sends joint commands (docs/hardware_protocol.md).
+
+    Use as a context manager, or call ``start`` and ``close``::
+
+        with RobotLink(config, num_joints, effort_limits) as link:
+            state = link.wait_for_first_state()
+            ...
+            link.send_torque(tau)
+    """
+
+    def __init__(
+        self,
+        config: HardwareConfig,
+        num_joints: int,
+        effort_limits: np.ndarray,
+        control_period: float,
+        joint_names: tuple[str, ...] | None = None,
+    ):
+        self.config = config
+        self._n = num_joints
+        self._joint_names = tuple(joint_names or (f"joint {i}" for i in range(num_joints)))
+        self._limits = np.asarray(effort_limits, float)
+        if self._limits.shape != (num_joints,):
+            raise ValueError(f"effort_limits: {self._limits.size} values for {num_joints} joints")
+        self._rate = config.real_time_rate
+        self._damping_period = control_period / self._rate  # wall seconds
+        self._lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._first_state = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._zmq: zmq.Context | None = None
+        self._state_socket = None
+        self._command_socket = None
+        self._counters = LinkCounters()
+        self._state: RobotState | None = None
+        self._received_wall = -np.inf
+        self._good_streak = 0
+        self._malformed_pending = False
+        self._command_fault = False
+        self._clock_lag_fault = False
+        self._last_error = ""
+        self._last_fault = LinkFault.NO_STATE
+        self._last_damping_wall = -np.inf
+        self._command_seq = 0
+
+    # -- life cycle -----------------------------------------------------------------------
+    def start(self) -> RobotLink:
+        if self._thread is not None:
+            return self
+        sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
+        self._zmq = zmq.Context()
+        self._state_socket = self._zmq.socket(zmq.SUB)
+        self._state_socket.setsockopt(zmq.SUBSCRIBE, b"")
+        self._state_socket.setsockopt(zmq.RCVHWM, 1000)
+        self._state_socket.setsockopt(zmq.LINGER, 0)
+        self._state_socket.connect(self.config.state_endpoint)
+        self._command_socket = self._zmq.socket(zmq.PUB)
+        self._command_socket.setsockopt(zmq.SNDHWM, 10)
+        self._command_socket.setsockopt(zmq.LINGER, 0)
+        self._command_socket.connect(self.config.command_endpoint)
+        self._thread = threading.Thread(target=self._run, name="robot-link", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self) -> None:
+        """Sends a last damping command, stops the thread and closes the sockets."""
+        if self._thread is None:
+            return
+        self._stop.set()
+        self._thread.join(timeout=1.0)
+        self._send_damping(count=True)
+        self._state_socket.close()
+        self._command_socket.close()
+        self._zmq.term()
+        self._thread = None
+
+    def __enter__(self) -> RobotLink:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def wait_for_first_state(self, timeout: float | None = None) -> RobotState:
+        """The first good state; ConnectionError if none arrives within ``timeout``
+        (default ``connect_timeout``) wall seconds."""
+        timeout = self.config.connect_timeout if timeout is None else timeout
+        if not self._first_state.wait(timeout):
+            with self._lock:
+                detail = f"; last error: {self._last_error}" if self._last_error else ""
+                malformed = self._counters.states_malformed
+            raise ConnectionError(
+                f"no robot state at {self.config.state_endpoint} within {timeout} s "
+                f"({malformed} malformed messages{detail}): is the robot (or "
+                "smartgait-bridge) running?"
+            )
+        with self._lock:
+            return self._state
+
+    # -- what the diagram calls ---------------------------------------------------------
+    def snapshot(self) -> LinkSnapshot:
+        with self._lock:
+            now = time.monotonic()
+            age = (now - self._received_wall) * self._rate
+            robot_time = self._state.stamp + age if self._state is not None else float("nan")
+            fault = self._fault(age)
+            return LinkSnapshot(
+                state=self._state,
+                fault=fault,
+                age=age,
+                robot_time=robot_time,
+                counters=dataclasses.replace(self._counters),
+                last_error=self._last_error,
+            )
+
+    def set_clock_lag_fault(self, lagging: bool) -> None:
+        with self._lock:
+            self._clock_lag_fault = lagging
+
+    def send_torque(self, tau: np.ndarray, stamp: float) -> bool:
+        """Sends a torque command, or damping if it is not finite or beyond a joint's
+        limit, or if the link is at fault. True if the torque command went out."""
+        tau = np.asarray(tau, float)
+        bad = tau.shape != (self._n,) or not np.all(np.isfinite(tau))
+        if not bad:
+            over = np.flatnonzero(np.abs(tau) > self._limits + 1e-9)
+            bad = over.size > 0
+        with self._lock:
+            if bad:
+                self._counters.commands_rejected += 1
+                self._last_error = _command_error(tau, self._limits, self._joint_names)
+            self._command_fault = bad
+            fault = self._fault((time.monotonic() - self._received_wall) * self._rate)
+        if fault != LinkFault.OK:
+            self._send_damping(count=True)
+            return False
+        self._send(TORQUE, tau, stamp)
+        with self._lock:
+            self._counters.commands_sent += 1
+        return True
+
+    # -- internals ------------------------------------------------------------------------
+    def _fault(self, age: float) -> LinkFault:
+        """Caller holds the lock."""
+        if self._state is None:
+            fault = LinkFault.NO_STATE
+        elif age > self.config.state_timeout:
+            fault = LinkFault.STALE_STATE
+        elif self._malformed_pending:
+            fault = LinkFault.MALFORMED_STATE
+        elif self._command_fault:
+            fault = LinkFault.REJECTED_COMMAND
+        elif self._clock_lag_fault:
+            fault = LinkFault.CLOCK_LAG
+        else:
+            fault = LinkFault.OK
+        if fault != LinkFault.OK and self._last_fault == LinkFault.OK:
+            self._counters.fault_onsets += 1
+        self._last_fault = fault
+        return fault
+
+    def _run(self) -> None:
+        poller = zmq.Poller()
+        poller.register(self._state_socket, zmq.POLLIN)
+        while not self._stop.is_set():
+            if poller.poll(POLL_PERIOD_MS):
+                self._drain_states()
+            with self._lock:
+                fault = self._fault((time.monotonic() - self._received_wall) * self._rate)
+            # The thread's own safe command: the state cannot be trusted, so the diagram's
+            # torques cannot either. (The diagram's commands are replaced by damping too.)
+            if fault in (LinkFault.STALE_STATE, LinkFault.MALFORMED_STATE):
+                if time.monotonic() - self._last_damping_wall >= self._damping_period:
+                    self._send_damping(count=True)
+
+    def _drain_states(self) -> None:
+        while True:
+            try:
+                data = self._state_socket.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return
+            now = time.monotonic()
+            try:
+                state = decode_state(data, self._n)
+            except ProtocolError as e:
+                with self._lock:
+                    self._counters.states_malformed += 1
+                    self._malformed_pending = True
+                    self._good_streak = 0
+                    self._last_error = f"malformed state: {e}"
+                continue
+            with self._lock:
+                previous = self._state
+                if previous is not None and state.seq <= previous.seq:
+                    # An old or repeated message (e.g. the robot restarted): not newer.
+                    self._counters.states_malformed += 1
+                    self._last_error = f"state seq {state.seq} after {previous.seq}"
+                    continue
+                if previous is not None:
+                    self._counters.states_missed += state.seq - previous.seq - 1
+                self._counters.states_received += 1
+                self._state = state
+                self._received_wall = now
+                self._good_streak += 1
+                if self._good_streak >= self.config.healthy_messages_to_clear:
+                    self._malformed_pending = False
+            self._first_state.set()
+
+    def _send_damping(self, count: bool) -> None:
+        self._send(DAMPING, np.zeros(self._n), None)
+        self._last_damping_wall = time.monotonic()
+        if count:
+            with self._lock:
+                self._counters.damping_sent += 1
+
+    def _send(self, mode: str, tau: np.ndarray, stamp: float | None) -> None:
+        with self._lock:
+            state_seq = self._state.seq if self._state is not None else -1
+            if stamp is None:  # the watchdog's command: stamp it on the robot's clock
+                age = (time.monotonic() - self._received_wall) * self._rate
+                stamp = self._state.stamp + age if self._state is not None else 0.0
+        zeros = np.zeros(self._n)
+        with self._send_lock:  # one writer at a time: the diagram's thread or the watchdog
+            self._command_seq += 1
+            command = JointCommand(
+                seq=self._command_seq,
+                stamp=float(stamp),
+                mode=mode,
+                state_seq=state_seq,
+                tau_ff=tau if mode == TORQUE else zeros,
+                q=zeros,
+                qd=zeros,
+                kp=zeros,
+                kd=np.full(self._n, self.config.damping_gain) if mode == DAMPING else zeros,
+            )
+            self._command_socket.send(encode_command(command, self._n))
+
+
+def _command_error(tau: np.ndarray, limits: np.ndarray, names: tuple[str, ...]) -> str:
+    if tau.shape != limits.shape:
+        return f"rejected command: {tau.size} torques for {limits.size} joints"
+    bad = np.flatnonzero(~np.isfinite(tau))
+    if bad.size:
+        return f"rejected command: {names[bad[0]]} torque is {tau[bad[0]]}"
+    j = np.flatnonzero(np.abs(tau) > limits + 1e-9)[0]
+    return (
+        f"rejected command: {names[j]} torque {tau[j]:.3f} N m is beyond its limit {limits[j]} N m"
+    )

@@ -1,0 +1,147 @@
+"""Remote velocity commands over ZeroMQ: the controller's receiver (a LeafSystem)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import zmq
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from smartgait.hardware.protocol import ProtocolError, decode_velocity_command
+from smartgait.scenario import CommandConfig, HardwareConfig, ScenarioError
+from smartgait.scenario import validate_velocity_command as validate
+
+COMMAND_STATUS_SIZE = 4
+"""command_status = [age of the newest valid command (robot-clock s; inf before the
+first), valid commands received, commands rejected (malformed, NaN or beyond a limit),
+stale (1.0) or fresh (0.0)]."""
+
+
+class RemoteCommandReceiver(LeafSystem):
+    """The body velocity command from a remote (``smartgait-teleop`` or any sender of
+    ``velocity_command`` messages, docs/hardware_protocol.md).
+
+    Every ``period`` it takes every message waiting on its socket (bound at
+    ``hardware.remote_command_endpoint``) and keeps the newest valid one. A malformed
+    message, a NaN or a value beyond ``command.max_velocity`` is rejected and counted,
+    never used. When the newest valid command is older than
+    ``hardware.remote_command_timeout`` (or none came yet) the command is stale: the
+    target goes to zero and ``command_fresh`` to 0, so the robot stops. As with the
+    scripted source, the output moves toward the target under ``max_acceleration``,
+    only after ``start_time`` and while ``enable`` (from the safety supervisor) is set.
+
+    ::
+
+                           +-----------------------+--> command (3)
+        enable (1) ------->| RemoteCommandReceiver |--> target (3)
+        (ZeroMQ) --------->|                       |--> command_fresh (1)
+                           +-----------------------+--> command_status (4)
+
+    Call ``close`` when done (HardwareStation's users do so via the controller's
+    ``close_remote``).
+    """
+
+    def __init__(
+        self,
+        command: CommandConfig,
+        hardware: HardwareConfig,
+        start_time: float,
+        period: float,
+    ):
+        super().__init__()
+        self.set_name("command_source")
+        self._limits = np.asarray(command.max_velocity, float)
+        self._step = np.asarray(command.max_acceleration, float) * period
+        self._hardware = hardware
+        self._start = start_time
+        self._zmq = None
+        self._socket = None
+        self._enable = self.DeclareVectorInputPort("enable", 1)
+        # [command (3), target (3), received wall time, received, rejected]
+        self._state = self.DeclareDiscreteState(np.r_[np.zeros(6), -np.inf, 0.0, 0.0])
+        # Outputs depend on the state and the clock, never on ``enable``: no loop through
+        # the safety supervisor.
+        clock = {self.xd_ticket(), self.time_ticket()}
+        self.DeclareVectorOutputPort(
+            "command", BasicVector(3), self._calc_command, prerequisites_of_calc=clock
+        )
+        self.DeclareVectorOutputPort(
+            "target", BasicVector(3), self._calc_target, prerequisites_of_calc=clock
+        )
+        self.DeclareVectorOutputPort(
+            "command_fresh", BasicVector(1), self._calc_fresh, prerequisites_of_calc=clock
+        )
+        self.DeclareVectorOutputPort(
+            "command_status",
+            BasicVector(COMMAND_STATUS_SIZE),
+            self._calc_status,
+            prerequisites_of_calc=clock,
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    # -- the socket -----------------------------------------------------------------------
+    def open(self) -> None:
+        if self._socket is None:
+            self._zmq = zmq.Context()
+            self._socket = self._zmq.socket(zmq.SUB)
+            self._socket.setsockopt(zmq.SUBSCRIBE, b"")
+            self._socket.setsockopt(zmq.LINGER, 0)
+            self._socket.bind(self._hardware.remote_command_endpoint)
+
+    def close(self) -> None:
+        if self._socket is not None:
+            self._socket.close()
+            self._zmq.term()
+            self._socket = None
+
+    def _receive(self, newest, received, rejected):
+        self.open()
+        while True:
+            try:
+                data = self._socket.recv(zmq.NOBLOCK)
+            except zmq.Again:
+                return newest, received, rejected
+            try:
+                message = decode_velocity_command(data)
+                validate(message.velocity, self._limits, "remote velocity command")
+            except (ProtocolError, ScenarioError):
+                rejected += 1
+                continue
+            newest = (message.velocity, time.monotonic())
+            received += 1
+
+    # -- the system -----------------------------------------------------------------------
+    def _age(self, context) -> float:
+        received_wall = context.get_discrete_state(self._state).get_value()[6]
+        return (time.monotonic() - received_wall) * self._hardware.real_time_rate
+
+    def _update(self, context, discrete_state) -> None:
+        x = context.get_discrete_state(self._state).get_value().copy()
+        (target, wall), received, rejected = self._receive((x[3:6], x[6]), x[7], x[8])
+        x[3:6], x[6], x[7], x[8] = target, wall, received, rejected
+        stale = (time.monotonic() - wall) * self._hardware.real_time_rate > (
+            self._hardware.remote_command_timeout
+        )
+        walking = context.get_time() >= self._start and self._enable.Eval(context)[0] > 0.5
+        goal = x[3:6] if walking and not stale else np.zeros(3)
+        x[0:3] += np.clip(goal - x[0:3], -self._step, self._step)
+        discrete_state.set_value(self._state, x)
+
+    def _calc_command(self, context, output) -> None:
+        output.SetFromVector(context.get_discrete_state(self._state).get_value()[0:3])
+
+    def _calc_target(self, context, output) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        stale = self._age(context) > self._hardware.remote_command_timeout
+        output.SetFromVector(np.zeros(3) if stale else x[3:6])
+
+    def _calc_fresh(self, context, output) -> None:
+        stale = self._age(context) > self._hardware.remote_command_timeout
+        output.SetFromVector([0.0 if stale else 1.0])
+
+    def _calc_status(self, context, output) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        age = self._age(context)
+        stale = age > self._hardware.remote_command_timeout
+        output.SetFromVector([age, x[7], x[8], 1.0 if stale else 0.0])

@@ -1,0 +1,223 @@
+"""The hardware path end to end: the controller on the hardware station in this process,
+smartgait-bridge (the simulated robot behind the link) in a second one, over loopback.
+
+Walking runs on a robot clock at 0.25x wall time (the controller is not real-time on a
+small machine; hardware.real_time_rate); the link tests with the cheap stand-up
+controller run at 1x, so their millisecond figures are wall-clock ones.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zmq
+
+from smartgait.hardware.link import LinkFault
+from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
+from smartgait.scenario import load_scenario
+from smartgait.standing import run_stand_on_hardware
+from smartgait.station import MakeStation, StationPorts
+from smartgait.station.ports import STATION_STATUS_FIELDS
+from smartgait.walking import run_walk_on_hardware
+
+ROOT = Path(__file__).resolve().parents[1]
+WALK = ROOT / "diagrams" / "scenarios" / "hardware_walk.yaml"
+WALK_WINDOW_START = 1.9  # robot time: stand-up 0.6 s, walk from 1.1 s, ramp and a period
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def endpoints_text(extra: str = "") -> str:
+    state, command, remote = free_port(), free_port(), free_port()
+    return (
+        f"hardware: {{state_endpoint: 'tcp://127.0.0.1:{state}', "
+        f"command_endpoint: 'tcp://127.0.0.1:{command}', "
+        f"remote_command_endpoint: 'tcp://127.0.0.1:{remote}'{extra}}}"
+    )
+
+
+class Bridge:
+    """smartgait-bridge in a subprocess; ``metrics`` after it ends."""
+
+    def __init__(self, tmp_path: Path, scenario_file: Path, text: str, *args: str):
+        self.out = tmp_path / "bridge.json"
+        self.command = [
+            sys.executable,
+            "-m",
+            "smartgait.hardware.bridge",
+            "--scenario",
+            str(scenario_file),
+            "--scenario-text",
+            text,
+            "--metrics",
+            str(self.out),
+            *args,
+        ]
+
+    def __enter__(self) -> Bridge:
+        self.process = subprocess.Popen(self.command, cwd=ROOT)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        try:
+            self.process.wait(timeout=120)
+        finally:
+            if self.process.poll() is None:
+                self.process.kill()
+
+    def metrics(self) -> dict:
+        assert self.process.wait(timeout=120) == 0
+        return json.loads(self.out.read_text())
+
+
+def test_sim_and_hardware_stations_have_the_same_ports():
+    scenario = load_scenario(text=endpoints_text())
+    ports = StationPorts("littlestrong")
+
+    def names(station):
+        inputs = {station.get_input_port(i).get_name() for i in range(station.num_input_ports())}
+        outputs = {station.get_output_port(i).get_name() for i in range(station.num_output_ports())}
+        return inputs | outputs
+
+    sim = names(MakeStation(scenario))
+    with MakeStation(scenario, hardware=True) as hardware_station:
+        hardware = names(hardware_station)
+    assert sim - ports.sim_only_ports() == hardware == ports.robot_ports()
+
+
+def test_no_robot_is_a_clear_error():
+    scenario = load_scenario(text=endpoints_text(", connect_timeout: 0.3") + "\nduration: 0.1")
+    with pytest.raises(ConnectionError, match=r"no robot state at tcp://127\.0\.0\.1:\d+ within"):
+        run_stand_on_hardware(scenario)
+
+
+def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
+    """0.3 m/s for 4 s through two processes, tracked within 15% (the in-process test's
+    tolerance), with no fault."""
+    text = endpoints_text()
+    scenario = load_scenario(WALK, text=text)
+    with Bridge(tmp_path, WALK, text, "--window-start", str(WALK_WINDOW_START)) as bridge:
+        controller = run_walk_on_hardware(scenario)
+    robot = bridge.metrics()
+    assert not robot["fell"]
+    vx, vy, _ = robot["mean_velocity_mps"]
+    assert vx == pytest.approx(0.3, rel=0.15) and abs(vy) < 0.05
+    assert controller["safety"]["events"] == 0
+    assert controller["station"]["fault_onsets"] == 0
+    assert controller["wbc"]["failed_solves"] == 0
+    # At most one damping command: the link's last, when the controller shuts down.
+    assert robot["link"]["commands_by_mode"]["damping"] <= 1
+
+
+def test_walks_with_five_percent_of_states_dropped(tmp_path):
+    text = endpoints_text()
+    scenario = load_scenario(WALK, text=text)
+    args = ("--window-start", str(WALK_WINDOW_START), "--drop", "0.05", "--seed", "3")
+    with Bridge(tmp_path, WALK, text, *args) as bridge:
+        controller = run_walk_on_hardware(scenario)
+    robot = bridge.metrics()
+    dropped = robot["link"]["states_dropped"]
+    assert dropped > 0.03 * (robot["link"]["states_sent"] + dropped)
+    assert controller["station"]["states_missed"] >= dropped  # seen as sequence gaps
+    assert not robot["fell"]
+    assert robot["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)
+
+
+STAND = "initial_pose: {kind: standing}\nduration: 2.0\n"
+
+
+def test_frozen_state_stream_gets_damping_within_50_ms_and_control_resumes(tmp_path):
+    """The stand-up controller at real time: the bridge stops its state stream for 0.2 s."""
+    text = STAND + endpoints_text()
+    scenario = load_scenario(text=text)
+    scenario_file = tmp_path / "stand.yaml"
+    scenario_file.write_text(text)
+    args = ("--freeze-at", "1.0", "--freeze-duration", "0.2")
+    with Bridge(tmp_path, scenario_file, text, *args) as bridge:
+        logs = run_stand_on_hardware(scenario)
+    robot = bridge.metrics()
+    link = robot["link"]
+    print("damping after freeze", link["damping_after_freeze_wall_ms"], "ms")
+    assert link["damping_after_freeze_wall_ms"] < 50.0
+    assert link["commands_by_mode"]["damping"] >= 1
+    times, fault = logs["station_fault"]
+    assert np.any(fault[:, 0] == LinkFault.STALE_STATE)
+    assert fault[-1, 0] == LinkFault.OK  # healthy again: torque commands resumed
+    assert not robot["fell"]
+
+
+def test_malformed_and_nan_states_are_rejected_counted_and_never_applied(tmp_path):
+    text = STAND + endpoints_text()
+    scenario = load_scenario(text=text)
+    scenario_file = tmp_path / "stand.yaml"
+    scenario_file.write_text(text)
+    args = ("--garbage-at", "0.8,1.0", "--nan-at", "1.2,1.4,1.6")
+    with Bridge(tmp_path, scenario_file, text, *args) as bridge:
+        logs = run_stand_on_hardware(scenario)
+    robot = bridge.metrics()
+    assert robot["link"]["garbage_sent"] == 2 and robot["link"]["nan_sent"] == 3
+    status = logs["station_status"][1][-1]
+    assert status[STATION_STATUS_FIELDS.index("states_malformed")] == 5
+    assert np.all(np.isfinite(logs["joint_position_measured"][1]))
+    assert np.any(logs["station_fault"][1][:, 0] == LinkFault.MALFORMED_STATE)
+    assert logs["station_fault"][1][-1, 0] == LinkFault.OK
+    assert not robot["fell"]
+
+
+def publish_velocity(endpoint: str, velocity, until: float, stop: threading.Event) -> None:
+    """A teleop: sends ``velocity`` at 20 Hz until the wall time ``until``."""
+    context = zmq.Context()
+    sock = context.socket(zmq.PUB)
+    sock.connect(endpoint)
+    seq = 0
+    while time.monotonic() < until and not stop.is_set():
+        seq += 1
+        sock.send(encode_velocity_command(VelocityCommand(seq, time.monotonic(), velocity)))
+        time.sleep(0.05)
+    sock.close(linger=0)
+    context.term()
+
+
+def test_stale_remote_command_stops_the_robot(tmp_path):
+    """Teleop sends 0.3 m/s, then goes silent: the command goes stale (0.5 s robot time)
+    and the robot comes to a stop, standing."""
+    text = endpoints_text() + "\ncommand: {kind: remote}\nduration: 6.0"
+    scenario = load_scenario(WALK, text=text)
+    stop = threading.Event()
+    rate = scenario.hardware.real_time_rate
+    # The teleop talks until 3.0 s of robot time (robot clock: rate x wall).
+    teleop = threading.Thread(
+        target=publish_velocity,
+        args=(
+            scenario.hardware.remote_command_endpoint,
+            [0.3, 0.0, 0.0],
+            time.monotonic() + 3.0 / rate,
+            stop,
+        ),
+    )
+    with Bridge(tmp_path, WALK, text, "--window-start", "5.0", "--duration", "6.0") as bridge:
+        teleop.start()
+        try:
+            controller = run_walk_on_hardware(scenario)
+        finally:
+            stop.set()
+            teleop.join()
+    robot = bridge.metrics()
+    assert controller["safety"]["final_mode"] == "STAND_STILL"
+    assert controller["safety"]["first_entry_s"]["STAND_STILL"] is not None
+    assert controller["safety"]["seconds_in_mode"]["DAMPING"] == 0.0
+    assert not robot["fell"]
+    assert abs(robot["mean_velocity_mps"][0]) < 0.03  # stopped over the last second
+    assert controller["estimated_travel_m"] > 0.2  # it walked while the teleop talked
