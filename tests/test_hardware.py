@@ -221,3 +221,24 @@ def test_stale_remote_command_stops_the_robot(tmp_path):
     assert not robot["fell"]
     assert abs(robot["mean_velocity_mps"][0]) < 0.03  # stopped over the last second
     assert controller["estimated_travel_m"] > 0.2  # it walked while the teleop talked
+
+
+def test_freeze_while_walking_stands_still_damps_then_recovers_and_walks_on(tmp_path):
+    """The safety mode end to end: a 0.3 s freeze of the state stream mid-walk."""
+    text = endpoints_text() + "\nduration: 11.0"
+    scenario = load_scenario(WALK, text=text)
+    args = ("--window-start", "10.0", "--freeze-at", "2.5", "--freeze-duration", "0.3")
+    with Bridge(tmp_path, WALK, text, "--duration", "11.0", *args) as bridge:
+        controller = run_walk_on_hardware(scenario)
+    robot = bridge.metrics()
+    safety = controller["safety"]
+    print(json.dumps(safety, indent=1), robot["mean_velocity_mps"], robot["body_height"])
+    entries = safety["first_entry_s"]
+    assert 2.5 <= entries["STAND_STILL"] < entries["DAMPING"] < entries["RECOVERING"]
+    assert entries["DAMPING"] - entries["STAND_STILL"] == pytest.approx(0.1, abs=0.02)
+    # Healthy from 2.8 s: recovery waits resume_delay (0.5 s) of health.
+    assert entries["RECOVERING"] >= 2.8 + scenario.safety.resume_delay - 0.01
+    assert safety["final_mode"] == "NORMAL"
+    assert robot["link"]["damping_after_freeze_robot_ms"] < 50.0
+    assert robot["body_height"]["final_m"] == pytest.approx(0.33, abs=0.03)
+    assert robot["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)  # walking again

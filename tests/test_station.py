@@ -108,8 +108,3 @@ def test_box_under_the_robot_catches_it(robot):
     x = station.GetOutputPort(PORTS.state_ground_truth).Eval(context)
     half_height = 0.5 * robot.params.body_size[2]
     assert x[6] == pytest.approx(0.1 + half_height, abs=0.01)
-
-
-def test_hardware_station_is_refused_clearly():
-    with pytest.raises(NotImplementedError, match="hardware station"):
-        MakeStation(load_scenario(), hardware=True)

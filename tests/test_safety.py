@@ -1,0 +1,182 @@
+"""The controller's safety pieces on their own: the supervisor's modes, the link's checks
+on outgoing commands, and the remote command receiver's validation."""
+
+from __future__ import annotations
+
+import socket
+import time
+
+import numpy as np
+import pytest
+import zmq
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from smartgait.control.safety import SafetyMode, SafetySupervisor
+from smartgait.hardware.link import LinkFault, RobotLink
+from smartgait.hardware.protocol import (
+    RobotState,
+    VelocityCommand,
+    decode_command,
+    encode_state,
+    encode_velocity_command,
+)
+from smartgait.hardware.remote_command import RemoteCommandReceiver
+from smartgait.scenario import CommandConfig, HardwareConfig, SafetyConfig
+
+N = 18
+PERIOD = 0.002
+
+
+def supervisor_run(fault_at, fresh=1.0, duration=2.0, holding=1.0):
+    """Runs a SafetySupervisor whose fault input is `fault_at(t)`; returns (t, mode)."""
+    builder = DiagramBuilder()
+    supervisor = builder.AddSystem(SafetySupervisor(N, PERIOD, SafetyConfig(), 2.5))
+    sources = {
+        "command_fresh": [fresh],
+        "joint_velocity": np.ones(N),
+        "torque": np.full(N, 3.0),
+        "standup_torque": np.full(N, 7.0),
+        "standup_status": [1.0, 0.0, holding, 0.0],
+    }
+    for name, value in sources.items():
+        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
+        builder.Connect(source.get_output_port(), supervisor.GetInputPort(name))
+    fault = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
+    builder.Connect(fault.get_output_port(), supervisor.GetInputPort("station_fault"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    fault_context = fault.GetMyMutableContextFromRoot(context)
+    sup_context = supervisor.GetMyContextFromRoot(context)
+    history = []
+    t = 0.0
+    while t < duration:
+        fault.get_mutable_source_value(fault_context).set_value([fault_at(t)])
+        simulator.AdvanceTo(t + PERIOD)
+        t = context.get_time()
+        torque = supervisor.GetOutputPort("joint_torque_commanded").Eval(sup_context)
+        mode = SafetyMode(int(supervisor.GetOutputPort("safety_status").Eval(sup_context)[0]))
+        history.append((t, mode, torque[0]))
+    return history
+
+
+def first(history, mode):
+    return next(t for t, m, _ in history if m == mode)
+
+
+def test_fault_stands_still_then_damps_then_recovers_when_healthy():
+    history = supervisor_run(lambda t: LinkFault.STALE_STATE if 0.5 <= t < 0.8 else 0.0)
+    assert first(history, SafetyMode.STAND_STILL) == pytest.approx(0.5, abs=0.005)
+    assert first(history, SafetyMode.DAMPING) == pytest.approx(0.6, abs=0.005)
+    # Healthy from 0.8 s; resume_delay 0.5 s later the stand-up runs again...
+    assert first(history, SafetyMode.RECOVERING) == pytest.approx(1.3, abs=0.005)
+    # ...and, once it has held its stance 0.1 s and 0.5 s of standing still, walking.
+    assert history[-1][1] == SafetyMode.NORMAL
+    torques = {m: tau for _, m, tau in history}
+    assert torques[SafetyMode.DAMPING] == pytest.approx(-2.5)  # -kd v, v = 1
+    assert torques[SafetyMode.RECOVERING] == pytest.approx(7.0)  # the stand-up's
+    assert torques[SafetyMode.NORMAL] == pytest.approx(3.0)
+
+
+def test_short_fault_only_stands_still_and_stale_command_never_damps():
+    short = supervisor_run(lambda t: LinkFault.MALFORMED_STATE if 0.5 <= t < 0.55 else 0.0)
+    assert SafetyMode.DAMPING not in {m for _, m, _ in short}
+    assert short[-1][1] == SafetyMode.NORMAL
+    stale = supervisor_run(lambda t: 0.0, fresh=0.0)
+    assert {m for _, m, _ in stale} == {SafetyMode.STAND_STILL}
+
+
+def free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
+
+
+def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
+    config = HardwareConfig(state_endpoint=free_endpoint(), command_endpoint=free_endpoint())
+    context = zmq.Context()
+    robot_state = context.socket(zmq.PUB)
+    robot_state.bind(config.state_endpoint)
+    robot_commands = context.socket(zmq.SUB)
+    robot_commands.setsockopt(zmq.SUBSCRIBE, b"")
+    robot_commands.bind(config.command_endpoint)
+    limits = np.full(N, 10.0)
+    names = tuple(f"j{i}" for i in range(N))
+    try:
+        with RobotLink(config, N, limits, PERIOD, names) as link:
+            state = RobotState(1, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
+            deadline = time.monotonic() + 5.0
+            while link.snapshot().state is None and time.monotonic() < deadline:
+                robot_state.send(encode_state(state, N))
+                time.sleep(0.005)
+            time.sleep(0.3)  # let the command subscription settle
+
+            def exchange(tau):
+                while robot_commands.poll(0):  # the watchdog's damping while we slept
+                    robot_commands.recv()
+                state.seq += 1
+                robot_state.send(encode_state(state, N))
+                time.sleep(0.003)
+                sent = link.send_torque(tau, 0.0)
+                return sent, decode_command(robot_commands.recv(), N)
+
+            sent, command = exchange(np.full(N, 1.0))
+            assert sent and command.mode == "torque" and command.tau_ff[0] == 1.0
+            bad = np.full(N, 1.0)
+            bad[4] = np.nan
+            sent, command = exchange(bad)
+            assert not sent and command.mode == "damping" and command.kd[0] == 2.5
+            assert link.snapshot().fault == LinkFault.REJECTED_COMMAND
+            over = np.full(N, 1.0)
+            over[7] = 12.0
+            sent, command = exchange(over)
+            assert not sent and command.mode == "damping"
+            snapshot = link.snapshot()
+            assert snapshot.counters.commands_rejected == 2
+            assert "j7 torque 12.000 N m is beyond its limit 10.0 N m" in snapshot.last_error
+            sent, command = exchange(np.full(N, 1.0))
+            assert sent and command.mode == "torque"  # a good command clears the fault
+    finally:
+        robot_state.close(linger=0)
+        robot_commands.close(linger=0)
+        context.term()
+
+
+def test_remote_commands_are_validated_and_go_stale():
+    config = HardwareConfig(remote_command_endpoint=free_endpoint(), remote_command_timeout=0.3)
+    receiver = RemoteCommandReceiver(CommandConfig(), config, start_time=0.0, period=PERIOD)
+    simulator = Simulator(receiver)
+    context = simulator.get_mutable_context()
+    receiver.GetInputPort("enable").FixValue(context, [1.0])
+    zmq_context = zmq.Context()
+    teleop = zmq_context.socket(zmq.PUB)
+    try:
+        receiver.open()
+        teleop.connect(config.remote_command_endpoint)
+        for _ in range(10):  # the receiver's socket passes the subscription on when used
+            time.sleep(0.03)
+            simulator.AdvanceTo(context.get_time() + PERIOD)
+
+        def tick(*messages):
+            for message in messages:
+                teleop.send(message)
+            time.sleep(0.01)
+            simulator.AdvanceTo(context.get_time() + PERIOD)
+
+        good = encode_velocity_command(VelocityCommand(1, 0.0, [0.3, 0.0, 0.0]))
+        too_fast = encode_velocity_command(VelocityCommand(2, 0.0, [3.0, 0.0, 0.0]))
+        tick(good, too_fast, b"\x00garbage")
+        status = receiver.GetOutputPort("command_status").Eval(context)
+        assert status[1] == 1 and status[2] == 2  # one valid, two rejected
+        np.testing.assert_allclose(receiver.GetOutputPort("target").Eval(context), [0.3, 0, 0])
+        assert receiver.GetOutputPort("command_fresh").Eval(context)[0] == 1.0
+        time.sleep(0.35)
+        tick()
+        assert receiver.GetOutputPort("command_fresh").Eval(context)[0] == 0.0
+        np.testing.assert_allclose(receiver.GetOutputPort("target").Eval(context), 0.0)
+    finally:
+        receiver.close()
+        teleop.close(linger=0)
+        zmq_context.term()
