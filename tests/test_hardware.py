@@ -130,7 +130,9 @@ def test_walks_with_five_percent_of_states_dropped(tmp_path):
     robot = bridge.metrics()
     dropped = robot["link"]["states_dropped"]
     assert dropped > 0.03 * (robot["link"]["states_sent"] + dropped)
-    assert controller["station"]["states_missed"] >= dropped  # seen as sequence gaps
+    # Seen as sequence gaps, except drops before the controller's first state or after
+    # its last.
+    assert controller["station"]["states_missed"] == pytest.approx(dropped, abs=10)
     assert not robot["fell"]
     assert robot["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)
 

@@ -89,13 +89,17 @@ def test_nan_measurement_is_reported_and_the_other_joints_keep_control(robot):
     q_port = controller.GetInputPort("joint_position_measured")
     q_port.FixValue(context, q)
     controller.GetInputPort("joint_velocity_measured").FixValue(context, np.full(18, 0.5))
-    Simulator(controller, context).Initialize()
-    healthy = controller.EvalUniquePeriodicDiscreteUpdate(context).get_vector(0).get_value()
+    simulator = Simulator(controller, context)
+    period = robot.params.standup.control_period
+    simulator.AdvanceTo(period)
+    torque_port = controller.GetOutputPort("joint_torque_commanded")
+    healthy = torque_port.Eval(context).copy()
     q_bad = q.copy()
     q_bad[4] = np.nan
     q_port.FixValue(context, q_bad)
-    update = controller.EvalUniquePeriodicDiscreteUpdate(context)
-    torque, status = update.get_vector(0).get_value(), update.get_vector(1).get_value()
+    simulator.AdvanceTo(2 * period)
+    torque = torque_port.Eval(context)
+    status = controller.GetOutputPort("status").Eval(context)
     assert np.all(np.isfinite(torque))
     assert status[0] == -1  # the status says a measurement is bad
     assert torque[4] == pytest.approx(-robot.params.standup.kd * 0.5)  # damping only

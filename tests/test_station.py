@@ -6,6 +6,7 @@ from pydrake.systems.analysis import Simulator
 
 from smartgait.scenario import load_scenario
 from smartgait.station import MakeStation, StationPorts
+from smartgait.station.ports import STATION_STATUS_FIELDS
 
 PORTS = StationPorts("littlestrong")
 
@@ -33,9 +34,12 @@ def test_ports_are_the_documented_set():
     assert station_ports(station) == PORTS.robot_ports() | PORTS.sim_only_ports()
     for name in PORTS.robot_ports() - {PORTS.joint_torque_commanded}:
         size = station.GetOutputPort(name).size()
-        assert size == {"imu_orientation_measured": 4}.get(
-            name.split(".")[1], 3 if "imu" in name else 18
-        )
+        sizes = {
+            "imu_orientation_measured": 4,
+            "station_fault": 1,
+            "station_status": len(STATION_STATUS_FIELDS),
+        }
+        assert size == sizes.get(name.split(".")[1], 3 if "imu" in name else 18)
     for name in ("plant", "scene_graph", "accelerometer", "gyroscope", "disturbances"):
         assert station.HasSubsystemNamed(name)
 
