@@ -52,6 +52,8 @@ from smartgait.visualization.replay import MeshcatReplay
 
 STATE_RATE = 500.0
 """State messages per robot-clock second (the EtherCAT master's publish rate)."""
+COMMAND_POLL_RATE = 1000.0
+"""The robot side takes new commands this often (the drives' cycle), per robot second."""
 LATENCY_HISTORY = 4096
 """Send times kept for matching commands to the state they answer."""
 GARBAGE = b"\xc1 not a message"
@@ -108,8 +110,9 @@ class LinkLog:
 class RobotSideBridge(LeafSystem):
     """The robot's side of the link around a sim station.
 
-    Every state period: take the newest valid command off the command socket, then send
-    the station's measurements as a state message (faults injected as configured). The
+    Every command-poll period (1 ms) take the newest valid command off the command
+    socket; every state period (2 ms) send the station's measurements as a state message
+    (faults injected as configured). The
     torque output applies the newest command per its mode against the current joint
     readings, at the plant's rate, and damping when the command is older than the
     robot's command timeout (or none came yet).
@@ -176,7 +179,9 @@ class RobotSideBridge(LeafSystem):
                 self.input_port_ticket(self._inputs["joint_velocity_measured"].get_index()),
             },
         )
-        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / STATE_RATE, 0.0, self._exchange)
+        self._ticks_per_state = round(COMMAND_POLL_RATE / STATE_RATE)
+        self._tick = 0
+        self.DeclarePeriodicUnrestrictedUpdateEvent(1.0 / COMMAND_POLL_RATE, 0.0, self._exchange)
 
     # -- the drivers ----------------------------------------------------------------------
     def _apply(self, context, output) -> None:
@@ -269,7 +274,9 @@ class RobotSideBridge(LeafSystem):
         if command is None or t - received > self._config.robot_command_timeout:
             self.log.robot_side_damping_ticks += 1
         state.get_mutable_abstract_state(self._command).set_value(newest)
-        self.publish_state(context)
+        if self._tick % self._ticks_per_state == 0:
+            self.publish_state(context)
+        self._tick += 1
 
     def _state(self, context) -> RobotState:
         read = {name: port.Eval(context) for name, port in self._inputs.items()}
