@@ -208,6 +208,7 @@ class WalkLoggers:
     rhythm: object
     wbc_status: object
     library_fallback: object
+    safety_status: object
 
 
 def build_walk_diagram(scenario: Scenario, meshcat=None):
@@ -235,6 +236,9 @@ def build_walk_diagram(scenario: Scenario, meshcat=None):
         wbc_status=LogVectorOutput(controller.GetOutputPort("wbc_status"), builder, LOG_PERIOD),
         library_fallback=LogVectorOutput(
             controller.GetOutputPort("library_fallback"), builder, LOG_PERIOD
+        ),
+        safety_status=LogVectorOutput(
+            controller.GetOutputPort("safety_status"), builder, LOG_PERIOD
         ),
     )
     diagram = builder.Build()
@@ -278,7 +282,6 @@ def run_walk_on_hardware(scenario: Scenario) -> dict:
     """Runs the walk against the robot at ``scenario.hardware`` for ``scenario.duration``
     (robot-clock seconds) and returns the controller side's metrics: safety mode,
     link figures, the estimated velocity, QP failures."""
-    from smartgait.control.safety import SafetyMode
     from smartgait.station.hardware_station import run_realtime
     from smartgait.station.ports import STATION_STATUS_FIELDS
 
@@ -300,10 +303,7 @@ def run_walk_on_hardware(scenario: Scenario) -> dict:
     first = np.abs(np.asarray(scenario.command.velocity, float))
     ramp = float(np.max(first / np.asarray(scenario.command.max_acceleration, float)))
     window = times >= min(timing.walk_start + ramp + scenario.gait.period, times[-1])
-    safety_times, safety = logs["safety_status"]
     status = logs["station_status"][1][-1]
-    modes = safety[:, 0].astype(int)
-    dt = np.diff(safety_times, append=safety_times[-1])
     lag = logs["station_status"][1][:, STATION_STATUS_FIELDS.index("clock_lag")]
     return {
         "wall_time_s": wall,
@@ -314,15 +314,7 @@ def run_walk_on_hardware(scenario: Scenario) -> dict:
         "estimated_velocity_mps": estimate[window, 7:10].mean(axis=0).tolist(),
         "estimated_travel_m": float(np.linalg.norm(estimate[-1, 0:2] - estimate[0, 0:2])),
         "command": logs["command"][1][window].mean(axis=0).tolist(),
-        "safety": {
-            "events": int(safety[-1, 2]),
-            "final_mode": SafetyMode(modes[-1]).name,
-            "seconds_in_mode": {m.name: float(np.sum(dt[modes == m])) for m in SafetyMode},
-            "first_entry_s": {
-                m.name: float(safety_times[np.argmax(modes == m)]) if np.any(modes == m) else None
-                for m in SafetyMode
-            },
-        },
+        "safety": safety_metrics(*logs["safety_status"]),
         "station": {
             **{name: float(v) for name, v in zip(STATION_STATUS_FIELDS, status, strict=True)},
             "max_clock_lag_s": float(np.max(lag)),
@@ -354,7 +346,14 @@ def run_walk(
     wall = simulate(simulator, scenario.duration, replay, replay_path)
     record = RunRecord.from_loggers(loggers.run, diagram, context)
     logs = {}
-    for name in ("command", "estimate", "rhythm", "wbc_status", "library_fallback"):
+    for name in (
+        "command",
+        "estimate",
+        "rhythm",
+        "wbc_status",
+        "library_fallback",
+        "safety_status",
+    ):
         log = getattr(loggers, name).FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     n = len(record.time)
@@ -400,9 +399,27 @@ def run_walk(
         "failed_solves": int(status[-1, 1]) if len(status) else 0,
         "fallback_ticks": int(np.count_nonzero(status[after, 3] > 0.5)),
     }
+    metrics["safety"] = safety_metrics(*logs["safety_status"])
     metrics["gait_events"] = gait_events(robot.leg_names, record.time, swing_mask)
     metrics["estimator"] = estimator_errors(record, logs["estimate"][1][:n], window)
     return WalkRun(metrics, record, timing, logs)
+
+
+def safety_metrics(times: np.ndarray, safety_status: np.ndarray) -> dict:
+    """The safety mode over a run, from the logged ``safety_status``."""
+    from smartgait.control.safety import SafetyMode
+
+    modes = safety_status[:, 0].astype(int)
+    dt = np.diff(times, append=times[-1])
+    return {
+        "events": int(safety_status[-1, 2]),
+        "final_mode": SafetyMode(modes[-1]).name,
+        "seconds_in_mode": {m.name: float(np.sum(dt[modes == m])) for m in SafetyMode},
+        "first_entry_s": {
+            m.name: float(times[np.argmax(modes == m)]) if np.any(modes == m) else None
+            for m in SafetyMode
+        },
+    }
 
 
 def _range(values: np.ndarray) -> dict:

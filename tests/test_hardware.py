@@ -244,3 +244,26 @@ def test_freeze_while_walking_stands_still_damps_then_recovers_and_walks_on(tmp_
     assert robot["link"]["damping_after_freeze_robot_ms"] < 50.0
     assert robot["body_height"]["final_m"] == pytest.approx(0.33, abs=0.03)
     assert robot["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)  # walking again
+
+
+def test_command_line_entry_points_are_installed():
+    scripts = Path(sys.executable).parent
+    for name in ("smartgait-bridge", "smartgait-teleop"):
+        assert (scripts / name).exists(), f"{name}: reinstall with pip install -e ."
+    result = subprocess.run(
+        [str(scripts / "smartgait-teleop")], stdin=subprocess.DEVNULL, capture_output=True
+    )
+    assert result.returncode == 2 and b"needs a terminal" in result.stderr
+
+
+def test_teleop_keys_step_and_limit_the_command():
+    from smartgait.hardware.teleop import apply_key
+
+    steps, limits = np.array([0.1, 0.1, 0.2]), np.array([0.3, 0.2, 0.4])
+    v = np.zeros(3)
+    for key in "wwwwa":
+        v, done = apply_key(v, key, steps, limits)
+    np.testing.assert_allclose(v, [0.3, 0.1, 0.0])  # vx held at its limit
+    v, done = apply_key(v, " ", steps, limits)
+    assert not done and not v.any()
+    assert apply_key(v, "x", steps, limits)[1]

@@ -26,6 +26,7 @@ def assert_balanced(run):
     assert z.min() > MIN_HEIGHT
     assert max(m["max_tilt_rad"].values()) < MAX_TILT
     assert m["wbc"]["fallback_ticks"] == 0
+    assert m["safety"]["events"] == 0  # a simulation never trips the safety mode
 
 
 def mean_velocity(run, start, end):
