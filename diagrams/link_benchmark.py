@@ -17,31 +17,18 @@ from __future__ import annotations
 
 import argparse
 import json
-import socket
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 
+from smartgait.hardware.endpoints import loopback_hardware_text
 from smartgait.scenario import load_scenario
 from smartgait.standing import run_stand_on_hardware
 from smartgait.walking import run_walk_on_hardware
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 STAND = "initial_pose: {kind: standing}\nduration: 6.0\n"
-
-
-def endpoints() -> str:
-    ports = []
-    for _ in range(3):
-        with socket.socket() as s:
-            s.bind(("127.0.0.1", 0))
-            ports.append(s.getsockname()[1])
-    return (
-        f"hardware: {{state_endpoint: 'tcp://127.0.0.1:{ports[0]}', "
-        f"command_endpoint: 'tcp://127.0.0.1:{ports[1]}', "
-        f"remote_command_endpoint: 'tcp://127.0.0.1:{ports[2]}'}}"
-    )
 
 
 def run_case(name: str, scenario_file: Path | None, text: str, job, bridge_args=()) -> dict:
@@ -81,15 +68,20 @@ def main(argv: list[str] | None = None) -> int:
         return run_walk_on_hardware(scenario)
 
     cases = [
-        run_case("stand-up controller, 1x", None, STAND + endpoints(), stand),
+        run_case("stand-up controller, 1x", None, STAND + loopback_hardware_text(), stand),
         run_case(
             "stand-up controller, 1x, 0.2 s freeze",
             None,
-            STAND + endpoints(),
+            STAND + loopback_hardware_text(),
             stand,
             ("--freeze-at", "4.0", "--freeze-duration", "0.2"),
         ),
-        run_case("walking controller, 0.25x", SCENARIOS / "hardware_walk.yaml", endpoints(), walk),
+        run_case(
+            "walking controller, 0.25x",
+            SCENARIOS / "hardware_walk.yaml",
+            loopback_hardware_text(),
+            walk,
+        ),
     ]
     print(
         "| run | loop latency median / p99 [ms] | command jitter median / p99 [ms] | "

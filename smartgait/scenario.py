@@ -232,6 +232,8 @@ class HardwareConfig:
     """Consecutive good states that clear a malformed-message fault."""
     remote_command_timeout: float = 0.5
     """A remote velocity command older than this is stale: the robot stops [s]."""
+    controller_timeout: float = 0.02
+    """The diagram sent no command for this long: it is stuck, the link sends damping [s]."""
     robot_command_timeout: float = 0.05
     """The robot side applies damping when no command came for this long [s]."""
     damping_gain: float = 2.5
@@ -579,6 +581,7 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
         "connect_timeout",
         "remote_command_timeout",
         "robot_command_timeout",
+        "controller_timeout",
         "damping_gain",
         "real_time_rate",
         "max_clock_lag",

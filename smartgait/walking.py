@@ -7,6 +7,7 @@ computes the metrics. ``diagrams/walk.py`` is the command line.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from pathlib import Path
 
@@ -112,7 +113,9 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     standup = builder.AddSystem(StandUpController(robot))
     switch = builder.AddSystem(TorqueSwitch(robot.num_joints, timing.handover))
     safety = builder.AddSystem(
-        SafetySupervisor(robot.num_joints, period, scenario.safety, scenario.hardware.damping_gain)
+        SafetySupervisor(
+            robot.effort_limits, period, scenario.safety, scenario.hardware.damping_gain
+        )
     )
     if gait.period_duty == "table":
         table = PeriodDutyTable.load(robot, gait.period_duty_table or None, library)
@@ -151,7 +154,9 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     export_input(ports.station_fault, safety.GetInputPort("station_fault"))
     export_input(ports.imu_orientation_measured, estimator.GetInputPort("imu_orientation"))
     export_input(
-        ports.imu_angular_velocity_measured, estimator.GetInputPort("imu_angular_velocity")
+        ports.imu_angular_velocity_measured,
+        estimator.GetInputPort("imu_angular_velocity"),
+        safety.GetInputPort("imu_angular_velocity"),
     )
     export_input(ports.imu_linear_acceleration_measured, estimator.GetInputPort("imu_acceleration"))
 
@@ -182,6 +187,11 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     builder.Connect(command.GetOutputPort("command_fresh"), safety.GetInputPort("command_fresh"))
     builder.Connect(safety.GetOutputPort("walk_enable"), command.GetInputPort("enable"))
     builder.Connect(safety.GetOutputPort("stand"), scheduler.GetInputPort("stand"))
+    builder.Connect(safety.GetOutputPort("wbc_active"), wbc.GetInputPort("active"))
+    builder.Connect(safety.GetOutputPort("walking_reset"), estimator.GetInputPort("reset"))
+    resets = estimator.GetOutputPort("resets")
+    builder.Connect(resets, body_planner.GetInputPort("reset"))
+    builder.Connect(resets, scheduler.GetInputPort("reset"))
     builder.Connect(safety.GetOutputPort("standup_restart"), standup.GetInputPort("restart"))
     builder.ExportOutput(
         safety.GetOutputPort("joint_torque_commanded"), ports.joint_torque_commanded
@@ -198,6 +208,18 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     diagram = builder.Build()
     diagram.set_name("controller")
     return diagram
+
+
+def connect_controller(builder: DiagramBuilder, station, controller, ports: StationPorts):
+    """Every controller input from the station output of the same name, and the torque
+    command back: the same wiring for the sim and the hardware station."""
+    for i in range(controller.num_input_ports()):
+        name = controller.get_input_port(i).get_name()
+        builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
+    builder.Connect(
+        controller.GetOutputPort(ports.joint_torque_commanded),
+        station.GetInputPort(ports.joint_torque_commanded),
+    )
 
 
 @dataclasses.dataclass
@@ -219,13 +241,7 @@ def build_walk_diagram(scenario: Scenario, meshcat=None):
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
     controller = builder.AddNamedSystem("controller", MakeController(robot, scenario, timing))
-    for i in range(controller.num_input_ports()):
-        name = controller.get_input_port(i).get_name()
-        builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
-    builder.Connect(
-        controller.GetOutputPort(ports.joint_torque_commanded),
-        station.GetInputPort(ports.joint_torque_commanded),
-    )
+    connect_controller(builder, station, controller, ports)
     loggers = WalkLoggers(
         run=RunLoggers.add(builder, station, ports, LOG_PERIOD),
         command=LogVectorOutput(controller.GetOutputPort("command"), builder, LOG_PERIOD),
@@ -246,6 +262,21 @@ def build_walk_diagram(scenario: Scenario, meshcat=None):
     return diagram, robot, timing, loggers
 
 
+@contextlib.contextmanager
+def remote_commands(controller: Diagram):
+    """Opens the controller's remote command socket (``command.kind: remote``) before a
+    run, so a bad endpoint fails before the robot moves, and closes it after."""
+    source = controller.GetSubsystemByName("command_source")
+    if not isinstance(source, RemoteCommandReceiver):
+        yield
+        return
+    source.open()
+    try:
+        yield
+    finally:
+        source.close()
+
+
 def build_hardware_walk_diagram(scenario: Scenario):
     """The controller on the hardware station (the real robot or smartgait-bridge), with
     loggers on what the controller side knows (no ground truth here)."""
@@ -255,13 +286,7 @@ def build_hardware_walk_diagram(scenario: Scenario):
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeStation(scenario, hardware=True))
     controller = builder.AddNamedSystem("controller", MakeController(robot, scenario, timing))
-    for i in range(controller.num_input_ports()):
-        name = controller.get_input_port(i).get_name()
-        builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
-    builder.Connect(
-        controller.GetOutputPort(ports.joint_torque_commanded),
-        station.GetInputPort(ports.joint_torque_commanded),
-    )
+    connect_controller(builder, station, controller, ports)
     logs = {
         name: LogVectorOutput(port, builder, LOG_PERIOD)
         for name, port in (
@@ -269,6 +294,7 @@ def build_hardware_walk_diagram(scenario: Scenario):
             ("estimate", controller.GetOutputPort("body_state_estimate")),
             ("safety_status", controller.GetOutputPort("safety_status")),
             ("wbc_status", controller.GetOutputPort("wbc_status")),
+            ("standup_status", controller.GetOutputPort("standup_status")),
             ("station_fault", station.GetOutputPort(ports.station_fault)),
             ("station_status", station.GetOutputPort(ports.station_status)),
         )
@@ -287,13 +313,8 @@ def run_walk_on_hardware(scenario: Scenario) -> dict:
 
     diagram, station, controller, timing, loggers = build_hardware_walk_diagram(scenario)
     simulator = make_simulator(diagram, scenario)
-    command_source = controller.GetSubsystemByName("command_source")
-    with station:
-        try:
-            wall = run_realtime(simulator, station, scenario.duration)
-        finally:
-            if hasattr(command_source, "close"):
-                command_source.close()
+    with remote_commands(controller), station:
+        wall = run_realtime(simulator, station, scenario.duration)
     context = simulator.get_context()
     logs = {}
     for name, logger in loggers.items():
@@ -306,6 +327,7 @@ def run_walk_on_hardware(scenario: Scenario) -> dict:
     status = logs["station_status"][1][-1]
     lag = logs["station_status"][1][:, STATION_STATUS_FIELDS.index("clock_lag")]
     return {
+        "logs": logs,
         "wall_time_s": wall,
         "sim_time_s": float(times[-1]),
         "realtime_factor": float(times[-1]) / wall if wall > 0 else None,
@@ -343,7 +365,8 @@ def run_walk(
     )
     simulator = make_simulator(diagram, scenario)
     context = simulator.get_mutable_context()
-    wall = simulate(simulator, scenario.duration, replay, replay_path)
+    with remote_commands(diagram.GetSubsystemByName("controller")):
+        wall = simulate(simulator, scenario.duration, replay, replay_path)
     record = RunRecord.from_loggers(loggers.run, diagram, context)
     logs = {}
     for name in (

@@ -112,3 +112,20 @@ def test_commands_need_the_state_they_answer_and_finite_velocities():
         encode_velocity_command(VelocityCommand(0, 0.0, [np.nan, 0, 0]))
     with pytest.raises(ProtocolError, match="type 'state', expected 'velocity_command'"):
         decode_velocity_command(encode_state(state(), N))
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        (["a"] * N, "'a' is not a number"),
+        ({"x": 1}, "expected a list of 18 numbers, got dict"),
+        ([[1.0]] * N, r"\[1.0\] is not a number"),
+        ([True] * N, "True is not a number"),
+    ],
+)
+def test_wrong_value_types_are_protocol_errors(value, message):
+    """Only ProtocolError may come out of a decoder: receivers catch that and nothing else."""
+    message_map = msgpack.unpackb(encode_state(state(), N))
+    message_map["q"] = value
+    with pytest.raises(ProtocolError, match=message):
+        decode_state(msgpack.packb(message_map), N)

@@ -3,7 +3,6 @@ on outgoing commands, and the remote command receiver's validation."""
 
 from __future__ import annotations
 
-import socket
 import time
 
 import numpy as np
@@ -14,6 +13,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from smartgait.control.safety import SafetyMode, SafetySupervisor
+from smartgait.hardware.endpoints import loopback_endpoints
 from smartgait.hardware.link import LinkFault, RobotLink
 from smartgait.hardware.protocol import (
     RobotState,
@@ -29,16 +29,17 @@ N = 18
 PERIOD = 0.002
 
 
-def supervisor_run(fault_at, fresh=1.0, duration=2.0, holding=1.0):
+def supervisor_run(fault_at, fresh=1.0, duration=2.5, holding=1.0):
     """Runs a SafetySupervisor whose fault input is `fault_at(t)`; returns (t, mode)."""
     builder = DiagramBuilder()
-    supervisor = builder.AddSystem(SafetySupervisor(N, PERIOD, SafetyConfig(), 2.5))
+    supervisor = builder.AddSystem(SafetySupervisor(np.full(N, 20.0), PERIOD, SafetyConfig(), 2.5))
     sources = {
         "command_fresh": [fresh],
         "joint_velocity": np.ones(N),
         "torque": np.full(N, 3.0),
         "standup_torque": np.full(N, 7.0),
         "standup_status": [1.0, 0.0, holding, 0.0],
+        "imu_angular_velocity": np.zeros(3),
     }
     for name, value in sources.items():
         source = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
@@ -84,18 +85,15 @@ def test_short_fault_only_stands_still_and_stale_command_never_damps():
     short = supervisor_run(lambda t: LinkFault.MALFORMED_STATE if 0.5 <= t < 0.55 else 0.0)
     assert SafetyMode.DAMPING not in {m for _, m, _ in short}
     assert short[-1][1] == SafetyMode.NORMAL
+    # A noisy line: 20 ms of fault every 30 ms adds up to damping.
+    flapping = supervisor_run(lambda t: LinkFault.MALFORMED_STATE if t % 0.03 < 0.02 else 0.0)
+    assert SafetyMode.DAMPING in {m for _, m, _ in flapping}
     stale = supervisor_run(lambda t: 0.0, fresh=0.0)
     assert {m for _, m, _ in stale} == {SafetyMode.STAND_STILL}
 
 
-def free_endpoint() -> str:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return f"tcp://127.0.0.1:{s.getsockname()[1]}"
-
-
 def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
-    config = HardwareConfig(state_endpoint=free_endpoint(), command_endpoint=free_endpoint())
+    config = HardwareConfig(**loopback_endpoints())
     context = zmq.Context()
     robot_state = context.socket(zmq.PUB)
     robot_state.bind(config.state_endpoint)
@@ -111,19 +109,25 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
             while link.snapshot().state is None and time.monotonic() < deadline:
                 robot_state.send(encode_state(state, N))
                 time.sleep(0.005)
-            time.sleep(0.3)  # let the command subscription settle
+            for _ in range(10):  # a bound SUB passes its subscription on when used
+                robot_commands.poll(30)
 
             def exchange(tau):
-                while robot_commands.poll(0):  # the watchdog's damping while we slept
-                    robot_commands.recv()
                 state.seq += 1
                 robot_state.send(encode_state(state, N))
                 time.sleep(0.003)
-                sent = link.send_torque(tau, 0.0)
-                return sent, decode_command(robot_commands.recv(), N)
+                sent = link.send_torque(tau, state.seq)
+                time.sleep(0.01)
+                # The newest command is the answer: before it, the watchdog may have sent
+                # damping while this test, the "controller", sat between calls.
+                messages = []
+                while robot_commands.poll(0):
+                    messages.append(decode_command(robot_commands.recv(), N))
+                return sent, messages[-1]
 
             sent, command = exchange(np.full(N, 1.0))
             assert sent and command.mode == "torque" and command.tau_ff[0] == 1.0
+            assert command.state_seq == state.seq
             bad = np.full(N, 1.0)
             bad[4] = np.nan
             sent, command = exchange(bad)
@@ -145,7 +149,7 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
 
 
 def test_remote_commands_are_validated_and_go_stale():
-    config = HardwareConfig(remote_command_endpoint=free_endpoint(), remote_command_timeout=0.3)
+    config = HardwareConfig(**loopback_endpoints(), remote_command_timeout=0.3)
     receiver = RemoteCommandReceiver(CommandConfig(), config, start_time=0.0, period=PERIOD)
     simulator = Simulator(receiver)
     context = simulator.get_mutable_context()

@@ -18,13 +18,16 @@ class BodyTrajectoryPlanner(LeafSystem):
     The horizontal position and yaw targets integrate the command; they are kept within
     ``max_position_error`` (and 0.2 rad) of the estimate, so a push or a stumble does not
     wind the target up into a lunge. Height is the nominal standing height; roll and pitch
-    are zero. Held in discrete state; the first update anchors it at the estimate.
+    are zero. Held in discrete state; the first update anchors it at the estimate, and so
+    does every update in which the optional ``reset`` counter (the estimator's
+    ``resets``) has gone up.
 
     ::
 
                             +-----------------------+
         command (3) ------->|                       |
         body_state (13) --->| BodyTrajectoryPlanner |--> body_reference (12)
+        reset (1) --------->|                       |
                             +-----------------------+
     """
 
@@ -37,17 +40,21 @@ class BodyTrajectoryPlanner(LeafSystem):
         self._command = self.DeclareVectorInputPort("command", 3)
         self._body = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._reference = self.DeclareDiscreteState(BODY_REFERENCE_SIZE)
-        self._anchored = self.DeclareDiscreteState(1)
+        self._reset = self.DeclareVectorInputPort("reset", 1)
+        # [anchored (1/0), the reset count it anchored at]
+        self._anchored = self.DeclareDiscreteState(2)
         self.DeclareStateOutputPort("body_reference", self._reference)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _update(self, context, discrete_state) -> None:
         body = BodyState.from_vector(self._body.Eval(context))
         reference = context.get_discrete_state(self._reference).get_value().copy()
-        if context.get_discrete_state(self._anchored).get_value()[0] < 0.5:
+        anchored, resets = context.get_discrete_state(self._anchored).get_value()
+        reset = self._reset.Eval(context)[0] if self._reset.HasValue(context) else 0.0
+        if anchored < 0.5 or reset > resets:
             reference[:2] = body.position[:2]
             reference[5] = body.yaw
-            discrete_state.set_value(self._anchored, [1.0])
+            discrete_state.set_value(self._anchored, [1.0, reset])
         command = np.nan_to_num(self._command.Eval(context))
         yaw = reference[5]
         c, s = np.cos(yaw), np.sin(yaw)

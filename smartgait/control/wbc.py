@@ -71,7 +71,12 @@ class WholeBodyController(LeafSystem):
         joint_velocity (18) ---->| WholeBodyController |--> status (5)
         rhythm ----------------->|                     |
         foot_reference (9xlegs)->|                     |
+        active (1, optional) --->|                     |
                                  +---------------------+
+
+    While ``active`` is connected and 0 (the safety supervisor has the joints: damping
+    or a re-stand) no QP is solved and the torque output holds; the solve time status is
+    0. That keeps a robot lying in damping from slowing the controller down.
     """
 
     def __init__(self, robot: RobotDescription, config: ControllerConfig, friction: float):
@@ -113,6 +118,7 @@ class WholeBodyController(LeafSystem):
         self._foot_reference = self.DeclareVectorInputPort(
             "foot_reference", FOOT_REFERENCE_SIZE * self._nl
         )
+        self._active = self.DeclareVectorInputPort("active", 1)
         self._torque = self.DeclareDiscreteState(self._nj)
         self._status = self.DeclareDiscreteState(STATUS_SIZE)
         self._warm_start = self.DeclareDiscreteState(self._n)
@@ -210,6 +216,10 @@ class WholeBodyController(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         start = time.perf_counter()
         status = context.get_discrete_state(self._status).get_value().copy()
+        if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
+            status[4] = 0.0
+            discrete_state.set_value(self._status, status)
+            return
         inputs_ok = all(
             np.all(np.isfinite(port.Eval(context)))
             for port in (

@@ -34,7 +34,11 @@ class StateEstimator(LeafSystem):
     height and velocity do not.
 
     The estimate's frame is the start-up odometry frame: yaw from the IMU, x = y = 0 where
-    the robot started. No ground truth enters.
+    the robot started. No ground truth enters. When the optional ``reset`` counter goes
+    up (the safety supervisor, after a re-stand: the legs' odometry meant nothing while
+    the robot lay in damping) the filter starts again as at start-up, at rest, keeping
+    its horizontal position; ``resets`` counts the resets done, for the systems that
+    must re-anchor on the new estimate.
 
     ::
 
@@ -44,7 +48,8 @@ class StateEstimator(LeafSystem):
         imu_acceleration (3) --->| StateEstimator |--> body_state (13)
         joint_position (18) ---->|                |    [p, quat wxyz, v, w], WCS
         joint_velocity (18) ---->|                |
-        rhythm ----------------->|                |
+        rhythm ----------------->|                |--> resets (1)
+        reset (1, optional) ---->|                |
                                  +----------------+
     """
 
@@ -65,7 +70,10 @@ class StateEstimator(LeafSystem):
         # with stance flags (1 per leg).
         self._covariance = self.DeclareDiscreteState(36)
         self._footholds = self.DeclareDiscreteState(4 * n_legs)
+        self._reset = self.DeclareVectorInputPort("reset", 1)
+        self._resets = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("body_state", self._estimate)
+        self.DeclareStateOutputPort("resets", self._resets)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
@@ -76,12 +84,20 @@ class StateEstimator(LeafSystem):
             return RotationMatrix()
         return RotationMatrix(Quaternion(q / norm))
 
-    def _initialize(self, context, discrete_state) -> None:
+    def _initialize(self, context, discrete_state, xy=None) -> None:
+        """Start-up (``xy`` None: at the origin) or a reset (at ``xy``)."""
         R = self._rotation(context)
-        feet = self.robot.feet_bcs(self._q.Eval(context))
-        # Start on flat ground: the lowest foot stands at the foot radius.
-        lowest = min((R @ r)[2] for r in feet.values())
-        position = np.array([0.0, 0.0, self.robot.params.foot_radius - lowest])
+        feet = self.robot.feet_bcs(np.nan_to_num(self._q.Eval(context)))
+        heights = [self.robot.params.foot_radius - (R @ r)[2] for r in feet.values()]
+        if xy is None:
+            # Start on flat ground, maybe lying with legs lifted: the lowest foot stands
+            # at the foot radius.
+            position = np.array([0.0, 0.0, max(heights)])
+        else:
+            # After a re-stand every foot is down: the height every stance leg will
+            # measure (their median, in case one is not quite down), so the first
+            # corrections find nothing to correct and no velocity appears from nothing.
+            position = np.array([*xy, float(np.median(heights))])
         estimate = np.concatenate([position, R.ToQuaternion().wxyz(), np.zeros(6)])
         discrete_state.set_value(self._estimate, estimate)
         discrete_state.set_value(self._covariance, (np.eye(6) * 1e-4).flatten())
@@ -95,6 +111,11 @@ class StateEstimator(LeafSystem):
     def _update(self, context, discrete_state) -> None:
         robot = self.robot
         x_prev = context.get_discrete_state(self._estimate).get_value()
+        resets = context.get_discrete_state(self._resets).get_value()[0]
+        if self._reset.HasValue(context) and self._reset.Eval(context)[0] > resets:
+            self._initialize(context, discrete_state, xy=x_prev[:2])
+            discrete_state.set_value(self._resets, [resets + 1.0])
+            return
         P = context.get_discrete_state(self._covariance).get_value().reshape(6, 6)
         holds = context.get_discrete_state(self._footholds).get_value().reshape(-1, 4).copy()
         R = self._rotation(context)

@@ -89,6 +89,8 @@ class GaitRhythm:
     lift_offs: int = 0
     touch_downs: int = 0
     refused_lifts: int = 0
+    resets: float = 0.0
+    """The estimator resets the footholds were last taken again at."""
 
     def __deepcopy__(self, memo) -> GaitRhythm:
         copied = copy.copy(self)
@@ -128,12 +130,15 @@ class GaitScheduler(LeafSystem):
         lift_request (6) -->|               |
         swing_time (6) ---->|               |
         stand (1) --------->|               |
+        reset (1) --------->|               |
                             +---------------+
 
     ``lift_request`` and ``swing_time`` may stay unconnected in periodic mode. ``stand``
     (optional; the safety supervisor's stop): while it is set and the command is zero,
     no leg lifts (swings under way finish) and the gait phase waits, so the robot comes
     to stand on all its legs; it walks on from the same phase when ``stand`` clears.
+    ``reset`` (optional; the estimator's ``resets``): when it goes up, every standing
+    leg's foothold is taken again from where its foot is now (after a re-stand).
     """
 
     def __init__(
@@ -162,6 +167,7 @@ class GaitScheduler(LeafSystem):
         self._lift_request = self.DeclareVectorInputPort("lift_request", n_legs)
         self._swing_time = self.DeclareVectorInputPort("swing_time", n_legs)
         self._stand = self.DeclareVectorInputPort("stand", 1)
+        self._reset = self.DeclareVectorInputPort("reset", 1)
         initial = GaitRhythm(legs={leg: LegRhythm() for leg in self._legs})
         self._rhythm = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.DeclareStateOutputPort("rhythm", self._rhythm)
@@ -243,6 +249,14 @@ class GaitScheduler(LeafSystem):
         walking = t >= self._start and not standing_still
         body = BodyState.from_vector(self._body.Eval(context))
         feet = None
+        reset = self._reset.Eval(context)[0] if self._reset.HasValue(context) else 0.0
+        if reset > rhythm.resets:
+            rhythm.resets = float(reset)
+            feet = self._feet_world(context)
+            for leg in self._legs:
+                if not rhythm.legs[leg].swinging:
+                    rhythm.legs[leg].lift_off_position = feet[leg].copy()
+                    rhythm.legs[leg].touch_down_position = feet[leg].copy()
 
         lifts = set()
         if walking and self._offsets is not None:

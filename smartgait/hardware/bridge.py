@@ -40,6 +40,7 @@ from smartgait.hardware.protocol import (
     PD,
     PROTOCOL_VERSION,
     STATE,
+    TORQUE,
     ProtocolError,
     RobotState,
     decode_command,
@@ -92,7 +93,7 @@ class LinkLog:
     latencies: list = dataclasses.field(default_factory=list)
     """Wall seconds from a state's send to the arrival of the first command answering it."""
     command_intervals: list = dataclasses.field(default_factory=list)
-    """Wall seconds between consecutive commands."""
+    """Wall seconds between consecutive torque commands (the controller's rhythm)."""
     commands_by_mode: dict = dataclasses.field(default_factory=lambda: dict.fromkeys(MODES, 0))
     commands_rejected: int = 0
     robot_side_damping_ticks: int = 0
@@ -215,9 +216,10 @@ class RobotSideBridge(LeafSystem):
                 continue
             log = self.log
             log.commands_by_mode[command.mode] += 1
-            if log.last_command_wall is not None:
-                log.command_intervals.append(now - log.last_command_wall)
-            log.last_command_wall = now
+            if command.mode == TORQUE:  # the controller's own rhythm (not the watchdog's)
+                if log.last_command_wall is not None:
+                    log.command_intervals.append(now - log.last_command_wall)
+                log.last_command_wall = now
             sent = self._sent_wall.get(command.state_seq)
             if sent is not None and command.state_seq not in self._answered:
                 self._answered.add(command.state_seq)
@@ -329,9 +331,10 @@ def _percentiles(values, scale=1e3) -> dict:
     }
 
 
-def link_metrics(log: LinkLog, config: HardwareConfig) -> dict:
-    """The link figures (milliseconds, wall clock)."""
-    period = 1.0 / STATE_RATE / config.real_time_rate
+def link_metrics(log: LinkLog, config: HardwareConfig, control_period: float) -> dict:
+    """The link figures (milliseconds, wall clock); jitter against ``control_period``
+    (robot clock)."""
+    period = control_period / config.real_time_rate
     jitter = [abs(dt - period) for dt in log.command_intervals]
     freeze = log.first_damping_after_freeze
     return {
@@ -432,7 +435,7 @@ def run_bridge(
     start = window_start if window_start is not None else 0.0
     start = min(start, max(float(record.time[-1]) - 0.002, 0.0))
     metrics = compute_metrics(robot, plant, record, window_start=start, wall_time_s=wall)
-    metrics["link"] = link_metrics(bridge.log, config)
+    metrics["link"] = link_metrics(bridge.log, config, 1.0 / scenario.controller.rate)
     metrics["faults"] = dataclasses.asdict(faults)
     return metrics
 

@@ -1,11 +1,12 @@
 """The controller's end of the robot link: ZeroMQ sockets, a receiver thread, a watchdog.
 
 The thread drains the robot's state stream as it arrives, keeps the newest good state,
-counts what it rejects, and watches the state's age. When the state is older than the
-limit, or a malformed message arrived, the link is at fault and the thread itself sends
-the damping command every control period, so the safe command goes out even while the
-diagram is busy or stuck. Commands from the diagram pass through ``send_torque``, which
-refuses NaN and out-of-limit values (the damping command goes out instead).
+counts what it rejects, and is the watchdog: when the state is older than
+``state_timeout``, a malformed message arrived, or the diagram has sent no command for
+``controller_timeout`` (it is stuck), the thread itself sends the damping command every
+control period, so the safe command goes out whatever the diagram does. Commands from
+the diagram pass through ``send_torque``, which refuses NaN and out-of-limit values and
+sends damping instead while the link is at fault.
 
 Durations are robot-clock seconds: wall seconds times ``real_time_rate``
 (HardwareConfig).
@@ -33,6 +34,11 @@ from smartgait.hardware.protocol import (
 )
 from smartgait.scenario import HardwareConfig
 
+LIMIT_TOLERANCE = 1e-3
+"""A torque beyond its joint's limit by more than this share is refused; up to it (an
+optimizer's tolerance) it is clipped to the limit."""
+CLOSE_LINGER_MS = 100
+"""How long closing waits for the last damping command to leave [ms]."""
 POLL_PERIOD_MS = 1
 """The thread wakes at least this often to check the state's age."""
 GIL_SWITCH_INTERVAL = 0.0005
@@ -50,12 +56,14 @@ class LinkFault(enum.IntEnum):
     STALE_STATE = 2
     """The newest state is older than ``state_timeout``."""
     MALFORMED_STATE = 3
-    """A malformed message arrived, and fewer than ``healthy_messages_to_clear`` good
-    ones since."""
+    """A malformed message arrived (or the robot restarted its sequence), and fewer than
+    ``healthy_messages_to_clear`` good ones since."""
     REJECTED_COMMAND = 4
     """The controller's last command was NaN or beyond a joint's limit (damping sent)."""
     CLOCK_LAG = 5
     """The controller's clock fell more than ``max_clock_lag`` behind the robot's."""
+    CONTROLLER_STALLED = 6
+    """The diagram sent no command for ``controller_timeout``."""
 
 
 @dataclasses.dataclass
@@ -68,6 +76,8 @@ class LinkCounters:
     commands_rejected: int = 0
     damping_sent: int = 0
     fault_onsets: int = 0
+    robot_restarts: int = 0
+    """The robot's sequence started again from below the last one seen."""
 
     def as_list(self) -> list[float]:
         return [float(v) for v in dataclasses.astuple(self)]
@@ -75,7 +85,7 @@ class LinkCounters:
 
 @dataclasses.dataclass(frozen=True)
 class LinkSnapshot:
-    """What the diagram reads each tick."""
+    """What the diagram reads each tick (never changed once made)."""
 
     state: RobotState | None
     fault: LinkFault
@@ -86,16 +96,19 @@ class LinkSnapshot:
     counters: LinkCounters
     last_error: str
 
+    def __deepcopy__(self, memo) -> LinkSnapshot:
+        return self  # immutable: contexts may share it (Drake copies state every update)
+
 
 class RobotLink:
     """Receives robot states and sends joint commands (docs/hardware_protocol.md).
 
     Use as a context manager, or call ``start`` and ``close``::
 
-        with RobotLink(config, num_joints, effort_limits) as link:
+        with RobotLink(config, num_joints, effort_limits, control_period) as link:
             state = link.wait_for_first_state()
             ...
-            link.send_torque(tau)
+            link.send_torque(tau, state.seq)
     """
 
     def __init__(
@@ -114,6 +127,10 @@ class RobotLink:
             raise ValueError(f"effort_limits: {self._limits.size} values for {num_joints} joints")
         self._rate = config.real_time_rate
         self._damping_period = control_period / self._rate  # wall seconds
+        # _lock guards the link's figures; _send_lock serializes the command socket (the
+        # diagram's thread and the watchdog both send) and every send decision, so a
+        # torque can never overtake a damping command decided at the same moment.
+        # Order: _send_lock before _lock.
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
         self._stop = threading.Event()
@@ -132,13 +149,20 @@ class RobotLink:
         self._last_error = ""
         self._last_fault = LinkFault.NO_STATE
         self._last_damping_wall = -np.inf
+        self._last_diagram_wall: float | None = None
         self._command_seq = 0
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None
 
     # -- life cycle -----------------------------------------------------------------------
     def start(self) -> RobotLink:
         if self._thread is not None:
             return self
         sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
+        self._stop.clear()
+        self._last_diagram_wall = None
         self._zmq = zmq.Context()
         self._state_socket = self._zmq.socket(zmq.SUB)
         self._state_socket.setsockopt(zmq.SUBSCRIBE, b"")
@@ -147,21 +171,22 @@ class RobotLink:
         self._state_socket.connect(self.config.state_endpoint)
         self._command_socket = self._zmq.socket(zmq.PUB)
         self._command_socket.setsockopt(zmq.SNDHWM, 10)
-        self._command_socket.setsockopt(zmq.LINGER, 0)
         self._command_socket.connect(self.config.command_endpoint)
         self._thread = threading.Thread(target=self._run, name="robot-link", daemon=True)
         self._thread.start()
         return self
 
     def close(self) -> None:
-        """Sends a last damping command, stops the thread and closes the sockets."""
+        """Stops the thread, sends a last damping command and closes the sockets."""
         if self._thread is None:
             return
         self._stop.set()
         self._thread.join(timeout=1.0)
-        self._send_damping(count=True)
-        self._state_socket.close()
-        self._command_socket.close()
+        with self._send_lock:
+            self._send_damping_locked()
+        self._state_socket.close(linger=0)
+        # Give the last damping command time to leave (linger 0 would discard it).
+        self._command_socket.close(linger=CLOSE_LINGER_MS)
         self._zmq.term()
         self._thread = None
 
@@ -190,15 +215,12 @@ class RobotLink:
     # -- what the diagram calls ---------------------------------------------------------
     def snapshot(self) -> LinkSnapshot:
         with self._lock:
-            now = time.monotonic()
-            age = (now - self._received_wall) * self._rate
-            robot_time = self._state.stamp + age if self._state is not None else float("nan")
-            fault = self._fault(age)
+            age = self._age()
             return LinkSnapshot(
                 state=self._state,
-                fault=fault,
+                fault=self._fault(),
                 age=age,
-                robot_time=robot_time,
+                robot_time=self._robot_time(),
                 counters=dataclasses.replace(self._counters),
                 last_error=self._last_error,
             )
@@ -207,37 +229,56 @@ class RobotLink:
         with self._lock:
             self._clock_lag_fault = lagging
 
-    def send_torque(self, tau: np.ndarray, stamp: float) -> bool:
-        """Sends a torque command, or damping if it is not finite or beyond a joint's
-        limit, or if the link is at fault. True if the torque command went out."""
+    def send_torque(self, tau: np.ndarray, state_seq: int) -> bool:
+        """Sends a torque command made from the state ``state_seq``, or damping if it is
+        not finite or beyond a joint's limit, or if the link is at fault. True if the
+        torque command went out."""
         tau = np.asarray(tau, float)
         bad = tau.shape != (self._n,) or not np.all(np.isfinite(tau))
         if not bad:
-            over = np.flatnonzero(np.abs(tau) > self._limits + 1e-9)
-            bad = over.size > 0
-        with self._lock:
-            if bad:
-                self._counters.commands_rejected += 1
-                self._last_error = _command_error(tau, self._limits, self._joint_names)
-            self._command_fault = bad
-            fault = self._fault((time.monotonic() - self._received_wall) * self._rate)
-        if fault != LinkFault.OK:
-            self._send_damping(count=True)
-            return False
-        self._send(TORQUE, tau, stamp)
-        with self._lock:
-            self._counters.commands_sent += 1
+            bad = bool(np.any(np.abs(tau) > self._limits * (1.0 + LIMIT_TOLERANCE)))
+        error = _command_error(tau, self._limits, self._joint_names) if bad else ""
+        if not bad:  # within the tolerance (a QP solver's): clipped, not refused
+            tau = np.clip(tau, -self._limits, self._limits)
+        with self._send_lock:
+            with self._lock:
+                self._last_diagram_wall = time.monotonic()
+                if bad:
+                    self._counters.commands_rejected += 1
+                    self._last_error = error
+                self._command_fault = bad
+                fault = self._fault()
+            if fault != LinkFault.OK:
+                self._send_damping_locked()
+                return False
+            self._send_locked(TORQUE, tau, state_seq)
+            with self._lock:
+                self._counters.commands_sent += 1
         return True
 
-    # -- internals ------------------------------------------------------------------------
-    def _fault(self, age: float) -> LinkFault:
-        """Caller holds the lock."""
+    # -- internals (the _lock holder calls these) -------------------------------------------
+    def _age(self) -> float:
+        return (time.monotonic() - self._received_wall) * self._rate
+
+    def _robot_time(self) -> float:
+        return self._state.stamp + self._age() if self._state is not None else float("nan")
+
+    def _stalled(self) -> bool:
+        if self._last_diagram_wall is None:
+            return False  # not started sending yet
+        return (time.monotonic() - self._last_diagram_wall) * self._rate > (
+            self.config.controller_timeout
+        )
+
+    def _fault(self) -> LinkFault:
         if self._state is None:
             fault = LinkFault.NO_STATE
-        elif age > self.config.state_timeout:
+        elif self._age() > self.config.state_timeout:
             fault = LinkFault.STALE_STATE
         elif self._malformed_pending:
             fault = LinkFault.MALFORMED_STATE
+        elif self._stalled():
+            fault = LinkFault.CONTROLLER_STALLED
         elif self._command_fault:
             fault = LinkFault.REJECTED_COMMAND
         elif self._clock_lag_fault:
@@ -249,19 +290,28 @@ class RobotLink:
         self._last_fault = fault
         return fault
 
+    # -- the thread -----------------------------------------------------------------------
     def _run(self) -> None:
         poller = zmq.Poller()
         poller.register(self._state_socket, zmq.POLLIN)
         while not self._stop.is_set():
-            if poller.poll(POLL_PERIOD_MS):
-                self._drain_states()
+            try:
+                if poller.poll(POLL_PERIOD_MS):
+                    self._drain_states()
+                self._watch()
+            except Exception as e:  # noqa: BLE001 - the watchdog must outlive any bug
+                with self._lock:
+                    self._last_error = f"link thread: {type(e).__name__}: {e}"
+
+    def _watch(self) -> None:
+        """The thread's own safe command: the state cannot be trusted (so neither can the
+        diagram's torques, which are replaced by damping too), or the diagram is stuck."""
+        with self._send_lock:
             with self._lock:
-                fault = self._fault((time.monotonic() - self._received_wall) * self._rate)
-            # The thread's own safe command: the state cannot be trusted, so the diagram's
-            # torques cannot either. (The diagram's commands are replaced by damping too.)
-            if fault in (LinkFault.STALE_STATE, LinkFault.MALFORMED_STATE):
+                fault = self._fault()
+            if fault in WATCHDOG_FAULTS:
                 if time.monotonic() - self._last_damping_wall >= self._damping_period:
-                    self._send_damping(count=True)
+                    self._send_damping_locked()
 
     def _drain_states(self) -> None:
         while True:
@@ -274,18 +324,20 @@ class RobotLink:
                 state = decode_state(data, self._n)
             except ProtocolError as e:
                 with self._lock:
-                    self._counters.states_malformed += 1
-                    self._malformed_pending = True
-                    self._good_streak = 0
-                    self._last_error = f"malformed state: {e}"
+                    self._reject(f"malformed state: {e}")
                 continue
             with self._lock:
                 previous = self._state
                 if previous is not None and state.seq <= previous.seq:
-                    # An old or repeated message (e.g. the robot restarted): not newer.
-                    self._counters.states_malformed += 1
-                    self._last_error = f"state seq {state.seq} after {previous.seq}"
-                    continue
+                    if state.stamp < previous.stamp:
+                        # The robot started again (its sequence and clock): take the new
+                        # stream, as a fault until it has proved itself.
+                        self._counters.robot_restarts += 1
+                        self._reject(f"the robot restarted (seq {state.seq} after {previous.seq})")
+                        previous = None
+                    else:
+                        self._reject(f"state seq {state.seq} after {previous.seq}")
+                        continue
                 if previous is not None:
                     self._counters.states_missed += state.seq - previous.seq - 1
                 self._counters.states_received += 1
@@ -296,34 +348,47 @@ class RobotLink:
                     self._malformed_pending = False
             self._first_state.set()
 
-    def _send_damping(self, count: bool) -> None:
-        self._send(DAMPING, np.zeros(self._n), None)
-        self._last_damping_wall = time.monotonic()
-        if count:
-            with self._lock:
-                self._counters.damping_sent += 1
+    def _reject(self, why: str) -> None:
+        """Caller holds _lock."""
+        self._counters.states_malformed += 1
+        self._malformed_pending = True
+        self._good_streak = 0
+        self._last_error = why
 
-    def _send(self, mode: str, tau: np.ndarray, stamp: float | None) -> None:
+    def _send_damping_locked(self) -> None:
+        self._send_locked(DAMPING, np.zeros(self._n), None)
+        self._last_damping_wall = time.monotonic()
         with self._lock:
-            state_seq = self._state.seq if self._state is not None else -1
-            if stamp is None:  # the watchdog's command: stamp it on the robot's clock
-                age = (time.monotonic() - self._received_wall) * self._rate
-                stamp = self._state.stamp + age if self._state is not None else 0.0
+            self._counters.damping_sent += 1
+
+    def _send_locked(self, mode: str, tau: np.ndarray, state_seq: int | None) -> None:
+        """Caller holds _send_lock. Stamps are on the robot's clock (extrapolated)."""
+        with self._lock:
+            if state_seq is None:
+                state_seq = self._state.seq if self._state is not None else -1
+            stamp = self._robot_time() if self._state is not None else 0.0
         zeros = np.zeros(self._n)
-        with self._send_lock:  # one writer at a time: the diagram's thread or the watchdog
-            self._command_seq += 1
-            command = JointCommand(
-                seq=self._command_seq,
-                stamp=float(stamp),
-                mode=mode,
-                state_seq=state_seq,
-                tau_ff=tau if mode == TORQUE else zeros,
-                q=zeros,
-                qd=zeros,
-                kp=zeros,
-                kd=np.full(self._n, self.config.damping_gain) if mode == DAMPING else zeros,
-            )
-            self._command_socket.send(encode_command(command, self._n))
+        self._command_seq += 1
+        command = JointCommand(
+            seq=self._command_seq,
+            stamp=float(stamp),
+            mode=mode,
+            state_seq=int(state_seq),
+            tau_ff=tau if mode == TORQUE else zeros,
+            q=zeros,
+            qd=zeros,
+            kp=zeros,
+            kd=np.full(self._n, self.config.damping_gain) if mode == DAMPING else zeros,
+        )
+        self._command_socket.send(encode_command(command, self._n))
+
+
+WATCHDOG_FAULTS = (
+    LinkFault.STALE_STATE,
+    LinkFault.MALFORMED_STATE,
+    LinkFault.CONTROLLER_STALLED,
+)
+"""Faults on which the link thread sends damping by itself."""
 
 
 def _command_error(tau: np.ndarray, limits: np.ndarray, names: tuple[str, ...]) -> str:
@@ -332,7 +397,7 @@ def _command_error(tau: np.ndarray, limits: np.ndarray, names: tuple[str, ...]) 
     bad = np.flatnonzero(~np.isfinite(tau))
     if bad.size:
         return f"rejected command: {names[bad[0]]} torque is {tau[bad[0]]}"
-    j = np.flatnonzero(np.abs(tau) > limits + 1e-9)[0]
+    j = np.flatnonzero(np.abs(tau) > limits * (1.0 + LIMIT_TOLERANCE))[0]
     return (
         f"rejected command: {names[j]} torque {tau[j]:.3f} N m is beyond its limit {limits[j]} N m"
     )

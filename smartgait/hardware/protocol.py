@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 
 import msgpack
 import numpy as np
@@ -73,12 +74,23 @@ class JointCommand:
 
 
 def _vector(value, size: int, name: str) -> list[float]:
-    array = np.asarray(value, float).ravel()
-    if array.shape != (size,):
-        raise ProtocolError(f"{name}: {array.size} values, expected {size}")
-    if not np.all(np.isfinite(array)):
-        raise ProtocolError(f"{name}: not finite ({array.tolist()})")
-    return array.tolist()
+    """The ``size`` finite numbers of ``value`` as floats, or ProtocolError (never any other
+    error: a receiver catches ProtocolError only)."""
+    if isinstance(value, np.ndarray):
+        value = value.ravel().tolist()
+    if not isinstance(value, (list, tuple)):
+        raise ProtocolError(
+            f"{name}: expected a list of {size} numbers, got {type(value).__name__}"
+        )
+    if len(value) != size:
+        raise ProtocolError(f"{name}: {len(value)} values, expected {size}")
+    for v in value:
+        if isinstance(v, bool) or not isinstance(v, numbers.Real):
+            raise ProtocolError(f"{name}: {v!r} is not a number")
+    array = [float(v) for v in value]
+    if not all(math.isfinite(v) for v in array):
+        raise ProtocolError(f"{name}: not finite ({array})")
+    return array
 
 
 def encode_state(state: RobotState, num_joints: int) -> bytes:

@@ -38,8 +38,8 @@ class RemoteCommandReceiver(LeafSystem):
         (ZeroMQ) --------->|                       |--> command_fresh (1)
                            +-----------------------+--> command_status (4)
 
-    Call ``close`` when done (HardwareStation's users do so via the controller's
-    ``close_remote``).
+    ``open`` binds the socket (else the first update does) and ``close`` releases it
+    (``smartgait.walking.remote_commands`` does both around a run).
     """
 
     def __init__(

@@ -9,18 +9,13 @@ itself (smartgait.hardware.link).
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import (
-    BasicVector,
-    Diagram,
-    DiagramBuilder,
-    LeafSystem,
-    ValueProducer,
-)
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
 
 from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
 from smartgait.robot.description import RobotDescription
@@ -31,12 +26,15 @@ from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
 class RobotStateReceiver(LeafSystem):
     """The robot's newest state from the link, as the station's measured outputs.
 
-    The outputs are read from the link when first evaluated at each time (a cache entry
-    on the time), so a controller updating at time t uses the newest state there is, not
-    one a tick old. The first evaluation waits for the first state (up to
-    ``connect_timeout``; ConnectionError after). Every ``period`` an update compares the
-    robot's clock with the diagram's: a controller that falls more than
-    ``max_clock_lag`` behind is a fault (CLOCK_LAG).
+    Every ``period`` an unrestricted update takes the link's newest state into the
+    context. In a Drake step unrestricted updates come first, after the simulator's wait
+    for the wall clock, so the controller's discrete updates at that time (estimator,
+    WBC) use the state of that moment; the controller's unrestricted updates (scheduler,
+    stand-up) see the one of the tick before. Before the first update (at
+    initialization) the outputs read the link directly, waiting for the first state up
+    to ``connect_timeout`` (ConnectionError after). The same update compares the robot's
+    clock with the diagram's: a controller more than ``max_clock_lag`` behind (measured
+    from the closest the two clocks have been) is a fault (CLOCK_LAG).
 
     ::
 
@@ -47,7 +45,8 @@ class RobotStateReceiver(LeafSystem):
                                |                    |--> imu_angular_velocity_measured (3)
                                |                    |--> imu_linear_acceleration_measured (3)
                                |                    |--> station_fault (1)
-                               +--------------------+--> station_status
+                               |                    |--> station_status
+                               +--------------------+--> state_seq (1)
     """
 
     def __init__(self, link: RobotLink, num_joints: int, period: float, config: HardwareConfig):
@@ -55,70 +54,66 @@ class RobotStateReceiver(LeafSystem):
         self.set_name("state_receiver")
         self._link = link
         self._config = config
-        self._snapshot = self.DeclareCacheEntry(
-            description="the link's newest state",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(None), calc=self._read
-            ),
-            prerequisites_of_calc={self.time_ticket()},
-        )
-        # [robot clock - diagram clock at the first tick, lag behind that since].
-        self._clock = self.DeclareDiscreteState(np.array([np.nan, 0.0]))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._check_clock)
+        # (the link's snapshot or None before the first update, the least robot clock -
+        #  diagram clock seen, the lag behind that now).
+        self._reading = self.DeclareAbstractState(AbstractValue.Make((None, np.inf, 0.0)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        state_only = {self.all_state_ticket()}
 
         def vector_output(name, size, read):
             self.DeclareVectorOutputPort(
                 name,
                 BasicVector(size),
-                lambda context, output: output.SetFromVector(read(self._state(context))),
-                prerequisites_of_calc={self._snapshot.ticket()},
+                lambda context, output: output.SetFromVector(read(self._snapshot(context))),
+                prerequisites_of_calc=state_only,
             )
 
-        vector_output("joint_position_measured", num_joints, lambda s: s.q)
-        vector_output("joint_velocity_measured", num_joints, lambda s: s.v)
-        vector_output("joint_torque_measured", num_joints, lambda s: s.tau)
-        vector_output("imu_orientation_measured", 4, lambda s: s.imu_orientation)
-        vector_output("imu_angular_velocity_measured", 3, lambda s: s.imu_angular_velocity)
-        vector_output("imu_linear_acceleration_measured", 3, lambda s: s.imu_linear_acceleration)
-        self.DeclareVectorOutputPort("station_fault", BasicVector(1), self._calc_fault)
+        vector_output("joint_position_measured", num_joints, lambda s: s.state.q)
+        vector_output("joint_velocity_measured", num_joints, lambda s: s.state.v)
+        vector_output("joint_torque_measured", num_joints, lambda s: s.state.tau)
+        vector_output("imu_orientation_measured", 4, lambda s: s.state.imu_orientation)
+        vector_output("imu_angular_velocity_measured", 3, lambda s: s.state.imu_angular_velocity)
+        vector_output(
+            "imu_linear_acceleration_measured", 3, lambda s: s.state.imu_linear_acceleration
+        )
+        vector_output("station_fault", 1, lambda s: [float(s.fault)])
+        vector_output("state_seq", 1, lambda s: [float(s.state.seq)])
         self.DeclareVectorOutputPort(
-            "station_status", BasicVector(len(STATION_STATUS_FIELDS)), self._calc_status
+            "station_status",
+            BasicVector(len(STATION_STATUS_FIELDS)),
+            self._calc_status,
+            prerequisites_of_calc=state_only,
         )
 
-    def _read(self, context, value) -> None:
+    def _read_link(self) -> LinkSnapshot:
         snapshot = self._link.snapshot()
         if snapshot.state is None:
             self._link.wait_for_first_state()
             snapshot = self._link.snapshot()
-        value.set_value(snapshot)
+        return snapshot
 
-    def _snapshot_of(self, context) -> LinkSnapshot:
-        return self._snapshot.Eval(context)
+    def _snapshot(self, context) -> LinkSnapshot:
+        snapshot = context.get_abstract_state(self._reading).get_value()[0]
+        return snapshot if snapshot is not None else self._read_link()
 
-    def _state(self, context):
-        return self._snapshot_of(context).state
-
-    def _check_clock(self, context, discrete_state) -> None:
-        snapshot = self._snapshot_of(context)
-        offset, _ = context.get_discrete_state(self._clock).get_value()
-        now = context.get_time()
-        if np.isnan(offset):
-            offset = snapshot.robot_time - now
-        lag = snapshot.robot_time - now - offset
+    def _update(self, context, state) -> None:
+        _, least_offset, _ = context.get_abstract_state(self._reading).get_value()
+        snapshot = self._read_link()
+        offset = snapshot.robot_time - context.get_time()
+        least_offset = min(least_offset, offset)
+        lag = offset - least_offset
         self._link.set_clock_lag_fault(lag > self._config.max_clock_lag)
-        discrete_state.set_value(self._clock, np.array([offset, lag]))
-
-    def _calc_fault(self, context, output) -> None:
-        output.SetFromVector([float(self._snapshot_of(context).fault)])
+        state.get_mutable_abstract_state(self._reading).set_value((snapshot, least_offset, lag))
 
     def _calc_status(self, context, output) -> None:
-        snapshot = self._snapshot_of(context)
-        lag = context.get_discrete_state(self._clock).get_value()[1]
+        lag = context.get_abstract_state(self._reading).get_value()[2]
+        snapshot = self._snapshot(context)
         output.SetFromVector([snapshot.age, *snapshot.counters.as_list(), lag])
 
 
 class JointCommandSender(LeafSystem):
-    """Sends the commanded torques to the robot every ``period`` (a publish event).
+    """Sends the commanded torques to the robot every ``period`` (a publish event), with
+    the sequence number of the state they were computed from.
 
     The link refuses a NaN or out-of-limit command, and any command while it is at
     fault, and sends the damping command instead.
@@ -127,6 +122,7 @@ class JointCommandSender(LeafSystem):
 
                                       +--------------------+
         joint_torque_commanded (n) -->| JointCommandSender |--> (link: joint command)
+        state_seq (1) --------------->|                    |
                                       +--------------------+
     """
 
@@ -135,10 +131,11 @@ class JointCommandSender(LeafSystem):
         self.set_name("command_sender")
         self._link = link
         self._torque = self.DeclareVectorInputPort("joint_torque_commanded", num_joints)
+        self._state_seq = self.DeclareVectorInputPort("state_seq", 1)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._send)
 
     def _send(self, context) -> None:
-        self._link.send_torque(self._torque.Eval(context), context.get_time())
+        self._link.send_torque(self._torque.Eval(context), int(self._state_seq.Eval(context)[0]))
 
 
 class HardwareStation(Diagram):
@@ -177,7 +174,10 @@ class HardwareStation(Diagram):
         builder = DiagramBuilder()
         receiver = builder.AddSystem(RobotStateReceiver(self.link, n, period, scenario.hardware))
         sender = builder.AddSystem(JointCommandSender(self.link, n, period))
-        builder.ExportInput(sender.get_input_port(), ports.joint_torque_commanded)
+        builder.ExportInput(
+            sender.GetInputPort("joint_torque_commanded"), ports.joint_torque_commanded
+        )
+        builder.Connect(receiver.GetOutputPort("state_seq"), sender.GetInputPort("state_seq"))
         for quantity in (
             "joint_position_measured",
             "joint_velocity_measured",
@@ -202,16 +202,19 @@ class HardwareStation(Diagram):
 
 def run_realtime(simulator: Simulator, station: HardwareStation, duration: float) -> float:
     """Runs a diagram holding ``station`` on the robot's clock for ``duration`` seconds
-    and returns the wall time. The first state is awaited before the clock starts, so
-    the wait does not count as time the diagram must catch up on."""
-    station.link.start()
-    station.link.wait_for_first_state()
-    simulator.set_target_realtime_rate(station.config.real_time_rate)
-    start = time.perf_counter()
-    simulator.Initialize()
-    simulator.ResetStatistics()  # the pacing starts now, not before the connection
-    simulator.AdvanceTo(duration)
-    return time.perf_counter() - start
+    and returns the wall time. Opens the station's link if it is not open (and then
+    closes it at the end, with its last damping command). The first state is awaited
+    before the clock starts, so the wait is not time the diagram must catch up on."""
+    with contextlib.ExitStack() as stack:
+        if not station.link.running:
+            stack.enter_context(station)
+        station.link.wait_for_first_state()
+        simulator.set_target_realtime_rate(station.config.real_time_rate)
+        start = time.perf_counter()
+        simulator.Initialize()
+        simulator.ResetStatistics()  # the pacing starts now, not before the connection
+        simulator.AdvanceTo(duration)
+        return time.perf_counter() - start
 
 
 __all__ = ["HardwareStation", "JointCommandSender", "LinkFault", "RobotStateReceiver"]

@@ -17,12 +17,14 @@ STATION_STATUS_FIELDS = (
     "commands_rejected",
     "damping_sent",
     "fault_onsets",
+    "robot_restarts",
     "clock_lag",
 )
 """The entries of the ``station_status`` output, in order (all zero in simulation):
 the newest state's age [s], counts of states received, rejected as malformed and missed
 (sequence gaps), of commands sent and rejected (NaN, beyond a limit), of damping commands
-sent and of faults begun, and how far the controller's clock is behind the robot's [s]."""
+sent, of faults begun and of robot restarts (its sequence began again), and how far the
+controller's clock is behind the robot's [s]."""
 
 
 @dataclasses.dataclass(frozen=True)
