@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         return {"wall_time_s": logs["wall_time_s"]}
 
     def walk(scenario):
-        return run_walk_on_hardware(scenario)
+        return run_walk_on_hardware(scenario).metrics
 
     cases = [
         run_case("stand-up controller, 1x", None, STAND + loopback_hardware_text(), stand),

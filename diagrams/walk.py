@@ -78,7 +78,7 @@ def walk_on_hardware(args, scenario) -> int:
         print("error: --replay and --gait-plot need the simulation (the bridge has --replay)")
         return 2
     try:
-        m = run_walk_on_hardware(scenario)
+        m = run_walk_on_hardware(scenario).metrics
     except ConnectionError as e:
         print(f"error: {e}", file=sys.stderr)
         return 3

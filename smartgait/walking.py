@@ -304,10 +304,18 @@ def build_hardware_walk_diagram(scenario: Scenario):
     return diagram, station, controller, timing, logs
 
 
-def run_walk_on_hardware(scenario: Scenario) -> dict:
+@dataclasses.dataclass
+class HardwareWalkRun:
+    metrics: dict
+    """The controller side's figures: safety mode, link, estimated velocity, QP failures."""
+    logs: dict
+    """name -> (times, samples): command, estimate, safety_status, wbc_status,
+    standup_status, station_fault, station_status."""
+
+
+def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
     """Runs the walk against the robot at ``scenario.hardware`` for ``scenario.duration``
-    (robot-clock seconds) and returns the controller side's metrics: safety mode,
-    link figures, the estimated velocity, QP failures."""
+    (robot-clock seconds)."""
     from smartgait.station.hardware_station import run_realtime
     from smartgait.station.ports import STATION_STATUS_FIELDS
 
@@ -326,8 +334,7 @@ def run_walk_on_hardware(scenario: Scenario) -> dict:
     window = times >= min(timing.walk_start + ramp + scenario.gait.period, times[-1])
     status = logs["station_status"][1][-1]
     lag = logs["station_status"][1][:, STATION_STATUS_FIELDS.index("clock_lag")]
-    return {
-        "logs": logs,
+    metrics = {
         "wall_time_s": wall,
         "sim_time_s": float(times[-1]),
         "realtime_factor": float(times[-1]) / wall if wall > 0 else None,
@@ -344,6 +351,7 @@ def run_walk_on_hardware(scenario: Scenario) -> dict:
         },
         "wbc": {"failed_solves": int(logs["wbc_status"][1][-1, 1])},
     }
+    return HardwareWalkRun(metrics, logs)
 
 
 @dataclasses.dataclass

@@ -23,6 +23,7 @@ from smartgait.control.safety import SafetyMode
 from smartgait.hardware.endpoints import loopback_hardware_text
 from smartgait.hardware.link import LinkFault
 from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
+from smartgait.metrics import write_metrics
 from smartgait.scenario import load_scenario
 from smartgait.standing import run_stand_on_hardware
 from smartgait.station import MakeStation, StationPorts
@@ -89,8 +90,9 @@ def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
     text = loopback_hardware_text()
     scenario = load_scenario(WALK, text=text)
     with Bridge(tmp_path, WALK, text, "--window-start", str(WALK_WINDOW_START)) as bridge:
-        controller = run_walk_on_hardware(scenario)
+        controller = run_walk_on_hardware(scenario).metrics
     robot = bridge.metrics()
+    write_metrics(controller, tmp_path / "controller.json")  # what walk.py --metrics writes
     assert not robot["fell"]
     vx, vy, _ = robot["mean_velocity_mps"]
     assert vx == pytest.approx(0.3, rel=0.15) and abs(vy) < 0.05
@@ -106,7 +108,8 @@ def test_walks_with_five_percent_of_states_dropped(tmp_path):
     scenario = load_scenario(WALK, text=text)
     args = ("--window-start", str(WALK_WINDOW_START), "--drop", "0.05", "--seed", "3")
     with Bridge(tmp_path, WALK, text, *args) as bridge:
-        controller = run_walk_on_hardware(scenario)
+        run = run_walk_on_hardware(scenario)
+        controller = run.metrics
     robot = bridge.metrics()
     dropped = robot["link"]["states_dropped"]
     assert dropped > 0.03 * (robot["link"]["states_sent"] + dropped)
@@ -184,7 +187,8 @@ def test_stale_remote_command_stops_the_robot(tmp_path):
     with Bridge(tmp_path, WALK, text, "--window-start", "5.0", "--duration", "6.0") as bridge:
         teleop.start()
         try:
-            controller = run_walk_on_hardware(scenario)
+            run = run_walk_on_hardware(scenario)
+            controller = run.metrics
         finally:
             stop.set()
             teleop.join()
@@ -203,7 +207,8 @@ def test_freeze_while_walking_stands_still_damps_and_stands_up_again_when_health
     scenario = load_scenario(WALK, text=text)
     args = ("--duration", "9.0", "--freeze-at", "2.5", "--freeze-duration", "0.3")
     with Bridge(tmp_path, WALK, text, *args) as bridge:
-        controller = run_walk_on_hardware(scenario)
+        run = run_walk_on_hardware(scenario)
+        controller = run.metrics
     robot = bridge.metrics()
     safety = controller["safety"]
     entries = safety["first_entry_s"]
@@ -214,14 +219,14 @@ def test_freeze_while_walking_stands_still_damps_and_stands_up_again_when_health
     assert robot["link"]["damping_after_freeze_robot_ms"] < 50.0
     # Walking never resumes straight from the fault: only from a finished re-stand with
     # the body still, then resume_delay of standing still.
-    times, status = controller["logs"]["safety_status"]
+    times, status = run.logs["safety_status"]
     modes = status[:, 0].astype(int)
     after = times >= entries["STAND_STILL"]
     normal = np.flatnonzero(after & (modes == SafetyMode.NORMAL))
     if normal.size:
         before = modes[after & (times < times[normal[0]])]
         assert SafetyMode.RECOVERING in before and before[-1] == SafetyMode.STAND_STILL
-    _, standup = controller["logs"]["standup_status"]
+    _, standup = run.logs["standup_status"]
     assert standup[-1, 2] == 1.0  # the re-stand reached its stance and holds it
     print(f"after the re-stand: {safety['final_mode']}; {json.dumps(safety)}")
 

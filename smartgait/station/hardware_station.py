@@ -22,17 +22,19 @@ from smartgait.robot.description import RobotDescription
 from smartgait.scenario import HardwareConfig, Scenario, validate_scenario
 from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
 
+READ_AHEAD = 0.05
+"""The receiver reads the link this share of a control period before each tick."""
+
 
 class RobotStateReceiver(LeafSystem):
     """The robot's newest state from the link, as the station's measured outputs.
 
-    Every ``period`` an unrestricted update takes the link's newest state into the
-    context. In a Drake step unrestricted updates come first, after the simulator's wait
-    for the wall clock, so the controller's discrete updates at that time (estimator,
-    WBC) use the state of that moment; the controller's unrestricted updates (scheduler,
-    stand-up) see the one of the tick before. Before the first update (at
-    initialization) the outputs read the link directly, waiting for the first state up
-    to ``connect_timeout`` (ConnectionError after). The same update compares the robot's
+    Every ``period``, READ_AHEAD of a period before each control tick (after the
+    simulator's wait for the wall clock), an unrestricted update takes the link's newest
+    state into the context, so every controller update at the tick uses a state a tenth
+    of a millisecond old. Before the first read (at initialization and the first tick)
+    the outputs read the link directly, waiting for the first state up to
+    ``connect_timeout`` (ConnectionError after). The same update compares the robot's
     clock with the diagram's: a controller more than ``max_clock_lag`` behind (measured
     from the closest the two clocks have been) is a fault (CLOCK_LAG).
 
@@ -57,7 +59,12 @@ class RobotStateReceiver(LeafSystem):
         # (the link's snapshot or None before the first update, the least robot clock -
         #  diagram clock seen, the lag behind that now).
         self._reading = self.DeclareAbstractState(AbstractValue.Make((None, np.inf, 0.0)))
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
+        # Read just before each control tick, not at it: updates at the same time all see
+        # the state from before any of them, so a read at the tick would reach the
+        # controller's own updates a tick late.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(
+            period, (1.0 - READ_AHEAD) * period, self._update
+        )
         state_only = {self.all_state_ticket()}
 
         def vector_output(name, size, read):
