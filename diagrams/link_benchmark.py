@@ -6,11 +6,13 @@
 Starts smartgait-bridge (the simulated robot) in a second process and runs, over
 loopback: (1) the stand-up controller at real time, 6 s; (2) the same with the state
 stream frozen for 0.2 s at 4 s (the watchdog's damping latency); (3) the walking
-controller at 0.25x real time (hardware_walk.yaml), as it is not real-time here.
+controller at 0.2x real time (hardware_walk.yaml), as it is not real-time here.
 Loop latency: wall time from a state message leaving the bridge to the arrival of the
 first command that answers it (`state_seq`), so it includes the controller's tick and
 the bridge's 2 ms (robot-clock) polling. Jitter: |interval between commands - nominal|.
-Prints a Markdown table (README, "The real robot").
+The last column says whether the simulated robot kept its clock (on a 2-core machine it
+may not at 1x with a controller beside it). Prints a Markdown table (README, "The real
+robot").
 """
 
 from __future__ import annotations
@@ -77,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             ("--freeze-at", "4.0", "--freeze-duration", "0.2"),
         ),
         run_case(
-            "walking controller, 0.25x",
+            "walking controller, 0.2x",
             SCENARIOS / "hardware_walk.yaml",
             loopback_hardware_text(),
             walk,
@@ -85,9 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     ]
     print(
         "| run | loop latency median / p99 [ms] | command jitter median / p99 [ms] | "
-        "commands | damping after freeze [ms] |"
+        "commands | damping after freeze [ms] | robot's real-time factor |"
     )
-    print("| --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- |")
     for case in cases:
         link = case["robot"]["link"]
         latency, jitter = link["loop_latency_ms"], link["command_jitter_ms"]
@@ -95,7 +97,8 @@ def main(argv: list[str] | None = None) -> int:
             f"| {case['name']} | {_fmt(latency['median'])} / {_fmt(latency['p99'])} | "
             f"{_fmt(jitter['median'])} / {_fmt(jitter['p99'])} | "
             f"{sum(link['commands_by_mode'].values())} | "
-            f"{_fmt(link['damping_after_freeze_wall_ms'])} |"
+            f"{_fmt(link['damping_after_freeze_wall_ms'])} | "
+            f"{case['robot']['realtime_factor']:.2f} of {link['real_time_rate']} |"
         )
     if args.metrics:
         args.metrics.parent.mkdir(parents=True, exist_ok=True)

@@ -233,15 +233,23 @@ class WalkLoggers:
     safety_status: object
 
 
-def build_walk_diagram(scenario: Scenario, meshcat=None):
-    """station + controller, connected port by port, with loggers."""
+def _station_and_controller(scenario: Scenario, station: Diagram):
+    """A builder holding ``station`` and the scenario's controller, wired port by port."""
     robot = RobotDescription.load(scenario.robot)
     timing = WalkTiming.for_scenario(robot, scenario)
     ports = StationPorts(robot.name)
     builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
+    station = builder.AddNamedSystem("station", station)
     controller = builder.AddNamedSystem("controller", MakeController(robot, scenario, timing))
     connect_controller(builder, station, controller, ports)
+    return builder, station, controller, robot, timing, ports
+
+
+def build_walk_diagram(scenario: Scenario, meshcat=None):
+    """station + controller, connected port by port, with loggers."""
+    builder, station, controller, robot, timing, ports = _station_and_controller(
+        scenario, MakeStation(scenario, meshcat=meshcat)
+    )
     loggers = WalkLoggers(
         run=RunLoggers.add(builder, station, ports, LOG_PERIOD),
         command=LogVectorOutput(controller.GetOutputPort("command"), builder, LOG_PERIOD),
@@ -280,13 +288,9 @@ def remote_commands(controller: Diagram):
 def build_hardware_walk_diagram(scenario: Scenario):
     """The controller on the hardware station (the real robot or smartgait-bridge), with
     loggers on what the controller side knows (no ground truth here)."""
-    robot = RobotDescription.load(scenario.robot)
-    timing = WalkTiming.for_scenario(robot, scenario)
-    ports = StationPorts(robot.name)
-    builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeStation(scenario, hardware=True))
-    controller = builder.AddNamedSystem("controller", MakeController(robot, scenario, timing))
-    connect_controller(builder, station, controller, ports)
+    builder, station, controller, _, timing, ports = _station_and_controller(
+        scenario, MakeStation(scenario, hardware=True)
+    )
     logs = {
         name: LogVectorOutput(port, builder, LOG_PERIOD)
         for name, port in (

@@ -1,10 +1,10 @@
 # Walk forward at 0.3 m/s for 4 s through the hardware station, against smartgait-bridge.
 # This machine's controller is not real-time (README, "The real robot"), so both sides
-# run on a robot clock at a quarter of the wall clock; on the robot, real_time_rate is 1.
+# run on a robot clock at a fifth of the wall clock; on the robot, real_time_rate is 1.
 initial_pose: {kind: standing}
 duration: 5.1   # 0.6 s stand-up, 0.5 s settle, then 4 s of walking
 command:
   kind: constant
   velocity: [0.3, 0.0, 0.0]
 gait: {pattern: tripod, period_duty: fixed, period: 0.7, duty: 0.55}
-hardware: {real_time_rate: 0.25}
+hardware: {real_time_rate: 0.2}

@@ -53,7 +53,7 @@ from smartgait.visualization.replay import MeshcatReplay
 
 STATE_RATE = 500.0
 """State messages per robot-clock second (the EtherCAT master's publish rate)."""
-COMMAND_POLL_RATE = 1000.0
+COMMAND_POLL_RATE = 500.0
 """The robot side takes new commands this often (the drives' cycle), per robot second."""
 LATENCY_HISTORY = 4096
 """Send times kept for matching commands to the state they answer."""
@@ -403,6 +403,12 @@ def run_bridge(
         root = simulator.get_mutable_context()
         bridge_context = bridge.GetMyMutableContextFromRoot(root)
         wall_start = time.perf_counter()
+        simulator.set_target_realtime_rate(config.real_time_rate)
+        if replay:
+            replay.start()
+        # Initialized before the wait, so the robot's clock starts the moment the first
+        # command arrives (the controller measures its lag from then).
+        simulator.Initialize()
         if wait_for_controller:
             # The robot waits at rest, its clock stopped, publishing its state.
             while (stop is None or not stop()) and time.perf_counter() - wall_start < 600:
@@ -414,10 +420,6 @@ def run_bridge(
                     break
                 bridge.publish_state(bridge_context)
                 time.sleep(1.0 / STATE_RATE)
-        simulator.set_target_realtime_rate(config.real_time_rate)
-        if replay:
-            replay.start()
-        simulator.Initialize()
         simulator.ResetStatistics()
         wall_start = time.perf_counter()
         step = 0.05
@@ -471,8 +473,7 @@ def make_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from smartgait.cli import scenario_from_args
-    from smartgait.metrics import write_metrics
+    from smartgait.cli import scenario_from_args, write_outputs
 
     args = make_parser().parse_args(argv)
     scenario = scenario_from_args(args)
@@ -519,11 +520,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{link['commands_by_mode']}",
         flush=True,
     )
-    if args.replay:
-        print(f"wrote replay {args.replay}")
-    if args.metrics:
-        write_metrics(metrics, args.metrics)
-        print(f"wrote metrics {args.metrics}")
+    write_outputs(args, metrics)
     return 0
 
 

@@ -57,7 +57,7 @@ class RobotStateReceiver(LeafSystem):
         self._link = link
         self._config = config
         # (the link's snapshot or None before the first update, the least robot clock -
-        #  diagram clock seen, the lag behind that now).
+        #  diagram clock seen while the robot's clock ran, the lag behind that now).
         self._reading = self.DeclareAbstractState(AbstractValue.Make((None, np.inf, 0.0)))
         # Read just before each control tick, not at it: updates at the same time all see
         # the state from before any of them, so a read at the tick would reach the
@@ -104,11 +104,15 @@ class RobotStateReceiver(LeafSystem):
         return snapshot if snapshot is not None else self._read_link()
 
     def _update(self, context, state) -> None:
-        _, least_offset, _ = context.get_abstract_state(self._reading).get_value()
+        previous, least_offset, _ = context.get_abstract_state(self._reading).get_value()
         snapshot = self._read_link()
-        offset = snapshot.robot_time - context.get_time()
-        least_offset = min(least_offset, offset)
-        lag = offset - least_offset
+        if previous is not None and snapshot.state.stamp > previous.state.stamp:
+            # The robot's clock runs (a robot may wait for the first command with it
+            # stopped, which says nothing about the controller's pace).
+            offset = snapshot.robot_time - context.get_time()
+            least_offset = min(least_offset, offset)
+        lag = snapshot.robot_time - context.get_time() - least_offset
+        lag = lag if np.isfinite(lag) else 0.0
         self._link.set_clock_lag_fault(lag > self._config.max_clock_lag)
         state.get_mutable_abstract_state(self._reading).set_value((snapshot, least_offset, lag))
 
