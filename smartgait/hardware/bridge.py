@@ -54,7 +54,9 @@ from smartgait.visualization.replay import MeshcatReplay
 STATE_RATE = 500.0
 """State messages per robot-clock second (the EtherCAT master's publish rate)."""
 COMMAND_POLL_RATE = 500.0
-"""The robot side takes new commands this often (the drives' cycle), per robot second."""
+"""The robot side takes new commands this often, per robot second. A real drive cycle is
+1 kHz; 1000 here cut the loop latency by about half a millisecond, but in Python the
+simulated robot then no longer kept 1x on a 2-core machine beside a controller."""
 LATENCY_HISTORY = 4096
 """Send times kept for matching commands to the state they answer."""
 GARBAGE = b"\xc1 not a message"
@@ -111,12 +113,12 @@ class LinkLog:
 class RobotSideBridge(LeafSystem):
     """The robot's side of the link around a sim station.
 
-    Every command-poll period (1 ms) take the newest valid command off the command
-    socket; every state period (2 ms) send the station's measurements as a state message
-    (faults injected as configured). The
-    torque output applies the newest command per its mode against the current joint
-    readings, at the plant's rate, and damping when the command is older than the
-    robot's command timeout (or none came yet).
+    Every command-poll period (COMMAND_POLL_RATE) take the newest valid command off the
+    command socket; every state period (2 ms) send the station's measurements as a state
+    message (faults injected as configured). The torque output applies the newest
+    command per its mode against the current joint readings, at the plant's rate, and
+    damping when the command is older than the robot's command timeout (or none came
+    yet).
 
     ::
 
