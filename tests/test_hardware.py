@@ -95,6 +95,7 @@ def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
         controller = run_walk_on_hardware(scenario).metrics
     robot = bridge.metrics()
     write_metrics(controller, tmp_path / "controller.json")  # what walk.py --metrics writes
+    print(json.dumps({k: controller[k] for k in ("safety", "station", "wbc")}))
     assert not robot["fell"]
     vx, vy, _ = robot["mean_velocity_mps"]
     assert vx == pytest.approx(0.3, rel=0.15) and abs(vy) < 0.05
@@ -113,6 +114,7 @@ def test_walks_with_five_percent_of_states_dropped(tmp_path):
         run = run_walk_on_hardware(scenario)
         controller = run.metrics
     robot = bridge.metrics()
+    print(json.dumps({k: controller[k] for k in ("safety", "station", "wbc")}))
     dropped = robot["link"]["states_dropped"]
     assert dropped > 0.03 * (robot["link"]["states_sent"] + dropped)
     # Seen as sequence gaps, except drops before the controller's first state or after

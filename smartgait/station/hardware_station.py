@@ -10,6 +10,7 @@ itself (smartgait.hardware.link).
 from __future__ import annotations
 
 import contextlib
+import gc
 import time
 
 import numpy as np
@@ -221,6 +222,15 @@ def run_realtime(simulator: Simulator, station: HardwareStation, duration: float
             stack.enter_context(station)
         station.link.wait_for_first_state()
         simulator.set_target_realtime_rate(station.config.real_time_rate)
+        # Python's cyclic collector walks every object it tracks: with the plants,
+        # libraries and contexts built, a full collection can pause the loop for tens of
+        # milliseconds, past controller_timeout. Freeze what exists now (never collected)
+        # so collections during the run only see the run's own garbage. Before
+        # Initialize, which sends the first command: the collection must not count as a
+        # stalled controller.
+        gc.collect()
+        gc.freeze()
+        stack.callback(gc.unfreeze)
         start = time.perf_counter()
         simulator.Initialize()
         simulator.ResetStatistics()  # the pacing starts now, not before the connection
