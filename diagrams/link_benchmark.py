@@ -24,6 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+from smartgait.hardware.bridge import bridge_command
 from smartgait.hardware.endpoints import loopback_hardware_text
 from smartgait.scenario import load_scenario
 from smartgait.standing import run_stand_on_hardware
@@ -36,10 +37,7 @@ STAND = "initial_pose: {kind: standing}\nduration: 6.0\n"
 def run_case(name: str, scenario_file: Path | None, text: str, job, bridge_args=()) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "bridge.json"
-        command = [sys.executable, "-m", "smartgait.hardware.bridge", "--scenario-text", text]
-        if scenario_file:
-            command += ["--scenario", str(scenario_file)]
-        command += ["--metrics", str(out), *bridge_args]
+        command = bridge_command(out, text, scenario_file, *bridge_args)
         bridge = subprocess.Popen(command, stdout=subprocess.DEVNULL)
         try:
             scenario = load_scenario(scenario_file, text=text)

@@ -70,14 +70,21 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
       joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+  |
       imu_*   -->|        ^                  |  rhythm     (swing library)        |  |
                  |        +------------------+                                     v  |
-                 | standup_controller -------------------------------> torque_switch |--> torque
+                 | standup_controller -------------------------------> torque_switch |
+                 |                                                          |        |
+      fault  --->| safety_supervisor <--------------------------------------+        |--> torque
                  +-------------------------------------------------------------------+
+
+    The safety supervisor has the last word on the torques; it gates the command source
+    (``enable``), the scheduler (``stand``), the WBC (``active``), restarts the stand-up and
+    resets the estimator (whose ``resets`` re-anchor the body planner and scheduler).
 
     Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
     ``imu_orientation_measured``, ``imu_angular_velocity_measured``,
-    ``imu_linear_acceleration_measured``; outputs ``{robot}.joint_torque_commanded``,
-    ``command``, ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status``,
-    ``library_fallback``, ``standup_status``.
+    ``imu_linear_acceleration_measured``, ``station_fault``; outputs
+    ``{robot}.joint_torque_commanded``, ``command``, ``command_fresh``,
+    ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status``,
+    ``library_fallback``, ``standup_status``, ``safety_status``.
     """
     ports = StationPorts(robot.name)
     period = 1.0 / scenario.controller.rate
@@ -270,6 +277,14 @@ def build_walk_diagram(scenario: Scenario, meshcat=None):
     return diagram, robot, timing, loggers
 
 
+def default_settle_time(scenario: Scenario) -> float:
+    """How long after walking starts the metrics window opens: time for the command to
+    reach its first target, plus one gait period."""
+    first = np.abs(np.asarray(scenario.command.velocity, float))
+    ramp = float(np.max(first / np.asarray(scenario.command.max_acceleration, float)))
+    return ramp + scenario.gait.period
+
+
 @contextlib.contextmanager
 def remote_commands(controller: Diagram):
     """Opens the controller's remote command socket (``command.kind: remote``) before a
@@ -333,9 +348,7 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())
     times, estimate = logs["estimate"]
-    first = np.abs(np.asarray(scenario.command.velocity, float))
-    ramp = float(np.max(first / np.asarray(scenario.command.max_acceleration, float)))
-    window = times >= min(timing.walk_start + ramp + scenario.gait.period, times[-1])
+    window = times >= min(timing.walk_start + default_settle_time(scenario), times[-1])
     status = logs["station_status"][1][-1]
     lag = logs["station_status"][1][:, STATION_STATUS_FIELDS.index("clock_lag")]
     metrics = {
@@ -395,9 +408,7 @@ def run_walk(
     n_legs = len(robot.leg_names)
     swing_mask = logs["rhythm"][1][:n, :n_legs] > 0.5
     if settle_time is None:
-        first = np.abs(np.asarray(scenario.command.velocity, float))
-        ramp = float(np.max(first / np.asarray(scenario.command.max_acceleration, float)))
-        settle_time = ramp + scenario.gait.period
+        settle_time = default_settle_time(scenario)
     window_start = min(timing.walk_start + settle_time, scenario.duration - LOG_PERIOD)
     window = record.time >= window_start
     command_log = logs["command"][1][:n]

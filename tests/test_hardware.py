@@ -22,6 +22,7 @@ import pytest
 import zmq
 
 from smartgait.control.safety import SafetyMode
+from smartgait.hardware.bridge import bridge_command
 from smartgait.hardware.endpoints import loopback_hardware_text
 from smartgait.hardware.link import LinkFault
 from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
@@ -42,10 +43,7 @@ class Bridge:
 
     def __init__(self, tmp_path: Path, scenario_file: Path | None, text: str, *args: str):
         self.out = tmp_path / "bridge.json"
-        self.command = [sys.executable, "-m", "smartgait.hardware.bridge", "--scenario-text", text]
-        if scenario_file is not None:
-            self.command += ["--scenario", str(scenario_file)]
-        self.command += ["--metrics", str(self.out), *args]
+        self.command = bridge_command(self.out, text, scenario_file, *args)
 
     def __enter__(self) -> Bridge:
         self.process = subprocess.Popen(self.command, cwd=ROOT)

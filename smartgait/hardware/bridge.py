@@ -444,6 +444,17 @@ def run_bridge(
     return metrics
 
 
+def bridge_command(
+    metrics: Path, scenario_text: str, scenario_file: Path | None = None, *args: str
+) -> list[str]:
+    """The command line that starts smartgait-bridge with this interpreter, writing its
+    metrics to ``metrics`` (for tests and benchmarks that run it beside a controller)."""
+    command = [sys.executable, "-m", "smartgait.hardware.bridge", "--scenario-text", scenario_text]
+    if scenario_file is not None:
+        command += ["--scenario", str(scenario_file)]
+    return [*command, "--metrics", str(metrics), *args]
+
+
 def _times(text: str) -> tuple[float, ...]:
     return tuple(float(v) for v in text.split(",") if v.strip())
 
@@ -530,4 +541,4 @@ if __name__ == "__main__":
     sys.exit(main())
 
 
-__all__ = ["FaultInjection", "RobotSideBridge", "run_bridge"]
+__all__ = ["FaultInjection", "RobotSideBridge", "bridge_command", "run_bridge"]

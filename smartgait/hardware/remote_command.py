@@ -120,9 +120,7 @@ class RemoteCommandReceiver(LeafSystem):
         x = context.get_discrete_state(self._state).get_value().copy()
         (target, wall), received, rejected = self._receive((x[3:6], x[6]), x[7], x[8])
         x[3:6], x[6], x[7], x[8] = target, wall, received, rejected
-        stale = (time.monotonic() - wall) * self._hardware.real_time_rate > (
-            self._hardware.remote_command_timeout
-        )
+        stale = self._stale((time.monotonic() - wall) * self._hardware.real_time_rate)
         walking = context.get_time() >= self._start and self._enable.Eval(context)[0] > 0.5
         goal = x[3:6] if walking and not stale else np.zeros(3)
         x[0:3] += np.clip(goal - x[0:3], -self._step, self._step)
@@ -131,17 +129,17 @@ class RemoteCommandReceiver(LeafSystem):
     def _calc_command(self, context, output) -> None:
         output.SetFromVector(context.get_discrete_state(self._state).get_value()[0:3])
 
+    def _stale(self, age: float) -> bool:
+        return age > self._hardware.remote_command_timeout
+
     def _calc_target(self, context, output) -> None:
         x = context.get_discrete_state(self._state).get_value()
-        stale = self._age(context) > self._hardware.remote_command_timeout
-        output.SetFromVector(np.zeros(3) if stale else x[3:6])
+        output.SetFromVector(np.zeros(3) if self._stale(self._age(context)) else x[3:6])
 
     def _calc_fresh(self, context, output) -> None:
-        stale = self._age(context) > self._hardware.remote_command_timeout
-        output.SetFromVector([0.0 if stale else 1.0])
+        output.SetFromVector([0.0 if self._stale(self._age(context)) else 1.0])
 
     def _calc_status(self, context, output) -> None:
         x = context.get_discrete_state(self._state).get_value()
         age = self._age(context)
-        stale = age > self._hardware.remote_command_timeout
-        output.SetFromVector([age, x[7], x[8], 1.0 if stale else 0.0])
+        output.SetFromVector([age, x[7], x[8], 1.0 if self._stale(age) else 0.0])
