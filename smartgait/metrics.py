@@ -74,6 +74,10 @@ class RunRecord:
             foot_forces=force_log.data()[:, :n].T.copy(),
         )
 
+    def until(self, end: float) -> RunRecord:
+        """The samples up to time ``end`` [s]."""
+        return _select(self, self.time <= end + 1e-9)
+
 
 def _roll_pitch_yaw(quaternion_wxyz: np.ndarray) -> np.ndarray:
     q = np.asarray(quaternion_wxyz, float)

@@ -104,7 +104,8 @@ def run_stand_on_hardware(scenario: Scenario) -> dict:
     """The stand-up controller on the hardware station (the robot or smartgait-bridge) for
     ``scenario.duration`` robot-clock seconds; returns the controller side's logs, as
     name -> (times, samples): the measured joint angles, the station's fault code and
-    status (STATION_STATUS_FIELDS)."""
+    status (STATION_STATUS_FIELDS); and ``wall_time_s`` and the link's ``fault_log``
+    (FaultRecord.as_dict of each)."""
     from pydrake.systems.primitives import LogVectorOutput
 
     from smartgait.station.hardware_station import run_realtime
@@ -128,10 +129,12 @@ def run_stand_on_hardware(scenario: Scenario) -> dict:
     }
     diagram = builder.Build()
     simulator = make_simulator(diagram, scenario)
-    with station:
-        wall = run_realtime(simulator, station, scenario.duration)
+    wall = run_realtime(simulator, station, scenario.duration)
     context = simulator.get_context()
-    logs = {"wall_time_s": wall}
+    logs = {
+        "wall_time_s": wall,
+        "fault_log": [record.as_dict() for record in station.link.fault_log()],
+    }
     for name, logger in loggers.items():
         log = logger.FindLog(context)
         logs[name] = (log.sample_times().copy(), log.data().T.copy())

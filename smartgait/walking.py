@@ -340,7 +340,7 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
 
     diagram, station, controller, timing, loggers = build_hardware_walk_diagram(scenario)
     simulator = make_simulator(diagram, scenario)
-    with remote_commands(controller), station:
+    with remote_commands(controller):
         wall = run_realtime(simulator, station, scenario.duration)
     context = simulator.get_context()
     logs = {}
@@ -365,6 +365,7 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
             **{name: float(v) for name, v in zip(STATION_STATUS_FIELDS, status, strict=True)},
             "max_clock_lag_s": float(np.max(lag)),
             "fault_codes_seen": sorted({int(v) for v in logs["station_fault"][1][:, 0]}),
+            "fault_log": [record.as_dict() for record in station.link.fault_log()],
         },
         "wbc": {"failed_solves": int(logs["wbc_status"][1][-1, 1])},
     }

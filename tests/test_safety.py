@@ -184,3 +184,58 @@ def test_remote_commands_are_validated_and_go_stale():
         receiver.close()
         teleop.close(linger=0)
         zmq_context.term()
+
+
+def test_link_logs_every_fault_with_the_figure_that_tripped_it():
+    """A stale state and a stalled diagram each leave a record: the code, the robot-clock
+    onset, the figure against its limit, who noticed, and how long it lasted. Limits of
+    0.1 s and gaps of 0.3 s: a busy machine's scheduling delays are far below either."""
+    config = HardwareConfig(**loopback_endpoints(), state_timeout=0.1, controller_timeout=0.1)
+    context = zmq.Context()
+    robot_state = context.socket(zmq.PUB)
+    robot_state.bind(config.state_endpoint)
+    state = RobotState(0, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
+    start = time.monotonic()
+
+    def run(seconds, robot=True, diagram=True):
+        """Every 2 ms: a state from the robot (stamped on its clock, here the wall's),
+        and a torque command from the diagram, each unless silenced."""
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            if robot:
+                state.seq += 1
+                state.stamp = time.monotonic() - start
+                robot_state.send(encode_state(state, N))
+            time.sleep(0.002)
+            if diagram and link.snapshot().state is not None:
+                link.send_torque(np.zeros(N), state.seq)
+
+    try:
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD) as link:
+            run(0.3)
+            assert link.fault_log() == []  # the link coming up is not a fault
+            run(0.3, robot=False)  # no state for 0.3 s
+            run(0.3)
+            run(0.3, diagram=False)  # no command for 0.3 s
+            run(0.3)
+            log = link.fault_log()
+            counters = link.snapshot().counters
+    finally:
+        robot_state.close(linger=0)
+        context.term()
+    print([record.as_dict() for record in log])
+    assert [record.code for record in log] == [LinkFault.STALE_STATE, LinkFault.CONTROLLER_STALLED]
+    assert counters.fault_onsets == 2
+    stale, stalled = log
+    assert stale.state_age_s > config.state_timeout
+    assert stalled.since_command_s > config.controller_timeout
+    assert stalled.state_age_s < config.state_timeout
+    assert stale.previous == stalled.previous == LinkFault.OK
+    assert stalled.noticed_by == "watchdog"  # the diagram cannot notice its own stall
+    # Onsets on the robot's clock: the state gap began at 0.3 s, the command gap at 0.9 s;
+    # each fault lasted the rest of its gap.
+    assert stale.onset_s == pytest.approx(0.3 + config.state_timeout, abs=0.03)
+    assert stalled.onset_s == pytest.approx(0.9 + config.controller_timeout, abs=0.03)
+    for record in log:
+        assert record.duration_s == pytest.approx(0.2, abs=0.03)
+    assert stale.as_dict()["code"] == "STALE_STATE"

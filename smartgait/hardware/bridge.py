@@ -367,7 +367,8 @@ def run_bridge(
     replay_path: Path | None = None,
 ) -> dict:
     """Runs the simulated robot behind the link for ``duration`` robot-clock seconds (or
-    until ``stop()`` is true) and returns its metrics."""
+    until ``stop()`` is true) and returns its metrics over that time; it then stays up a
+    little longer (``max_clock_lag + state_timeout``) for a controller that lags."""
     from pydrake.systems.analysis import Simulator
 
     from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
@@ -425,16 +426,24 @@ def run_bridge(
         simulator.ResetStatistics()
         wall_start = time.perf_counter()
         step = 0.05
-        while root.get_time() < duration - 1e-9 and (stop is None or not stop()):
-            simulator.AdvanceTo(min(root.get_time() + step, duration))
+
+        def advance_to(end):
+            while root.get_time() < end - 1e-9 and (stop is None or not stop()):
+                simulator.AdvanceTo(min(root.get_time() + step, end))
+
+        advance_to(duration)
         wall = time.perf_counter() - wall_start
+        # A real robot does not vanish when a controller's run ends: stay up for as long
+        # as a controller within its limits may lag behind (max_clock_lag) plus
+        # state_timeout, so its last ticks still see a live robot. Not in the metrics.
+        advance_to(duration + config.max_clock_lag + config.state_timeout)
         if replay:
             replay.write(replay_path)
     finally:
         state_socket.close()
         command_socket.close()
         context.term()
-    record = RunRecord.from_loggers(loggers, diagram, root)
+    record = RunRecord.from_loggers(loggers, diagram, root).until(duration)
     plant = station.GetSubsystemByName("plant")
     start = window_start if window_start is not None else 0.0
     start = min(start, max(float(record.time[-1]) - 0.002, 0.0))

@@ -14,6 +14,7 @@ Durations are robot-clock seconds: wall seconds times ``real_time_rate``
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import enum
 import sys
@@ -41,6 +42,14 @@ CLOSE_LINGER_MS = 100
 """How long closing waits for the last damping command to leave [ms]."""
 POLL_PERIOD_MS = 1
 """The thread wakes at least this often to check the state's age."""
+FAULT_LOG_SIZE = 1000
+"""The link keeps this many fault records (the newest); the count of faults is kept in full."""
+THREAD_OVERDUE_MS = 3
+"""The link's thread runs at least every POLL_PERIOD_MS; when it has not for this long
+[wall ms] (a busy machine, a long call holding the interpreter), states may be waiting
+unread in its socket, so the diagram lets it run before believing a stale state..."""
+THREAD_CATCH_UP_MS = 5
+"""...for at most this long [wall ms]."""
 GIL_SWITCH_INTERVAL = 0.0005
 """[s] Python hands the interpreter lock between threads this often (default 5 ms):
 the watchdog thread must get to run within a few milliseconds of a timeout while the
@@ -81,6 +90,42 @@ class LinkCounters:
 
     def as_list(self) -> list[float]:
         return [float(v) for v in dataclasses.astuple(self)]
+
+
+@dataclasses.dataclass
+class FaultRecord:
+    """One fault of the link: when it began, which limit tripped, and the figures that
+    tripped it, as the thread that noticed it saw them. Times are robot-clock seconds."""
+
+    code: LinkFault
+    onset_s: float
+    """The robot's clock at the onset (extrapolated from the newest state; nan before the
+    first state)."""
+    state_age_s: float
+    """Age of the newest state at the onset (compare ``state_timeout``)."""
+    since_command_s: float
+    """Time since the diagram's last command at the onset (compare ``controller_timeout``;
+    nan before its first command)."""
+    clock_lag_s: float
+    """The controller's clock lag at the onset (compare ``max_clock_lag``)."""
+    link_thread_gap_s: float
+    """How long the link's thread had not run at the onset (robot clock): above
+    ``state_timeout``, the thread itself could not read the states (the process was
+    stalled), rather than the robot having sent none."""
+    noticed_by: str
+    """``diagram`` (a snapshot or a command) or ``watchdog`` (the link's thread)."""
+    previous: LinkFault
+    """The code before it: OK for a fault's onset, another code when a fault changes."""
+    detail: str = ""
+    """The link's last error at the onset (a rejected message or command)."""
+    duration_s: float | None = None
+    """How long the fault lasted (None while it lasts)."""
+
+    def as_dict(self) -> dict:
+        record = dataclasses.asdict(self)
+        record["code"] = self.code.name
+        record["previous"] = self.previous.name
+        return record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,10 +191,14 @@ class RobotLink:
         self._malformed_pending = False
         self._command_fault = False
         self._clock_lag_fault = False
+        self._clock_lag = 0.0
+        self._fault_log: collections.deque[FaultRecord] = collections.deque(maxlen=FAULT_LOG_SIZE)
+        self._open_fault: FaultRecord | None = None
         self._last_error = ""
         self._last_fault = LinkFault.NO_STATE
         self._last_damping_wall = -np.inf
         self._last_diagram_wall: float | None = None
+        self._thread_ran_wall = time.monotonic()
         self._command_seq = 0
 
     @property
@@ -214,6 +263,7 @@ class RobotLink:
 
     # -- what the diagram calls ---------------------------------------------------------
     def snapshot(self) -> LinkSnapshot:
+        self._wait_for_overdue_thread()
         with self._lock:
             age = self._age()
             return LinkSnapshot(
@@ -225,9 +275,18 @@ class RobotLink:
                 last_error=self._last_error,
             )
 
-    def set_clock_lag_fault(self, lagging: bool) -> None:
+    def set_clock_lag(self, lag: float) -> None:
+        """The receiver's measure of how far the diagram's clock is behind the robot's
+        [s]; beyond ``max_clock_lag`` it is a fault (CLOCK_LAG)."""
         with self._lock:
-            self._clock_lag_fault = lagging
+            self._clock_lag = lag
+            self._clock_lag_fault = lag > self.config.max_clock_lag
+
+    def fault_log(self) -> list[FaultRecord]:
+        """Every fault so far (the newest FAULT_LOG_SIZE), oldest first; the count of all
+        of them is ``counters.fault_onsets``."""
+        with self._lock:
+            return [dataclasses.replace(record) for record in self._fault_log]
 
     def send_torque(self, tau: np.ndarray, state_seq: int) -> bool:
         """Sends a torque command made from the state ``state_seq``, or damping if it is
@@ -240,6 +299,7 @@ class RobotLink:
         error = _command_error(tau, self._limits, self._joint_names) if bad else ""
         if not bad:  # within the tolerance (a QP solver's): clipped, not refused
             tau = np.clip(tau, -self._limits, self._limits)
+        self._wait_for_overdue_thread()
         with self._send_lock:
             with self._lock:
                 self._last_diagram_wall = time.monotonic()
@@ -263,14 +323,24 @@ class RobotLink:
     def _robot_time(self) -> float:
         return self._state.stamp + self._age() if self._state is not None else float("nan")
 
-    def _stalled(self) -> bool:
+    def _since_command(self) -> float:
         if self._last_diagram_wall is None:
-            return False  # not started sending yet
-        return (time.monotonic() - self._last_diagram_wall) * self._rate > (
-            self.config.controller_timeout
-        )
+            return float("nan")  # not started sending yet
+        return (time.monotonic() - self._last_diagram_wall) * self._rate
+
+    def _stalled(self) -> bool:
+        return self._since_command() > self.config.controller_timeout
 
     def _fault(self) -> LinkFault:
+        """Caller holds _lock. The fault now, its onsets and changes logged."""
+        fault = self._verdict()
+        if fault != self._last_fault:
+            self._log_fault_change(fault)
+        self._last_fault = fault
+        return fault
+
+    def _verdict(self) -> LinkFault:
+        """Caller holds _lock. The fault now, without logging it."""
         if self._state is None:
             fault = LinkFault.NO_STATE
         elif self._age() > self.config.state_timeout:
@@ -285,10 +355,33 @@ class RobotLink:
             fault = LinkFault.CLOCK_LAG
         else:
             fault = LinkFault.OK
-        if fault != LinkFault.OK and self._last_fault == LinkFault.OK:
-            self._counters.fault_onsets += 1
-        self._last_fault = fault
         return fault
+
+    def _log_fault_change(self, fault: LinkFault) -> None:
+        """Caller holds _lock. A fault's onset, a change of its code, or its end."""
+        now = self._robot_time()
+        if self._open_fault is not None and np.isfinite(now):
+            self._open_fault.duration_s = max(now - self._open_fault.onset_s, 0.0)
+        self._open_fault = None
+        if self._last_fault == LinkFault.NO_STATE and fault == LinkFault.OK:
+            return  # the first state: the link coming up is not a fault
+        if fault == LinkFault.OK:
+            return
+        if self._last_fault == LinkFault.OK:
+            self._counters.fault_onsets += 1
+        record = FaultRecord(
+            code=fault,
+            onset_s=now,
+            state_age_s=self._age(),
+            since_command_s=self._since_command(),
+            clock_lag_s=self._clock_lag,
+            link_thread_gap_s=(time.monotonic() - self._thread_ran_wall) * self._rate,
+            noticed_by="watchdog" if threading.current_thread() is self._thread else "diagram",
+            previous=self._last_fault,
+            detail=self._last_error,
+        )
+        self._fault_log.append(record)
+        self._open_fault = record
 
     # -- the thread -----------------------------------------------------------------------
     def _run(self) -> None:
@@ -296,8 +389,7 @@ class RobotLink:
         poller.register(self._state_socket, zmq.POLLIN)
         while not self._stop.is_set():
             try:
-                if poller.poll(POLL_PERIOD_MS):
-                    self._drain_states()
+                poller.poll(POLL_PERIOD_MS)
                 self._watch()
             except Exception as e:  # noqa: BLE001 - the watchdog must outlive any bug
                 with self._lock:
@@ -305,13 +397,40 @@ class RobotLink:
 
     def _watch(self) -> None:
         """The thread's own safe command: the state cannot be trusted (so neither can the
-        diagram's torques, which are replaced by damping too), or the diagram is stuck."""
+        diagram's torques, which are replaced by damping too), or the diagram is stuck.
+
+        Every judgement follows a drain of the state socket: when this thread could not
+        run for a while (the process held by a long call, or a busy machine), states wait
+        in the socket, and the link is not stale for that. A stale verdict is checked
+        once more after another drain, in case the thread was held between the two."""
+        self._drain_states()
         with self._send_lock:
             with self._lock:
+                stale = self._verdict() == LinkFault.STALE_STATE
+            if stale:
+                self._drain_states()
+            with self._lock:
                 fault = self._fault()
+                self._thread_ran_wall = time.monotonic()
             if fault in WATCHDOG_FAULTS:
                 if time.monotonic() - self._last_damping_wall >= self._damping_period:
                     self._send_damping_locked()
+
+    def _wait_for_overdue_thread(self) -> None:
+        """Called by the diagram (no lock held) before it judges the link: when the state
+        looks stale but the link's thread is overdue (it has not run for
+        THREAD_OVERDUE_MS, so states may be waiting unread in its socket), let it run one
+        round first, for at most THREAD_CATCH_UP_MS. A state that is really stale stays
+        stale; one the thread could not read is not reported as a fault."""
+        with self._lock:
+            if self._verdict() != LinkFault.STALE_STATE:
+                return
+            ran = self._thread_ran_wall
+        if time.monotonic() - ran < THREAD_OVERDUE_MS * 1e-3 or self._thread is None:
+            return
+        deadline = time.monotonic() + THREAD_CATCH_UP_MS * 1e-3
+        while self._thread_ran_wall == ran and time.monotonic() < deadline:
+            time.sleep(0.0001)  # releases the interpreter lock to the link's thread
 
     def _drain_states(self) -> None:
         while True:

@@ -20,7 +20,7 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, Leaf
 
 from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
 from smartgait.robot.description import RobotDescription
-from smartgait.scenario import HardwareConfig, Scenario, validate_scenario
+from smartgait.scenario import Scenario, validate_scenario
 from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
 
 READ_AHEAD = 0.05
@@ -52,11 +52,10 @@ class RobotStateReceiver(LeafSystem):
                                +--------------------+--> state_seq (1)
     """
 
-    def __init__(self, link: RobotLink, num_joints: int, period: float, config: HardwareConfig):
+    def __init__(self, link: RobotLink, num_joints: int, period: float):
         super().__init__()
         self.set_name("state_receiver")
         self._link = link
-        self._config = config
         # (the link's snapshot or None before the first update, the least robot clock -
         #  diagram clock seen while the robot's clock ran, the lag behind that now).
         self._reading = self.DeclareAbstractState(AbstractValue.Make((None, np.inf, 0.0)))
@@ -114,7 +113,7 @@ class RobotStateReceiver(LeafSystem):
             least_offset = min(least_offset, offset)
         lag = snapshot.robot_time - context.get_time() - least_offset
         lag = lag if np.isfinite(lag) else 0.0
-        self._link.set_clock_lag_fault(lag > self._config.max_clock_lag)
+        self._link.set_clock_lag(lag)
         state.get_mutable_abstract_state(self._reading).set_value((snapshot, least_offset, lag))
 
     def _calc_status(self, context, output) -> None:
@@ -184,7 +183,7 @@ class HardwareStation(Diagram):
         self.link = RobotLink(scenario.hardware, n, robot.effort_limits, period, robot.joint_names)
         ports = StationPorts(robot.name)
         builder = DiagramBuilder()
-        receiver = builder.AddSystem(RobotStateReceiver(self.link, n, period, scenario.hardware))
+        receiver = builder.AddSystem(RobotStateReceiver(self.link, n, period))
         sender = builder.AddSystem(JointCommandSender(self.link, n, period))
         builder.ExportInput(
             sender.GetInputPort("joint_torque_commanded"), ports.joint_torque_commanded
@@ -217,20 +216,19 @@ def run_realtime(simulator: Simulator, station: HardwareStation, duration: float
     and returns the wall time. Opens the station's link if it is not open (and then
     closes it at the end, with its last damping command). The first state is awaited
     before the clock starts, so the wait is not time the diagram must catch up on."""
+    # Python's cyclic collector walks every object it tracks: with the plants, libraries
+    # and contexts built, a full collection holds the interpreter for tens to hundreds of
+    # milliseconds, during which the link's thread can read no state. Collect and freeze
+    # what exists now (never collected again) before the link opens, so no state stream
+    # is running yet, and collections during the run only see the run's own garbage.
+    gc.collect()
+    gc.freeze()
     with contextlib.ExitStack() as stack:
+        stack.callback(gc.unfreeze)
         if not station.link.running:
             stack.enter_context(station)
         station.link.wait_for_first_state()
         simulator.set_target_realtime_rate(station.config.real_time_rate)
-        # Python's cyclic collector walks every object it tracks: with the plants,
-        # libraries and contexts built, a full collection can pause the loop for tens of
-        # milliseconds, past controller_timeout. Freeze what exists now (never collected)
-        # so collections during the run only see the run's own garbage. Before
-        # Initialize, which sends the first command: the collection must not count as a
-        # stalled controller.
-        gc.collect()
-        gc.freeze()
-        stack.callback(gc.unfreeze)
         start = time.perf_counter()
         simulator.Initialize()
         simulator.ResetStatistics()  # the pacing starts now, not before the connection
