@@ -84,9 +84,8 @@ def test_no_robot_is_a_clear_error():
         run_stand_on_hardware(scenario)
 
 
-def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
-    """0.3 m/s for 4 s through two processes, tracked within 15% (the in-process test's
-    tolerance), with no fault."""
+def walk_through_the_bridge(tmp_path):
+    """0.3 m/s for 4 s through two processes; (controller metrics, bridge metrics)."""
     text = loopback_hardware_text()
     scenario = load_scenario(WALK, text=text)
     with Bridge(tmp_path, WALK, text, "--window-start", str(WALK_WINDOW_START)) as bridge:
@@ -94,14 +93,37 @@ def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
     robot = bridge.metrics()
     write_metrics(controller, tmp_path / "controller.json")  # what walk.py --metrics writes
     print(json.dumps({k: controller[k] for k in ("safety", "station", "wbc")}))
+    return controller, robot
+
+
+def assert_walked_cleanly(controller, robot):
+    """Tracked within 15% (the in-process test's tolerance), with no fault: the fault
+    log names the limit that tripped, if one did."""
     assert not robot["fell"]
     vx, vy, _ = robot["mean_velocity_mps"]
     assert vx == pytest.approx(0.3, rel=0.15) and abs(vy) < 0.05
+    assert controller["station"]["fault_onsets"] == 0, controller["station"]["fault_log"]
+    assert controller["station"]["fault_log"] == []
     assert controller["safety"]["events"] == 0
-    assert controller["station"]["fault_onsets"] == 0
     assert controller["wbc"]["failed_solves"] == 0
     # At most one damping command: the link's last, when the controller shuts down.
     assert robot["link"]["commands_by_mode"]["damping"] <= 1
+
+
+def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
+    assert_walked_cleanly(*walk_through_the_bridge(tmp_path))
+
+
+def test_walks_through_the_bridge_beside_a_busy_process(tmp_path):
+    """The controller computer of a robot runs other programs too: the same walk, the
+    same checks, with a CPU-bound process beside the two."""
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    try:
+        controller, robot = walk_through_the_bridge(tmp_path)
+    finally:
+        busy.kill()
+        busy.wait()
+    assert_walked_cleanly(controller, robot)
 
 
 def test_walks_with_five_percent_of_states_dropped(tmp_path):
