@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from smartgait.messages import WbcStatus
 from smartgait.metrics import write_metrics
 from smartgait.scenario import load_scenario
 from smartgait.standing import run_stand
@@ -38,10 +39,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     walk = run_walk(walk_scenario)
     times, status = walk.logs["wbc_status"]
-    walking = times >= walk.timing.walk_start
+    walking = times >= walk.walk_start
     # One sample per control tick: the status holds the last tick's solve time.
     period = 1.0 / walk_scenario.controller.rate
-    ticks = status[walking][:: max(1, round(period / (times[1] - times[0]))), 4] * 1e3
+    solve_time = WbcStatus.get_fields().index("solve_time_s")
+    ticks = status[walking][:: max(1, round(period / (times[1] - times[0]))), solve_time] * 1e3
     plant_only = run_stand(
         load_scenario(text=f"initial_pose: {{kind: standing}}\nduration: {args.duration}")
     )

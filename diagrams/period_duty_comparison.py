@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from smartgait.estimation.body_state import ANGULAR_VELOCITY, LINEAR_VELOCITY
 from smartgait.metrics import write_metrics  # noqa: E402
 from smartgait.robot.description import RobotDescription  # noqa: E402
 from smartgait.scenario import load_scenario  # noqa: E402
@@ -32,7 +33,7 @@ FIXED = "gait: {period_duty: fixed, period: 0.7, duty: 0.52}"
 
 
 def walk_metrics(run) -> dict:
-    walking = run.record.time >= run.timing.walk_start
+    walking = run.record.time >= run.walk_start
     torque_sq = np.sum(run.record.torque[walking] ** 2, axis=1)
     return {
         "mean_sq_torque": float(torque_sq.mean()),
@@ -46,16 +47,17 @@ def walk_metrics(run) -> dict:
 def plot(robot, runs: dict, path: Path) -> Path:
     fig, axes = plt.subplots(4, 2, figsize=(13, 10), sharex=True)
     for column, (name, run) in enumerate(runs.items()):
-        t0 = run.timing.walk_start
-        times, estimate = run.logs["estimate"]
+        t0 = run.walk_start
+        times, estimate = run.logs["body_state_estimate"]
         keep = times >= t0
         ax = axes[0, column]
-        ax.plot(times[keep], estimate[keep, 7], label="vx")
-        ax.plot(times[keep], estimate[keep, 8], label="vy")
-        ax.plot(times[keep], estimate[keep, 12], label="yaw rate")
+        velocity = estimate[keep][:, LINEAR_VELOCITY]
+        ax.plot(times[keep], velocity[:, 0], label="vx")
+        ax.plot(times[keep], velocity[:, 1], label="vy")
+        ax.plot(times[keep], estimate[keep][:, ANGULAR_VELOCITY][:, 2], label="yaw rate")
         ax.set_title(f"{name}: estimated velocity [m/s, rad/s]")
         ax.legend(loc="upper right")
-        rt, rhythm = run.logs["rhythm"]
+        rt, rhythm = run.logs["rhythm_vector"]
         n = len(robot.leg_names)
         ax = axes[1, column]
         ax.plot(rt[rt >= t0], rhythm[rt >= t0, 2 * n], label="period [s]")

@@ -59,14 +59,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.gait_plot:
         robot = RobotDescription.load(scenario.robot)
-        times, rhythm = run.logs["rhythm"]
+        times, rhythm = run.logs["rhythm_vector"]
         plot_gait(
             robot,
             times,
             rhythm[:, : len(robot.leg_names)] > 0.5,
             args.gait_plot,
             title=f"{m['walk']['gait']} gait",
-            start=run.timing.walk_start,
+            start=run.walk_start,
         )
         print(f"wrote gait diagram {args.gait_plot}")
     write_outputs(args, m)

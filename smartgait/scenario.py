@@ -253,6 +253,11 @@ class SafetyConfig:
     """A station fault that lasts this long turns standing still into damping [s]."""
     resume_delay: float = 0.5
     """Healthy this long before resuming [s]."""
+    standup_timeout: float = 15.0
+    """A stand-up (at start-up, or a re-stand after damping) that has not held a still
+    stance this long after it began turns into damping [s]..."""
+    max_restands: int = 3
+    """...and after this many re-stands the robot stays in damping (an operator's call)."""
 
 
 INITIAL_POSE_KINDS = ("standing", "lying", "hanging")
@@ -592,8 +597,15 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
             f"hardware.healthy_messages_to_clear = {hardware.healthy_messages_to_clear}: "
             "must be >= 1"
         )
-    _non_negative(scenario.safety.damping_delay, "safety.damping_delay")
-    _non_negative(scenario.safety.resume_delay, "safety.resume_delay")
+    safety, period = scenario.safety, 1.0 / control.rate
+    for name in ("damping_delay", "resume_delay", "standup_timeout"):
+        if _finite(getattr(safety, name), f"safety.{name}") < period - 1e-12:
+            raise ScenarioError(
+                f"safety.{name} = {getattr(safety, name)}: must be at least the control "
+                f"period {period} s (controller.rate {control.rate} Hz)"
+            )
+    if safety.max_restands < 0:
+        raise ScenarioError(f"safety.max_restands = {safety.max_restands}: must be >= 0")
     pose = scenario.initial_pose
     if pose.kind not in INITIAL_POSE_KINDS:
         raise ScenarioError(

@@ -17,18 +17,18 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from smartgait.control.body_planner import BodyTrajectoryPlanner
 from smartgait.control.commands import VelocityCommandSource
-from smartgait.control.safety import SafetySupervisor
 from smartgait.control.standup import StandUpController
-from smartgait.control.standup_plan import planned_standup_duration
-from smartgait.control.torque_switch import TorqueSwitch
+from smartgait.control.supervisor import ControllerMode, Supervisor
 from smartgait.control.wbc import WholeBodyController
 from smartgait.cycle.period_duty_schedule import PeriodDutySchedule
 from smartgait.cycle.table import PeriodDutyTable
+from smartgait.estimation.body_state import LINEAR_VELOCITY, POSITION
 from smartgait.estimation.state_estimator import StateEstimator
 from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.gait.swing_planner import OPTIMIZED, SwingPlanner
 from smartgait.hardware.remote_command import RemoteCommandReceiver
+from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Scenario
@@ -37,54 +37,37 @@ from smartgait.station import MakeStation, StationPorts
 from smartgait.swing.library import SwingLibrary
 from smartgait.visualization.replay import MeshcatReplay
 
-HANDOVER_DELAY = 0.1
-"""The walking controller takes the joints this long after the stand-up ends [s]..."""
-WALK_DELAY = 0.5
-"""...and starts walking this long after the stand-up ends [s]."""
 LOG_PERIOD = 0.002
 
 
-@dataclasses.dataclass(frozen=True)
-class WalkTiming:
-    """When the phases of a walk begin (simulation time, s)."""
-
-    standup_end: float
-    handover: float
-    walk_start: float
-
-    @staticmethod
-    def for_scenario(robot: RobotDescription, scenario: Scenario) -> WalkTiming:
-        end = planned_standup_duration(robot, scenario.initial_pose.kind)
-        return WalkTiming(end, end + HANDOVER_DELAY, end + WALK_DELAY)
-
-
-def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTiming) -> Diagram:
+def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     """The controller Diagram, with the station's port names.
 
     ::
 
-                 +--------------------------- controller ---------------------------+
-                 | command_source --> body_planner -----------------------+          |
-                 |        +----> period_duty_schedule (table) or fixed    |          |
-                 |        |                  | T, duty                    v          |
-      joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+  |
-      imu_*   -->|        ^                  |  rhythm     (swing library)        |  |
-                 |        +------------------+                                     v  |
-                 | standup_controller -------------------------------> torque_switch |
-                 |                                                          |        |
-      fault  --->| safety_supervisor <--------------------------------------+        |--> torque
-                 +-------------------------------------------------------------------+
+                 +---------------------------- controller ----------------------------+
+                 | command_source --> body_planner ------------------------+          |
+                 |        +----> period_duty_schedule (table) or fixed     |          |
+                 |        |                  | T, duty                     v          |
+      joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+   |
+      imu_*   -->|        ^                  |  rhythm     (swing library)        |   |
+                 |        +------------------+                                    v   |
+                 | standup_controller ----------------------------------> supervisor  |--> torque
+      fault  --->|   (the one mode machine: stand-up, WBC or damping; gates walking)  |
+                 +--------------------------------------------------------------------+
 
-    The safety supervisor has the last word on the torques; it gates the command source
-    (``enable``), the scheduler (``stand``), the WBC (``active``), restarts the stand-up and
-    resets the estimator (whose ``resets`` re-anchor the body planner and scheduler).
+    The supervisor (smartgait.control.supervisor) decides who drives the joints and
+    when walking may start: it gates the command source (``enable``), the scheduler
+    (``stand``), the WBC (``active``), restarts the stand-up and resets the estimator
+    (whose ``resets`` re-anchor the body planner and scheduler).
 
     Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
     ``imu_orientation_measured``, ``imu_angular_velocity_measured``,
     ``imu_linear_acceleration_measured``, ``station_fault``; outputs
     ``{robot}.joint_torque_commanded``, ``command``, ``command_fresh``,
-    ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status``,
-    ``library_fallback``, ``standup_status``, ``safety_status``.
+    ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status`` (WbcStatus),
+    ``library_fallback``, ``standup_status`` (StandUpStatus), ``supervisor_status``
+    (SupervisorStatus).
     """
     ports = StationPorts(robot.name)
     period = 1.0 / scenario.controller.rate
@@ -92,17 +75,15 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     builder = DiagramBuilder()
     if scenario.command.kind == "remote":
         command = builder.AddSystem(
-            RemoteCommandReceiver(scenario.command, scenario.hardware, timing.walk_start, period)
+            RemoteCommandReceiver(scenario.command, scenario.hardware, period)
         )
     else:
         command = builder.AddSystem(
-            VelocityCommandSource(
-                scenario.command, timing.walk_start, scenario.duration, period, scenario.random_seed
-            )
+            VelocityCommandSource(scenario.command, scenario.duration, period, scenario.random_seed)
         )
     estimator = builder.AddSystem(StateEstimator(robot, period))
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
-    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, timing.walk_start))
+    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period))
     library = None
     if gait.swing_trajectory == OPTIMIZED or gait.period_duty == "table":
         library = SwingLibrary.load(robot, gait.swing_library or None)
@@ -118,11 +99,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
         WholeBodyController(robot, scenario.controller, scenario.terrain.friction)
     )
     standup = builder.AddSystem(StandUpController(robot))
-    switch = builder.AddSystem(TorqueSwitch(robot.num_joints, timing.handover))
-    safety = builder.AddSystem(
-        SafetySupervisor(
-            robot.effort_limits, period, scenario.safety, scenario.hardware.damping_gain
-        )
+    supervisor = builder.AddSystem(
+        Supervisor(robot.effort_limits, period, scenario.safety, scenario.hardware.damping_gain)
     )
     if gait.period_duty == "table":
         table = PeriodDutyTable.load(robot, gait.period_duty_table or None, library)
@@ -150,20 +128,21 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
         scheduler.GetInputPort("joint_position"),
         wbc.GetInputPort("joint_position"),
         standup.GetInputPort("joint_position_measured"),
+        supervisor.GetInputPort("joint_position"),
     )
     export_input(
         ports.joint_velocity_measured,
         estimator.GetInputPort("joint_velocity"),
         wbc.GetInputPort("joint_velocity"),
         standup.GetInputPort("joint_velocity_measured"),
-        safety.GetInputPort("joint_velocity"),
+        supervisor.GetInputPort("joint_velocity"),
     )
-    export_input(ports.station_fault, safety.GetInputPort("station_fault"))
+    export_input(ports.station_fault, supervisor.GetInputPort("station_fault"))
     export_input(ports.imu_orientation_measured, estimator.GetInputPort("imu_orientation"))
     export_input(
         ports.imu_angular_velocity_measured,
         estimator.GetInputPort("imu_angular_velocity"),
-        safety.GetInputPort("imu_angular_velocity"),
+        supervisor.GetInputPort("imu_angular_velocity"),
     )
     export_input(ports.imu_linear_acceleration_measured, estimator.GetInputPort("imu_acceleration"))
 
@@ -180,30 +159,27 @@ def MakeController(robot: RobotDescription, scenario: Scenario, timing: WalkTimi
     builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
     builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
     builder.Connect(swing.GetOutputPort("foot_reference"), wbc.GetInputPort("foot_reference"))
-    builder.Connect(
-        standup.GetOutputPort("joint_torque_commanded"), switch.GetInputPort("startup_torque")
-    )
-    builder.Connect(
-        wbc.GetOutputPort("joint_torque_commanded"), switch.GetInputPort("walking_torque")
-    )
-    builder.Connect(switch.get_output_port(), safety.GetInputPort("torque"))
-    builder.Connect(
-        standup.GetOutputPort("joint_torque_commanded"), safety.GetInputPort("standup_torque")
-    )
-    builder.Connect(standup.GetOutputPort("status"), safety.GetInputPort("standup_status"))
-    builder.Connect(command.GetOutputPort("command_fresh"), safety.GetInputPort("command_fresh"))
-    builder.Connect(safety.GetOutputPort("walk_enable"), command.GetInputPort("enable"))
-    builder.Connect(safety.GetOutputPort("stand"), scheduler.GetInputPort("stand"))
-    builder.Connect(safety.GetOutputPort("wbc_active"), wbc.GetInputPort("active"))
-    builder.Connect(safety.GetOutputPort("walking_reset"), estimator.GetInputPort("reset"))
+    for source, name in (
+        (wbc.GetOutputPort("joint_torque_commanded"), "wbc_torque"),
+        (wbc.GetOutputPort("status"), "wbc_status"),
+        (standup.GetOutputPort("joint_torque_commanded"), "standup_torque"),
+        (standup.GetOutputPort("status"), "standup_status"),
+        (command.GetOutputPort("command_fresh"), "command_fresh"),
+    ):
+        builder.Connect(source, supervisor.GetInputPort(name))
+    builder.Connect(supervisor.GetOutputPort("walk_enable"), command.GetInputPort("enable"))
+    builder.Connect(supervisor.GetOutputPort("stand"), scheduler.GetInputPort("stand"))
+    builder.Connect(supervisor.GetOutputPort("wbc_active"), wbc.GetInputPort("active"))
+    builder.Connect(supervisor.GetOutputPort("walking_reset"), estimator.GetInputPort("reset"))
     resets = estimator.GetOutputPort("resets")
     builder.Connect(resets, body_planner.GetInputPort("reset"))
     builder.Connect(resets, scheduler.GetInputPort("reset"))
-    builder.Connect(safety.GetOutputPort("standup_restart"), standup.GetInputPort("restart"))
+    builder.Connect(supervisor.GetOutputPort("standup_restart"), standup.GetInputPort("restart"))
+    builder.Connect(supervisor.GetOutputPort("standup_active"), standup.GetInputPort("active"))
     builder.ExportOutput(
-        safety.GetOutputPort("joint_torque_commanded"), ports.joint_torque_commanded
+        supervisor.GetOutputPort("joint_torque_commanded"), ports.joint_torque_commanded
     )
-    builder.ExportOutput(safety.GetOutputPort("safety_status"), "safety_status")
+    builder.ExportOutput(supervisor.GetOutputPort("status"), "supervisor_status")
     builder.ExportOutput(command.GetOutputPort("command_fresh"), "command_fresh")
     builder.ExportOutput(command.GetOutputPort("command"), "command")
     builder.ExportOutput(body_state, "body_state_estimate")
@@ -229,52 +205,53 @@ def connect_controller(builder: DiagramBuilder, station, controller, ports: Stat
     )
 
 
-@dataclasses.dataclass
-class WalkLoggers:
-    run: RunLoggers
-    command: object
-    estimate: object
-    rhythm: object
-    wbc_status: object
-    library_fallback: object
-    safety_status: object
+CONTROLLER_LOGS = (
+    "command",
+    "body_state_estimate",
+    "rhythm_vector",
+    "wbc_status",
+    "library_fallback",
+    "standup_status",
+    "supervisor_status",
+)
+"""The controller outputs every walk logs (every LOG_PERIOD)."""
 
 
 def _station_and_controller(scenario: Scenario, station: Diagram):
-    """A builder holding ``station`` and the scenario's controller, wired port by port."""
+    """A builder holding ``station`` and the scenario's controller, wired port by port,
+    with loggers on the controller's outputs (CONTROLLER_LOGS)."""
     robot = RobotDescription.load(scenario.robot)
-    timing = WalkTiming.for_scenario(robot, scenario)
     ports = StationPorts(robot.name)
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", station)
-    controller = builder.AddNamedSystem("controller", MakeController(robot, scenario, timing))
+    controller = builder.AddNamedSystem("controller", MakeController(robot, scenario))
     connect_controller(builder, station, controller, ports)
-    return builder, station, controller, robot, timing, ports
+    loggers = {
+        name: LogVectorOutput(controller.GetOutputPort(name), builder, LOG_PERIOD)
+        for name in CONTROLLER_LOGS
+    }
+    return builder, station, controller, robot, ports, loggers
+
+
+def read_logs(loggers: dict, context) -> dict:
+    """name -> (times, samples) of each logger, copied out of the context."""
+    logs = {}
+    for name, logger in loggers.items():
+        log = logger.FindLog(context)
+        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    return logs
 
 
 def build_walk_diagram(scenario: Scenario, meshcat=None):
-    """station + controller, connected port by port, with loggers."""
-    builder, station, controller, robot, timing, ports = _station_and_controller(
+    """station + controller, connected port by port, with loggers: (diagram, robot, the
+    station's RunLoggers, the controller's loggers by output name)."""
+    builder, station, _, robot, ports, loggers = _station_and_controller(
         scenario, MakeStation(scenario, meshcat=meshcat)
     )
-    loggers = WalkLoggers(
-        run=RunLoggers.add(builder, station, ports, LOG_PERIOD),
-        command=LogVectorOutput(controller.GetOutputPort("command"), builder, LOG_PERIOD),
-        estimate=LogVectorOutput(
-            controller.GetOutputPort("body_state_estimate"), builder, LOG_PERIOD
-        ),
-        rhythm=LogVectorOutput(controller.GetOutputPort("rhythm_vector"), builder, LOG_PERIOD),
-        wbc_status=LogVectorOutput(controller.GetOutputPort("wbc_status"), builder, LOG_PERIOD),
-        library_fallback=LogVectorOutput(
-            controller.GetOutputPort("library_fallback"), builder, LOG_PERIOD
-        ),
-        safety_status=LogVectorOutput(
-            controller.GetOutputPort("safety_status"), builder, LOG_PERIOD
-        ),
-    )
+    run_loggers = RunLoggers.add(builder, station, ports, LOG_PERIOD)
     diagram = builder.Build()
     diagram.set_name("walk")
-    return diagram, robot, timing, loggers
+    return diagram, robot, run_loggers, loggers
 
 
 def default_settle_time(scenario: Scenario) -> float:
@@ -303,24 +280,52 @@ def remote_commands(controller: Diagram):
 def build_hardware_walk_diagram(scenario: Scenario):
     """The controller on the hardware station (the real robot or smartgait-bridge), with
     loggers on what the controller side knows (no ground truth here)."""
-    builder, station, controller, _, timing, ports = _station_and_controller(
+    builder, station, controller, _, ports, loggers = _station_and_controller(
         scenario, MakeStation(scenario, hardware=True)
     )
-    logs = {
-        name: LogVectorOutput(port, builder, LOG_PERIOD)
-        for name, port in (
-            ("command", controller.GetOutputPort("command")),
-            ("estimate", controller.GetOutputPort("body_state_estimate")),
-            ("safety_status", controller.GetOutputPort("safety_status")),
-            ("wbc_status", controller.GetOutputPort("wbc_status")),
-            ("standup_status", controller.GetOutputPort("standup_status")),
-            ("station_fault", station.GetOutputPort(ports.station_fault)),
-            ("station_status", station.GetOutputPort(ports.station_status)),
+    for name in ("station_fault", "station_status"):
+        loggers[name] = LogVectorOutput(
+            station.GetOutputPort(getattr(ports, name)), builder, LOG_PERIOD
         )
-    }
     diagram = builder.Build()
     diagram.set_name("hardware_walk")
-    return diagram, station, controller, timing, logs
+    return diagram, station, controller, loggers
+
+
+@dataclasses.dataclass(frozen=True)
+class Phases:
+    """When a walk's phases began, from the supervisor's logged mode (simulation or
+    robot time, s; None if the phase never came)."""
+
+    standup_held: float | None
+    """The stand-up first reported holding its stance."""
+    handover: float | None
+    """The walking controller first took the joints (STAND_STILL after the stand-up)."""
+    walk_start: float | None
+    """Walking first began (WALKING)."""
+
+    @staticmethod
+    def from_logs(logs: dict) -> Phases:
+        times, status = logs["supervisor_status"]
+        modes = status[:, SupervisorStatus.get_fields().index("mode")].astype(int)
+        standup_times, standup = logs["standup_status"]
+        holding = standup[:, StandUpStatus.get_fields().index("holding")] > 0.5
+
+        def first(mask, at):
+            return float(at[np.argmax(mask)]) if np.any(mask) else None
+
+        return Phases(
+            standup_held=first(holding, standup_times),
+            handover=first(modes == ControllerMode.STAND_STILL, times),
+            walk_start=first(modes == ControllerMode.WALKING, times),
+        )
+
+    def window_start(self, settle_time: float, end: float) -> float:
+        """The metrics window opens ``settle_time`` after walking starts (at the run's
+        last sample if it never did)."""
+        if self.walk_start is None:
+            return end
+        return min(self.walk_start + settle_time, end)
 
 
 @dataclasses.dataclass
@@ -328,8 +333,8 @@ class HardwareWalkRun:
     metrics: dict
     """The controller side's figures: safety mode, link, estimated velocity, QP failures."""
     logs: dict
-    """name -> (times, samples): command, estimate, safety_status, wbc_status,
-    standup_status, station_fault, station_status."""
+    """name -> (times, samples): CONTROLLER_LOGS, station_fault, station_status."""
+    phases: Phases
 
 
 def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
@@ -338,46 +343,52 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
     from smartgait.station.hardware_station import run_realtime
     from smartgait.station.ports import STATION_STATUS_FIELDS
 
-    diagram, station, controller, timing, loggers = build_hardware_walk_diagram(scenario)
+    diagram, station, controller, loggers = build_hardware_walk_diagram(scenario)
     simulator = make_simulator(diagram, scenario)
     with remote_commands(controller):
         wall = run_realtime(simulator, station, scenario.duration)
-    context = simulator.get_context()
-    logs = {}
-    for name, logger in loggers.items():
-        log = logger.FindLog(context)
-        logs[name] = (log.sample_times().copy(), log.data().T.copy())
-    times, estimate = logs["estimate"]
-    window = times >= min(timing.walk_start + default_settle_time(scenario), times[-1])
+    logs = read_logs(loggers, simulator.get_context())
+    phases = Phases.from_logs(logs)
+    times, estimate = logs["body_state_estimate"]
+    window = times >= phases.window_start(default_settle_time(scenario), times[-1])
     status = logs["station_status"][1][-1]
     lag = logs["station_status"][1][:, STATION_STATUS_FIELDS.index("clock_lag")]
     metrics = {
         "wall_time_s": wall,
         "sim_time_s": float(times[-1]),
         "realtime_factor": float(times[-1]) / wall if wall > 0 else None,
-        "walk_start_s": timing.walk_start,
+        **phases_metrics(phases),
         "window_start_s": float(times[window][0]),
-        "estimated_velocity_mps": estimate[window, 7:10].mean(axis=0).tolist(),
-        "estimated_travel_m": float(np.linalg.norm(estimate[-1, 0:2] - estimate[0, 0:2])),
+        "estimated_velocity_mps": estimate[window, LINEAR_VELOCITY].mean(axis=0).tolist(),
+        "estimated_travel_m": float(
+            np.linalg.norm(estimate[-1, POSITION][:2] - estimate[0, POSITION][:2])
+        ),
         "command": logs["command"][1][window].mean(axis=0).tolist(),
-        "safety": safety_metrics(*logs["safety_status"]),
+        "safety": safety_metrics(*logs["supervisor_status"]),
         "station": {
             **{name: float(v) for name, v in zip(STATION_STATUS_FIELDS, status, strict=True)},
             "max_clock_lag_s": float(np.max(lag)),
             "fault_codes_seen": sorted({int(v) for v in logs["station_fault"][1][:, 0]}),
             "fault_log": [record.as_dict() for record in station.link.fault_log()],
         },
-        "wbc": {"failed_solves": int(logs["wbc_status"][1][-1, 1])},
+        "wbc": wbc_metrics(logs, phases),
     }
-    return HardwareWalkRun(metrics, logs)
+    return HardwareWalkRun(metrics, logs, phases)
 
 
 @dataclasses.dataclass
 class WalkRun:
     metrics: dict
     record: RunRecord
-    timing: WalkTiming
+    phases: Phases
     logs: dict  # name -> (times, samples) arrays
+
+    @property
+    def walk_start(self) -> float:
+        """When walking began (simulation time, s)."""
+        if self.phases.walk_start is None:
+            raise RuntimeError("the robot never started walking: " + str(self.metrics["safety"]))
+        return self.phases.walk_start
 
 
 def run_walk(
@@ -386,34 +397,25 @@ def run_walk(
     """Simulates the walk; metrics cover the time from ``settle_time`` after walking
     starts (default: once the command has had time to reach its first target)."""
     replay = MeshcatReplay() if replay_path else None
-    diagram, robot, timing, loggers = build_walk_diagram(
+    diagram, robot, run_loggers, loggers = build_walk_diagram(
         scenario, meshcat=replay.meshcat if replay else None
     )
     simulator = make_simulator(diagram, scenario)
     context = simulator.get_mutable_context()
     with remote_commands(diagram.GetSubsystemByName("controller")):
         wall = simulate(simulator, scenario.duration, replay, replay_path)
-    record = RunRecord.from_loggers(loggers.run, diagram, context)
-    logs = {}
-    for name in (
-        "command",
-        "estimate",
-        "rhythm",
-        "wbc_status",
-        "library_fallback",
-        "safety_status",
-    ):
-        log = getattr(loggers, name).FindLog(context)
-        logs[name] = (log.sample_times().copy(), log.data().T.copy())
+    record = RunRecord.from_loggers(run_loggers, diagram, context)
+    logs = read_logs(loggers, context)
+    phases = Phases.from_logs(logs)
     n = len(record.time)
     n_legs = len(robot.leg_names)
-    swing_mask = logs["rhythm"][1][:n, :n_legs] > 0.5
+    rhythm_times, rhythm = logs["rhythm_vector"]
+    swing_mask = rhythm[:n, :n_legs] > 0.5
     if settle_time is None:
         settle_time = default_settle_time(scenario)
-    window_start = min(timing.walk_start + settle_time, scenario.duration - LOG_PERIOD)
+    window_start = phases.window_start(settle_time, float(record.time[-1]))
     window = record.time >= window_start
-    command_log = logs["command"][1][:n]
-    mean_command = command_log[window].mean(axis=0)
+    mean_command = logs["command"][1][:n][window].mean(axis=0)
     station = diagram.GetSubsystemByName("station")
     plant = station.GetSubsystemByName("plant")
     metrics = compute_metrics(
@@ -425,47 +427,78 @@ def run_walk(
         command=tuple(mean_command),
         swing_mask=swing_mask,
     )
-    walking_samples = logs["rhythm"][0] >= timing.walk_start
+    walk_start = phases.walk_start if phases.walk_start is not None else np.inf
+    walking_samples = rhythm_times >= walk_start
     metrics["walk"] = {
-        "standup_end_s": timing.standup_end,
-        "walk_start_s": timing.walk_start,
+        **phases_metrics(phases),
         "gait": "custom" if scenario.gait.offsets else scenario.gait.pattern,
         "period_duty": scenario.gait.period_duty,
         # Period and duty in force while walking (the table's change with speed).
-        "period_s": _range(logs["rhythm"][1][walking_samples, 2 * n_legs]),
-        "duty": _range(logs["rhythm"][1][walking_samples, 2 * n_legs + 1]),
+        "period_s": _range(rhythm[walking_samples, 2 * n_legs]),
+        "duty": _range(rhythm[walking_samples, 2 * n_legs + 1]),
         "swing_trajectory": scenario.gait.swing_trajectory,
         # Share of swinging samples that the swing library did not cover (cycloid used).
         "library_fallback_share": float(
             np.sum(logs["library_fallback"][1][:n] > 0.5) / max(np.sum(swing_mask), 1)
         ),
     }
-    status = logs["wbc_status"][1]
-    after = logs["wbc_status"][0] >= timing.handover
-    metrics["wbc"] = {
-        "failed_solves": int(status[-1, 1]) if len(status) else 0,
-        "fallback_ticks": int(np.count_nonzero(status[after, 3] > 0.5)),
-    }
-    metrics["safety"] = safety_metrics(*logs["safety_status"])
+    metrics["wbc"] = wbc_metrics(logs, phases)
+    metrics["safety"] = safety_metrics(*logs["supervisor_status"])
     metrics["gait_events"] = gait_events(robot.leg_names, record.time, swing_mask)
-    metrics["estimator"] = estimator_errors(record, logs["estimate"][1][:n], window)
-    return WalkRun(metrics, record, timing, logs)
+    metrics["estimator"] = estimator_errors(record, logs["body_state_estimate"][1][:n], window)
+    return WalkRun(metrics, record, phases, logs)
 
 
-def safety_metrics(times: np.ndarray, safety_status: np.ndarray) -> dict:
-    """The safety mode over a run, from the logged ``safety_status``."""
-    from smartgait.control.safety import SafetyMode
-
-    modes = safety_status[:, 0].astype(int)
-    dt = np.diff(times, append=times[-1])
+def phases_metrics(phases: Phases) -> dict:
     return {
-        "events": int(safety_status[-1, 2]),
-        "final_mode": SafetyMode(modes[-1]).name,
-        "seconds_in_mode": {m.name: float(np.sum(dt[modes == m])) for m in SafetyMode},
+        "standup_end_s": phases.standup_held,
+        "handover_s": phases.handover,
+        "walk_start_s": phases.walk_start,
+    }
+
+
+def wbc_metrics(logs: dict, phases: Phases) -> dict:
+    """Failed solves, and control ticks the stand-up's hold drove after the hand-over."""
+    _, wbc = logs["wbc_status"]
+    times, status = logs["supervisor_status"]
+    modes = status[:, SupervisorStatus.get_fields().index("mode")].astype(int)
+    after = times >= (phases.handover if phases.handover is not None else np.inf)
+    return {
+        "failed_solves": int(WbcStatus(wbc[-1]).failed_solves) if len(wbc) else 0,
+        "fallback_ticks": int(np.count_nonzero(after & (modes == ControllerMode.WBC_FALLBACK))),
+    }
+
+
+def safety_metrics(times: np.ndarray, supervisor_status: np.ndarray) -> dict:
+    """The supervisor's modes over a run, from its logged ``status``: safety events,
+    the final mode, time in and first entry into each mode, and every change of mode
+    (time, mode, cause)."""
+    from smartgait.control.supervisor import ModeCause
+
+    fields = SupervisorStatus.get_fields()
+    modes = supervisor_status[:, fields.index("mode")].astype(int)
+    causes = supervisor_status[:, fields.index("cause")].astype(int)
+    dt = np.diff(times, append=times[-1])
+    changes = np.flatnonzero(np.diff(modes, prepend=-1) != 0)
+    last = SupervisorStatus(supervisor_status[-1])
+    return {
+        "events": int(last.safety_events),
+        "final_mode": ControllerMode(modes[-1]).name,
+        "seconds_in_mode": {m.name: float(np.sum(dt[modes == m])) for m in ControllerMode},
         "first_entry_s": {
             m.name: float(times[np.argmax(modes == m)]) if np.any(modes == m) else None
-            for m in SafetyMode
+            for m in ControllerMode
         },
+        "transitions": [
+            {
+                "t": float(times[k]),
+                "mode": ControllerMode(modes[k]).name,
+                "cause": ModeCause(causes[k]).name,
+            }
+            for k in changes
+        ],
+        "nonfinite_torques": int(last.nonfinite_torques),
+        "restands": int(last.restands),
     }
 
 

@@ -14,6 +14,7 @@ from smartgait.estimation.body_state import BodyState
 from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitRhythm, GaitScheduler, LegRhythm
 from smartgait.gait.swing_trajectories import swing_reference
+from smartgait.messages import WbcStatus
 from smartgait.scenario import ControllerConfig
 
 
@@ -39,7 +40,7 @@ def scheduler_run(robot, period_schedule, duration=3.0):
     """Runs the scheduler alone on a standing robot whose period changes at given times."""
     dt = 0.002
     builder = DiagramBuilder()
-    scheduler = builder.AddSystem(GaitScheduler(robot, robot.params.gaits["tripod"], dt, 0.1))
+    scheduler = builder.AddSystem(GaitScheduler(robot, robot.params.gaits["tripod"], dt))
     body = BodyState(np.array([0, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
     for name, value in (
         ("command", np.zeros(3)),
@@ -93,7 +94,7 @@ class FailingSolver:
         return self.Result()
 
 
-def test_failed_solves_fall_back_to_the_standup_hold(robot):
+def test_failed_solves_hold_the_last_good_torques_and_are_counted(robot):
     wbc = WholeBodyController(robot, ControllerConfig(), friction=0.8)
     context = wbc.CreateDefaultContext()
     body = BodyState(np.array([0, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
@@ -109,21 +110,22 @@ def test_failed_solves_fall_back_to_the_standup_hold(robot):
     # A healthy solve first: the robot standing on six feet.
     good = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     tau_good = good.get_vector(0).get_value().copy()
-    assert good.get_vector(1).get_value()[0] == 1.0
+    assert WbcStatus(good.get_vector(1).get_value()).solved == 1.0
     context.SetDiscreteState(good)
     # Torques hold the robot: they match the static stance feed-forward's scale.
     assert 1.0 < np.abs(tau_good).max() < 20.0
 
     wbc._solver = FailingSolver()
     first = wbc.EvalUniquePeriodicDiscreteUpdate(context)
-    np.testing.assert_allclose(first.get_vector(0).get_value(), tau_good)  # previous torques
-    status = first.get_vector(1).get_value()
-    assert status[0] == 0 and status[1] == 1 and status[3] == 0
+    np.testing.assert_allclose(first.get_vector(0).get_value(), tau_good)  # held
+    status = WbcStatus(first.get_vector(1).get_value())
+    assert status.solved == 0 and status.failed_solves == 1 and status.consecutive_failures == 1
     context.SetDiscreteState(first)
     second = wbc.EvalUniquePeriodicDiscreteUpdate(context)
-    status = second.get_vector(1).get_value()
-    assert status[1] == 2 and status[3] == 1  # in the hold now, both failures counted
-    np.testing.assert_allclose(second.get_vector(0).get_value(), wbc.hold_torque(context))
+    status = WbcStatus(second.get_vector(1).get_value())
+    # Still the last good torques: what to do about it is the supervisor's call.
+    assert status.failed_solves == 2 and status.consecutive_failures == 2
+    np.testing.assert_allclose(second.get_vector(0).get_value(), tau_good)
 
     # A NaN input is a failed tick too, never an exception.
     wbc._solver = FailingSolver()

@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 import zmq
 
-from smartgait.control.safety import SafetyMode
 from smartgait.hardware.bridge import bridge_command
 from smartgait.hardware.endpoints import loopback_hardware_text
 from smartgait.hardware.link import LinkFault
 from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
+from smartgait.messages import StandUpStatus
 from smartgait.metrics import write_metrics
 from smartgait.scenario import load_scenario
 from smartgait.standing import run_stand_on_hardware
@@ -35,7 +35,7 @@ from smartgait.walking import run_walk_on_hardware
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "diagrams" / "scenarios" / "hardware_walk.yaml"
-WALK_WINDOW_START = 1.9  # robot time: stand-up 0.6 s, walk from 1.1 s, ramp and a period
+WALK_WINDOW_START = 2.3  # robot time: stance held 0.6 s, walk from 1.3 s, ramp and a period
 
 
 class Bridge:
@@ -228,7 +228,7 @@ def test_stale_remote_command_stops_the_robot(tmp_path):
     robot = bridge.metrics()
     print(json.dumps({k: controller[k] for k in ("safety", "station", "wbc")}))
     assert controller["safety"]["final_mode"] == "STAND_STILL"
-    assert controller["safety"]["first_entry_s"]["STAND_STILL"] is not None
+    assert controller["safety"]["transitions"][-1]["cause"] == "STALE_COMMAND"
     assert controller["safety"]["seconds_in_mode"]["DAMPING"] == 0.0
     assert not robot["fell"]
     assert abs(robot["mean_velocity_mps"][0]) < 0.03  # stopped over the last second
@@ -236,7 +236,7 @@ def test_stale_remote_command_stops_the_robot(tmp_path):
 
 
 def test_freeze_while_walking_stands_still_damps_and_stands_up_again_when_healthy(tmp_path):
-    """The safety mode end to end: a 0.3 s freeze of the state stream mid-walk."""
+    """The supervisor end to end: a 0.3 s freeze of the state stream mid-walk."""
     text = loopback_hardware_text() + "\nduration: 9.0"
     scenario = load_scenario(WALK, text=text)
     args = ("--duration", "9.0", "--freeze-at", "2.5", "--freeze-duration", "0.3")
@@ -245,24 +245,21 @@ def test_freeze_while_walking_stands_still_damps_and_stands_up_again_when_health
         controller = run.metrics
     robot = bridge.metrics()
     safety = controller["safety"]
-    entries = safety["first_entry_s"]
-    assert 2.5 <= entries["STAND_STILL"] < entries["DAMPING"] < entries["RECOVERING"]
-    assert entries["DAMPING"] - entries["STAND_STILL"] == pytest.approx(0.1, abs=0.02)
+    print(json.dumps(safety))
+    after = [(tr["t"], tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 2.5]
+    assert [mode for _, mode, _ in after[:3]] == ["STAND_STILL", "DAMPING", "RECOVERING"]
+    (stand_still, _, cause), (damping, _, _), (recovering, _, _) = after[:3]
+    assert cause == "STATION_FAULT"
+    assert damping - stand_still == pytest.approx(0.1, abs=0.02)
     # Healthy again from 2.8 s: the re-stand waits for resume_delay (0.5 s) of health.
-    assert entries["RECOVERING"] >= 2.8 + scenario.safety.resume_delay - 0.01
+    assert recovering >= 2.8 + scenario.safety.resume_delay - 0.01
     assert robot["link"]["damping_after_freeze_robot_ms"] < 50.0
-    # Walking never resumes straight from the fault: only from a finished re-stand with
-    # the body still, then resume_delay of standing still.
-    times, status = run.logs["safety_status"]
-    modes = status[:, 0].astype(int)
-    after = times >= entries["STAND_STILL"]
-    normal = np.flatnonzero(after & (modes == SafetyMode.NORMAL))
-    if normal.size:
-        before = modes[after & (times < times[normal[0]])]
-        assert SafetyMode.RECOVERING in before and before[-1] == SafetyMode.STAND_STILL
+    # Walking never resumes straight from the fault: only from a re-stand that holds its
+    # stance with the body still, and then resume_delay of standing still.
+    if len(after) > 3:
+        assert after[3][1:] == ("STAND_STILL", "STANCE_HELD")
     _, standup = run.logs["standup_status"]
-    assert standup[-1, 2] == 1.0  # the re-stand reached its stance and holds it
-    print(f"after the re-stand: {safety['final_mode']}; {json.dumps(safety)}")
+    assert StandUpStatus(standup[-1]).holding == 1.0  # the re-stand holds its stance
 
 
 def test_command_line_entry_points_are_installed():

@@ -1,5 +1,5 @@
-"""The controller's safety pieces on their own: the supervisor's modes, the link's checks
-on outgoing commands, and the remote command receiver's validation."""
+"""The link's safety pieces on their own: its checks on outgoing commands, its fault log,
+and the remote command receiver's validation (the supervisor: test_supervisor.py)."""
 
 from __future__ import annotations
 
@@ -9,10 +9,7 @@ import numpy as np
 import pytest
 import zmq
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource
 
-from smartgait.control.safety import SafetyMode, SafetySupervisor
 from smartgait.hardware.endpoints import loopback_endpoints
 from smartgait.hardware.link import LinkFault, RobotLink
 from smartgait.hardware.protocol import (
@@ -23,73 +20,10 @@ from smartgait.hardware.protocol import (
     encode_velocity_command,
 )
 from smartgait.hardware.remote_command import RemoteCommandReceiver
-from smartgait.scenario import CommandConfig, HardwareConfig, SafetyConfig
+from smartgait.scenario import CommandConfig, HardwareConfig
 
 N = 18
 PERIOD = 0.002
-
-
-def supervisor_run(fault_at, fresh=1.0, duration=2.5, holding=1.0):
-    """Runs a SafetySupervisor whose fault input is `fault_at(t)`; returns (t, mode)."""
-    builder = DiagramBuilder()
-    supervisor = builder.AddSystem(SafetySupervisor(np.full(N, 20.0), PERIOD, SafetyConfig(), 2.5))
-    sources = {
-        "command_fresh": [fresh],
-        "joint_velocity": np.ones(N),
-        "torque": np.full(N, 3.0),
-        "standup_torque": np.full(N, 7.0),
-        "standup_status": [1.0, 0.0, holding, 0.0],
-        "imu_angular_velocity": np.zeros(3),
-    }
-    for name, value in sources.items():
-        source = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
-        builder.Connect(source.get_output_port(), supervisor.GetInputPort(name))
-    fault = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
-    builder.Connect(fault.get_output_port(), supervisor.GetInputPort("station_fault"))
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    fault_context = fault.GetMyMutableContextFromRoot(context)
-    sup_context = supervisor.GetMyContextFromRoot(context)
-    history = []
-    t = 0.0
-    while t < duration:
-        fault.get_mutable_source_value(fault_context).set_value([fault_at(t)])
-        simulator.AdvanceTo(t + PERIOD)
-        t = context.get_time()
-        torque = supervisor.GetOutputPort("joint_torque_commanded").Eval(sup_context)
-        mode = SafetyMode(int(supervisor.GetOutputPort("safety_status").Eval(sup_context)[0]))
-        history.append((t, mode, torque[0]))
-    return history
-
-
-def first(history, mode):
-    return next(t for t, m, _ in history if m == mode)
-
-
-def test_fault_stands_still_then_damps_then_recovers_when_healthy():
-    history = supervisor_run(lambda t: LinkFault.STALE_STATE if 0.5 <= t < 0.8 else 0.0)
-    assert first(history, SafetyMode.STAND_STILL) == pytest.approx(0.5, abs=0.005)
-    assert first(history, SafetyMode.DAMPING) == pytest.approx(0.6, abs=0.005)
-    # Healthy from 0.8 s; resume_delay 0.5 s later the stand-up runs again...
-    assert first(history, SafetyMode.RECOVERING) == pytest.approx(1.3, abs=0.005)
-    # ...and, once it has held its stance 0.1 s and 0.5 s of standing still, walking.
-    assert history[-1][1] == SafetyMode.NORMAL
-    torques = {m: tau for _, m, tau in history}
-    assert torques[SafetyMode.DAMPING] == pytest.approx(-2.5)  # -kd v, v = 1
-    assert torques[SafetyMode.RECOVERING] == pytest.approx(7.0)  # the stand-up's
-    assert torques[SafetyMode.NORMAL] == pytest.approx(3.0)
-
-
-def test_short_fault_only_stands_still_and_stale_command_never_damps():
-    short = supervisor_run(lambda t: LinkFault.MALFORMED_STATE if 0.5 <= t < 0.55 else 0.0)
-    assert SafetyMode.DAMPING not in {m for _, m, _ in short}
-    assert short[-1][1] == SafetyMode.NORMAL
-    # A noisy line: 20 ms of fault every 30 ms adds up to damping.
-    flapping = supervisor_run(lambda t: LinkFault.MALFORMED_STATE if t % 0.03 < 0.02 else 0.0)
-    assert SafetyMode.DAMPING in {m for _, m, _ in flapping}
-    stale = supervisor_run(lambda t: 0.0, fresh=0.0)
-    assert {m for _, m, _ in stale} == {SafetyMode.STAND_STILL}
 
 
 def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
@@ -150,7 +84,7 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
 
 def test_remote_commands_are_validated_and_go_stale():
     config = HardwareConfig(**loopback_endpoints(), remote_command_timeout=0.3)
-    receiver = RemoteCommandReceiver(CommandConfig(), config, start_time=0.0, period=PERIOD)
+    receiver = RemoteCommandReceiver(CommandConfig(), config, period=PERIOD)
     simulator = Simulator(receiver)
     context = simulator.get_mutable_context()
     receiver.GetInputPort("enable").FixValue(context, [1.0])

@@ -21,7 +21,7 @@ def walk(name, text=""):
 def assert_balanced(run):
     m = run.metrics
     assert not m["fell"]
-    walking = run.record.time >= run.timing.walk_start
+    walking = run.record.time >= run.walk_start
     z = run.record.state[walking, 6]
     assert z.min() > MIN_HEIGHT
     assert max(m["max_tilt_rad"].values()) < MAX_TILT
@@ -88,7 +88,7 @@ def test_lateral_backward_and_turning_walks_track_within_15_percent(name, axis, 
 def test_speed_ramp_tracks_at_cruise_and_stops():
     run = walk("walk_ramp.yaml")
     assert_balanced(run)
-    t0 = run.timing.walk_start
+    t0 = run.walk_start
     ramp = 0.8 / 0.5  # target over the scenario's acceleration limit
     cruise = mean_velocity(run, t0 + ramp + 0.5, t0 + 4.0)
     assert abs(cruise[0] - 0.8) < 0.15 * 0.8, cruise

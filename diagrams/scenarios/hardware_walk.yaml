@@ -2,7 +2,7 @@
 # This machine's controller is not real-time (README, "The real robot"), so both sides
 # run on a robot clock at a fifth of the wall clock; on the robot, real_time_rate is 1.
 initial_pose: {kind: standing}
-duration: 5.1   # 0.6 s stand-up, 0.5 s settle, then 4 s of walking
+duration: 5.3   # stance held at 0.6 s, walking from 1.3 s, then 4 s of walking
 command:
   kind: constant
   velocity: [0.3, 0.0, 0.0]

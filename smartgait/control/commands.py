@@ -46,10 +46,11 @@ def target_at(targets: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:
 class VelocityCommandSource(LeafSystem):
     """The commanded body velocity [vx, vy, yaw rate] in the heading frame.
 
-    Zero until ``start_time`` (walking starts after the stand-up); then it moves toward the
-    scenario's current target no faster than ``max_acceleration``, toward zero while
-    ``enable`` (from the safety supervisor) is off. The output is held in discrete state,
-    updated every ``period``.
+    Zero until ``enable`` (the supervisor's ``walk_enable``) first goes up: walking
+    starts then, and the scenario's times count from then. It moves toward the current
+    target no faster than ``max_acceleration``, toward zero while ``enable`` is off. The
+    output is held in discrete state, updated every ``period``; ``enable`` unconnected
+    means walking from the start.
 
     ::
 
@@ -61,24 +62,18 @@ class VelocityCommandSource(LeafSystem):
     always fresh (``command_fresh`` = 1, unlike the RemoteCommandReceiver's).
     """
 
-    def __init__(
-        self,
-        config: CommandConfig,
-        start_time: float,
-        duration: float,
-        period: float,
-        seed: int = 0,
-    ):
+    def __init__(self, config: CommandConfig, duration: float, period: float, seed: int = 0):
         super().__init__()
         self.set_name("command_source")
         self._targets = command_targets(config, duration, seed)
         for t, target in self._targets:
             validate_velocity_command(target, config.max_velocity, f"command target at {t} s")
-        self._start = start_time
         self._step = np.asarray(config.max_acceleration, float) * period
         self._enable = self.DeclareVectorInputPort("enable", 1)
-        self._state = self.DeclareDiscreteState(3)
-        self.DeclareStateOutputPort("command", self._state)
+        self._command = self.DeclareDiscreteState(3)
+        # When walking started (nan until it has).
+        self._walk_start = self.DeclareDiscreteState([np.nan])
+        self.DeclareStateOutputPort("command", self._command)
         self.DeclareVectorOutputPort(
             "command_fresh",
             BasicVector(1),
@@ -88,22 +83,29 @@ class VelocityCommandSource(LeafSystem):
         self.DeclareVectorOutputPort(
             "target",
             BasicVector(3),
-            lambda context, output: output.SetFromVector(self.target(context.get_time())),
-            prerequisites_of_calc={self.time_ticket()},
+            lambda context, output: output.SetFromVector(self._target(context)),
+            prerequisites_of_calc={self.time_ticket(), self.xd_ticket()},
         )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
-    def target(self, t: float) -> np.ndarray:
-        """The target (before shaping) at simulation time t."""
-        if t < self._start:
-            return np.zeros(3)
-        return target_at(self._targets, t - self._start)
+    def target(self, walking_time: float) -> np.ndarray:
+        """The target (before shaping) ``walking_time`` after walking started."""
+        return target_at(self._targets, walking_time)
+
+    def _target(self, context) -> np.ndarray:
+        start = context.get_discrete_state(self._walk_start).get_value()[0]
+        return self.target(context.get_time() - start) if np.isfinite(start) else np.zeros(3)
 
     def _enabled(self, context) -> bool:
         return not self._enable.HasValue(context) or self._enable.Eval(context)[0] > 0.5
 
     def _update(self, context, discrete_state) -> None:
-        current = context.get_discrete_state(self._state).get_value()
-        goal = self.target(context.get_time()) if self._enabled(context) else np.zeros(3)
+        current = context.get_discrete_state(self._command).get_value()
+        enabled = self._enabled(context)
+        start = context.get_discrete_state(self._walk_start).get_value()[0]
+        if enabled and not np.isfinite(start):
+            start = context.get_time()
+            discrete_state.set_value(self._walk_start, [start])
+        goal = self.target(context.get_time() - start) if enabled else np.zeros(3)
         step = np.clip(goal - current, -self._step, self._step)
-        discrete_state.set_value(self._state, current + step)
+        discrete_state.set_value(self._command, current + step)

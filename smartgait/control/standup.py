@@ -8,12 +8,8 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from smartgait.control.standup_plan import StandUpPlan
 from smartgait.control.static_support import StaticSupport, make_control_plant
+from smartgait.messages import StandUpStatus
 from smartgait.robot.description import RobotDescription
-
-STATUS_SIZE = 4
-"""status = [segment index (number of segments while holding; -1 while a joint measurement
-is NaN), progress in the segment, holding (1.0 once the plan is done), number of joints
-whose torque was clipped at the actuator limit this tick]."""
 
 
 class StandUpController(LeafSystem):
@@ -28,14 +24,17 @@ class StandUpController(LeafSystem):
     Outputs are held in state (zero-order hold): no algebraic loop with the station. The
     plan lives in abstract state, built at initialization and again whenever the
     optional ``restart`` input (a counter) goes up: the safety supervisor's way to stand
-    the robot up again from wherever damping left it.
+    the robot up again from wherever damping left it. While the optional ``active`` input
+    is 0 (the walking controller has the joints) it computes nothing and its outputs
+    hold; a restart is answered whatever ``active`` says.
 
     ::
 
                                    +-------------------+
         joint_position_measured -->|                   |--> joint_torque_commanded
-        joint_velocity_measured -->| StandUpController |--> status (4)
+        joint_velocity_measured -->| StandUpController |--> status (StandUpStatus)
         restart (1, optional) ---->|                   |
+        active (1, optional) ----->|                   |
                                    +-------------------+
     """
 
@@ -57,8 +56,9 @@ class StandUpController(LeafSystem):
         self._q = self.DeclareVectorInputPort("joint_position_measured", n)
         self._v = self.DeclareVectorInputPort("joint_velocity_measured", n)
         self._restart = self.DeclareVectorInputPort("restart", 1)
+        self._active_input = self.DeclareVectorInputPort("active", 1)
         self._torque_state = self.DeclareDiscreteState(n)
-        self._status_state = self.DeclareDiscreteState(STATUS_SIZE)
+        self._status_state = self.DeclareDiscreteState(len(StandUpStatus.get_fields()))
         self.DeclareStateOutputPort("joint_torque_commanded", self._torque_state)
         self.DeclareStateOutputPort("status", self._status_state)
         # Start-up anchor (time, plan, restart count it answers). Abstract state: the plan
@@ -84,6 +84,9 @@ class StandUpController(LeafSystem):
         q = np.where(np.isfinite(q), q, self._q_stand)
         self._support.set_joint_positions(plant_context, q)
 
+    def _active(self, context) -> bool:
+        return not self._active_input.HasValue(context) or self._active_input.Eval(context)[0] > 0.5
+
     def _restart_count(self, context) -> float:
         return float(self._restart.Eval(context)[0]) if self._restart.HasValue(context) else 0.0
 
@@ -101,7 +104,10 @@ class StandUpController(LeafSystem):
 
     def _update(self, context, state, initializing: bool = False) -> None:
         start_time, plan, answered = context.get_abstract_state(self._startup_state).get_value()
-        if initializing or self._restart_count(context) > answered:
+        restart = self._restart_count(context) > answered
+        if not (initializing or restart or self._active(context)):
+            return  # another controller has the joints: no work, the outputs hold
+        if initializing or restart:
             plan = self._plan_now(context, state)
             start_time = context.get_time()
         tau, status = self._control(context, plan, context.get_time() - start_time)
@@ -129,6 +135,9 @@ class StandUpController(LeafSystem):
         limits = self.robot.effort_limits
         clipped = int(np.count_nonzero(np.abs(tau) > limits))
         tau = np.clip(tau, -limits, limits)
-        holding = 1.0 if ref.segment >= len(plan.segments) else 0.0
-        segment = -1.0 if np.any(bad_q | bad_v) else float(ref.segment)
-        return tau, np.array([segment, ref.progress, holding, clipped], dtype=float)
+        status = StandUpStatus.Zero()
+        status.segment = -1.0 if np.any(bad_q | bad_v) else float(ref.segment)
+        status.progress = ref.progress
+        status.holding = 1.0 if ref.segment >= len(plan.segments) else 0.0
+        status.clipped_joints = clipped
+        return tau, status[:]

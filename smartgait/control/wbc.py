@@ -13,16 +13,14 @@ from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from smartgait.control.body_planner import BODY_REFERENCE_SIZE
-from smartgait.control.static_support import StaticSupport, make_control_plant
+from smartgait.control.static_support import make_control_plant
 from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
 from smartgait.gait.scheduler import GaitRhythm
 from smartgait.gait.swing_planner import FOOT_REFERENCE_SIZE
+from smartgait.messages import WbcStatus
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import ControllerConfig
 
-STATUS_SIZE = 5
-"""status = [last solve succeeded (1/0), failed solves so far, consecutive failures,
-in fallback hold (1/0), solve time of the last tick (s)]."""
 FRICTION_MARGIN = 0.8
 """The QP's friction pyramid uses this share of the ground's friction coefficient."""
 MAX_FORCE_PER_WEIGHT = 2.0
@@ -56,9 +54,9 @@ class WholeBodyController(LeafSystem):
     updates their coefficients and bounds and solves with OSQP, warm-started from the
     previous tick's solution.
 
-    A failed solve never raises: the previous torques are sent for one tick, then the
-    stand-up controller's hold (joint PD to the stance plus static feed-forward) until a
-    solve succeeds again. Failures are counted in ``status``.
+    A failed solve never raises: the torque output holds the last good torques, and the
+    ``status`` (WbcStatus) says the solve failed and how many times in a row; what to do
+    about it is the supervisor's decision (smartgait.control.supervisor).
 
     Inputs use the estimate, never the ground truth. Outputs are discrete state.
 
@@ -68,7 +66,7 @@ class WholeBodyController(LeafSystem):
         body_state (13) -------->|                     |
         body_reference (12) ---->|                     |
         joint_position (18) ---->|                     |--> joint_torque_commanded (18)
-        joint_velocity (18) ---->| WholeBodyController |--> status (5)
+        joint_velocity (18) ---->| WholeBodyController |--> status (WbcStatus)
         rhythm ----------------->|                     |
         foot_reference (9xlegs)->|                     |
         active (1, optional) --->|                     |
@@ -104,10 +102,6 @@ class WholeBodyController(LeafSystem):
         self._mu = FRICTION_MARGIN * friction
         g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
         self._max_force = MAX_FORCE_PER_WEIGHT * robot.total_mass * g
-        self._support = StaticSupport(robot, plant)
-        self._q_stand = robot.standing_joint_positions()
-        self._hold_kp = robot.params.standup.kp
-        self._hold_kd = robot.params.standup.kd
         self._build_program()
 
         self._body_state = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
@@ -120,25 +114,21 @@ class WholeBodyController(LeafSystem):
         )
         self._active = self.DeclareVectorInputPort("active", 1)
         self._torque = self.DeclareDiscreteState(self._nj)
-        self._status = self.DeclareDiscreteState(STATUS_SIZE)
+        self._status = self.DeclareDiscreteState(len(WbcStatus.get_fields()))
         self._warm_start = self.DeclareDiscreteState(self._n)
         self.DeclareStateOutputPort("joint_torque_commanded", self._torque)
         self.DeclareStateOutputPort("status", self._status)
-        self._plant_context_cache = self._declare_plant_context_cache(level=False)
-        self._hold_context_cache = self._declare_plant_context_cache(level=True)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-
-    # -- set-up --------------------------------------------------------------------------
-    def _declare_plant_context_cache(self, level: bool):
         model = self._plant.CreateDefaultContext()
-        calc = self._calc_level_context if level else self._calc_plant_context
-        return self.DeclareCacheEntry(
-            description="control plant at the " + ("level stance" if level else "estimate"),
+        self._plant_context_cache = self.DeclareCacheEntry(
+            description="control plant at the estimate",
             value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(model.Clone()), calc=calc
+                allocate=lambda: AbstractValue.Make(model.Clone()), calc=self._calc_plant_context
             ),
             prerequisites_of_calc={self.all_input_ports_ticket()},
         )
+        self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
+
+    # -- set-up --------------------------------------------------------------------------
 
     def _build_program(self) -> None:
         nv, nl, nj = self._nv, self._nl, self._nj
@@ -199,26 +189,13 @@ class WholeBodyController(LeafSystem):
         self._plant.SetPositions(plant_context, q)
         self._plant.SetVelocities(plant_context, v)
 
-    def _calc_level_context(self, context, value) -> None:
-        q = np.nan_to_num(self._q.Eval(context))
-        self._support.set_joint_positions(value.get_mutable_value(), q)
-
     # -- the control law -----------------------------------------------------------------
-    def hold_torque(self, context) -> np.ndarray:
-        """The stand-up controller's hold: joint PD to the stance plus static support."""
-        q = np.nan_to_num(self._q.Eval(context))
-        v = np.nan_to_num(self._v.Eval(context))
-        legs = {leg: 1.0 for leg in self.robot.leg_names}
-        tau = self._hold_kp * (self._q_stand - q) - self._hold_kd * v
-        tau += self._support.torques(self._hold_context_cache.Eval(context), q, 1.0, legs)
-        return np.clip(tau, -self.robot.effort_limits, self.robot.effort_limits)
-
     def _update(self, context, discrete_state) -> None:
         start = time.perf_counter()
-        status = context.get_discrete_state(self._status).get_value().copy()
+        status = WbcStatus(context.get_discrete_state(self._status).get_value().copy())
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
-            status[4] = 0.0
-            discrete_state.set_value(self._status, status)
+            status.solve_time_s = 0.0
+            discrete_state.set_value(self._status, status[:])
             return
         inputs_ok = all(
             np.all(np.isfinite(port.Eval(context)))
@@ -237,21 +214,15 @@ class WholeBodyController(LeafSystem):
             # escape into the simulator and leave the robot without a command.
             solution = None
         if solution is not None:
-            tau = solution[-self._nj :]
+            discrete_state.set_value(self._torque, solution[-self._nj :])
             discrete_state.set_value(self._warm_start, solution)
-            status[0], status[2], status[3] = 1.0, 0.0, 0.0
-        else:
-            status[0] = 0.0
-            status[1] += 1.0
-            status[2] += 1.0
-            if status[2] <= 1.0:  # one tick: keep the previous command
-                tau = context.get_discrete_state(self._torque).get_value().copy()
-            else:
-                tau = self.hold_torque(context)
-                status[3] = 1.0
-        status[4] = time.perf_counter() - start
-        discrete_state.set_value(self._torque, tau)
-        discrete_state.set_value(self._status, status)
+            status.solved, status.consecutive_failures = 1.0, 0.0
+        else:  # the torque output holds the last good torques
+            status.solved = 0.0
+            status.failed_solves += 1.0
+            status.consecutive_failures += 1.0
+        status.solve_time_s = time.perf_counter() - start
+        discrete_state.set_value(self._status, status[:])
 
     def _solve(self, context) -> np.ndarray | None:
         plant, cfg = self._plant, self.config

@@ -11,6 +11,11 @@ from pydrake.math import RollPitchYaw, RotationMatrix
 BODY_STATE_SIZE = 13
 """[position (3, WCS), orientation quaternion wxyz (4), linear velocity (3, WCS),
 angular velocity (3, WCS)]"""
+POSITION = slice(0, 3)
+ORIENTATION = slice(3, 7)
+LINEAR_VELOCITY = slice(7, 10)
+ANGULAR_VELOCITY = slice(10, 13)
+"""The body-state vector's parts, for logs of it (rows of samples): ``log[:, POSITION]``."""
 
 
 @dataclasses.dataclass

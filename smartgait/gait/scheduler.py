@@ -117,8 +117,8 @@ class GaitScheduler(LeafSystem):
     correction proportional to the velocity error; then pulled back, if needed, so that
     the foot stays in the leg's workspace over the whole coming stance (counted).
 
-    Before ``start_time`` every leg stands. The rhythm is abstract state, updated every
-    ``period``: a zero-order hold with no algebraic loop.
+    The rhythm is abstract state, updated every ``period``: a zero-order hold with no
+    algebraic loop.
 
     ::
 
@@ -134,9 +134,10 @@ class GaitScheduler(LeafSystem):
                             +---------------+
 
     ``lift_request`` and ``swing_time`` may stay unconnected in periodic mode. ``stand``
-    (optional; the safety supervisor's stop): while it is set and the command is zero,
-    no leg lifts (swings under way finish) and the gait phase waits, so the robot comes
-    to stand on all its legs; it walks on from the same phase when ``stand`` clears.
+    (optional; the supervisor's: set whenever the robot is not walking, from the start):
+    while it is set and the command is zero, no leg lifts (swings under way finish) and
+    the gait phase waits, so the robot comes to stand on all its legs; it walks on from
+    the same phase when ``stand`` clears. Unconnected, the gait runs from the start.
     ``reset`` (optional; the estimator's ``resets``): when it goes up, every standing
     leg's foothold is taken again from where its foot is now (after a re-stand).
     """
@@ -146,7 +147,6 @@ class GaitScheduler(LeafSystem):
         robot: RobotDescription,
         offsets: dict[str, float] | None,
         period: float,
-        start_time: float = 0.0,
     ):
         super().__init__()
         self.set_name("gait_scheduler")
@@ -158,7 +158,6 @@ class GaitScheduler(LeafSystem):
                 raise ValueError(f"gait offsets lack legs {sorted(missing)}")
         self._offsets = offsets
         self._dt = period
-        self._start = start_time
         n_legs = len(self._legs)
         self._period_duty = self.DeclareVectorInputPort("period_duty", 2)
         self._command = self.DeclareVectorInputPort("command", 3)
@@ -246,7 +245,7 @@ class GaitScheduler(LeafSystem):
             and self._stand.Eval(context)[0] > 0.5
             and np.all(np.abs(command) < STAND_STILL_SPEED)
         )
-        walking = t >= self._start and not standing_still
+        walking = not standing_still
         body = BodyState.from_vector(self._body.Eval(context))
         feet = None
         reset = self._reset.Eval(context)[0] if self._reset.HasValue(context) else 0.0

@@ -29,7 +29,7 @@ class RemoteCommandReceiver(LeafSystem):
     ``hardware.remote_command_timeout`` (or none came yet) the command is stale: the
     target goes to zero and ``command_fresh`` to 0, so the robot stops. As with the
     scripted source, the output moves toward the target under ``max_acceleration``,
-    only after ``start_time`` and while ``enable`` (from the safety supervisor) is set.
+    only while ``enable`` (the supervisor's ``walk_enable``) is set.
 
     ::
 
@@ -46,7 +46,6 @@ class RemoteCommandReceiver(LeafSystem):
         self,
         command: CommandConfig,
         hardware: HardwareConfig,
-        start_time: float,
         period: float,
     ):
         super().__init__()
@@ -54,7 +53,6 @@ class RemoteCommandReceiver(LeafSystem):
         self._limits = np.asarray(command.max_velocity, float)
         self._step = np.asarray(command.max_acceleration, float) * period
         self._hardware = hardware
-        self._start = start_time
         self._zmq = None
         self._socket = None
         self._enable = self.DeclareVectorInputPort("enable", 1)
@@ -121,7 +119,7 @@ class RemoteCommandReceiver(LeafSystem):
         (target, wall), received, rejected = self._receive((x[3:6], x[6]), x[7], x[8])
         x[3:6], x[6], x[7], x[8] = target, wall, received, rejected
         stale = self._stale((time.monotonic() - wall) * self._hardware.real_time_rate)
-        walking = context.get_time() >= self._start and self._enable.Eval(context)[0] > 0.5
+        walking = self._enable.Eval(context)[0] > 0.5
         goal = x[3:6] if walking and not stale else np.zeros(3)
         x[0:3] += np.clip(goal - x[0:3], -self._step, self._step)
         discrete_state.set_value(self._state, x)

@@ -1,0 +1,378 @@
+"""The controller's one mode machine: who drives the joints, and why.
+
+Every hand-over happens on a reported state (the stand-up holds its stance with the body
+still and the walking controller has solved, the link is healthy, a solve failed), never
+at a time fixed in advance, in simulation and on the robot alike.
+"""
+
+from __future__ import annotations
+
+import enum
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus
+from smartgait.scenario import SafetyConfig
+
+HOLD_BEFORE_WALKING = 0.2
+"""The stand-up holds the stance, with the body still, this long before the walking
+controller takes the joints [s]..."""
+STILL_RATE = 0.3
+"""...still: the gyroscope reads less than this [rad/s] (the IMU, not leg odometry, which
+means nothing until the estimator starts again)."""
+FAILED_SOLVES_TO_FALL_BACK = 2
+"""The walking controller's output holds its last good torques through one failed solve;
+this many in a row hand the joints to the stand-up's hold."""
+
+
+class ControllerMode(enum.IntEnum):
+    STANDING_UP = 0
+    """The stand-up controller brings the robot to its stance (at start-up)."""
+    WALKING = 1
+    """The whole-body controller walks the velocity command."""
+    STAND_STILL = 2
+    """The whole-body controller holds the robot standing: the command goes to zero and
+    the legs come down (after a hand-over, a station fault or a stale command)."""
+    WBC_FALLBACK = 3
+    """The whole-body controller's solves failed: the stand-up's hold has the joints
+    until it solves again."""
+    DAMPING = 4
+    """Every joint gets damping only: the station's link cannot be trusted for control,
+    or a stand-up did not reach its stance in time."""
+    RECOVERING = 5
+    """Healthy again after damping: the stand-up brings the robot back to its stance from
+    wherever it lies."""
+
+
+class ModeCause(enum.IntEnum):
+    """Why the mode last changed (``SupervisorStatus.cause``)."""
+
+    START = 0
+    STANCE_HELD = 1
+    """The stand-up holds its stance, the body still, and the walking controller solved."""
+    HEALTHY = 2
+    """Station and command healthy for ``resume_delay``."""
+    STATION_FAULT = 3
+    """The station reported a fault (``fault_code`` says which)."""
+    STALE_COMMAND = 4
+    """The velocity command went stale."""
+    SOLVE_FAILED = 5
+    """The whole-body controller failed FAILED_SOLVES_TO_FALL_BACK solves in a row."""
+    SOLVED = 6
+    """The whole-body controller solved again."""
+    STANDUP_TIMEOUT = 7
+    """The stand-up did not hold a still stance within ``standup_timeout``."""
+
+
+OWNERS = {
+    ControllerMode.STANDING_UP: "standup",
+    ControllerMode.RECOVERING: "standup",
+    ControllerMode.WBC_FALLBACK: "standup",
+    ControllerMode.WALKING: "wbc",
+    ControllerMode.STAND_STILL: "wbc",
+    ControllerMode.DAMPING: "damping",
+}
+"""Whose torques each mode sends."""
+
+_STATE_FIELDS = (
+    "mode",
+    "since",
+    "events",
+    "cause",
+    "fault_code",
+    "fault_time",  # leaky station-fault time, in [0, damping_delay]
+    "healthy_since",  # station and command healthy since (nan while not; from the mode's start)
+    "station_ok_since",  # station healthy since (nan while not; from the mode's start)
+    "holding_since",  # stance held with the body still and the WBC solving since (nan)
+    "standup_since",  # the stand-up under way began (start-up or a re-stand)
+    "restands",
+    "walking_resets",
+    "nonfinite",
+    "wbc_failing",  # the WBC's last solve failed
+)
+_I = {name: i for i, name in enumerate(_STATE_FIELDS)}
+
+
+class Supervisor(LeafSystem):
+    """The one place that decides who drives the joints: the stand-up controller, the
+    whole-body controller (WBC) or damping.
+
+    ::
+
+        STANDING_UP --stance held--> STAND_STILL <--healthy resume_delay--> WALKING
+                                      |  ^   |                                |
+                    2 failed solves   v  |   | fault or stale command <-------+
+                              WBC_FALLBACK   |  (events)
+                                      |      | station fault for damping_delay
+                                      v      v
+        RECOVERING <--station healthy resume_delay-- DAMPING <-- standup_timeout
+            +----------------stance held--------------> STAND_STILL
+
+    From STANDING_UP, STAND_STILL, WBC_FALLBACK and RECOVERING, a station fault that has
+    lasted ``damping_delay`` (counted leakily, so a flickering fault adds up, with a
+    ceiling of ``damping_delay``, so a long fault is not remembered after it ends) leads
+    to DAMPING. A stand-up (at start-up or a re-stand) that does not hold a still stance
+    within ``standup_timeout`` leads to DAMPING too; after ``max_restands`` re-stands the
+    robot stays in DAMPING.
+
+    The hand-over to the WBC: the stand-up reports that it holds its stance, the
+    gyroscope reads under STILL_RATE, and the WBC (``wbc_active`` from the moment the
+    stance holds) has solved, all for HOLD_BEFORE_WALKING; then ``walking_reset`` counts
+    up (the estimator, and through it the body planner and scheduler, start again from
+    the stance) and the robot stands still under the WBC until the station and the
+    command have been healthy for ``resume_delay``.
+
+    Torques: the owner's (OWNERS), clipped at the actuator limits. A torque that is not
+    finite never leaves: damping goes instead, counted (``nonfinite_torques``). Damping is
+    -``damping_gain`` x the joint speed, from the joint's position change where its speed
+    reads NaN.
+
+    ::
+
+                                    +------------+
+        station_fault (1) --------->|            |--> joint_torque_commanded (n)
+        command_fresh (1) --------->|            |--> walk_enable (1)
+        joint_position (n) -------->|            |--> stand (1)
+        joint_velocity (n) -------->| Supervisor |--> wbc_active (1)
+        imu_angular_velocity (3) -->|            |--> standup_restart (1)
+        wbc_torque (n) ------------>|            |--> walking_reset (1)
+        wbc_status (WbcStatus) ---->|            |--> status (SupervisorStatus)
+        standup_torque (n) -------->|            |
+        standup_status (StandUp.)-->|            |--> standup_active (1)
+                                    +------------+
+
+    ``stand`` is ``1 - walk_enable`` (the scheduler's stop); ``standup_restart`` and
+    ``walking_reset`` are counters; ``wbc_active`` and ``standup_active`` tell the two
+    controllers when their work is wanted (neither computes while the other has the
+    joints and is doing well). Every output but the torque is from the state alone,
+    so the command source, the WBC and the stand-up see no loop through the supervisor.
+    """
+
+    def __init__(
+        self,
+        effort_limits: np.ndarray,
+        period: float,
+        config: SafetyConfig,
+        damping_gain: float,
+    ):
+        super().__init__()
+        self.set_name("supervisor")
+        self._limits = np.asarray(effort_limits, float)
+        n = len(self._limits)
+        if not period > 0 or not config.damping_delay >= period - 1e-12:
+            raise ValueError(
+                f"safety.damping_delay = {config.damping_delay}: must be at least the control "
+                f"period {period} s"
+            )
+        self._config = config
+        self._kd = damping_gain
+        self._dt = period
+        self._fault = self.DeclareVectorInputPort("station_fault", 1)
+        self._fresh = self.DeclareVectorInputPort("command_fresh", 1)
+        self._q = self.DeclareVectorInputPort("joint_position", n)
+        self._v = self.DeclareVectorInputPort("joint_velocity", n)
+        self._gyro = self.DeclareVectorInputPort("imu_angular_velocity", 3)
+        self._wbc_torque = self.DeclareVectorInputPort("wbc_torque", n)
+        self._wbc_status = self.DeclareVectorInputPort("wbc_status", len(WbcStatus.get_fields()))
+        self._standup_torque = self.DeclareVectorInputPort("standup_torque", n)
+        self._standup_status = self.DeclareVectorInputPort(
+            "standup_status", len(StandUpStatus.get_fields())
+        )
+        initial = np.zeros(len(_STATE_FIELDS))
+        for name in ("healthy_since", "station_ok_since", "holding_since"):
+            initial[_I[name]] = np.nan
+        self._state = self.DeclareDiscreteState(initial)
+        # The joint angles of the last tick and the speeds their change gives, for a joint
+        # whose speed reads NaN.
+        self._q_previous = self.DeclareDiscreteState(np.full(n, np.nan))
+        self._v_from_q = self.DeclareDiscreteState(np.zeros(n))
+        self.DeclareVectorOutputPort("joint_torque_commanded", BasicVector(n), self._calc_torque)
+        flags = {
+            "walk_enable": lambda x: float(x[_I["mode"]] == ControllerMode.WALKING),
+            "stand": lambda x: float(x[_I["mode"]] != ControllerMode.WALKING),
+            "wbc_active": self._wbc_active,
+            "standup_active": self._standup_active,
+            "standup_restart": lambda x: x[_I["restands"]],
+            "walking_reset": lambda x: x[_I["walking_resets"]],
+        }
+        for name, read in flags.items():
+            self.DeclareVectorOutputPort(
+                name,
+                BasicVector(1),
+                lambda context, output, read=read: output.SetFromVector(
+                    [read(context.get_discrete_state(self._state).get_value())]
+                ),
+                prerequisites_of_calc={self.xd_ticket()},
+            )
+        self.DeclareVectorOutputPort(
+            "status",
+            BasicVector(len(SupervisorStatus.get_fields())),
+            self._calc_status,
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
+        )
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
+
+    # -- outputs ----------------------------------------------------------------------------
+    @staticmethod
+    def _wbc_active(x) -> float:
+        """The WBC solves while it has the joints or may get them: in fallback (to know
+        when it can take them back) and from the moment a stand-up holds (so it has
+        solved before the hand-over)."""
+        mode = ControllerMode(int(x[_I["mode"]]))
+        if OWNERS[mode] == "wbc" or mode == ControllerMode.WBC_FALLBACK:
+            return 1.0
+        standing_up = mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING)
+        return float(standing_up and np.isfinite(x[_I["holding_since"]]))
+
+    @staticmethod
+    def _standup_active(x) -> float:
+        """The stand-up computes unless the WBC has the joints and is solving: in
+        damping too, so its output is fresh the tick a re-stand begins, and from the
+        WBC's first failed solve, so it is fresh the tick the fallback begins."""
+        mode = ControllerMode(int(x[_I["mode"]]))
+        return float(OWNERS[mode] != "wbc" or x[_I["wbc_failing"]] > 0.5)
+
+    def _mode(self, context) -> ControllerMode:
+        return ControllerMode(int(context.get_discrete_state(self._state).get_value()[0]))
+
+    def _owner_torque(self, context, mode: ControllerMode) -> np.ndarray | None:
+        owner = OWNERS[mode]
+        if owner == "standup":
+            return self._standup_torque.Eval(context)
+        if owner == "wbc":
+            return self._wbc_torque.Eval(context)
+        return None
+
+    def _damping(self, context) -> np.ndarray:
+        v = np.array(self._v.Eval(context), float)
+        unknown = ~np.isfinite(v)
+        if np.any(unknown):
+            v[unknown] = context.get_discrete_state(self._v_from_q).get_value()[unknown]
+        return -self._kd * v
+
+    def _calc_torque(self, context, output) -> None:
+        tau = self._owner_torque(context, self._mode(context))
+        if tau is None or not np.all(np.isfinite(tau)):
+            tau = self._damping(context)
+        # A falling robot's joints can be fast: the drivers' limit holds for damping too.
+        output.SetFromVector(np.clip(tau, -self._limits, self._limits))
+
+    def _calc_status(self, context, output) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        status = SupervisorStatus.Zero()
+        status.mode = x[_I["mode"]]
+        status.time_in_mode_s = context.get_time() - x[_I["since"]]
+        status.safety_events = x[_I["events"]]
+        status.cause = x[_I["cause"]]
+        status.fault_code = x[_I["fault_code"]]
+        status.nonfinite_torques = x[_I["nonfinite"]]
+        status.restands = x[_I["restands"]]
+        output.SetFromVector(status[:])
+
+    # -- the mode machine -------------------------------------------------------------------
+    def _update(self, context, discrete_state) -> None:
+        t = context.get_time()
+        x = context.get_discrete_state(self._state).get_value().copy()
+        mode = ControllerMode(int(x[_I["mode"]]))
+        cfg = self._config
+        fault = float(self._fault.Eval(context)[0])
+        station_ok = fault == 0.0
+        fresh = float(self._fresh.Eval(context)[0]) > 0.5
+        wbc = WbcStatus(self._wbc_status.Eval(context))
+        standup = StandUpStatus(self._standup_status.Eval(context))
+
+        def since(name, condition):
+            if not condition:
+                x[_I[name]] = np.nan
+            elif not np.isfinite(x[_I[name]]):
+                x[_I[name]] = t
+            return t - x[_I[name]] if condition else -1.0
+
+        healthy_for = since("healthy_since", station_ok and fresh)
+        station_ok_for = since("station_ok_since", station_ok)
+        # Leaky station-fault time: grows while the station is at fault, drains as fast
+        # while it is healthy (an intermittent fault adds up, one short fault does not),
+        # and never exceeds damping_delay (a long fault is not remembered after it ends).
+        x[_I["fault_time"]] = np.clip(
+            x[_I["fault_time"]] + (self._dt if not station_ok else -self._dt),
+            0.0,
+            cfg.damping_delay,
+        )
+        fault_lasted = not station_ok and x[_I["fault_time"]] >= cfg.damping_delay - 1e-9
+        standing_up = mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING)
+        stance_held_for = since(
+            "holding_since",
+            standing_up and standup.holding > 0.5 and self._still(context),
+        )
+        # The WBC has been solving since the stance held (wbc_active): its torques are
+        # ready when it takes the joints.
+        stance_held = stance_held_for >= HOLD_BEFORE_WALKING - 1e-9 and wbc.solved > 0.5
+        solves_failing = wbc.consecutive_failures >= FAILED_SOLVES_TO_FALL_BACK
+        x[_I["wbc_failing"]] = float(wbc.consecutive_failures >= 1)
+
+        new, cause = mode, None
+        if mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING):
+            if fault_lasted:
+                new, cause = ControllerMode.DAMPING, ModeCause.STATION_FAULT
+            elif t - x[_I["standup_since"]] > cfg.standup_timeout:
+                new, cause = ControllerMode.DAMPING, ModeCause.STANDUP_TIMEOUT
+            elif stance_held:
+                new, cause = ControllerMode.STAND_STILL, ModeCause.STANCE_HELD
+                x[_I["walking_resets"]] += 1  # odometry during a stand-up means nothing
+        elif mode == ControllerMode.WALKING:
+            if solves_failing:
+                new, cause = ControllerMode.WBC_FALLBACK, ModeCause.SOLVE_FAILED
+            elif not station_ok:
+                new, cause = ControllerMode.STAND_STILL, ModeCause.STATION_FAULT
+            elif not fresh:
+                new, cause = ControllerMode.STAND_STILL, ModeCause.STALE_COMMAND
+        elif mode == ControllerMode.STAND_STILL:
+            if fault_lasted:
+                new, cause = ControllerMode.DAMPING, ModeCause.STATION_FAULT
+            elif solves_failing:
+                new, cause = ControllerMode.WBC_FALLBACK, ModeCause.SOLVE_FAILED
+            elif healthy_for >= cfg.resume_delay - 1e-9:
+                new, cause = ControllerMode.WALKING, ModeCause.HEALTHY
+        elif mode == ControllerMode.WBC_FALLBACK:
+            if fault_lasted:
+                new, cause = ControllerMode.DAMPING, ModeCause.STATION_FAULT
+            elif wbc.solved > 0.5:
+                new, cause = ControllerMode.STAND_STILL, ModeCause.SOLVED
+        elif mode == ControllerMode.DAMPING:
+            if station_ok_for >= cfg.resume_delay - 1e-9 and x[_I["restands"]] < cfg.max_restands:
+                new, cause = ControllerMode.RECOVERING, ModeCause.HEALTHY
+                x[_I["restands"]] += 1
+                x[_I["standup_since"]] = t
+
+        if new != mode:
+            safe = new in (ControllerMode.WBC_FALLBACK, ControllerMode.DAMPING) or (
+                new == ControllerMode.STAND_STILL and mode == ControllerMode.WALKING
+            )
+            if safe:
+                x[_I["events"]] += 1
+                x[_I["fault_code"]] = fault
+            x[_I["mode"]] = float(new)
+            x[_I["since"]] = t
+            x[_I["cause"]] = float(cause)
+            x[_I["holding_since"]] = np.nan
+            # Health counts from the mode's start: resume_delay of it in the new mode
+            # before the next step (walking after a hand-over, a re-stand after damping).
+            x[_I["healthy_since"]] = t if station_ok and fresh else np.nan
+            x[_I["station_ok_since"]] = t if station_ok else np.nan
+        # The torque this tick sent, from the mode it was sent in: count it if it was not
+        # finite (the output sent damping instead).
+        tau = self._owner_torque(context, mode)
+        if tau is not None and not np.all(np.isfinite(tau)):
+            x[_I["nonfinite"]] += 1
+        discrete_state.set_value(self._state, x)
+        q = self._q.Eval(context)
+        q_previous = context.get_discrete_state(self._q_previous).get_value()
+        v_from_q = (q - q_previous) / self._dt
+        # Where the angle is unknown now or was last tick, nothing is known: no damping.
+        discrete_state.set_value(self._v_from_q, np.where(np.isfinite(v_from_q), v_from_q, 0.0))
+        discrete_state.set_value(self._q_previous, q)
+
+    def _still(self, context) -> bool:
+        w = self._gyro.Eval(context)
+        return bool(np.all(np.isfinite(w)) and np.linalg.norm(w) < STILL_RATE)

@@ -1,0 +1,63 @@
+"""The vectors that cross module boundaries, by name (Drake ``namedview``).
+
+A system that outputs one of these builds it with the view, and a system (or a metric,
+or a test) that reads it reads the fields by name, never by index: ``WbcStatus(x).solved``,
+not ``x[0]``. Each view's fields are its vector's layout, in order.
+"""
+
+from __future__ import annotations
+
+from pydrake.common.containers import namedview
+
+WbcStatus = namedview(
+    "WbcStatus",
+    [
+        "solved",
+        # 1.0 when the last tick's QP solve succeeded (its torques are the output), else 0.0
+        # (the output holds the last good torques).
+        "failed_solves",
+        # failed solves so far
+        "consecutive_failures",
+        # failed solves since the last success
+        "solve_time_s",
+        # time the last tick's QP took [s]; 0 while inactive
+    ],
+)
+"""The whole-body controller's ``status`` output."""
+
+StandUpStatus = namedview(
+    "StandUpStatus",
+    [
+        "segment",
+        # index of the plan segment under way (the number of segments once holding; -1
+        # while a joint measurement is NaN)
+        "progress",
+        # progress in the segment, 0..1
+        "holding",
+        # 1.0 once the plan is done and the stance is held
+        "clipped_joints",
+        # joints whose torque was clipped at the actuator limit this tick
+    ],
+)
+"""The stand-up controller's ``status`` output."""
+
+SupervisorStatus = namedview(
+    "SupervisorStatus",
+    [
+        "mode",
+        # ControllerMode (smartgait.control.supervisor)
+        "time_in_mode_s",
+        # time since the mode began [s]
+        "safety_events",
+        # entries into a safe mode so far (STAND_STILL from walking, WBC_FALLBACK, DAMPING)
+        "cause",
+        # ModeCause of the last change of mode
+        "fault_code",
+        # the station's fault code (LinkFault) when the last safe mode began (0: none)
+        "nonfinite_torques",
+        # ticks whose chosen torque was not finite (damping went out instead)
+        "restands",
+        # stand-ups started again after damping
+    ],
+)
+"""The supervisor's ``status`` output."""
