@@ -18,6 +18,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
+from smartgait.geometry import STANDARD_GRAVITY, world_to_heading
 from smartgait.robot.description import RobotDescription
 
 FALL_HEIGHT_FRACTION = 0.6
@@ -167,18 +168,17 @@ def compute_metrics(
     position = body["position"][window]
     yaw = np.unwrap(rpy[window, 2])
     # Mean velocity in the body's heading frame (what a velocity command means).
-    c, s = np.cos(yaw[0]), np.sin(yaw[0])
-    displacement = position[-1, :2] - position[0, :2]
+    forward, left = world_to_heading(yaw[0], *(position[-1, :2] - position[0, :2]))
     mean_velocity = [
-        float((c * displacement[0] + s * displacement[1]) / duration),
-        float((-s * displacement[0] + c * displacement[1]) / duration),
+        float(forward / duration),
+        float(left / duration),
         float((yaw[-1] - yaw[0]) / duration),
     ]
     torque = record.torque[window]
     joint_velocity = body["joint_velocity"][window]
     power = torque * joint_velocity
     slip, slip_per_leg = contact_slip(plant, robot, _select(record, window))
-    weight = robot.total_mass * 9.81
+    weight = robot.total_mass * STANDARD_GRAVITY
     distance = float(np.sum(np.linalg.norm(np.diff(position[:, :2], axis=0), axis=1)))
     positive_work = float(np.sum(np.maximum(power, 0.0)) * (tw[1] - tw[0])) if len(tw) > 1 else 0
     metrics = {

@@ -84,14 +84,10 @@ def test_period_change_keeps_every_leg_phase_continuous(robot):
 
 
 class FailingSolver:
-    """Stands in for OSQP: every solve fails."""
+    """Stands in for the WBC's QP workspace: every solve fails."""
 
-    class Result:
-        def is_success(self):
-            return False
-
-    def Solve(self, *args):  # noqa: N802 (Drake's name)
-        return self.Result()
+    def solve(self, *args):
+        return None
 
 
 def test_failed_solves_hold_the_last_good_torques_and_are_counted(robot):
@@ -115,7 +111,7 @@ def test_failed_solves_hold_the_last_good_torques_and_are_counted(robot):
     # Torques hold the robot: they match the static stance feed-forward's scale.
     assert 1.0 < np.abs(tau_good).max() < 20.0
 
-    wbc._solver = FailingSolver()
+    wbc._qp = FailingSolver()
     first = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     np.testing.assert_allclose(first.get_vector(0).get_value(), tau_good)  # held
     status = WbcStatus(first.get_vector(1).get_value())
@@ -128,7 +124,7 @@ def test_failed_solves_hold_the_last_good_torques_and_are_counted(robot):
     np.testing.assert_allclose(second.get_vector(0).get_value(), tau_good)
 
     # A NaN input is a failed tick too, never an exception.
-    wbc._solver = FailingSolver()
+    wbc._qp = FailingSolver()
     wbc.GetInputPort("joint_velocity").FixValue(context, np.full(18, np.nan))
     third = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     assert np.all(np.isfinite(third.get_vector(0).get_value()))

@@ -6,6 +6,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
+from smartgait.geometry import heading_to_world
 
 BODY_REFERENCE_SIZE = 12
 """[position (3), roll pitch yaw (3), linear velocity (3), angular velocity (3)], WCS."""
@@ -57,8 +58,7 @@ class BodyTrajectoryPlanner(LeafSystem):
             discrete_state.set_value(self._anchored, [1.0, reset])
         command = np.nan_to_num(self._command.Eval(context))
         yaw = reference[5]
-        c, s = np.cos(yaw), np.sin(yaw)
-        velocity = np.array([c * command[0] - s * command[1], s * command[0] + c * command[1], 0])
+        velocity = np.array([*heading_to_world(yaw, command[0], command[1]), 0.0])
         xy = reference[:2] + velocity[:2] * self._dt
         error = xy - body.position[:2]
         norm = np.linalg.norm(error)

@@ -9,10 +9,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from smartgait.control.body_planner import BODY_REFERENCE_SIZE
+from smartgait.control.qp_workspace import QpWorkspace
 from smartgait.control.static_support import make_control_plant
 from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
 from smartgait.gait.scheduler import GaitRhythm
@@ -50,9 +50,9 @@ class WholeBodyController(LeafSystem):
     reference plus its acceleration), and a small regularization. Any subset of legs may
     be in stance.
 
-    The MathematicalProgram and its constraint and cost objects are made once; every tick
-    updates their coefficients and bounds and solves with OSQP, warm-started from the
-    previous tick's solution.
+    The QP's structure is fixed at construction (a QpWorkspace: OSQP set up once); every
+    tick writes its values in place and solves, warm-started from the previous tick's
+    solution.
 
     A failed solve never raises: the torque output holds the last good torques, and the
     ``status`` (WbcStatus) says the solve failed and how many times in a row; what to do
@@ -131,44 +131,32 @@ class WholeBodyController(LeafSystem):
     # -- set-up --------------------------------------------------------------------------
 
     def _build_program(self) -> None:
+        """The QP's fixed structure: x = [vdot, contact forces, joint torques]; rows of
+        A = [dynamics (nv), stance feet (3 per leg), friction pyramid (4 per leg),
+        bounds (identity)]. Only the values change from tick to tick."""
         nv, nl, nj = self._nv, self._nl, self._nj
-        self._n = nv + 3 * nl + nj
-        self._prog = prog = MathematicalProgram()
-        x = prog.NewContinuousVariables(self._n, "x")
-        self._x = x
-        n_eq = nv + 3 * nl
-        self._dynamics = prog.AddLinearEqualityConstraint(
-            np.zeros((n_eq, self._n)), np.zeros(n_eq), x
-        )
-        friction_rows = []
+        self._n = n = nv + 3 * nl + nj
+        self._n_eq = n_eq = nv + 3 * nl
+        friction = np.zeros((4 * nl, n))
         for i in range(nl):
-            for axis in (0, 1):
-                for sign in (1.0, -1.0):
-                    row = np.zeros(self._n)
-                    row[nv + 3 * i + axis] = sign
-                    row[nv + 3 * i + 2] = -self._mu
-                    friction_rows.append(row)
-        prog.AddLinearConstraint(
-            np.array(friction_rows),
-            np.full(len(friction_rows), -np.inf),
-            np.zeros(len(friction_rows)),
-            x,
-        )
-        self._bounds = prog.AddBoundingBoxConstraint(
-            np.full(self._n, -np.inf), np.full(self._n, np.inf), x
-        )
-        self._cost = prog.AddQuadraticCost(np.eye(self._n), np.zeros(self._n), x, is_convex=True)
-        self._solver = OsqpSolver()
-        self._options = SolverOptions()
-        solver_id = self._solver.solver_id()
-        for name, value in (
-            ("eps_abs", 1e-5),
-            ("eps_rel", 1e-5),
-            ("max_iter", 4000),
-            ("polishing", 1),
-            ("verbose", 0),
-        ):
-            self._options.SetOption(solver_id, name, value)
+            for k, (axis, sign) in enumerate(((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0))):
+                friction[4 * i + k, nv + 3 * i + axis] = sign
+                friction[4 * i + k, nv + 3 * i + 2] = -self._mu
+        self._friction = friction
+        # Nonzeros the values can take: the mass matrix, the foot Jacobians and the
+        # tasks built on them are taken dense over the accelerations (a few hundred
+        # entries, and no structural assumption about the plant); the rest is exact.
+        p_pattern = np.zeros((n, n), bool)
+        p_pattern[:nv, :nv] = True
+        a_eq = np.zeros((n_eq, n), bool)
+        a_eq[:nv, : nv + 3 * nl] = True  # M, -J^T
+        a_eq[:nv, nv + 3 * nl :] = self._B != 0.0  # -B
+        a_eq[nv:, :nv] = True  # stance feet: J
+        a_pattern = np.vstack([a_eq, friction != 0.0, np.eye(n, dtype=bool)])
+        self._qp = QpWorkspace(p_pattern, a_pattern)
+        self._A = np.vstack([np.zeros((n_eq, n)), friction, np.eye(n)])
+        self._lower = np.concatenate([np.zeros(n_eq), np.full(4 * nl, -np.inf), np.zeros(n)])
+        self._upper = np.concatenate([np.zeros(n_eq), np.zeros(4 * nl), np.zeros(n)])
 
     # -- cached plant contexts -------------------------------------------------------------
     def _positions_velocities(self, context):
@@ -308,15 +296,10 @@ class WholeBodyController(LeafSystem):
         torques = np.arange(nv + 3 * nl, n)
         Q[torques, torques] += 2.0 * cfg.torque_weight
 
-        self._dynamics.evaluator().UpdateCoefficients(A_eq, b_eq)
-        self._bounds.evaluator().UpdateLowerBound(lower)
-        self._bounds.evaluator().UpdateUpperBound(upper)
-        self._cost.evaluator().UpdateCoefficients(Q, b, 0.0, is_convex=True)
+        n_eq = self._n_eq
+        self._A[:n_eq] = A_eq
+        self._lower[:n_eq] = self._upper[:n_eq] = b_eq
+        self._lower[-n:] = lower
+        self._upper[-n:] = upper
         guess = context.get_discrete_state(self._warm_start).get_value()
-        result = self._solver.Solve(self._prog, guess, self._options)
-        if not result.is_success():
-            return None
-        solution = result.GetSolution(self._x)
-        if not np.all(np.isfinite(solution)):
-            return None
-        return solution
+        return self._qp.solve(Q, b, self._A, self._lower, self._upper, guess)

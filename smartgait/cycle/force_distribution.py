@@ -22,6 +22,7 @@ import dataclasses
 import numpy as np
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 
+from smartgait.geometry import STANDARD_GRAVITY
 from smartgait.robot.description import RobotDescription
 
 BALANCE_WEIGHT = 1e6
@@ -40,7 +41,10 @@ class ForceDistribution:
     """The QP of eq. (13) for one robot, built once."""
 
     def __init__(
-        self, robot: RobotDescription, friction: float | None = None, gravity: float = 9.81
+        self,
+        robot: RobotDescription,
+        friction: float | None = None,
+        gravity: float = STANDARD_GRAVITY,
     ):
         self.robot = robot
         self.legs = robot.leg_names

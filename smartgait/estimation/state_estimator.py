@@ -10,9 +10,9 @@ from pydrake.systems.framework import LeafSystem
 
 from smartgait.estimation.body_state import BODY_STATE_SIZE
 from smartgait.gait.scheduler import GaitRhythm
+from smartgait.geometry import GRAVITY, cross3
 from smartgait.robot.description import RobotDescription
 
-GRAVITY = np.array([0.0, 0.0, -9.81])
 ACCEL_NOISE = 1.0  # process noise of the accelerometer-driven prediction [m/s^2]
 VELOCITY_NOISE = 0.08  # leg-odometry velocity measurement, per axis [m/s]
 HEIGHT_NOISE = 0.005  # stance-foot height measurement [m]
@@ -155,7 +155,7 @@ class StateEstimator(LeafSystem):
                 down_body = Rm.T @ down_world
                 sl = robot.leg_slice(leg)
                 v_rel = robot.legs[leg].rolling_point_velocity(q[sl], qd[sl], down_body)
-                v_leg = -np.cross(omega, r_world + down_world) - Rm @ v_rel
+                v_leg = -cross3(omega, r_world + down_world) - Rm @ v_rel
                 measurements += [v_leg, [holds[i, 2] - r_world[2]]]
                 rows += [np.hstack([np.zeros((3, 3)), np.eye(3)]), HEIGHT_ROW]
                 noise += [np.full(3, VELOCITY_NOISE**2), [HEIGHT_NOISE**2]]

@@ -11,6 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
+from smartgait.geometry import heading_rotation
 from smartgait.robot.description import RobotDescription
 
 FOOTHOLD_VELOCITY_GAIN = 0.08
@@ -55,9 +56,7 @@ class LegRhythm:
     lift_off_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     lift_off_yaw: float = 0.0
 
-    def __deepcopy__(self, memo) -> LegRhythm:
-        # Drake copies abstract state and values by deepcopy every tick: the generic
-        # deepcopy was a fifth of the controller's time.
+    def copy(self) -> LegRhythm:
         copied = copy.copy(self)
         copied.lift_off_position = self.lift_off_position.copy()
         copied.touch_down_position = self.touch_down_position.copy()
@@ -67,7 +66,8 @@ class LegRhythm:
 
 @dataclasses.dataclass
 class GaitRhythm:
-    """The gait rhythm: the Gait Scheduler's output.
+    """The gait rhythm: the Gait Scheduler's output, never changed once output (readers
+    share it; the scheduler edits a ``copy()``).
 
     Attributes:
         time: when it was computed [s].
@@ -92,10 +92,17 @@ class GaitRhythm:
     resets: float = 0.0
     """The estimator resets the footholds were last taken again at."""
 
-    def __deepcopy__(self, memo) -> GaitRhythm:
+    def copy(self) -> GaitRhythm:
+        """A copy to edit (the scheduler's, once per tick)."""
         copied = copy.copy(self)
-        copied.legs = {leg: copy.deepcopy(rhythm) for leg, rhythm in self.legs.items()}
+        copied.legs = {leg: rhythm.copy() for leg, rhythm in self.legs.items()}
         return copied
+
+    def __deepcopy__(self, memo) -> GaitRhythm:
+        # A rhythm is never changed once the scheduler has stored it (it edits a copy),
+        # so the contexts Drake copies every tick may share it: a real deep copy here
+        # was a tenth of the controller's time.
+        return self
 
     def stance_mask(self, leg_names) -> np.ndarray:
         return np.array([not self.legs[leg].swinging for leg in leg_names])
@@ -186,14 +193,10 @@ class GaitScheduler(LeafSystem):
         yaw = body.yaw
         yaw_td = yaw + command[2] * remaining
 
-        def rz(angle):
-            c, s = np.cos(angle), np.sin(angle)
-            return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-        v_cmd = rz(yaw) @ np.array([command[0], command[1], 0.0])
+        v_cmd = heading_rotation(yaw) @ np.array([command[0], command[1], 0.0])
         body_td = body.position + v_cmd * remaining
         xy = self.robot.params.standing.footprint[leg]
-        r = rz(yaw_td) @ np.array([xy[0], xy[1], 0.0])
+        r = heading_rotation(yaw_td) @ np.array([xy[0], xy[1], 0.0])
         v_foot = v_cmd + command[2] * np.array([-r[1], r[0], 0.0])
         v_error = np.array([*body.linear_velocity[:2], 0.0]) - v_cmd
         nominal = body_td + r
@@ -204,7 +207,7 @@ class GaitScheduler(LeafSystem):
         hip = self.robot.hip_positions[leg]
         height = self.robot.params.standing.body_height
         foot_z = self.robot.params.foot_radius - height - hip[2]
-        rotation = rz(-yaw_td)
+        rotation = heading_rotation(-yaw_td)
         clamped = False
         for scale in (1.0, 0.8, 0.6, 0.4, 0.2, 0.0):
             p_td = rotation @ (nominal + scale * offset - body_td) - hip
@@ -233,7 +236,7 @@ class GaitScheduler(LeafSystem):
     def _update(self, context, state) -> None:
         t = context.get_time()
         previous = context.get_abstract_state(self._rhythm).get_value()
-        rhythm = copy.deepcopy(previous)
+        rhythm = previous.copy()
         rhythm.time = t
         period, duty = (float(v) for v in self._period_duty.Eval(context))
         if not (np.isfinite(period) and period > 0 and np.isfinite(duty) and 0 < duty < 1):

@@ -18,6 +18,8 @@ import dataclasses
 
 import numpy as np
 
+from smartgait.geometry import cross3
+
 
 def _clamp(x, lower: float, upper: float):
     """x limited to [lower, upper], keeping its scalar type (a clamped AutoDiffXd has
@@ -104,7 +106,7 @@ class LegKinematics:
         """Velocity relative to the body (LCS axes) of the shank's material point at
         ``offset`` from the foot centre (e.g. down to the ground contact, -r z_world in
         LCS axes). A rolling foot's contact point has zero world velocity, its centre not."""
-        return self.jacobian(q) @ qdot + np.cross(self.shank_angular_velocity(q, qdot), offset)
+        return self.jacobian(q) @ qdot + cross3(self.shank_angular_velocity(q, qdot), offset)
 
     def inverse(self, p, check_limits: bool = True) -> np.ndarray:
         """Joint angles (knee-forward branch) that put the foot at LCS point p.

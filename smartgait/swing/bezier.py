@@ -37,6 +37,22 @@ def _bernstein_derivative(n: int, k: int, r: float, order: int) -> float:
     )
 
 
+def _power_coefficients(order: int) -> np.ndarray:
+    """C with d^order B_{k,4}/dr^order (r) = (C @ [1, r, r^2, r^3, r^4])[k]: the
+    Bernstein derivatives as polynomials in r, for evaluation without recursion."""
+    n = DEGREE + 1
+    # Sample each derivative at n points and solve for its power coefficients (exact for
+    # polynomials of degree <= 4).
+    r = np.linspace(0.0, 1.0, n)
+    vandermonde = np.vander(r, n, increasing=True)
+    values = np.array([[_bernstein_derivative(DEGREE, k, ri, order) for ri in r] for k in range(n)])
+    return np.linalg.solve(vandermonde, values.T).T
+
+
+_COEFFICIENTS = tuple(_power_coefficients(order) for order in range(3))
+"""The power coefficients of position, velocity and acceleration weights (r units)."""
+
+
 def segment_and_rhythm(t: float, duration: float) -> tuple[int, float]:
     """(sigma, r): the segment (0 or 1) and its rhythm r in [0, 1] at time t, eq. (1)."""
     s = min(max(t / duration, 0.0), 1.0)
@@ -51,6 +67,10 @@ def weights(t: float, duration: float, order: int = 0) -> np.ndarray:
     first = JUNCTION * sigma
     w = np.zeros(NUM_NODES)
     scale = (2.0 / duration) ** order  # dr/dt = 2 / T_sw on both segments
+    if order < len(_COEFFICIENTS):
+        powers = np.array([1.0, r, r * r, r * r * r, r * r * r * r])
+        w[first : first + DEGREE + 1] = (_COEFFICIENTS[order] @ powers) * scale
+        return w
     for k in range(DEGREE + 1):
         w[first + k] = _bernstein_derivative(DEGREE, k, r, order) * scale
     return w

@@ -1,0 +1,41 @@
+"""Small geometry written once, for the controller's hot path (3-vectors as numpy arrays).
+
+numpy's general routines (``np.cross``, ``np.linalg.norm``) cost microseconds of argument
+handling on a 3-vector; these do the arithmetic and nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+STANDARD_GRAVITY = 9.81
+"""[m/s^2] The gravity the controller and the metrics assume (the plant's default)."""
+GRAVITY = np.array([0.0, 0.0, -STANDARD_GRAVITY])
+"""Gravity in the WCS [m/s^2]."""
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for two 3-vectors."""
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+def heading_rotation(yaw: float) -> np.ndarray:
+    """The rotation about the world z axis by ``yaw`` [rad] (the heading frame), 3x3."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def heading_to_world(yaw: float, x: float, y: float) -> tuple[float, float]:
+    """A horizontal vector (x, y) in the heading frame, in WCS axes."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x - s * y, s * x + c * y
+
+
+def world_to_heading(yaw: float, x: float, y: float) -> tuple[float, float]:
+    """A horizontal vector (x, y) in WCS axes, in the heading frame."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x + s * y, -s * x + c * y
