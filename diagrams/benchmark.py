@@ -1,13 +1,19 @@
 #!/usr/bin/env python3
 """Speed figures, measured side by side in one run (this machine is noisy: compare the
-ratios, not the absolute numbers, across machines).
+ratios inside a run, not the absolute numbers across machines).
 
     python diagrams/benchmark.py --metrics out/benchmark.json
 
-- WBC time per tick (median and 99th percentile) while walking;
-- closed-loop real-time factor of a 10 s walk (diagrams/scenarios/walk_forward.yaml);
-- plant-only real-time factor of the same 10 s: the station with only the stand-up
-  controller holding the stance, i.e. the cost of the physics itself.
+- ``tick_ms.<system>.median|p99``: each controller system's own compute time per
+  control tick while walking (its periodic events and output calculations, timed by
+  smartgait.timing, minus the time of other timed systems inside them), and
+  ``tick_ms.controller``: all of them together, per tick; from a walk of
+  diagrams/scenarios/walk_forward.yaml. ``tick_ms.station.foot_contact_forces`` is the
+  sim-only contact-force output (not part of the controller).
+- ``realtime_factor.closed_loop``: the same walk without timers;
+  ``realtime_factor.plant_only``: the station with only the stand-up controller
+  holding the stance; ``realtime_factor.physics_only``: the station with constant joint
+  torques and nothing else (the physics' own cost). All over the same duration.
 """
 
 from __future__ import annotations
@@ -15,17 +21,58 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
 
-from smartgait.messages import WbcStatus
+from smartgait.control.standup import StandUpController
 from smartgait.metrics import write_metrics
-from smartgait.scenario import load_scenario
+from smartgait.robot.description import RobotDescription
+from smartgait.scenario import Scenario, load_scenario
+from smartgait.simulation import make_simulator
 from smartgait.standing import run_stand
+from smartgait.station import MakeStation, StationPorts
+from smartgait.timing import SystemTimers
 from smartgait.walking import run_walk
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+STATION_SYSTEMS = {"foot_contact_forces"}
+"""Timed systems that belong to the simulated station, not the controller."""
+
+
+def physics_only_realtime_factor(scenario: Scenario) -> float:
+    """The station alone under constant joint torques (the stand-up's hold torques at
+    the standing pose), for ``scenario.duration``."""
+    robot = RobotDescription.load(scenario.robot)
+    standup = StandUpController(robot)
+    context = standup.CreateDefaultContext()
+    standup.GetInputPort("joint_position_measured").FixValue(
+        context, robot.standing_joint_positions()
+    )
+    standup.GetInputPort("joint_velocity_measured").FixValue(context, np.zeros(robot.num_joints))
+    state = context.Clone()
+    standup.ExecuteInitializationEvents(state)
+    hold = standup.GetOutputPort("joint_torque_commanded").Eval(state).copy()
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario))
+    torques = builder.AddSystem(ConstantVectorSource(hold))
+    builder.Connect(
+        torques.get_output_port(),
+        station.GetInputPort(StationPorts(robot.name).joint_torque_commanded),
+    )
+    simulator = make_simulator(builder.Build(), scenario)
+    simulator.Initialize()
+    start = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    return scenario.duration / (time.perf_counter() - start)
+
+
+def percentiles_ms(seconds: np.ndarray) -> dict:
+    ms = np.asarray(seconds) * 1e3
+    return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99))}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -34,42 +81,39 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--metrics", type=Path, metavar="FILE.json")
     args = parser.parse_args(argv)
 
-    walk_scenario = load_scenario(
-        filename=SCENARIOS / "walk_forward.yaml", text=f"duration: {args.duration}"
-    )
-    walk = run_walk(walk_scenario)
-    times, status = walk.logs["wbc_status"]
-    walking = times >= walk.walk_start
-    # One sample per control tick: the status holds the last tick's solve time.
+    text = f"duration: {args.duration}"
+    walk_scenario = load_scenario(filename=SCENARIOS / "walk_forward.yaml", text=text)
     period = 1.0 / walk_scenario.controller.rate
-    solve_time = WbcStatus.get_fields().index("solve_time_s")
-    ticks = status[walking][:: max(1, round(period / (times[1] - times[0]))), solve_time] * 1e3
-    plant_only = run_stand(
-        load_scenario(text=f"initial_pose: {{kind: standing}}\nduration: {args.duration}")
-    )
+    with SystemTimers(period) as timers:
+        timed_walk = run_walk(walk_scenario)
+    per_tick = timers.per_tick(start_time=timed_walk.walk_start)
+    station = {name: per_tick.pop(name) for name in STATION_SYSTEMS & set(per_tick)}
+    per_tick.pop("controller")
+    per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
+    walk = run_walk(walk_scenario)
+    standing = load_scenario(text=f"initial_pose: {{kind: standing}}\n{text}")
     figures = {
-        "wbc_tick_ms": {
-            "median": float(np.median(ticks)),
-            "p99": float(np.percentile(ticks, 99)),
-            "ticks": int(len(ticks)),
-        },
+        "tick_ms": {name: percentiles_ms(times) for name, times in per_tick.items()},
         "realtime_factor": {
             "closed_loop": walk.metrics["realtime_factor"],
-            "plant_only": plant_only.metrics["realtime_factor"],
+            "plant_only": run_stand(standing).metrics["realtime_factor"],
+            "physics_only": physics_only_realtime_factor(standing),
         },
+        "ticks": int(len(per_tick["controller"])),
         "sim_time_s": args.duration,
         "walk_failed_solves": walk.metrics["wbc"]["failed_solves"],
     }
-    print("| figure | value |\n| --- | --- |")
-    print(f"| WBC tick, median | {figures['wbc_tick_ms']['median']:.2f} ms |")
-    print(f"| WBC tick, 99th percentile | {figures['wbc_tick_ms']['p99']:.2f} ms |")
-    print(
-        f"| real-time factor, closed loop ({args.duration:.0f} s walk) | "
-        f"{figures['realtime_factor']['closed_loop']:.2f} |"
+    figures["tick_ms"].update(
+        {f"station.{name}": percentiles_ms(times) for name, times in station.items()}
     )
+    print("| system | median [ms] | p99 [ms] |\n| --- | --- | --- |")
+    for name, value in sorted(figures["tick_ms"].items(), key=lambda kv: -kv[1]["median"]):
+        print(f"| {name} | {value['median']:.3f} | {value['p99']:.3f} |")
+    rtf = figures["realtime_factor"]
     print(
-        f"| real-time factor, plant only (same {args.duration:.0f} s) | "
-        f"{figures['realtime_factor']['plant_only']:.2f} |"
+        f"\nreal-time factor ({args.duration:.0f} s): closed loop {rtf['closed_loop']:.2f}, "
+        f"plant only {rtf['plant_only']:.2f}, physics only {rtf['physics_only']:.2f} "
+        f"(closed loop / physics only {rtf['closed_loop'] / rtf['physics_only']:.2f})"
     )
     if args.metrics:
         write_metrics(figures, args.metrics)

@@ -3,17 +3,17 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
 from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
 from smartgait.geometry import heading_to_world
+from smartgait.timing import TimedLeafSystem
 
 BODY_REFERENCE_SIZE = 12
 """[position (3), roll pitch yaw (3), linear velocity (3), angular velocity (3)], WCS."""
 MAX_YAW_ERROR = 0.2  # the yaw target stays within this of the estimate [rad]
 
 
-class BodyTrajectoryPlanner(LeafSystem):
+class BodyTrajectoryPlanner(TimedLeafSystem):
     """Desired body pose and twist from the velocity command (in the heading frame).
 
     The horizontal position and yaw targets integrate the command; they are kept within

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
 from smartgait.scenario import CommandConfig, validate_velocity_command
+from smartgait.timing import TimedLeafSystem
 
 
 def command_targets(
@@ -43,7 +44,7 @@ def target_at(targets: list[tuple[float, np.ndarray]], t: float) -> np.ndarray:
     return current
 
 
-class VelocityCommandSource(LeafSystem):
+class VelocityCommandSource(TimedLeafSystem):
     """The commanded body velocity [vx, vy, yaw rate] in the heading frame.
 
     Zero until ``enable`` (the supervisor's ``walk_enable``) first goes up: walking

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
 from smartgait.control.standup_plan import StandUpPlan
 from smartgait.control.static_support import StaticSupport, make_control_plant
 from smartgait.messages import StandUpStatus
 from smartgait.robot.description import RobotDescription
+from smartgait.timing import TimedLeafSystem
 
 
-class StandUpController(LeafSystem):
+class StandUpController(TimedLeafSystem):
     """Joint-space PD with static feed-forward that brings the robot from a lying,
     hanging or standing start to the nominal stance and holds it there.
 

@@ -10,10 +10,11 @@ from __future__ import annotations
 import enum
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
 from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus
 from smartgait.scenario import SafetyConfig
+from smartgait.timing import TimedLeafSystem
 
 HOLD_BEFORE_WALKING = 0.2
 """The stand-up holds the stance, with the body still, this long before the walking
@@ -94,7 +95,7 @@ _STATE_FIELDS = (
 _I = {name: i for i, name in enumerate(_STATE_FIELDS)}
 
 
-class Supervisor(LeafSystem):
+class Supervisor(TimedLeafSystem):
     """The one place that decides who drives the joints: the stand-up controller, the
     whole-body controller (WBC) or damping.
 

@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import ValueProducer
 
 from smartgait.control.body_planner import BODY_REFERENCE_SIZE
 from smartgait.control.qp_workspace import QpWorkspace
@@ -20,6 +20,7 @@ from smartgait.gait.swing_planner import FOOT_REFERENCE_SIZE
 from smartgait.messages import WbcStatus
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import ControllerConfig
+from smartgait.timing import TimedLeafSystem
 
 FRICTION_MARGIN = 0.8
 """The QP's friction pyramid uses this share of the ground's friction coefficient."""
@@ -37,7 +38,7 @@ def rotation_log(R: RotationMatrix) -> np.ndarray:
     return angle_axis.axis() * angle_axis.angle()
 
 
-class WholeBodyController(LeafSystem):
+class WholeBodyController(TimedLeafSystem):
     """Floating-base whole-body control as one QP, built once, updated in place.
 
     Decision variables: generalized accelerations (nv), a contact force per foot (3 per

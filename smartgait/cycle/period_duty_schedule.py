@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
 from smartgait.cycle.table import PeriodDutyTable
 from smartgait.cycle.walking_cost import STANCE_MARGIN
 from smartgait.robot.description import RobotDescription
+from smartgait.timing import TimedLeafSystem
 
 STROKE_DIRECTIONS = 72
 STROKE_MARGIN = STANCE_MARGIN
@@ -44,7 +45,7 @@ def turning_radius(robot: RobotDescription) -> float:
     return float(np.mean([np.hypot(*xy) for xy in robot.params.standing.footprint.values()]))
 
 
-class PeriodDutySchedule(LeafSystem):
+class PeriodDutySchedule(TimedLeafSystem):
     """Period and duty from the table at the commanded speed.
 
     The speed is |(vx, vy)| plus |yaw rate| x turning_radius, taken as the larger of the

@@ -6,12 +6,12 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
-from pydrake.systems.framework import LeafSystem
 
 from smartgait.estimation.body_state import BODY_STATE_SIZE
 from smartgait.gait.scheduler import GaitRhythm
 from smartgait.geometry import GRAVITY, cross3
 from smartgait.robot.description import RobotDescription
+from smartgait.timing import TimedLeafSystem
 
 ACCEL_NOISE = 1.0  # process noise of the accelerometer-driven prediction [m/s^2]
 VELOCITY_NOISE = 0.08  # leg-odometry velocity measurement, per axis [m/s]
@@ -19,7 +19,7 @@ HEIGHT_NOISE = 0.005  # stance-foot height measurement [m]
 HEIGHT_ROW = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
 
 
-class StateEstimator(LeafSystem):
+class StateEstimator(TimedLeafSystem):
     """Orientation and angular velocity from the IMU; body position and velocity from a
     Kalman filter that predicts with the accelerometer and corrects with the stance legs.
 

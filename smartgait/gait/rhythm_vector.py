@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
 from smartgait.gait.scheduler import GaitRhythm
+from smartgait.timing import TimedLeafSystem
 
 
-class RhythmToVector(LeafSystem):
+class RhythmToVector(TimedLeafSystem):
     """[swinging flag per leg, swing progress per leg, period, duty].
 
     ::

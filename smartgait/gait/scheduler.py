@@ -8,11 +8,11 @@ import dataclasses
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import LeafSystem
 
 from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
 from smartgait.geometry import heading_rotation
 from smartgait.robot.description import RobotDescription
+from smartgait.timing import TimedLeafSystem
 
 FOOTHOLD_VELOCITY_GAIN = 0.08
 """Raibert-style correction [s]: a foothold moves this far per m/s of velocity error."""
@@ -108,7 +108,7 @@ class GaitRhythm:
         return np.array([not self.legs[leg].swinging for leg in leg_names])
 
 
-class GaitScheduler(LeafSystem):
+class GaitScheduler(TimedLeafSystem):
     """Leg stages, swing progress, lift-off and planned touch-down positions.
 
     Periodic mode (``offsets`` given, e.g. the tripod of the robot's parameter file): a

@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, ValueProducer
 
 from smartgait.gait.scheduler import GaitRhythm, LegRhythm
 from smartgait.gait.swing_trajectories import SWING_FAMILIES, swing_reference
 from smartgait.swing.bezier import TwoSegmentBezier
+from smartgait.timing import TimedLeafSystem
 
 FOOT_REFERENCE_SIZE = 9
 """Per leg: position (3), velocity (3), acceleration (3), WCS."""
@@ -47,7 +48,7 @@ def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: fl
     return position, velocity, acceleration
 
 
-class SwingPlanner(LeafSystem):
+class SwingPlanner(TimedLeafSystem):
     """Foot references from the gait rhythm and a swing-curve family.
 
     A swinging leg follows its curve from its lift-off point to its planned touch-down

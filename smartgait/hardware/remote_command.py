@@ -6,11 +6,12 @@ import time
 
 import numpy as np
 import zmq
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
 
 from smartgait.hardware.protocol import ProtocolError, decode_velocity_command
 from smartgait.scenario import CommandConfig, HardwareConfig, ScenarioError
 from smartgait.scenario import validate_velocity_command as validate
+from smartgait.timing import TimedLeafSystem
 
 COMMAND_STATUS_SIZE = 4
 """command_status = [age of the newest valid command (robot-clock s; inf before the
@@ -18,7 +19,7 @@ first), valid commands received, commands rejected (malformed, NaN or beyond a l
 stale (1.0) or fresh (0.0)]."""
 
 
-class RemoteCommandReceiver(LeafSystem):
+class RemoteCommandReceiver(TimedLeafSystem):
     """The body velocity command from a remote (``smartgait-teleop`` or any sender of
     ``velocity_command`` messages, docs/hardware_protocol.md).
 

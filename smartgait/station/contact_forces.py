@@ -5,10 +5,12 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.plant import ContactResults
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector
+
+from smartgait.timing import TimedLeafSystem
 
 
-class FootContactForces(LeafSystem):
+class FootContactForces(TimedLeafSystem):
     """The total contact force on each foot's body (WCS), legs in the robot's order.
 
     ::

@@ -16,18 +16,19 @@ import time
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder
 
 from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Scenario, validate_scenario
 from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
+from smartgait.timing import TimedLeafSystem
 
 READ_AHEAD = 0.05
 """The receiver reads the link this share of a control period before each tick."""
 
 
-class RobotStateReceiver(LeafSystem):
+class RobotStateReceiver(TimedLeafSystem):
     """The robot's newest state from the link, as the station's measured outputs.
 
     Every ``period``, READ_AHEAD of a period before each control tick (after the
@@ -122,7 +123,7 @@ class RobotStateReceiver(LeafSystem):
         output.SetFromVector([snapshot.age, *snapshot.counters.as_list(), lag])
 
 
-class JointCommandSender(LeafSystem):
+class JointCommandSender(TimedLeafSystem):
     """Sends the commanded torques to the robot every ``period`` (a publish event), with
     the sequence number of the state they were computed from.
 

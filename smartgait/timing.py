@@ -1,0 +1,92 @@
+"""Each controller system's own compute time per control tick (for diagrams/benchmark.py).
+
+Controller systems derive from ``TimedLeafSystem``. While a ``SystemTimers`` is active
+(``with SystemTimers(period) as timers:`` around building the diagram), every periodic
+event and output calculation a system declares is wrapped by a timer that adds its
+*self* time (minus the time of other timed systems it evaluates inside, e.g. an input
+whose calculation runs upstream) to that system's total for the current tick. Outside
+such a block nothing is wrapped: no cost in normal runs.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+_active: SystemTimers | None = None
+
+
+class SystemTimers:
+    """Per-system compute time of every control tick of a run [s]."""
+
+    def __init__(self, period: float):
+        self.period = period
+        self.ticks: dict[str, collections.defaultdict] = {}
+        self._nested: list[float] = []
+
+    def __enter__(self) -> SystemTimers:
+        global _active
+        _active = self
+        return self
+
+    def __exit__(self, *exc) -> None:
+        global _active
+        _active = None
+
+    def wrap(self, system: str, callback):
+        """``callback`` (whose first argument is a Context) timed for ``system``."""
+        ticks = self.ticks.setdefault(system, collections.defaultdict(float))
+        nested, period = self._nested, self.period
+
+        def timed(context, *args):
+            start = time.perf_counter()
+            nested.append(0.0)
+            try:
+                return callback(context, *args)
+            finally:
+                elapsed = time.perf_counter() - start
+                inner = nested.pop()
+                if nested:
+                    nested[-1] += elapsed
+                ticks[round(context.get_time() / period)] += elapsed - inner
+
+        return timed
+
+    def per_tick(self, start_time: float = 0.0) -> dict[str, np.ndarray]:
+        """System name -> its time in each control tick from ``start_time`` on [s], and
+        ``controller``: all of them together, per tick."""
+        first = round(start_time / self.period)
+        ticks = sorted({k for times in self.ticks.values() for k in times if k >= first})
+        table = {
+            name: np.array([times.get(k, 0.0) for k in ticks]) for name, times in self.ticks.items()
+        }
+        table["controller"] = np.sum(list(table.values()), axis=0) if table else np.zeros(0)
+        return table
+
+
+class TimedLeafSystem(LeafSystem):
+    """A LeafSystem whose periodic events and output calculations are timed while a
+    SystemTimers is active at its construction (see the module's docstring)."""
+
+    def _timed(self, callback):
+        if _active is None:
+            return callback
+        return _active.wrap(self.get_name() or type(self).__name__, callback)
+
+    def DeclarePeriodicDiscreteUpdateEvent(self, period, offset, update):  # noqa: N802
+        return super().DeclarePeriodicDiscreteUpdateEvent(period, offset, self._timed(update))
+
+    def DeclarePeriodicUnrestrictedUpdateEvent(self, period, offset, update):  # noqa: N802
+        return super().DeclarePeriodicUnrestrictedUpdateEvent(period, offset, self._timed(update))
+
+    def DeclarePeriodicPublishEvent(self, period, offset, publish):  # noqa: N802
+        return super().DeclarePeriodicPublishEvent(period, offset, self._timed(publish))
+
+    def DeclareVectorOutputPort(self, name, model, calc, **kwargs):  # noqa: N802
+        return super().DeclareVectorOutputPort(name, model, self._timed(calc), **kwargs)
+
+    def DeclareAbstractOutputPort(self, name, alloc, calc, **kwargs):  # noqa: N802
+        return super().DeclareAbstractOutputPort(name, alloc, self._timed(calc), **kwargs)
