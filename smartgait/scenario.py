@@ -110,9 +110,27 @@ class FootDrag:
 
 
 @dataclasses.dataclass
+class LinkFault:
+    """A fault of the robot link, played by the simulated station over [start, end): its
+    ``station_fault`` output reports ``code`` (smartgait.hardware.link.LinkFault), and for
+    the faults on which the link's watchdog damps (a stale or malformed state, a stalled
+    controller: codes 2, 3, 6) the robot gets damping instead of the controller's
+    torques, as over the real link. Lets a simulation test what the controller does when
+    the link fails."""
+
+    start: float = 1.0
+    """[s]"""
+    end: float = 1.3
+    """[s]"""
+    code: int = 2
+    """LinkFault code, 1..6 (2: stale state)."""
+
+
+@dataclasses.dataclass
 class Disturbances:
     body_kicks: list[BodyKick] = dataclasses.field(default_factory=list)
     foot_drags: list[FootDrag] = dataclasses.field(default_factory=list)
+    link_faults: list[LinkFault] = dataclasses.field(default_factory=list)
 
 
 COMMAND_KINDS = ("constant", "profile", "stroll", "remote")
@@ -538,6 +556,13 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
                 f"{field}.leg = {drag.leg!r}: not a leg of this robot "
                 f"(legs: {', '.join(leg_names)})"
             )
+    for i, fault in enumerate(scenario.disturbances.link_faults):
+        field = f"disturbances.link_faults[{i}]"
+        _non_negative(fault.start, f"{field}.start")
+        if _finite(fault.end, f"{field}.end") <= fault.start:
+            raise ScenarioError(f"{field}.end = {fault.end}: must be after start = {fault.start}")
+        if not 1 <= fault.code <= 6:
+            raise ScenarioError(f"{field}.code = {fault.code}: must be a LinkFault code, 1..6")
     _validate_command(scenario.command)
     gait = scenario.gait
     for leg, offset in gait.offsets.items():

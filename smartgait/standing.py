@@ -41,10 +41,12 @@ def build_stand_diagram(
 
         +---------+  joint_position_measured  +-------------------+
         |         |-------------------------->|                   |
-        | station |  joint_velocity_measured  | StandUpController |
-        |         |-------------------------->|                   |
+        |         |  joint_velocity_measured  |                   |
+        | station |-------------------------->| StandUpController |
         |         |<--------------------------|                   |
-        +---------+  joint_torque_commanded   +-------------------+
+        |         |  joint_torque_commanded   |                   |
+        |         |<--------------------------|                   |
+        +---------+  joint_pd_commanded       +-------------------+
     """
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat=meshcat))
@@ -59,14 +61,22 @@ def build_stand_diagram(
         station.GetOutputPort(ports.joint_velocity_measured),
         controller.GetInputPort("joint_velocity_measured"),
     )
-    builder.Connect(
-        controller.GetOutputPort("joint_torque_commanded"),
-        station.GetInputPort(ports.joint_torque_commanded),
-    )
+    connect_commands(builder, controller, station, ports)
     loggers = RunLoggers.add(builder, station, ports, LOG_PERIOD)
     diagram = builder.Build()
     diagram.set_name("stand")
     return diagram, robot, loggers
+
+
+def connect_commands(builder, standup: StandUpController, station, ports: StationPorts) -> None:
+    """The stand-up controller's torque and PD commands to the station."""
+    builder.Connect(
+        standup.GetOutputPort("joint_torque_commanded"),
+        station.GetInputPort(ports.joint_torque_commanded),
+    )
+    builder.Connect(
+        standup.GetOutputPort("joint_pd_commanded"), station.GetInputPort(ports.joint_pd_commanded)
+    )
 
 
 def run_stand(scenario: Scenario, replay_path: Path | None = None) -> StandRun:
@@ -119,10 +129,7 @@ def run_stand_on_hardware(scenario: Scenario) -> dict:
         builder.Connect(
             station.GetOutputPort(getattr(ports, quantity)), controller.GetInputPort(quantity)
         )
-    builder.Connect(
-        controller.GetOutputPort("joint_torque_commanded"),
-        station.GetInputPort(ports.joint_torque_commanded),
-    )
+    connect_commands(builder, controller, station, ports)
     loggers = {
         name: LogVectorOutput(station.GetOutputPort(getattr(ports, name)), builder, LOG_PERIOD)
         for name in ("joint_position_measured", "station_fault", "station_status")

@@ -64,7 +64,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
     ``imu_orientation_measured``, ``imu_angular_velocity_measured``,
     ``imu_linear_acceleration_measured``, ``station_fault``; outputs
-    ``{robot}.joint_torque_commanded``, ``command``, ``command_fresh``,
+    ``{robot}.joint_torque_commanded``, ``{robot}.joint_pd_commanded``, ``command``,
+    ``command_fresh``,
     ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status`` (WbcStatus),
     ``library_fallback``, ``standup_status`` (StandUpStatus), ``supervisor_status``
     (SupervisorStatus).
@@ -128,14 +129,12 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         scheduler.GetInputPort("joint_position"),
         wbc.GetInputPort("joint_position"),
         standup.GetInputPort("joint_position_measured"),
-        supervisor.GetInputPort("joint_position"),
     )
     export_input(
         ports.joint_velocity_measured,
         estimator.GetInputPort("joint_velocity"),
         wbc.GetInputPort("joint_velocity"),
         standup.GetInputPort("joint_velocity_measured"),
-        supervisor.GetInputPort("joint_velocity"),
     )
     export_input(ports.station_fault, supervisor.GetInputPort("station_fault"))
     export_input(ports.imu_orientation_measured, estimator.GetInputPort("imu_orientation"))
@@ -163,6 +162,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         (wbc.GetOutputPort("joint_torque_commanded"), "wbc_torque"),
         (wbc.GetOutputPort("status"), "wbc_status"),
         (standup.GetOutputPort("joint_torque_commanded"), "standup_torque"),
+        (standup.GetOutputPort("joint_pd_commanded"), "standup_pd"),
         (standup.GetOutputPort("status"), "standup_status"),
         (command.GetOutputPort("command_fresh"), "command_fresh"),
     ):
@@ -179,6 +179,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     builder.ExportOutput(
         supervisor.GetOutputPort("joint_torque_commanded"), ports.joint_torque_commanded
     )
+    builder.ExportOutput(supervisor.GetOutputPort("joint_pd_commanded"), ports.joint_pd_commanded)
     builder.ExportOutput(supervisor.GetOutputPort("status"), "supervisor_status")
     builder.ExportOutput(command.GetOutputPort("command_fresh"), "command_fresh")
     builder.ExportOutput(command.GetOutputPort("command"), "command")
@@ -194,15 +195,13 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
 
 
 def connect_controller(builder: DiagramBuilder, station, controller, ports: StationPorts):
-    """Every controller input from the station output of the same name, and the torque
-    command back: the same wiring for the sim and the hardware station."""
+    """Every controller input from the station output of the same name, and the joint
+    commands (torque, PD) back: the same wiring for the sim and the hardware station."""
     for i in range(controller.num_input_ports()):
         name = controller.get_input_port(i).get_name()
         builder.Connect(station.GetOutputPort(name), controller.GetInputPort(name))
-    builder.Connect(
-        controller.GetOutputPort(ports.joint_torque_commanded),
-        station.GetInputPort(ports.joint_torque_commanded),
-    )
+    for name in (ports.joint_torque_commanded, ports.joint_pd_commanded):
+        builder.Connect(controller.GetOutputPort(name), station.GetInputPort(name))
 
 
 CONTROLLER_LOGS = (

@@ -21,11 +21,11 @@ import numpy as np
 import pytest
 import zmq
 
+from smartgait.estimation.body_state import POSITION
 from smartgait.hardware.bridge import bridge_command
 from smartgait.hardware.endpoints import loopback_hardware_text
 from smartgait.hardware.link import LinkFault
 from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
-from smartgait.messages import StandUpStatus
 from smartgait.metrics import write_metrics
 from smartgait.scenario import load_scenario
 from smartgait.standing import run_stand_on_hardware
@@ -171,8 +171,9 @@ def test_frozen_state_stream_gets_damping_within_50_ms_and_control_resumes(tmp_p
     times, fault = logs["station_fault"]
     assert np.any(fault[:, 0] == LinkFault.STALE_STATE)
     assert fault[-1, 0] == LinkFault.OK  # healthy again: torque commands resumed
-    # Torque commands again after the freeze: before it (1.0 s) there were 500 of them.
-    assert link["commands_by_mode"]["torque"] > 0.85 * 2.0 * 500
+    # The stand-up's commands again after the freeze (PD commands: its joint PD runs on
+    # the drives): before it (1.0 s) there were 500 of them.
+    assert link["commands_by_mode"]["pd"] > 0.85 * 2.0 * 500
 
 
 def test_malformed_and_nan_states_are_rejected_counted_and_never_applied(tmp_path):
@@ -235,11 +236,14 @@ def test_stale_remote_command_stops_the_robot(tmp_path):
     assert controller["estimated_travel_m"] > 0.2  # it walked while the teleop talked
 
 
-def test_freeze_while_walking_stands_still_damps_and_stands_up_again_when_healthy(tmp_path):
-    """The supervisor end to end: a 0.3 s freeze of the state stream mid-walk."""
-    text = loopback_hardware_text() + "\nduration: 9.0"
+def test_freeze_while_walking_damps_stands_up_again_and_walks_on(tmp_path):
+    """The supervisor end to end: a 0.3 s freeze of the state stream mid-walk. The robot
+    stops, collapses in damping, stands up again once the link is healthy (its PD on the
+    drives, so the link's delay cannot rock it) and walks on (robot-clock figures)."""
+    duration = 11.0
+    text = loopback_hardware_text() + f"\nduration: {duration}"
     scenario = load_scenario(WALK, text=text)
-    args = ("--duration", "9.0", "--freeze-at", "2.5", "--freeze-duration", "0.3")
+    args = ("--duration", str(duration), "--freeze-at", "2.5", "--freeze-duration", "0.3")
     with Bridge(tmp_path, WALK, text, *args) as bridge:
         run = run_walk_on_hardware(scenario)
         controller = run.metrics
@@ -247,19 +251,30 @@ def test_freeze_while_walking_stands_still_damps_and_stands_up_again_when_health
     safety = controller["safety"]
     print(json.dumps(safety))
     after = [(tr["t"], tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 2.5]
-    assert [mode for _, mode, _ in after[:3]] == ["STAND_STILL", "DAMPING", "RECOVERING"]
+    assert [mode for _, mode, _ in after] == [
+        "STAND_STILL",
+        "DAMPING",
+        "RECOVERING",
+        "STAND_STILL",
+        "WALKING",
+    ]
     (stand_still, _, cause), (damping, _, _), (recovering, _, _) = after[:3]
     assert cause == "STATION_FAULT"
     assert damping - stand_still == pytest.approx(0.1, abs=0.02)
     # Healthy again from 2.8 s: the re-stand waits for resume_delay (0.5 s) of health.
     assert recovering >= 2.8 + scenario.safety.resume_delay - 0.01
     assert robot["link"]["damping_after_freeze_robot_ms"] < 50.0
-    # Walking never resumes straight from the fault: only from a re-stand that holds its
-    # stance with the body still, and then resume_delay of standing still.
-    if len(after) > 3:
-        assert after[3][1:] == ("STAND_STILL", "STANCE_HELD")
-    _, standup = run.logs["standup_status"]
-    assert StandUpStatus(standup[-1]).holding == 1.0  # the re-stand holds its stance
+    # Walking only from a re-stand that holds its stance with the body still, then
+    # resume_delay of standing still; and then the robot travels on.
+    assert after[3][2] == "STANCE_HELD" and after[4][2] == "HEALTHY"
+    resumed = after[4][0]
+    assert resumed - after[3][0] == pytest.approx(scenario.safety.resume_delay, abs=0.01)
+    times, estimate = run.logs["body_state_estimate"]
+    start, end = estimate[np.searchsorted(times, resumed), POSITION], estimate[-1, POSITION]
+    travel = float(np.linalg.norm(end[:2] - start[:2]))
+    print(f"walking again at {resumed:.2f} s; travelled {travel:.3f} m after")
+    assert travel >= 0.3
+    assert safety["final_mode"] == "WALKING"
 
 
 def test_command_line_entry_points_are_installed():

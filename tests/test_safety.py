@@ -46,11 +46,11 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
             for _ in range(10):  # a bound SUB passes its subscription on when used
                 robot_commands.poll(30)
 
-            def exchange(tau):
+            def exchange(tau, pd=None):
                 state.seq += 1
                 robot_state.send(encode_state(state, N))
                 time.sleep(0.003)
-                sent = link.send_torque(tau, state.seq)
+                sent = link.send_command(tau, state.seq, pd)
                 time.sleep(0.01)
                 # The newest command is the answer: before it, the watchdog may have sent
                 # damping while this test, the "controller", sat between calls.
@@ -76,6 +76,21 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
             assert "j7 torque 12.000 N m is beyond its limit 10.0 N m" in snapshot.last_error
             sent, command = exchange(np.full(N, 1.0))
             assert sent and command.mode == "torque"  # a good command clears the fault
+            # A PD law for the drives goes out in pd mode; a negative or huge gain never.
+            pd = np.concatenate([np.full(N, 0.3), np.zeros(N), np.full(N, 150.0), np.ones(N)])
+            sent, command = exchange(np.full(N, 1.0), pd)
+            assert sent and command.mode == "pd" and command.kp[0] == 150.0
+            assert command.q[0] == 0.3 and command.kd[0] == 1.0
+            for index, value, message in (
+                (2 * N + 3, -1.0, "j3 kp = -1.0: must be in [0, 1000.0]"),
+                (3 * N + 5, 1e308, "j5 kd = 1e+308: must be in [0, 50.0]"),
+                (0, np.nan, "j0 angle target is nan"),
+            ):
+                bad_pd = pd.copy()
+                bad_pd[index] = value
+                sent, command = exchange(np.full(N, 1.0), bad_pd)
+                assert not sent and command.mode == "damping"
+                assert message in link.snapshot().last_error
     finally:
         robot_state.close(linger=0)
         robot_commands.close(linger=0)

@@ -4,6 +4,8 @@ start pose and holds it, through a kick."""
 import numpy as np
 import pytest
 
+from smartgait.joint_command import split_pd
+from smartgait.messages import StandUpStatus
 from smartgait.scenario import load_scenario
 from smartgait.standing import run_stand
 from smartgait.station import StationPorts
@@ -93,15 +95,21 @@ def test_nan_measurement_is_reported_and_the_other_joints_keep_control(robot):
     period = robot.params.standup.control_period
     simulator.AdvanceTo(period)
     torque_port = controller.GetOutputPort("joint_torque_commanded")
-    healthy = torque_port.Eval(context).copy()
+    pd_port = controller.GetOutputPort("joint_pd_commanded")
+    healthy, healthy_pd = torque_port.Eval(context).copy(), pd_port.Eval(context).copy()
     q_bad = q.copy()
     q_bad[4] = np.nan
     q_port.FixValue(context, q_bad)
     simulator.AdvanceTo(2 * period)
-    torque = torque_port.Eval(context)
-    status = controller.GetOutputPort("status").Eval(context)
-    assert np.all(np.isfinite(torque))
-    assert status[0] == -1  # the status says a measurement is bad
-    assert torque[4] == pytest.approx(-robot.params.standup.kd * 0.5)  # damping only
+    torque, pd = torque_port.Eval(context), pd_port.Eval(context)
+    status = StandUpStatus(controller.GetOutputPort("status").Eval(context))
+    assert np.all(np.isfinite(torque)) and np.all(np.isfinite(pd))
+    assert status.segment == -1  # the status says a measurement is bad
+    # The bad joint: damping only (no stiffness, no feed-forward), on the drive.
+    q_d, qd_d, kp, kd = split_pd(pd, 18)
+    assert torque[4] == 0.0 and kp[4] == 0.0 and qd_d[4] == 0.0
+    assert kd[4] == pytest.approx(robot.params.standup.kd)
     others = np.arange(18) != 4
     np.testing.assert_allclose(torque[others], healthy[others], atol=1e-9)
+    np.testing.assert_allclose(kp[others], split_pd(healthy_pd, 18)[2][others])
+    assert np.all(kp[others] == robot.params.standup.kp)

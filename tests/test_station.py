@@ -32,7 +32,7 @@ def test_ports_are_the_documented_set():
     station = MakeStation(load_scenario())
     assert station.get_name() == "station"
     assert station_ports(station) == PORTS.robot_ports() | PORTS.sim_only_ports()
-    for name in PORTS.robot_ports() - {PORTS.joint_torque_commanded}:
+    for name in PORTS.robot_ports() - {PORTS.joint_torque_commanded, PORTS.joint_pd_commanded}:
         size = station.GetOutputPort(name).size()
         sizes = {
             "imu_orientation_measured": 4,

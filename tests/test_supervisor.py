@@ -18,12 +18,13 @@ from smartgait.control.supervisor import (
     Supervisor,
 )
 from smartgait.hardware.link import LinkFault
+from smartgait.joint_command import PD_BLOCKS, split_pd
 from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus
 from smartgait.scenario import SafetyConfig, ScenarioError, load_scenario
 
 N = 18
 PERIOD = 0.002
-WBC_TORQUE, STANDUP_TORQUE, SPEED, KD = 3.0, 7.0, 1.0, 2.5
+WBC_TORQUE, STANDUP_TORQUE, STANDUP_KP, KD = 3.0, 7.0, 150.0, 2.5
 Mode = ControllerMode
 FLAGS = ("walk_enable", "stand", "wbc_active", "standup_active", "walking_reset")
 
@@ -39,8 +40,7 @@ class Inputs:
     wbc_solved: object = lambda t: 1.0
     wbc_torque: object = lambda t: WBC_TORQUE
     standup_torque: object = lambda t: STANDUP_TORQUE
-    velocity: object = lambda t: SPEED
-    position: object = lambda t: SPEED * t
+    standup_kp: object = lambda t: STANDUP_KP
 
 
 @dataclasses.dataclass
@@ -48,6 +48,8 @@ class Tick:
     t: float
     mode: ControllerMode
     torque: float
+    kp: float
+    kd: float
     status: SupervisorStatus
     flags: dict
 
@@ -61,12 +63,11 @@ def run(inputs: Inputs, duration: float, config: SafetyConfig | None = None) -> 
     sizes = {
         "station_fault": 1,
         "command_fresh": 1,
-        "joint_position": N,
-        "joint_velocity": N,
         "imu_angular_velocity": 3,
         "wbc_torque": N,
         "wbc_status": len(WbcStatus.get_fields()),
         "standup_torque": N,
+        "standup_pd": PD_BLOCKS * N,
         "standup_status": len(StandUpStatus.get_fields()),
     }
     sources = {}
@@ -88,12 +89,13 @@ def run(inputs: Inputs, duration: float, config: SafetyConfig | None = None) -> 
         values = {
             "station_fault": [inputs.fault(t)],
             "command_fresh": [inputs.fresh(t)],
-            "joint_position": np.full(N, inputs.position(t)),
-            "joint_velocity": np.full(N, inputs.velocity(t)),
             "imu_angular_velocity": [0.0, 0.0, inputs.gyro(t)],
             "wbc_torque": np.full(N, inputs.wbc_torque(t)),
             "wbc_status": wbc[:],
             "standup_torque": np.full(N, inputs.standup_torque(t)),
+            "standup_pd": np.concatenate(
+                [np.zeros(2 * N), np.full(N, inputs.standup_kp(t)), np.full(N, 1.0)]
+            ),
             "standup_status": standup[:],
         }
         for name, value in values.items():
@@ -110,9 +112,11 @@ def run(inputs: Inputs, duration: float, config: SafetyConfig | None = None) -> 
         simulator.AdvanceTo(t + PERIOD)
         t = root.get_time()
         torque = supervisor.GetOutputPort("joint_torque_commanded").Eval(own)
+        _, _, kp, kd = split_pd(supervisor.GetOutputPort("joint_pd_commanded").Eval(own), N)
         status = SupervisorStatus(supervisor.GetOutputPort("status").Eval(own).copy())
         flags = {name: supervisor.GetOutputPort(name).Eval(own)[0] for name in FLAGS}
-        history.append(Tick(t, Mode(int(status.mode)), float(torque[0]), status, flags))
+        mode = Mode(int(status.mode))
+        history.append(Tick(t, mode, float(torque[0]), kp[0], kd[0], status, flags))
     return history
 
 
@@ -175,10 +179,10 @@ def test_fault_stands_still_then_damps_then_stands_up_again_and_walks():
     assert recovering == pytest.approx(2.3 + config.resume_delay, abs=0.005)
     # ...and, the stance held (the input says so throughout) and still, back to walking.
     assert history[-1].mode == Mode.WALKING
-    torque = {tick.mode: tick.torque for tick in history}
-    assert torque[Mode.DAMPING] == pytest.approx(-KD * SPEED)
-    assert torque[Mode.RECOVERING] == STANDUP_TORQUE
-    assert torque[Mode.STAND_STILL] == torque[Mode.WALKING] == WBC_TORQUE
+    command = {tick.mode: (tick.torque, tick.kp, tick.kd) for tick in history}
+    assert command[Mode.DAMPING] == (0.0, 0.0, KD)  # damping on the drives: no torque
+    assert command[Mode.RECOVERING] == (STANDUP_TORQUE, STANDUP_KP, 1.0)  # the stand-up's
+    assert command[Mode.STAND_STILL] == command[Mode.WALKING] == (WBC_TORQUE, 0.0, 0.0)
     status = history[-1].status
     assert status.restands == 1 and status.safety_events == 2  # STAND_STILL, DAMPING
     damping = next(tick for tick in history if tick.mode == Mode.DAMPING)
@@ -218,35 +222,27 @@ def test_damping_delay_of_zero_is_refused():
         Supervisor(np.full(N, 20.0), PERIOD, SafetyConfig(damping_delay=0.0), KD)
 
 
-@pytest.mark.parametrize("source", ["standup", "wbc"])
-def test_a_nonfinite_torque_never_leaves(source):
+@pytest.mark.parametrize("source", ["standup_torque", "standup_kp", "wbc_torque"])
+def test_a_nonfinite_command_never_leaves(source):
     """NaN from the owner of the joints, in every mode it owns them: damping instead."""
     nan = lambda t: np.nan  # noqa: E731
-    inputs = Inputs(**{f"{source}_torque": nan})
-    history = run(inputs, 1.5)
-    owned = (
-        {Mode.STANDING_UP} if source == "standup" else {Mode.STAND_STILL, Mode.WALKING}
-    ) & modes(history)
+    history = run(Inputs(**{source: nan}), 1.5)
+    owner = {Mode.STANDING_UP} if source.startswith("standup") else {Mode.STAND_STILL, Mode.WALKING}
+    owned = owner & modes(history)
     assert owned
     for tick in history:
-        assert np.isfinite(tick.torque)
+        assert np.isfinite(tick.torque) and np.isfinite(tick.kp) and np.isfinite(tick.kd)
         if tick.mode in owned:
-            assert tick.torque == pytest.approx(-KD * SPEED)
+            assert (tick.torque, tick.kp, tick.kd) == (0.0, 0.0, KD)
     assert history[-1].status.nonfinite_torques > 0
 
 
-def test_damping_with_a_nan_joint_speed_uses_the_position_change():
-    history = run(
-        Inputs(
-            fault=lambda t: LinkFault.STALE_STATE if t >= 1.5 else 0.0, velocity=lambda t: np.nan
-        ),
-        2.0,
-    )
+def test_damping_is_on_the_drives_whatever_the_joint_readings():
+    """Its predecessor damped with the controller's joint speed: a NaN reading meant no
+    damping for that joint. Now the drives damp on their own encoders."""
+    history = run(Inputs(fault=lambda t: LinkFault.STALE_STATE if t >= 1.5 else 0.0), 2.0)
     damping = [tick for tick in history if tick.mode == Mode.DAMPING]
-    assert damping
-    # The joint moves at SPEED (its position grows by SPEED x t): damping against it.
-    for tick in damping:
-        assert tick.torque == pytest.approx(-KD * SPEED, rel=1e-6)
+    assert damping and all((t.torque, t.kp, t.kd) == (0.0, 0.0, KD) for t in damping)
 
 
 def test_failed_solves_fall_back_to_the_standup_hold_and_come_back_standing_still():

@@ -130,3 +130,28 @@ def test_other_gaits_walk(gait, speed):
     )
     assert abs(run.metrics["mean_velocity_mps"][0] - speed) < 0.15 * speed
     assert_balanced(run)
+
+
+def test_a_link_fault_mid_walk_damps_stands_up_again_and_walks_on():
+    """The simulated station plays a 0.3 s stale link mid-walk (damping, as the link's
+    watchdog would send): the supervisor stops, damps, stands the robot up again from
+    where it lies and walks on. The sim twin of the hardware freeze test."""
+    run = walk(
+        "walk_forward.yaml",
+        "duration: 10.0\ndisturbances: {link_faults: [{start: 2.5, end: 2.8, code: 2}]}",
+    )
+    safety = run.metrics["safety"]
+    after = [(tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 2.5]
+    assert after == [
+        ("STAND_STILL", "STATION_FAULT"),
+        ("DAMPING", "STATION_FAULT"),
+        ("RECOVERING", "HEALTHY"),
+        ("STAND_STILL", "STANCE_HELD"),
+        ("WALKING", "HEALTHY"),
+    ]
+    resumed = safety["transitions"][-1]["t"]
+    # It lay in damping (body near the ground), then stood and walked on at the command.
+    z = run.record.state[:, 6]
+    assert z[(run.record.time > 2.9) & (run.record.time < 3.3)].min() < 0.15
+    assert mean_velocity(run, resumed + 1.0, 10.0)[0] == pytest.approx(0.3, rel=0.15)
+    assert run.metrics["wbc"]["failed_solves"] == 0

@@ -8,6 +8,7 @@ from pydrake.systems.framework import ValueProducer
 
 from smartgait.control.standup_plan import StandUpPlan
 from smartgait.control.static_support import StaticSupport, make_control_plant
+from smartgait.joint_command import PD_BLOCKS, drive_torque
 from smartgait.messages import StandUpStatus
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
@@ -18,10 +19,12 @@ class StandUpController(TimedLeafSystem):
     hanging or standing start to the nominal stance and holds it there.
 
     At initialization it reads the joint angles and builds a StandUpPlan from them;
-    then, every ``control_period`` (from the parameter file), it tracks the plan's joint
-    reference with ``kp``/``kd`` and adds the feed-forward of StaticSupport (leg gravity
-    plus the share of the body weight each supporting foot carries, level body assumed).
-    Torques are clipped at the actuators' limits and the clipped count is reported.
+    then, every ``control_period`` (from the parameter file), it hands the drives the
+    plan's joint reference with ``kp``/``kd`` as a PD command (``joint_pd_commanded``:
+    the drives close it at their own rate, so no link delay enters a stiff joint loop)
+    and, as the torque, the feed-forward of StaticSupport (leg gravity plus the share of
+    the body weight each supporting foot carries, level body assumed), clipped at the
+    actuators' limits; the joints whose PD torque would pass the limit are counted.
     Outputs are held in state (zero-order hold): no algebraic loop with the station. The
     plan lives in abstract state, built at initialization and again whenever the
     optional ``restart`` input (a counter) goes up: the safety supervisor's way to stand
@@ -32,8 +35,9 @@ class StandUpController(TimedLeafSystem):
     ::
 
                                    +-------------------+
-        joint_position_measured -->|                   |--> joint_torque_commanded
-        joint_velocity_measured -->| StandUpController |--> status (StandUpStatus)
+        joint_position_measured -->|                   |--> joint_torque_commanded (n)
+        joint_velocity_measured -->| StandUpController |--> joint_pd_commanded (4n)
+                                   |                   |--> status (StandUpStatus)
         restart (1, optional) ---->|                   |
         active (1, optional) ----->|                   |
                                    +-------------------+
@@ -59,8 +63,10 @@ class StandUpController(TimedLeafSystem):
         self._restart = self.DeclareVectorInputPort("restart", 1)
         self._active_input = self.DeclareVectorInputPort("active", 1)
         self._torque_state = self.DeclareDiscreteState(n)
+        self._pd_state = self.DeclareDiscreteState(PD_BLOCKS * n)
         self._status_state = self.DeclareDiscreteState(len(StandUpStatus.get_fields()))
         self.DeclareStateOutputPort("joint_torque_commanded", self._torque_state)
+        self.DeclareStateOutputPort("joint_pd_commanded", self._pd_state)
         self.DeclareStateOutputPort("status", self._status_state)
         # Start-up anchor (time, plan, restart count it answers). Abstract state: the plan
         # is built at initialization and at a restart only (plans are shared, not copied).
@@ -111,16 +117,17 @@ class StandUpController(TimedLeafSystem):
         if initializing or restart:
             plan = self._plan_now(context, state)
             start_time = context.get_time()
-        tau, status = self._control(context, plan, context.get_time() - start_time)
+        tau, pd, status = self._control(context, plan, context.get_time() - start_time)
         state.get_mutable_discrete_state(self._torque_state).SetFromVector(tau)
+        state.get_mutable_discrete_state(self._pd_state).SetFromVector(pd)
         state.get_mutable_discrete_state(self._status_state).SetFromVector(status)
 
     def _control(self, context, plan: StandUpPlan, t: float):
         q = self._q.Eval(context).copy()
         v = self._v.Eval(context).copy()
         ref = plan.reference(t)
-        # A joint whose encoder reads NaN cannot be position-controlled: it gets damping if
-        # its speed is known, else nothing, and the status reports it (-1). The other
+        # A joint whose encoder reads NaN cannot be position-controlled: it gets damping
+        # only (no stiffness, no feed-forward), and the status reports it (-1). The other
         # joints keep tracking, with the bad reading replaced by its reference.
         bad_q = ~np.isfinite(q)
         bad_v = ~np.isfinite(v)
@@ -130,15 +137,21 @@ class StandUpController(TimedLeafSystem):
         if np.any(bad_q):
             plant_context = plant_context.Clone()
             self._support.set_joint_positions(plant_context, q)
-        tau = self._kp * (ref.q - q) + self._kd * (ref.qdot - v)
-        tau += self._support.torques(plant_context, q, ref.load, ref.support_weights)
-        tau[bad_q] = -self._kd * v[bad_q]
+        tau = self._support.torques(plant_context, q, ref.load, ref.support_weights)
+        tau[bad_q] = 0.0
+        n = len(q)
+        kp = np.full(n, self._kp)
+        kp[bad_q] = 0.0
+        kd = np.full(n, self._kd)
+        qdot_desired = np.where(bad_q, 0.0, ref.qdot)
         limits = self.robot.effort_limits
-        clipped = int(np.count_nonzero(np.abs(tau) > limits))
+        total = drive_torque(tau, ref.q, qdot_desired, kp, kd, q, v)
+        clipped = int(np.count_nonzero(np.abs(total) > limits))
         tau = np.clip(tau, -limits, limits)
+        pd = np.concatenate([ref.q, qdot_desired, kp, kd])
         status = StandUpStatus.Zero()
         status.segment = -1.0 if np.any(bad_q | bad_v) else float(ref.segment)
         status.progress = ref.progress
         status.holding = 1.0 if ref.segment >= len(plan.segments) else 0.0
         status.clipped_joints = clipped
-        return tau, status[:]
+        return tau, pd, status[:]

@@ -12,6 +12,7 @@ import enum
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
+from smartgait.joint_command import PD_BLOCKS, damping_pd, no_pd
 from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus
 from smartgait.scenario import SafetyConfig
 from smartgait.timing import TimedLeafSystem
@@ -124,29 +125,30 @@ class Supervisor(TimedLeafSystem):
     the stance) and the robot stands still under the WBC until the station and the
     command have been healthy for ``resume_delay``.
 
-    Torques: the owner's (OWNERS), clipped at the actuator limits. A torque that is not
-    finite never leaves: damping goes instead, counted (``nonfinite_torques``). Damping is
-    -``damping_gain`` x the joint speed, from the joint's position change where its speed
-    reads NaN.
+    Commands: the owner's (OWNERS) torque, clipped at the actuator limits, and PD command
+    (the stand-up's; none for the WBC). Damping is a PD command of ``damping_gain`` and no
+    stiffness, no torque: the drives damp on their own encoders, whatever the
+    controller's readings say. A command that is not finite never leaves: damping goes
+    instead, counted (``nonfinite_torques``).
 
     ::
 
                                     +------------+
         station_fault (1) --------->|            |--> joint_torque_commanded (n)
-        command_fresh (1) --------->|            |--> walk_enable (1)
-        joint_position (n) -------->|            |--> stand (1)
-        joint_velocity (n) -------->| Supervisor |--> wbc_active (1)
-        imu_angular_velocity (3) -->|            |--> standup_restart (1)
-        wbc_torque (n) ------------>|            |--> walking_reset (1)
-        wbc_status (WbcStatus) ---->|            |--> status (SupervisorStatus)
-        standup_torque (n) -------->|            |
-        standup_status (StandUp.)-->|            |--> standup_active (1)
+        command_fresh (1) --------->|            |--> joint_pd_commanded (4n)
+        imu_angular_velocity (3) -->|            |--> walk_enable (1)
+        wbc_torque (n) ------------>| Supervisor |--> stand (1)
+        wbc_status (WbcStatus) ---->|            |--> wbc_active (1)
+        standup_torque (n) -------->|            |--> standup_active (1)
+        standup_pd (4n) ----------->|            |--> standup_restart (1)
+        standup_status (StandUp.)-->|            |--> walking_reset (1)
+                                    |            |--> status (SupervisorStatus)
                                     +------------+
 
     ``stand`` is ``1 - walk_enable`` (the scheduler's stop); ``standup_restart`` and
     ``walking_reset`` are counters; ``wbc_active`` and ``standup_active`` tell the two
     controllers when their work is wanted (neither computes while the other has the
-    joints and is doing well). Every output but the torque is from the state alone,
+    joints and is doing well). Every output but the commands is from the state alone,
     so the command source, the WBC and the stand-up see no loop through the supervisor.
     """
 
@@ -167,16 +169,14 @@ class Supervisor(TimedLeafSystem):
                 f"period {period} s"
             )
         self._config = config
-        self._kd = damping_gain
         self._dt = period
         self._fault = self.DeclareVectorInputPort("station_fault", 1)
         self._fresh = self.DeclareVectorInputPort("command_fresh", 1)
-        self._q = self.DeclareVectorInputPort("joint_position", n)
-        self._v = self.DeclareVectorInputPort("joint_velocity", n)
         self._gyro = self.DeclareVectorInputPort("imu_angular_velocity", 3)
         self._wbc_torque = self.DeclareVectorInputPort("wbc_torque", n)
         self._wbc_status = self.DeclareVectorInputPort("wbc_status", len(WbcStatus.get_fields()))
         self._standup_torque = self.DeclareVectorInputPort("standup_torque", n)
+        self._standup_pd = self.DeclareVectorInputPort("standup_pd", PD_BLOCKS * n)
         self._standup_status = self.DeclareVectorInputPort(
             "standup_status", len(StandUpStatus.get_fields())
         )
@@ -184,12 +184,15 @@ class Supervisor(TimedLeafSystem):
         for name in ("healthy_since", "station_ok_since", "holding_since"):
             initial[_I[name]] = np.nan
         self._state = self.DeclareDiscreteState(initial)
-        # The joint angles of the last tick and the speeds their change gives, for a joint
-        # whose speed reads NaN.
-        self._q_previous = self.DeclareDiscreteState(np.full(n, np.nan))
-        self._v_from_q = self.DeclareDiscreteState(np.zeros(n))
+        self._no_pd = no_pd(n)
+        self._damping_pd = damping_pd(n, damping_gain)
         self.DeclareVectorOutputPort("joint_torque_commanded", BasicVector(n), self._calc_torque)
-        flags = {
+        self.DeclareVectorOutputPort(
+            "joint_pd_commanded", BasicVector(PD_BLOCKS * n), self._calc_pd
+        )
+        # The flags for the other systems live in state of their own, written by each
+        # update from the mode: outputs Drake copies without calling back into Python.
+        self._flag_reads = {
             "walk_enable": lambda x: float(x[_I["mode"]] == ControllerMode.WALKING),
             "stand": lambda x: float(x[_I["mode"]] != ControllerMode.WALKING),
             "wbc_active": self._wbc_active,
@@ -197,15 +200,10 @@ class Supervisor(TimedLeafSystem):
             "standup_restart": lambda x: x[_I["restands"]],
             "walking_reset": lambda x: x[_I["walking_resets"]],
         }
-        for name, read in flags.items():
-            self.DeclareVectorOutputPort(
-                name,
-                BasicVector(1),
-                lambda context, output, read=read: output.SetFromVector(
-                    [read(context.get_discrete_state(self._state).get_value())]
-                ),
-                prerequisites_of_calc={self.xd_ticket()},
-            )
+        self._flags = {}
+        for name, read in self._flag_reads.items():
+            self._flags[name] = self.DeclareDiscreteState([read(initial)])
+            self.DeclareStateOutputPort(name, self._flags[name])
         self.DeclareVectorOutputPort(
             "status",
             BasicVector(len(SupervisorStatus.get_fields())),
@@ -237,27 +235,30 @@ class Supervisor(TimedLeafSystem):
     def _mode(self, context) -> ControllerMode:
         return ControllerMode(int(context.get_discrete_state(self._state).get_value()[0]))
 
-    def _owner_torque(self, context, mode: ControllerMode) -> np.ndarray | None:
+    def _owner_command(self, context, mode: ControllerMode):
+        """(torque, PD command) of the mode's owner, or None for damping or a command
+        that is not finite."""
         owner = OWNERS[mode]
         if owner == "standup":
-            return self._standup_torque.Eval(context)
-        if owner == "wbc":
-            return self._wbc_torque.Eval(context)
-        return None
-
-    def _damping(self, context) -> np.ndarray:
-        v = np.array(self._v.Eval(context), float)
-        unknown = ~np.isfinite(v)
-        if np.any(unknown):
-            v[unknown] = context.get_discrete_state(self._v_from_q).get_value()[unknown]
-        return -self._kd * v
+            tau, pd = self._standup_torque.Eval(context), self._standup_pd.Eval(context)
+        elif owner == "wbc":
+            tau, pd = self._wbc_torque.Eval(context), self._no_pd
+        else:
+            return None
+        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(pd))):
+            return None
+        return tau, pd
 
     def _calc_torque(self, context, output) -> None:
-        tau = self._owner_torque(context, self._mode(context))
-        if tau is None or not np.all(np.isfinite(tau)):
-            tau = self._damping(context)
-        # A falling robot's joints can be fast: the drivers' limit holds for damping too.
-        output.SetFromVector(np.clip(tau, -self._limits, self._limits))
+        command = self._owner_command(context, self._mode(context))
+        if command is None:
+            output.SetFromVector(np.zeros(output.size()))  # damping: the drives' PD alone
+        else:
+            output.SetFromVector(np.clip(command[0], -self._limits, self._limits))
+
+    def _calc_pd(self, context, output) -> None:
+        command = self._owner_command(context, self._mode(context))
+        output.SetFromVector(self._damping_pd if command is None else command[1])
 
     def _calc_status(self, context, output) -> None:
         x = context.get_discrete_state(self._state).get_value()
@@ -361,18 +362,13 @@ class Supervisor(TimedLeafSystem):
             # before the next step (walking after a hand-over, a re-stand after damping).
             x[_I["healthy_since"]] = t if station_ok and fresh else np.nan
             x[_I["station_ok_since"]] = t if station_ok else np.nan
-        # The torque this tick sent, from the mode it was sent in: count it if it was not
-        # finite (the output sent damping instead).
-        tau = self._owner_torque(context, mode)
-        if tau is not None and not np.all(np.isfinite(tau)):
+        # The command this tick sent, from the mode it was sent in: count it if it was not
+        # finite (the outputs sent damping instead).
+        if OWNERS[mode] != "damping" and self._owner_command(context, mode) is None:
             x[_I["nonfinite"]] += 1
         discrete_state.set_value(self._state, x)
-        q = self._q.Eval(context)
-        q_previous = context.get_discrete_state(self._q_previous).get_value()
-        v_from_q = (q - q_previous) / self._dt
-        # Where the angle is unknown now or was last tick, nothing is known: no damping.
-        discrete_state.set_value(self._v_from_q, np.where(np.isfinite(v_from_q), v_from_q, 0.0))
-        discrete_state.set_value(self._q_previous, q)
+        for name, read in self._flag_reads.items():
+            discrete_state.set_value(self._flags[name], [read(x)])
 
     def _still(self, context) -> bool:
         w = self._gyro.Eval(context)

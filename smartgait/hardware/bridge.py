@@ -40,12 +40,12 @@ from smartgait.hardware.protocol import (
     PD,
     PROTOCOL_VERSION,
     STATE,
-    TORQUE,
     ProtocolError,
     RobotState,
     decode_command,
     encode_state,
 )
+from smartgait.joint_command import drive_torque
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import HardwareConfig, Scenario
 from smartgait.station import MakeStation, StationPorts
@@ -95,7 +95,7 @@ class LinkLog:
     latencies: list = dataclasses.field(default_factory=list)
     """Wall seconds from a state's send to the arrival of the first command answering it."""
     command_intervals: list = dataclasses.field(default_factory=list)
-    """Wall seconds between consecutive torque commands (the controller's rhythm)."""
+    """Wall seconds between consecutive torque or PD commands (the controller's rhythm)."""
     commands_by_mode: dict = dataclasses.field(default_factory=lambda: dict.fromkeys(MODES, 0))
     commands_rejected: int = 0
     robot_side_damping_ticks: int = 0
@@ -196,7 +196,7 @@ class RobotSideBridge(LeafSystem):
             kd = self._config.damping_gain if command is None or stale else command.kd
             tau = -kd * v
         elif command.mode == PD:
-            tau = command.tau_ff + command.kp * (command.q - q) + command.kd * (command.qd - v)
+            tau = drive_torque(command.tau_ff, command.q, command.qd, command.kp, command.kd, q, v)
         else:
             tau = command.tau_ff
         output.SetFromVector(np.clip(tau, -self._limits, self._limits))
@@ -218,7 +218,7 @@ class RobotSideBridge(LeafSystem):
                 continue
             log = self.log
             log.commands_by_mode[command.mode] += 1
-            if command.mode == TORQUE:  # the controller's own rhythm (not the watchdog's)
+            if command.mode != DAMPING:  # the controller's own rhythm (not the watchdog's)
                 if log.last_command_wall is not None:
                     log.command_intervals.append(now - log.last_command_wall)
                 log.last_command_wall = now

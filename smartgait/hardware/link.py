@@ -26,6 +26,7 @@ import zmq
 
 from smartgait.hardware.protocol import (
     DAMPING,
+    PD,
     TORQUE,
     JointCommand,
     ProtocolError,
@@ -33,6 +34,7 @@ from smartgait.hardware.protocol import (
     decode_state,
     encode_command,
 )
+from smartgait.joint_command import MAX_KD, MAX_KP, PD_BLOCKS, split_pd
 from smartgait.scenario import HardwareConfig
 
 LIMIT_TOLERANCE = 1e-3
@@ -288,15 +290,16 @@ class RobotLink:
         with self._lock:
             return [dataclasses.replace(record) for record in self._fault_log]
 
-    def send_torque(self, tau: np.ndarray, state_seq: int) -> bool:
-        """Sends a torque command made from the state ``state_seq``, or damping if it is
-        not finite or beyond a joint's limit, or if the link is at fault. True if the
-        torque command went out."""
+    def send_command(self, tau: np.ndarray, state_seq: int, pd: np.ndarray | None = None) -> bool:
+        """Sends a joint command made from the state ``state_seq``: the torque ``tau``,
+        and the PD law ``pd`` for the drives if it has a gain (smartgait.joint_command;
+        the protocol's ``pd`` mode). Damping goes instead if the command is not finite,
+        a torque is beyond its joint's limit, a gain is negative or beyond MAX_KP /
+        MAX_KD, or the link is at fault. True if the command went out."""
         tau = np.asarray(tau, float)
-        bad = tau.shape != (self._n,) or not np.all(np.isfinite(tau))
-        if not bad:
-            bad = bool(np.any(np.abs(tau) > self._limits * (1.0 + LIMIT_TOLERANCE)))
-        error = _command_error(tau, self._limits, self._joint_names) if bad else ""
+        pd = np.zeros(PD_BLOCKS * self._n) if pd is None else np.asarray(pd, float)
+        error = _command_error(tau, pd, self._limits, self._joint_names)
+        bad = bool(error)
         if not bad:  # within the tolerance (a QP solver's): clipped, not refused
             tau = np.clip(tau, -self._limits, self._limits)
         self._wait_for_overdue_thread()
@@ -311,10 +314,14 @@ class RobotLink:
             if fault != LinkFault.OK:
                 self._send_damping_locked()
                 return False
-            self._send_locked(TORQUE, tau, state_seq)
+            self._send_locked(tau, state_seq, pd)
             with self._lock:
                 self._counters.commands_sent += 1
         return True
+
+    def send_torque(self, tau: np.ndarray, state_seq: int) -> bool:
+        """A torque command (no PD law): ``send_command(tau, state_seq)``."""
+        return self.send_command(tau, state_seq)
 
     # -- internals (the _lock holder calls these) -------------------------------------------
     def _age(self) -> float:
@@ -475,29 +482,42 @@ class RobotLink:
         self._last_error = why
 
     def _send_damping_locked(self) -> None:
-        self._send_locked(DAMPING, np.zeros(self._n), None)
+        self._send_locked(None, None, None)
         self._last_damping_wall = time.monotonic()
         with self._lock:
             self._counters.damping_sent += 1
 
-    def _send_locked(self, mode: str, tau: np.ndarray, state_seq: int | None) -> None:
-        """Caller holds _send_lock. Stamps are on the robot's clock (extrapolated)."""
+    def _send_locked(self, tau: np.ndarray | None, state_seq: int | None, pd) -> None:
+        """Caller holds _send_lock. ``tau`` None: the damping command. Stamps are on the
+        robot's clock (extrapolated)."""
         with self._lock:
             if state_seq is None:
                 state_seq = self._state.seq if self._state is not None else -1
             stamp = self._robot_time() if self._state is not None else 0.0
         zeros = np.zeros(self._n)
+        if tau is None:
+            mode, q, qd, kp, kd = (
+                DAMPING,
+                zeros,
+                zeros,
+                zeros,
+                np.full(self._n, self.config.damping_gain),
+            )
+            tau = zeros
+        else:
+            q, qd, kp, kd = split_pd(pd, self._n)
+            mode = PD if np.any(kp) or np.any(kd) else TORQUE
         self._command_seq += 1
         command = JointCommand(
             seq=self._command_seq,
             stamp=float(stamp),
             mode=mode,
             state_seq=int(state_seq),
-            tau_ff=tau if mode == TORQUE else zeros,
-            q=zeros,
-            qd=zeros,
-            kp=zeros,
-            kd=np.full(self._n, self.config.damping_gain) if mode == DAMPING else zeros,
+            tau_ff=tau,
+            q=q if mode == PD else zeros,
+            qd=qd if mode == PD else zeros,
+            kp=kp if mode == PD else zeros,
+            kd=kd if mode != TORQUE else zeros,
         )
         self._command_socket.send(encode_command(command, self._n))
 
@@ -510,13 +530,33 @@ WATCHDOG_FAULTS = (
 """Faults on which the link thread sends damping by itself."""
 
 
-def _command_error(tau: np.ndarray, limits: np.ndarray, names: tuple[str, ...]) -> str:
+def _command_error(tau: np.ndarray, pd: np.ndarray, limits: np.ndarray, names) -> str:
+    """Why a command may not leave ("" if it may)."""
+    n = limits.size
     if tau.shape != limits.shape:
-        return f"rejected command: {tau.size} torques for {limits.size} joints"
+        return f"rejected command: {tau.size} torques for {n} joints"
+    if pd.shape != (PD_BLOCKS * n,):
+        return f"rejected command: a PD command of {pd.size} values for {n} joints"
     bad = np.flatnonzero(~np.isfinite(tau))
     if bad.size:
         return f"rejected command: {names[bad[0]]} torque is {tau[bad[0]]}"
-    j = np.flatnonzero(np.abs(tau) > limits * (1.0 + LIMIT_TOLERANCE))[0]
-    return (
-        f"rejected command: {names[j]} torque {tau[j]:.3f} N m is beyond its limit {limits[j]} N m"
-    )
+    over = np.flatnonzero(np.abs(tau) > limits * (1.0 + LIMIT_TOLERANCE))
+    if over.size:
+        j = over[0]
+        return (
+            f"rejected command: {names[j]} torque {tau[j]:.3f} N m is beyond its limit "
+            f"{limits[j]} N m"
+        )
+    blocks = split_pd(pd, n)
+    for block, label in zip(blocks, ("angle target", "speed target", "kp", "kd"), strict=True):
+        bad = np.flatnonzero(~np.isfinite(block))
+        if bad.size:
+            return f"rejected command: {names[bad[0]]} {label} is {block[bad[0]]}"
+    for gains, label, limit in ((blocks[2], "kp", MAX_KP), (blocks[3], "kd", MAX_KD)):
+        bad = np.flatnonzero((gains < 0) | (gains > limit))
+        if bad.size:
+            return (
+                f"rejected command: {names[bad[0]]} {label} = {gains[bad[0]]}: must be in "
+                f"[0, {limit}]"
+            )
+    return ""

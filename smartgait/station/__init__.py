@@ -1,4 +1,5 @@
-"""Stations: the robot behind a fixed set of ports (simulated here; hardware later)."""
+"""Stations: the robot behind a fixed set of ports, simulated (MakeStation) or the real
+robot over the link (MakeStation(..., hardware=True)), with the same port names."""
 
 from smartgait.station.ports import StationPorts
 from smartgait.station.sim_station import MakeStation

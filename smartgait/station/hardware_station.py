@@ -19,6 +19,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder
 
 from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
+from smartgait.joint_command import PD_BLOCKS
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Scenario, validate_scenario
 from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
@@ -124,7 +125,8 @@ class RobotStateReceiver(TimedLeafSystem):
 
 
 class JointCommandSender(TimedLeafSystem):
-    """Sends the commanded torques to the robot every ``period`` (a publish event), with
+    """Sends the commanded torques, and the PD law for the drives when one is commanded
+    (the protocol's ``pd`` mode), to the robot every ``period`` (a publish event), with
     the sequence number of the state they were computed from.
 
     The link refuses a NaN or out-of-limit command, and any command while it is at
@@ -134,8 +136,11 @@ class JointCommandSender(TimedLeafSystem):
 
                                       +--------------------+
         joint_torque_commanded (n) -->| JointCommandSender |--> (link: joint command)
+        joint_pd_commanded (4n) ----->|                    |
         state_seq (1) --------------->|                    |
                                       +--------------------+
+
+    ``joint_pd_commanded`` is optional (unconnected: torque commands).
     """
 
     def __init__(self, link: RobotLink, num_joints: int, period: float):
@@ -143,11 +148,15 @@ class JointCommandSender(TimedLeafSystem):
         self.set_name("command_sender")
         self._link = link
         self._torque = self.DeclareVectorInputPort("joint_torque_commanded", num_joints)
+        self._pd = self.DeclareVectorInputPort("joint_pd_commanded", PD_BLOCKS * num_joints)
         self._state_seq = self.DeclareVectorInputPort("state_seq", 1)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._send)
 
     def _send(self, context) -> None:
-        self._link.send_torque(self._torque.Eval(context), int(self._state_seq.Eval(context)[0]))
+        pd = self._pd.Eval(context) if self._pd.HasValue(context) else None
+        self._link.send_command(
+            self._torque.Eval(context), int(self._state_seq.Eval(context)[0]), pd
+        )
 
 
 class HardwareStation(Diagram):
@@ -156,8 +165,8 @@ class HardwareStation(Diagram):
     ::
 
                                     +-----------------+
-                                    |                 |--> joint_position_measured
-                                    |                 |--> joint_velocity_measured
+        joint_pd_commanded -------->|                 |--> joint_position_measured
+          (optional)                |                 |--> joint_velocity_measured
                                     |                 |--> joint_torque_measured
         joint_torque_commanded ---->| HardwareStation |--> imu_orientation_measured
                                     |  (ZeroMQ link)  |--> imu_angular_velocity_measured
@@ -189,6 +198,7 @@ class HardwareStation(Diagram):
         builder.ExportInput(
             sender.GetInputPort("joint_torque_commanded"), ports.joint_torque_commanded
         )
+        builder.ExportInput(sender.GetInputPort("joint_pd_commanded"), ports.joint_pd_commanded)
         builder.Connect(receiver.GetOutputPort("state_seq"), sender.GetInputPort("state_seq"))
         for quantity in (
             "joint_position_measured",

@@ -32,7 +32,12 @@ class StationPorts:
     """The port names of a station for the robot called ``robot``.
 
     Attributes (all port names):
-        joint_torque_commanded: input, joint torques [N m] in the description's joint order.
+        joint_torque_commanded: input, joint torques [N m] in the description's joint order
+            (the feed-forward, when a PD command comes with it).
+        joint_pd_commanded: input (optional), a PD law for the drives to close at their own
+            rate (no link delay): [q_desired (n) rad, qdot_desired (n) rad/s, kp (n)
+            N m/rad, kd (n) N m s/rad] (smartgait.station.drives); unconnected, or all
+            gains zero, the drives apply the torque alone.
         joint_position_measured: output, joint angles [rad].
         joint_velocity_measured: output, joint speeds [rad/s].
         joint_torque_measured: output, joint torques the drivers applied (after their
@@ -61,6 +66,10 @@ class StationPorts:
     @property
     def joint_torque_commanded(self) -> str:
         return self._name("joint_torque_commanded")
+
+    @property
+    def joint_pd_commanded(self) -> str:
+        return self._name("joint_pd_commanded")
 
     @property
     def joint_position_measured(self) -> str:
@@ -106,6 +115,7 @@ class StationPorts:
         """The ports every station has (sim and hardware)."""
         return {
             self.joint_torque_commanded,
+            self.joint_pd_commanded,
             self.joint_position_measured,
             self.joint_velocity_measured,
             self.joint_torque_measured,

@@ -19,7 +19,6 @@ from pydrake.systems.primitives import (
     ConstantVectorSource,
     Demultiplexer,
     MatrixGain,
-    Saturation,
 )
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
@@ -33,7 +32,9 @@ from smartgait.robot.poses import named_pose
 from smartgait.scenario import Scenario, ScenarioError, validate_scenario
 from smartgait.station.contact_forces import FootContactForces
 from smartgait.station.disturbances import DisturbanceInjector
+from smartgait.station.drives import JointDrives
 from smartgait.station.imu import ImuOrientation
+from smartgait.station.link_faults import SimulatedLinkFaults
 from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
 from smartgait.station.terrain import add_terrain
 
@@ -62,8 +63,8 @@ def MakeStation(
 
                                           +---------+
                                           |         |--> {robot}.joint_position_measured
-                                          |         |--> {robot}.joint_velocity_measured
-                                          |         |--> {robot}.joint_torque_measured
+        {robot}.joint_pd_commanded ------>|         |--> {robot}.joint_velocity_measured
+          (optional)                      |         |--> {robot}.joint_torque_measured
         {robot}.joint_torque_commanded -->| station |--> {robot}.imu_orientation_measured
                                           |         |--> {robot}.imu_angular_velocity_measured
                                           |         |--> {robot}.imu_linear_acceleration_measured
@@ -74,9 +75,11 @@ def MakeStation(
                                           +---------+
 
     Inside: a discrete MultibodyPlant (``plant``) with SceneGraph, the terrain, Drake's
-    accelerometer and gyroscope on the ``imu`` frame, driver saturation at the peak
-    torque, and the scenario's disturbances. The robot starts in the scenario's initial
-    pose; ``initial_pose.joint_noise`` is drawn when the context is randomized
+    accelerometer and gyroscope on the ``imu`` frame, the joint drives (the torque plus
+    the PD law of ``joint_pd_commanded``, saturated at the peak torque: JointDrives), and
+    the scenario's disturbances, link faults among them (SimulatedLinkFaults). The robot
+    starts in the scenario's initial pose; ``initial_pose.joint_noise`` is drawn when
+    the context is randomized
     (``station.SetRandomContext(context, RandomGenerator(scenario.random_seed))``).
     """
     if hardware:
@@ -105,17 +108,31 @@ def MakeStation(
     joint_indices = [j.index() for j in joints]
     n = robot.num_joints
 
-    # Torque command -> driver saturation -> plant actuation (in actuator order).
-    saturation = builder.AddNamedSystem(
-        "driver_saturation", Saturation(-robot.effort_limits, robot.effort_limits)
+    # Commands -> the link's scripted faults (none by default: reported, and damping
+    # where the link's watchdog would send it) -> the drives (torque plus their own PD
+    # law, saturated) -> plant actuation (in actuator order).
+    link_faults = builder.AddSystem(
+        SimulatedLinkFaults(
+            scenario.disturbances.link_faults, robot.num_joints, scenario.hardware.damping_gain
+        )
+    )
+    builder.ExportInput(
+        link_faults.GetInputPort("joint_torque_commanded"), ports.joint_torque_commanded
+    )
+    builder.ExportInput(link_faults.GetInputPort("joint_pd_commanded"), ports.joint_pd_commanded)
+    drives = builder.AddSystem(JointDrives(robot.effort_limits))
+    builder.Connect(
+        link_faults.GetOutputPort("joint_torque"), drives.GetInputPort("joint_torque_commanded")
+    )
+    builder.Connect(
+        link_faults.GetOutputPort("joint_pd"), drives.GetInputPort("joint_pd_commanded")
     )
     to_actuators = builder.AddNamedSystem(
         "joint_to_actuator_order", MatrixGain(plant.MakeActuatorSelectorMatrix(joint_indices))
     )
-    builder.Connect(saturation.get_output_port(), to_actuators.get_input_port())
+    builder.Connect(drives.get_output_port(), to_actuators.get_input_port())
     builder.Connect(to_actuators.get_output_port(), plant.get_actuation_input_port(instance))
-    builder.ExportInput(saturation.get_input_port(), ports.joint_torque_commanded)
-    builder.ExportOutput(saturation.get_output_port(), ports.joint_torque_measured)
+    builder.ExportOutput(drives.get_output_port(), ports.joint_torque_measured)
 
     # Joint encoders: the joint part of the plant state, in joint order.
     selector = plant.MakeStateSelectorMatrix(joint_indices)
@@ -125,6 +142,8 @@ def MakeStation(
     builder.Connect(encoders.get_output_port(), split.get_input_port())
     builder.ExportOutput(split.get_output_port(0), ports.joint_position_measured)
     builder.ExportOutput(split.get_output_port(1), ports.joint_velocity_measured)
+    builder.Connect(split.get_output_port(0), drives.GetInputPort("joint_position"))
+    builder.Connect(split.get_output_port(1), drives.GetInputPort("joint_velocity"))
 
     # IMU: Drake's accelerometer and gyroscope, and the attitude the IMU reports.
     imu_frame = plant.GetFrameByName("imu", instance)
@@ -160,9 +179,8 @@ def MakeStation(
     )
     builder.Connect(injector.get_output_port(), plant.get_applied_spatial_force_input_port())
 
-    # The link's fault and figures: a simulation is always healthy.
-    fault = builder.AddNamedSystem("station_fault", ConstantVectorSource(np.zeros(1)))
-    builder.ExportOutput(fault.get_output_port(), ports.station_fault)
+    # The link's fault (the scripted ones) and figures (none: there is no link).
+    builder.ExportOutput(link_faults.GetOutputPort("station_fault"), ports.station_fault)
     status = builder.AddNamedSystem(
         "station_status", ConstantVectorSource(np.zeros(len(STATION_STATUS_FIELDS)))
     )
