@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 import zmq
 
+from smartgait.control.supervisor import HOLD_BEFORE_WALKING
 from smartgait.estimation.body_state import POSITION
 from smartgait.hardware.bridge import bridge_command
 from smartgait.hardware.endpoints import loopback_hardware_text
@@ -275,6 +276,34 @@ def test_freeze_while_walking_damps_stands_up_again_and_walks_on(tmp_path):
     print(f"walking again at {resumed:.2f} s; travelled {travel:.3f} m after")
     assert travel >= 0.3
     assert safety["final_mode"] == "WALKING"
+
+
+def test_hand_over_waits_for_a_stance_that_holds_however_long_the_stand_up_takes(tmp_path):
+    """The controller's scenario says the robot starts standing (a 0.6 s stand-up); the
+    robot in fact lies on its belly (a 4.4 s stand-up). The walking controller takes the
+    joints only once the stand-up reports that it holds its stance, the body still."""
+    duration = 7.0
+    text = loopback_hardware_text() + f"\nduration: {duration}"
+    scenario = load_scenario(WALK, text=text)
+    assert scenario.initial_pose.kind == "standing"
+    robot_text = text + "\ninitial_pose: {kind: lying}"
+    args = ("--duration", str(duration), "--window-start", str(duration - 0.5))
+    with Bridge(tmp_path, WALK, robot_text, *args) as bridge:
+        run = run_walk_on_hardware(scenario)
+    robot = bridge.metrics()
+    transitions = [(tr["mode"], tr["cause"]) for tr in run.metrics["safety"]["transitions"]]
+    print(run.metrics["safety"]["transitions"], run.phases)
+    assert transitions == [
+        ("STANDING_UP", "START"),
+        ("STAND_STILL", "STANCE_HELD"),
+        ("WALKING", "HEALTHY"),
+    ]
+    held, handover = run.phases.standup_held, run.phases.handover
+    assert held > 4.0  # the lying plan, not the 0.6 s the scenario's pose suggests
+    assert handover >= held + HOLD_BEFORE_WALKING - 1e-9
+    assert run.metrics["station"]["fault_log"] == []
+    assert run.metrics["wbc"]["failed_solves"] == 0
+    assert not robot["fell"]
 
 
 def test_command_line_entry_points_are_installed():
