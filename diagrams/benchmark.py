@@ -8,8 +8,9 @@ ratios inside a run, not the absolute numbers across machines).
   control tick while walking (its periodic events and output calculations, timed by
   smartgait.timing, minus the time of other timed systems inside them), and
   ``tick_ms.controller``: all of them together, per tick; from a walk of
-  diagrams/scenarios/walk_forward.yaml. ``tick_ms.station.foot_contact_forces`` is the
-  sim-only contact-force output (not part of the controller).
+  diagrams/scenarios/walk_forward.yaml. ``tick_ms.station.<system>``: the simulated
+  station's own timed systems (drives, link faults, the sim-only contact forces), not
+  part of the controller.
 - ``realtime_factor.closed_loop``: the same walk without timers;
   ``realtime_factor.plant_only``: the station with only the stand-up controller
   holding the stance; ``realtime_factor.physics_only``: the station with constant joint
@@ -39,7 +40,7 @@ from smartgait.timing import SystemTimers
 from smartgait.walking import run_walk
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
-STATION_SYSTEMS = {"foot_contact_forces"}
+STATION_SYSTEMS = {"foot_contact_forces", "joint_drives", "link_faults"}
 """Timed systems that belong to the simulated station, not the controller."""
 
 
