@@ -36,7 +36,9 @@ StandUpStatus = namedview(
         "holding",
         # 1.0 once the plan is done and the stance is held
         "clipped_joints",
-        # joints whose torque was clipped at the actuator limit this tick
+        # joints whose PD torque would pass the actuator limit this tick
+        "restarts_answered",
+        # the ``restart`` count its plan answers (a restart is under way once it is up)
     ],
 )
 """The stand-up controller's ``status`` output."""

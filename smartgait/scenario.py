@@ -112,11 +112,10 @@ class FootDrag:
 @dataclasses.dataclass
 class LinkFault:
     """A fault of the robot link, played by the simulated station over [start, end): its
-    ``station_fault`` output reports ``code`` (smartgait.hardware.link.LinkFault), and for
-    the faults on which the link's watchdog damps (a stale or malformed state, a stalled
-    controller: codes 2, 3, 6) the robot gets damping instead of the controller's
-    torques, as over the real link. Lets a simulation test what the controller does when
-    the link fails."""
+    ``station_fault`` output reports ``code`` (smartgait.hardware.link.LinkFault) and the
+    robot gets damping instead of the controller's commands, as over the real link (it
+    replaces every command by damping while at fault). Lets a simulation test what the
+    controller does when the link fails."""
 
     start: float = 1.0
     """[s]"""

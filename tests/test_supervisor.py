@@ -86,6 +86,8 @@ def run(inputs: Inputs, duration: float, config: SafetyConfig | None = None) -> 
         failures[0] = wbc.consecutive_failures
         standup = StandUpStatus.Zero()
         standup.holding = inputs.holding(t)
+        # The stand-up answers a restart the tick after the supervisor asks for it.
+        standup.restarts_answered = restands[0]
         values = {
             "station_fault": [inputs.fault(t)],
             "command_fresh": [inputs.fresh(t)],
@@ -105,6 +107,7 @@ def run(inputs: Inputs, duration: float, config: SafetyConfig | None = None) -> 
             )
 
     failures = [0.0]
+    restands = [0.0]
     history = []
     t = 0.0
     while t < duration - 1e-9:
@@ -116,6 +119,7 @@ def run(inputs: Inputs, duration: float, config: SafetyConfig | None = None) -> 
         status = SupervisorStatus(supervisor.GetOutputPort("status").Eval(own).copy())
         flags = {name: supervisor.GetOutputPort(name).Eval(own)[0] for name in FLAGS}
         mode = Mode(int(status.mode))
+        restands[0] = status.restands
         history.append(Tick(t, mode, float(torque[0]), kp[0], kd[0], status, flags))
     return history
 
@@ -222,27 +226,46 @@ def test_damping_delay_of_zero_is_refused():
         Supervisor(np.full(N, 20.0), PERIOD, SafetyConfig(damping_delay=0.0), KD)
 
 
-@pytest.mark.parametrize("source", ["standup_torque", "standup_kp", "wbc_torque"])
-def test_a_nonfinite_command_never_leaves(source):
-    """NaN from the owner of the joints, in every mode it owns them: damping instead."""
-    nan = lambda t: np.nan  # noqa: E731
-    history = run(Inputs(**{source: nan}), 1.5)
-    owner = {Mode.STANDING_UP} if source.startswith("standup") else {Mode.STAND_STILL, Mode.WALKING}
-    owned = owner & modes(history)
-    assert owned
+@pytest.mark.parametrize(
+    "source, after",
+    [
+        ("standup_torque", Mode.DAMPING),
+        ("standup_kp", Mode.DAMPING),
+        ("wbc_torque", Mode.WBC_FALLBACK),
+    ],
+)
+def test_a_nonfinite_command_never_leaves_and_hands_the_joints_on(source, after):
+    """NaN from the owner of the joints: damping goes out instead, and the joints pass
+    on (from the stand-up to damping, from the WBC to the stand-up's hold)."""
+    # (halfway between ticks: the first tick whose input is NaN is unambiguous)
+    nan_from = 0.0 if source.startswith("standup") else 1.5 + 0.5 * PERIOD
+    history = run(Inputs(**{source: lambda t: np.nan if t >= nan_from else 1.0}), 2.0)
     for tick in history:
         assert np.isfinite(tick.torque) and np.isfinite(tick.kp) and np.isfinite(tick.kd)
-        if tick.mode in owned:
-            assert (tick.torque, tick.kp, tick.kd) == (0.0, 0.0, KD)
+    first_bad = next(tick for tick in history if tick.t > nan_from + PERIOD)
+    # From its first tick: damping, or already the next owner's command (this harness's
+    # inputs reach the mode machine in the same tick; in the controller, a tick later).
+    next_owner = (STANDUP_TORQUE, STANDUP_KP, 1.0) if after == Mode.WBC_FALLBACK else None
+    assert (first_bad.torque, first_bad.kp, first_bad.kd) in ((0.0, 0.0, KD), next_owner)
+    change = next(tick for tick in history if tick.mode == after)
+    assert change.t <= first_bad.t + PERIOD
+    assert change.status.cause == ModeCause.NONFINITE_COMMAND
     assert history[-1].status.nonfinite_torques > 0
 
 
-def test_damping_is_on_the_drives_whatever_the_joint_readings():
-    """Its predecessor damped with the controller's joint speed: a NaN reading meant no
-    damping for that joint. Now the drives damp on their own encoders."""
-    history = run(Inputs(fault=lambda t: LinkFault.STALE_STATE if t >= 1.5 else 0.0), 2.0)
-    damping = [tick for tick in history if tick.mode == Mode.DAMPING]
-    assert damping and all((t.torque, t.kp, t.kd) == (0.0, 0.0, KD) for t in damping)
+def test_a_re_stand_damps_until_the_stand_up_has_begun_its_new_plan():
+    """Until the stand-up sees the restart, its output is the old plan's (the stance, at
+    full stiffness, for a robot lying on the ground): damping goes out instead."""
+    history = run(Inputs(fault=lambda t: LinkFault.STALE_STATE if 1.5 <= t < 1.7 else 0.0), 3.0)
+    recovering = [tick for tick in history if tick.mode == Mode.RECOVERING]
+    assert (recovering[0].torque, recovering[0].kp, recovering[0].kd) == (0.0, 0.0, KD)
+    assert all(tick.torque == STANDUP_TORQUE for tick in recovering[1:])
+    assert recovering[0].status.nonfinite_torques == 0  # by design, not a bad command
+
+
+def test_the_hand_over_needs_a_wbc_that_solved_every_tick_of_the_hold():
+    flaky = run(Inputs(wbc_solved=lambda t: float(round(t / PERIOD) % 2 == 0)), 1.5)
+    assert modes(flaky) == {Mode.STANDING_UP}
 
 
 def test_failed_solves_fall_back_to_the_standup_hold_and_come_back_standing_still():

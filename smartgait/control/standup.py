@@ -8,7 +8,7 @@ from pydrake.systems.framework import ValueProducer
 
 from smartgait.control.standup_plan import StandUpPlan
 from smartgait.control.static_support import StaticSupport, make_control_plant
-from smartgait.joint_command import PD_BLOCKS, drive_torque
+from smartgait.joint_command import MAX_KD, MAX_KP, PD_BLOCKS, drive_torque
 from smartgait.messages import StandUpStatus
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
@@ -49,6 +49,14 @@ class StandUpController(TimedLeafSystem):
         self.robot = robot
         params = robot.params.standup
         self._kp, self._kd = params.kp, params.kd
+        # The drives take these as a PD command: the link refuses gains beyond its limits,
+        # so a robot whose parameters ask for more fails here, not on the robot.
+        for name, gain, limit in (("kp", params.kp, MAX_KP), ("kd", params.kd, MAX_KD)):
+            if not 0.0 <= gain <= limit:
+                raise ValueError(
+                    f"standup.{name} = {gain} in the robot's parameter file: a drive's PD "
+                    f"command takes [0, {limit}]"
+                )
         n = robot.num_joints
         self._plant = make_control_plant(robot)
         self._support = StaticSupport(robot, self._plant)
@@ -117,7 +125,9 @@ class StandUpController(TimedLeafSystem):
         if initializing or restart:
             plan = self._plan_now(context, state)
             start_time = context.get_time()
+            answered = self._restart_count(context)
         tau, pd, status = self._control(context, plan, context.get_time() - start_time)
+        status[StandUpStatus.get_fields().index("restarts_answered")] = answered
         state.get_mutable_discrete_state(self._torque_state).SetFromVector(tau)
         state.get_mutable_discrete_state(self._pd_state).SetFromVector(pd)
         state.get_mutable_discrete_state(self._status_state).SetFromVector(status)

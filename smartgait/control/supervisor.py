@@ -65,6 +65,8 @@ class ModeCause(enum.IntEnum):
     """The whole-body controller solved again."""
     STANDUP_TIMEOUT = 7
     """The stand-up did not hold a still stance within ``standup_timeout``."""
+    NONFINITE_COMMAND = 8
+    """The owner of the joints commanded a value that is not finite."""
 
 
 OWNERS = {
@@ -92,6 +94,7 @@ _STATE_FIELDS = (
     "walking_resets",
     "nonfinite",
     "wbc_failing",  # the WBC's last solve failed
+    "wbc_ok_since",  # the WBC solving, every tick, since (nan while not)
 )
 _I = {name: i for i, name in enumerate(_STATE_FIELDS)}
 
@@ -120,7 +123,7 @@ class Supervisor(TimedLeafSystem):
 
     The hand-over to the WBC: the stand-up reports that it holds its stance, the
     gyroscope reads under STILL_RATE, and the WBC (``wbc_active`` from the moment the
-    stance holds) has solved, all for HOLD_BEFORE_WALKING; then ``walking_reset`` counts
+    stance holds) has solved every tick, all for HOLD_BEFORE_WALKING; then ``walking_reset`` counts
     up (the estimator, and through it the body planner and scheduler, start again from
     the stance) and the robot stands still under the WBC until the station and the
     command have been healthy for ``resume_delay``.
@@ -129,7 +132,10 @@ class Supervisor(TimedLeafSystem):
     (the stand-up's; none for the WBC). Damping is a PD command of ``damping_gain`` and no
     stiffness, no torque: the drives damp on their own encoders, whatever the
     controller's readings say. A command that is not finite never leaves: damping goes
-    instead, counted (``nonfinite_torques``).
+    instead, counted (``nonfinite_torques``), and the joints pass on (from the WBC to the
+    stand-up's hold, from the stand-up to damping: cause NONFINITE_COMMAND). In
+    RECOVERING, damping goes out until the stand-up has begun its new plan (the tick it
+    sees the restart; before, its output is the old plan's).
 
     ::
 
@@ -181,7 +187,7 @@ class Supervisor(TimedLeafSystem):
             "standup_status", len(StandUpStatus.get_fields())
         )
         initial = np.zeros(len(_STATE_FIELDS))
-        for name in ("healthy_since", "station_ok_since", "holding_since"):
+        for name in ("healthy_since", "station_ok_since", "holding_since", "wbc_ok_since"):
             initial[_I[name]] = np.nan
         self._state = self.DeclareDiscreteState(initial)
         self._no_pd = no_pd(n)
@@ -236,10 +242,13 @@ class Supervisor(TimedLeafSystem):
         return ControllerMode(int(context.get_discrete_state(self._state).get_value()[0]))
 
     def _owner_command(self, context, mode: ControllerMode):
-        """(torque, PD command) of the mode's owner, or None for damping or a command
-        that is not finite."""
+        """(torque, PD command) of the mode's owner, or None for damping: in DAMPING,
+        in RECOVERING until the stand-up has begun its new plan (until then its output
+        is the old plan's), or when the owner's command is not finite."""
         owner = OWNERS[mode]
         if owner == "standup":
+            if mode == ControllerMode.RECOVERING and not self._restand_begun(context):
+                return None
             tau, pd = self._standup_torque.Eval(context), self._standup_pd.Eval(context)
         elif owner == "wbc":
             tau, pd = self._wbc_torque.Eval(context), self._no_pd
@@ -248,6 +257,21 @@ class Supervisor(TimedLeafSystem):
         if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(pd))):
             return None
         return tau, pd
+
+    def _restand_begun(self, context) -> bool:
+        answered = StandUpStatus(self._standup_status.Eval(context)).restarts_answered
+        restands = context.get_discrete_state(self._state).get_value()[_I["restands"]]
+        return answered >= restands
+
+    def _nonfinite(self, context, mode: ControllerMode) -> bool:
+        owner = OWNERS[mode]
+        if owner == "standup":
+            values = (self._standup_torque.Eval(context), self._standup_pd.Eval(context))
+        elif owner == "wbc":
+            values = (self._wbc_torque.Eval(context),)
+        else:
+            return False
+        return not all(np.all(np.isfinite(v)) for v in values)
 
     def _calc_torque(self, context, output) -> None:
         command = self._owner_command(context, self._mode(context))
@@ -307,14 +331,28 @@ class Supervisor(TimedLeafSystem):
             "holding_since",
             standing_up and standup.holding > 0.5 and self._still(context),
         )
-        # The WBC has been solving since the stance held (wbc_active): its torques are
-        # ready when it takes the joints.
-        stance_held = stance_held_for >= HOLD_BEFORE_WALKING - 1e-9 and wbc.solved > 0.5
+        # The WBC (wbc_active from the moment the stance holds) has solved every tick for
+        # as long: its torques are ready when it takes the joints.
+        wbc_ok_for = since("wbc_ok_since", self._wbc_active(x) > 0.5 and wbc.solved > 0.5)
+        stance_held = (
+            stance_held_for >= HOLD_BEFORE_WALKING - 1e-9
+            and wbc_ok_for >= HOLD_BEFORE_WALKING - 1e-9
+        )
         solves_failing = wbc.consecutive_failures >= FAILED_SOLVES_TO_FALL_BACK
         x[_I["wbc_failing"]] = float(wbc.consecutive_failures >= 1)
+        # A command that is not finite goes out as damping (the outputs see to that) and
+        # is counted; it also hands the joints on: from the WBC to the stand-up's hold,
+        # from the stand-up to damping.
+        nonfinite = self._nonfinite(context, mode)
+        if nonfinite:
+            x[_I["nonfinite"]] += 1
 
         new, cause = mode, None
-        if mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING):
+        if nonfinite and OWNERS[mode] == "wbc":
+            new, cause = ControllerMode.WBC_FALLBACK, ModeCause.NONFINITE_COMMAND
+        elif nonfinite and OWNERS[mode] == "standup":
+            new, cause = ControllerMode.DAMPING, ModeCause.NONFINITE_COMMAND
+        elif mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING):
             if fault_lasted:
                 new, cause = ControllerMode.DAMPING, ModeCause.STATION_FAULT
             elif t - x[_I["standup_since"]] > cfg.standup_timeout:
@@ -362,10 +400,6 @@ class Supervisor(TimedLeafSystem):
             # before the next step (walking after a hand-over, a re-stand after damping).
             x[_I["healthy_since"]] = t if station_ok and fresh else np.nan
             x[_I["station_ok_since"]] = t if station_ok else np.nan
-        # The command this tick sent, from the mode it was sent in: count it if it was not
-        # finite (the outputs sent damping instead).
-        if OWNERS[mode] != "damping" and self._owner_command(context, mode) is None:
-            x[_I["nonfinite"]] += 1
         discrete_state.set_value(self._state, x)
         for name, read in self._flag_reads.items():
             discrete_state.set_value(self._flags[name], [read(x)])

@@ -5,8 +5,9 @@ counts what it rejects, and is the watchdog: when the state is older than
 ``state_timeout``, a malformed message arrived, or the diagram has sent no command for
 ``controller_timeout`` (it is stuck), the thread itself sends the damping command every
 control period, so the safe command goes out whatever the diagram does. Commands from
-the diagram pass through ``send_torque``, which refuses NaN and out-of-limit values and
-sends damping instead while the link is at fault.
+the diagram pass through ``send_command`` (a torque and optionally a PD law for the
+drives), which refuses NaN, out-of-limit torques and gains, and sends damping instead
+while the link is at fault.
 
 Durations are robot-clock seconds: wall seconds times ``real_time_rate``
 (HardwareConfig).
@@ -214,6 +215,8 @@ class RobotLink:
         sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
         self._stop.clear()
         self._last_diagram_wall = None
+        self._thread_ran_wall = time.monotonic()
+        self._open_fault = None
         self._zmq = zmq.Context()
         self._state_socket = self._zmq.socket(zmq.SUB)
         self._state_socket.setsockopt(zmq.SUBSCRIBE, b"")
@@ -285,8 +288,9 @@ class RobotLink:
             self._clock_lag_fault = lag > self.config.max_clock_lag
 
     def fault_log(self) -> list[FaultRecord]:
-        """Every fault so far (the newest FAULT_LOG_SIZE), oldest first; the count of all
-        of them is ``counters.fault_onsets``."""
+        """Every fault's onset and every change of its code, oldest first (the newest
+        FAULT_LOG_SIZE records); ``counters.fault_onsets`` counts the onsets (the records
+        whose ``previous`` is OK or NO_STATE)."""
         with self._lock:
             return [dataclasses.replace(record) for record in self._fault_log]
 
@@ -374,8 +378,8 @@ class RobotLink:
             return  # the first state: the link coming up is not a fault
         if fault == LinkFault.OK:
             return
-        if self._last_fault == LinkFault.OK:
-            self._counters.fault_onsets += 1
+        if self._last_fault in (LinkFault.OK, LinkFault.NO_STATE):
+            self._counters.fault_onsets += 1  # an onset (not a change of code)
         record = FaultRecord(
             code=fault,
             onset_s=now,

@@ -230,8 +230,9 @@ def run_realtime(simulator: Simulator, station: HardwareStation, duration: float
     # Python's cyclic collector walks every object it tracks: with the plants, libraries
     # and contexts built, a full collection holds the interpreter for tens to hundreds of
     # milliseconds, during which the link's thread can read no state. Collect and freeze
-    # what exists now (never collected again) before the link opens, so no state stream
-    # is running yet, and collections during the run only see the run's own garbage.
+    # what exists now (never collected again) before the link opens (when it is not open
+    # yet: run_realtime opens it), so no state stream is running, and collections during
+    # the run only see the run's own garbage.
     gc.collect()
     gc.freeze()
     with contextlib.ExitStack() as stack:

@@ -9,16 +9,12 @@ from smartgait.joint_command import PD_BLOCKS, damping_pd
 from smartgait.scenario import LinkFault as LinkFaultConfig
 from smartgait.timing import TimedLeafSystem
 
-DAMPING_CODES = (2, 3, 6)
-"""LinkFault codes on which the link's watchdog sends damping (STALE_STATE,
-MALFORMED_STATE, CONTROLLER_STALLED: smartgait.hardware.link.WATCHDOG_FAULTS)."""
-
 
 class SimulatedLinkFaults(TimedLeafSystem):
     """Between the controller and the drives: reports the scenario's link faults as
-    ``station_fault`` and, during the ones the link's watchdog answers with damping,
-    passes the damping command (no torque, damping gain ``damping_gain``) instead of the
-    controller's, as the link would.
+    ``station_fault`` and, while one lasts, passes the damping command (no torque,
+    damping gain ``damping_gain``) instead of the controller's, as the link does (it
+    replaces every command by damping while it is at fault, whatever the fault).
 
     ::
 
@@ -52,7 +48,7 @@ class SimulatedLinkFaults(TimedLeafSystem):
         return next((code for start, end, code in self._faults if start <= t < end), 0)
 
     def _damping_now(self, context) -> bool:
-        return self.code(context.get_time()) in DAMPING_CODES
+        return self.code(context.get_time()) != 0
 
     def _calc_torque(self, context, output) -> None:
         if self._damping_now(context):
