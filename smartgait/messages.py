@@ -63,3 +63,9 @@ SupervisorStatus = namedview(
     ],
 )
 """The supervisor's ``status`` output."""
+
+
+def column(samples, view, field: str):
+    """One field of a logged vector by name: ``samples`` is (time, entries), e.g. a
+    logger's data transposed; ``view`` the vector's namedview."""
+    return samples[:, view.get_fields().index(field)]

@@ -28,7 +28,7 @@ from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.gait.swing_planner import OPTIMIZED, SwingPlanner
 from smartgait.hardware.remote_command import RemoteCommandReceiver
-from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus
+from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus, column
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Scenario
@@ -306,9 +306,9 @@ class Phases:
     @staticmethod
     def from_logs(logs: dict) -> Phases:
         times, status = logs["supervisor_status"]
-        modes = status[:, SupervisorStatus.get_fields().index("mode")].astype(int)
+        modes = column(status, SupervisorStatus, "mode").astype(int)
         standup_times, standup = logs["standup_status"]
-        holding = standup[:, StandUpStatus.get_fields().index("holding")] > 0.5
+        holding = column(standup, StandUpStatus, "holding") > 0.5
 
         def first(mask, at):
             return float(at[np.argmax(mask)]) if np.any(mask) else None
@@ -460,7 +460,7 @@ def wbc_metrics(logs: dict, phases: Phases) -> dict:
     """Failed solves, and control ticks the stand-up's hold drove after the hand-over."""
     _, wbc = logs["wbc_status"]
     times, status = logs["supervisor_status"]
-    modes = status[:, SupervisorStatus.get_fields().index("mode")].astype(int)
+    modes = column(status, SupervisorStatus, "mode").astype(int)
     after = times >= (phases.handover if phases.handover is not None else np.inf)
     return {
         "failed_solves": int(WbcStatus(wbc[-1]).failed_solves) if len(wbc) else 0,
@@ -474,9 +474,8 @@ def safety_metrics(times: np.ndarray, supervisor_status: np.ndarray) -> dict:
     (time, mode, cause)."""
     from smartgait.control.supervisor import ModeCause
 
-    fields = SupervisorStatus.get_fields()
-    modes = supervisor_status[:, fields.index("mode")].astype(int)
-    causes = supervisor_status[:, fields.index("cause")].astype(int)
+    modes = column(supervisor_status, SupervisorStatus, "mode").astype(int)
+    causes = column(supervisor_status, SupervisorStatus, "cause").astype(int)
     dt = np.diff(times, append=times[-1])
     changes = np.flatnonzero(np.diff(modes, prepend=-1) != 0)
     last = SupervisorStatus(supervisor_status[-1])

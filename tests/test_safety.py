@@ -157,7 +157,7 @@ def test_link_logs_every_fault_with_the_figure_that_tripped_it():
                 robot_state.send(encode_state(state, N))
             time.sleep(0.002)
             if diagram and link.snapshot().state is not None:
-                link.send_torque(np.zeros(N), state.seq)
+                link.send_command(np.zeros(N), state.seq)
 
     try:
         with RobotLink(config, N, np.full(N, 10.0), PERIOD) as link:

@@ -241,37 +241,32 @@ class Supervisor(TimedLeafSystem):
     def _mode(self, context) -> ControllerMode:
         return ControllerMode(int(context.get_discrete_state(self._state).get_value()[0]))
 
-    def _owner_command(self, context, mode: ControllerMode):
-        """(torque, PD command) of the mode's owner, or None for damping: in DAMPING,
-        in RECOVERING until the stand-up has begun its new plan (until then its output
-        is the old plan's), or when the owner's command is not finite."""
+    def _owner_values(self, context, mode: ControllerMode):
+        """(torque, PD command) the mode's owner outputs, finite or not; None in DAMPING."""
         owner = OWNERS[mode]
         if owner == "standup":
-            if mode == ControllerMode.RECOVERING and not self._restand_begun(context):
-                return None
-            tau, pd = self._standup_torque.Eval(context), self._standup_pd.Eval(context)
-        elif owner == "wbc":
-            tau, pd = self._wbc_torque.Eval(context), self._no_pd
-        else:
+            return self._standup_torque.Eval(context), self._standup_pd.Eval(context)
+        if owner == "wbc":
+            return self._wbc_torque.Eval(context), self._no_pd
+        return None
+
+    def _owner_command(self, context, mode: ControllerMode):
+        """(torque, PD command) to send, or None for damping: in DAMPING, in RECOVERING
+        until the stand-up has begun its new plan (until then its output is the old
+        plan's), or when the owner's command is not finite."""
+        if mode == ControllerMode.RECOVERING and not self._restand_begun(context):
             return None
-        if not (np.all(np.isfinite(tau)) and np.all(np.isfinite(pd))):
-            return None
-        return tau, pd
+        values = self._owner_values(context, mode)
+        return None if values is None or self._nonfinite(values) else values
 
     def _restand_begun(self, context) -> bool:
         answered = StandUpStatus(self._standup_status.Eval(context)).restarts_answered
         restands = context.get_discrete_state(self._state).get_value()[_I["restands"]]
         return answered >= restands
 
-    def _nonfinite(self, context, mode: ControllerMode) -> bool:
-        owner = OWNERS[mode]
-        if owner == "standup":
-            values = (self._standup_torque.Eval(context), self._standup_pd.Eval(context))
-        elif owner == "wbc":
-            values = (self._wbc_torque.Eval(context),)
-        else:
-            return False
-        return not all(np.all(np.isfinite(v)) for v in values)
+    @staticmethod
+    def _nonfinite(values) -> bool:
+        return values is not None and not all(np.all(np.isfinite(v)) for v in values)
 
     def _calc_torque(self, context, output) -> None:
         command = self._owner_command(context, self._mode(context))
@@ -343,7 +338,7 @@ class Supervisor(TimedLeafSystem):
         # A command that is not finite goes out as damping (the outputs see to that) and
         # is counted; it also hands the joints on: from the WBC to the stand-up's hold,
         # from the stand-up to damping.
-        nonfinite = self._nonfinite(context, mode)
+        nonfinite = self._nonfinite(self._owner_values(context, mode))
         if nonfinite:
             x[_I["nonfinite"]] += 1
 

@@ -143,7 +143,6 @@ class WholeBodyController(TimedLeafSystem):
             for k, (axis, sign) in enumerate(((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0))):
                 friction[4 * i + k, nv + 3 * i + axis] = sign
                 friction[4 * i + k, nv + 3 * i + 2] = -self._mu
-        self._friction = friction
         # Nonzeros the values can take: the mass matrix, the foot Jacobians and the
         # tasks built on them are taken dense over the accelerations (a few hundred
         # entries, and no structural assumption about the plant); the rest is exact.

@@ -156,7 +156,7 @@ class RobotLink:
         with RobotLink(config, num_joints, effort_limits, control_period) as link:
             state = link.wait_for_first_state()
             ...
-            link.send_torque(tau, state.seq)
+            link.send_command(tau, state.seq)
     """
 
     def __init__(
@@ -322,10 +322,6 @@ class RobotLink:
             with self._lock:
                 self._counters.commands_sent += 1
         return True
-
-    def send_torque(self, tau: np.ndarray, state_seq: int) -> bool:
-        """A torque command (no PD law): ``send_command(tau, state_seq)``."""
-        return self.send_command(tau, state_seq)
 
     # -- internals (the _lock holder calls these) -------------------------------------------
     def _age(self) -> float:
