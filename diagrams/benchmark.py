@@ -32,12 +32,11 @@ from pydrake.systems.primitives import ConstantVectorSource
 from smartgait.control.standup import StandUpController
 from smartgait.metrics import write_metrics
 from smartgait.robot.description import RobotDescription
+from smartgait.runs import run_stand, run_walk
+from smartgait.runs.execution import make_simulator
 from smartgait.scenario import Scenario, load_scenario
-from smartgait.simulation import make_simulator
-from smartgait.standing import run_stand
 from smartgait.station import MakeStation, StationPorts
 from smartgait.timing import SystemTimers
-from smartgait.walking import run_walk
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 STATION_SYSTEMS = {"foot_contact_forces", "joint_drives", "link_faults"}

@@ -24,11 +24,10 @@ import sys
 import tempfile
 from pathlib import Path
 
-from smartgait.hardware.bridge import bridge_command
-from smartgait.hardware.endpoints import loopback_hardware_text
+from smartgait.runs import run_stand_on_hardware, run_walk_on_hardware
 from smartgait.scenario import load_scenario
-from smartgait.standing import run_stand_on_hardware
-from smartgait.walking import run_walk_on_hardware
+from smartgait.testing.bridge_process import bridge_command
+from smartgait.testing.endpoints import loopback_hardware_text
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 STAND = "initial_pose: {kind: standing}\nduration: 6.0\n"

@@ -21,12 +21,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from smartgait.estimation.body_state import ANGULAR_VELOCITY, LINEAR_VELOCITY
+from smartgait.messages import (
+    ANGULAR_VELOCITY,
+    LINEAR_VELOCITY,
+    rhythm_vector_view,  # noqa: E402
+)
+from smartgait.messages import column as logged  # noqa: E402
 from smartgait.metrics import write_metrics  # noqa: E402
+from smartgait.metrics.walk import swing_mask  # noqa: E402
 from smartgait.robot.description import RobotDescription  # noqa: E402
+from smartgait.runs import run_walk  # noqa: E402
 from smartgait.scenario import load_scenario  # noqa: E402
 from smartgait.visualization.gait_plot import stance_intervals  # noqa: E402
-from smartgait.walking import run_walk  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 FIXED = "gait: {period_duty: fixed, period: 0.7, duty: 0.52}"
@@ -58,16 +64,18 @@ def plot(robot, runs: dict, path: Path) -> Path:
         ax.set_title(f"{name}: estimated velocity [m/s, rad/s]")
         ax.legend(loc="upper right")
         rt, rhythm = run.logs["rhythm_vector"]
+        view = rhythm_vector_view(robot.leg_names)
+        swinging = swing_mask(run.logs, robot.leg_names)
         n = len(robot.leg_names)
         ax = axes[1, column]
-        ax.plot(rt[rt >= t0], rhythm[rt >= t0, 2 * n], label="period [s]")
-        ax.plot(rt[rt >= t0], rhythm[rt >= t0, 2 * n + 1], label="duty")
+        ax.plot(rt[rt >= t0], logged(rhythm, view, "period")[rt >= t0], label="period [s]")
+        ax.plot(rt[rt >= t0], logged(rhythm, view, "duty")[rt >= t0], label="duty")
         ax.set_title("period & duty")
         ax.legend(loc="upper right")
         ax = axes[2, column]
         for row, leg in enumerate(robot.leg_names):
             color = robot.params.tripod_colors.get(robot.params.tripod_of(leg), [0.5] * 4)
-            bars = stance_intervals(rt[rt >= t0], rhythm[rt >= t0, row] > 0.5)
+            bars = stance_intervals(rt[rt >= t0], swinging[rt >= t0, row])
             ax.broken_barh(bars, (row - 0.4, 0.8), facecolors=color[:3])
         ax.set_yticks(range(n), robot.leg_names)
         ax.invert_yaxis()

@@ -13,11 +13,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from smartgait.cli import make_argument_parser, scenario_from_args, write_outputs
 from smartgait.control.standup_plan import planned_standup_duration
 from smartgait.robot.description import RobotDescription
+from smartgait.runs import run_stand
+from smartgait.runs.cli import make_argument_parser, scenario_from_args, write_outputs
 from smartgait.scenario import BodyKick
-from smartgait.standing import run_stand
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 KICK_DELAY = 1.0

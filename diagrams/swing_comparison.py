@@ -23,9 +23,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from smartgait.metrics import write_metrics  # noqa: E402
 from smartgait.robot.description import RobotDescription  # noqa: E402
+from smartgait.runs import run_walk  # noqa: E402
 from smartgait.scenario import load_scenario  # noqa: E402
 from smartgait.swing.comparison import KINDS, curves_for_plot, offline_comparison  # noqa: E402
-from smartgait.walking import run_walk  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 LEG = "BR"

@@ -17,10 +17,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from smartgait.cli import make_argument_parser, scenario_from_args, write_outputs
+from smartgait.metrics.walk import swing_mask
 from smartgait.robot.description import RobotDescription
+from smartgait.runs import run_walk, run_walk_on_hardware
+from smartgait.runs.cli import make_argument_parser, scenario_from_args, write_outputs
 from smartgait.visualization.gait_plot import plot_gait
-from smartgait.walking import run_walk, run_walk_on_hardware
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 
@@ -59,11 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     if args.gait_plot:
         robot = RobotDescription.load(scenario.robot)
-        times, rhythm = run.logs["rhythm_vector"]
+        times, _ = run.logs["rhythm_vector"]
         plot_gait(
             robot,
             times,
-            rhythm[:, : len(robot.leg_names)] > 0.5,
+            swing_mask(run.logs, robot.leg_names),
             args.gait_plot,
             title=f"{m['walk']['gait']} gait",
             start=run.walk_start,

@@ -10,12 +10,11 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from smartgait.control.wbc import WholeBodyController
-from smartgait.estimation.body_state import BodyState
 from smartgait.gait.rhythm_vector import RhythmToVector
-from smartgait.gait.scheduler import GaitRhythm, GaitScheduler, LegRhythm
-from smartgait.gait.swing_trajectories import swing_reference
-from smartgait.messages import WbcStatus
+from smartgait.gait.scheduler import GaitScheduler
+from smartgait.messages import BodyState, GaitRhythm, LegRhythm, WbcStatus
 from smartgait.scenario import ControllerConfig
+from smartgait.swing.baseline_curves import swing_reference
 
 
 @pytest.mark.parametrize("kind", ["cycloid", "polynomial"])

@@ -22,17 +22,15 @@ import pytest
 import zmq
 
 from smartgait.control.supervisor import HOLD_BEFORE_WALKING
-from smartgait.estimation.body_state import POSITION
-from smartgait.hardware.bridge import bridge_command
-from smartgait.hardware.endpoints import loopback_hardware_text
 from smartgait.hardware.link import LinkFault
 from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
+from smartgait.messages import POSITION, STATION_STATUS_FIELDS
 from smartgait.metrics import write_metrics
+from smartgait.runs import run_stand_on_hardware, run_walk_on_hardware
 from smartgait.scenario import load_scenario
-from smartgait.standing import run_stand_on_hardware
 from smartgait.station import MakeStation, StationPorts
-from smartgait.station.ports import STATION_STATUS_FIELDS
-from smartgait.walking import run_walk_on_hardware
+from smartgait.testing.bridge_process import bridge_command
+from smartgait.testing.endpoints import loopback_hardware_text
 
 ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "diagrams" / "scenarios" / "hardware_walk.yaml"

@@ -10,7 +10,6 @@ import pytest
 import zmq
 from pydrake.systems.analysis import Simulator
 
-from smartgait.hardware.endpoints import loopback_endpoints
 from smartgait.hardware.link import LinkFault, RobotLink
 from smartgait.hardware.protocol import (
     RobotState,
@@ -21,6 +20,7 @@ from smartgait.hardware.protocol import (
 )
 from smartgait.hardware.remote_command import RemoteCommandReceiver
 from smartgait.scenario import CommandConfig, HardwareConfig
+from smartgait.testing.endpoints import loopback_endpoints
 
 N = 18
 PERIOD = 0.002

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smartgait.visualization.browser import find_chromium, render_page
+from smartgait.testing.browser import find_chromium, render_page
 
 ROOT = Path(__file__).resolve().parents[1]
 

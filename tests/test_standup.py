@@ -6,8 +6,8 @@ import pytest
 
 from smartgait.joint_command import split_pd
 from smartgait.messages import StandUpStatus
+from smartgait.runs import run_stand
 from smartgait.scenario import load_scenario
-from smartgait.standing import run_stand
 from smartgait.station import StationPorts
 
 HEIGHT_TOLERANCE = 0.01  # final body height within this of nominal [m]
@@ -64,9 +64,10 @@ def test_a_hard_kick_is_reported_as_a_fall():
 def test_imu_at_rest_reads_gravity_up():
     from pydrake.systems.analysis import Simulator
 
-    from smartgait.standing import build_stand_diagram
+    from smartgait.runs.assembly import build_run_diagram
 
-    diagram, robot, _ = build_stand_diagram(load_scenario(text="initial_pose: {kind: standing}"))
+    built = build_run_diagram(load_scenario(text="initial_pose: {kind: standing}"), "standup")
+    diagram, robot = built.diagram, built.robot
     simulator = Simulator(diagram)
     simulator.AdvanceTo(1.0)
     station = diagram.GetSubsystemByName("station")

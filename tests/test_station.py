@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from smartgait.messages import STATION_STATUS_FIELDS
 from smartgait.scenario import load_scenario
 from smartgait.station import MakeStation, StationPorts
-from smartgait.station.ports import STATION_STATUS_FIELDS
 
 PORTS = StationPorts("littlestrong")
 

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from smartgait.runs import run_walk
 from smartgait.scenario import ScenarioError, load_scenario
-from smartgait.walking import run_walk
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "diagrams" / "scenarios"
 MIN_HEIGHT = 0.2  # [m] the body stays above this throughout the walk

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
 from smartgait.geometry import heading_to_world
+from smartgait.messages import BODY_STATE_SIZE, BodyState
 from smartgait.timing import TimedLeafSystem
 
 BODY_REFERENCE_SIZE = 12

@@ -14,10 +14,8 @@ from pydrake.systems.framework import ValueProducer
 from smartgait.control.body_planner import BODY_REFERENCE_SIZE
 from smartgait.control.qp_workspace import QpWorkspace
 from smartgait.control.static_support import make_control_plant
-from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
-from smartgait.gait.scheduler import GaitRhythm
 from smartgait.gait.swing_planner import FOOT_REFERENCE_SIZE
-from smartgait.messages import WbcStatus
+from smartgait.messages import BODY_STATE_SIZE, BodyState, GaitRhythm, WbcStatus
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import ControllerConfig
 from smartgait.timing import TimedLeafSystem

@@ -7,9 +7,8 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 
-from smartgait.estimation.body_state import BODY_STATE_SIZE
-from smartgait.gait.scheduler import GaitRhythm
 from smartgait.geometry import GRAVITY, cross3
+from smartgait.messages import BODY_STATE_SIZE, GaitRhythm
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
 

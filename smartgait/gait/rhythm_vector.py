@@ -6,12 +6,13 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector
 
-from smartgait.gait.scheduler import GaitRhythm
+from smartgait.messages import GaitRhythm, rhythm_vector_view
 from smartgait.timing import TimedLeafSystem
 
 
 class RhythmToVector(TimedLeafSystem):
-    """[swinging flag per leg, swing progress per leg, period, duty].
+    """The rhythm as the vector ``rhythm_vector_view(leg_names)`` names: the swinging flag
+    and the swing progress of each leg, the period and the duty.
 
     ::
 
@@ -25,8 +26,9 @@ class RhythmToVector(TimedLeafSystem):
         self.set_name("rhythm_to_vector")
         self._legs = tuple(leg_names)
         self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(GaitRhythm()))
+        self._view = rhythm_vector_view(self._legs)
         self.DeclareVectorOutputPort(
-            "rhythm_vector", BasicVector(2 * len(self._legs) + 2), self._calc
+            "rhythm_vector", BasicVector(len(self._view.get_fields())), self._calc
         )
 
     def _calc(self, context, output) -> None:

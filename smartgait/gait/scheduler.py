@@ -3,14 +3,11 @@ Gait Adaptor) plus the period and duty into the gait rhythm every leg follows.""
 
 from __future__ import annotations
 
-import copy
-import dataclasses
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 
-from smartgait.estimation.body_state import BODY_STATE_SIZE, BodyState
 from smartgait.geometry import heading_rotation
+from smartgait.messages import BODY_STATE_SIZE, BodyState, GaitRhythm, LegRhythm
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
 
@@ -27,85 +24,6 @@ WORKSPACE_MARGIN = 0.01
 TOUCH_DOWN_DEPTH = 0.005
 """Swings aim this far below the ground [m], so the foot meets the ground by the end of
 its swing even when it lags its reference, instead of hovering when stance begins."""
-
-
-@dataclasses.dataclass
-class LegRhythm:
-    """One leg's place in the gait.
-
-    Attributes:
-        swinging: the leg is in the air.
-        progress: swing progress r in [0, 1] (0 in stance).
-        swing_duration: T_sw of the current (or last) swing [s].
-        lift_off_time: when the current (or last) swing began [s].
-        lift_off_position: foot centre at lift-off, WCS [m].
-        touch_down_position: planned foot centre at touch-down, WCS [m] (updated every
-            tick of a swing from the body's motion; the stance foothold after landing).
-        touch_down_time: when the last swing ended [s].
-        lift_off_velocity: commanded body (vx, vy) in the heading frame at lift-off.
-        lift_off_yaw: body heading at lift-off [rad].
-    """
-
-    swinging: bool = False
-    progress: float = 0.0
-    swing_duration: float = 0.0
-    lift_off_time: float = -np.inf
-    lift_off_position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    touch_down_position: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(3))
-    touch_down_time: float = -np.inf
-    lift_off_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
-    lift_off_yaw: float = 0.0
-
-    def copy(self) -> LegRhythm:
-        copied = copy.copy(self)
-        copied.lift_off_position = self.lift_off_position.copy()
-        copied.touch_down_position = self.touch_down_position.copy()
-        copied.lift_off_velocity = self.lift_off_velocity.copy()
-        return copied
-
-
-@dataclasses.dataclass
-class GaitRhythm:
-    """The gait rhythm: the Gait Scheduler's output, never changed once output (readers
-    share it; the scheduler edits a ``copy()``).
-
-    Attributes:
-        time: when it was computed [s].
-        phase: periodic gait phase in [0, 1).
-        period, duty: the gait period [s] and duty in force.
-        legs: leg name -> LegRhythm, in the robot's leg order.
-        clamped_footholds: footholds pulled back into the leg workspace so far.
-        lift_offs: lift-off events so far.
-        touch_downs: touch-down events so far.
-        refused_lifts: lifts refused because too few legs would have stayed down.
-    """
-
-    time: float = 0.0
-    phase: float = 0.0
-    period: float = 0.7
-    duty: float = 0.5
-    legs: dict[str, LegRhythm] = dataclasses.field(default_factory=dict)
-    clamped_footholds: int = 0
-    lift_offs: int = 0
-    touch_downs: int = 0
-    refused_lifts: int = 0
-    resets: float = 0.0
-    """The estimator resets the footholds were last taken again at."""
-
-    def copy(self) -> GaitRhythm:
-        """A copy to edit (the scheduler's, once per tick)."""
-        copied = copy.copy(self)
-        copied.legs = {leg: rhythm.copy() for leg, rhythm in self.legs.items()}
-        return copied
-
-    def __deepcopy__(self, memo) -> GaitRhythm:
-        # A rhythm is never changed once the scheduler has stored it (it edits a copy),
-        # so the contexts Drake copies every tick may share it: a real deep copy here
-        # was a tenth of the controller's time.
-        return self
-
-    def stance_mask(self, leg_names) -> np.ndarray:
-        return np.array([not self.legs[leg].swinging for leg in leg_names])
 
 
 class GaitScheduler(TimedLeafSystem):

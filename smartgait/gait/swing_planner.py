@@ -6,8 +6,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, ValueProducer
 
-from smartgait.gait.scheduler import GaitRhythm, LegRhythm
-from smartgait.gait.swing_trajectories import SWING_FAMILIES, swing_reference
+from smartgait.messages import GaitRhythm, LegRhythm
+from smartgait.swing.baseline_curves import SWING_FAMILIES, swing_reference
 from smartgait.swing.bezier import TwoSegmentBezier
 from smartgait.timing import TimedLeafSystem
 
@@ -56,7 +56,7 @@ class SwingPlanner(TimedLeafSystem):
     velocity at lift-off, the swing time and the duty, mapped from the LCS to the WCS
     (paper eq. 10, see library_swing_reference); a swing outside the library falls back
     to the cycloid and raises its ``library_fallback`` flag. ``cycloid`` and
-    ``polynomial``: the baseline families, defined in the WCS (swing_trajectories). A
+    ``polynomial``: the baseline families, defined in the WCS (smartgait.swing.baseline_curves). A
     stance leg's reference is its foothold, at rest. Legs in the robot's order.
 
     ::

@@ -1,3 +1,4 @@
-"""The real robot: the link protocol, the controller's end of the link (with its
-watchdog), the robot-side bridge around the simulated robot, remote velocity commands
-and the keyboard teleop. The hardware station itself is smartgait.station."""
+"""The real robot's link: the protocol (docs/hardware_protocol.md), the controller's end
+of the link with its watchdog (RobotLink), remote velocity commands and the keyboard
+teleop. The hardware station is in smartgait.station; the simulated robot behind the
+link (smartgait-bridge) in smartgait.runs.bridge."""

@@ -40,7 +40,7 @@ class RemoteCommandReceiver(TimedLeafSystem):
                            +-----------------------+--> command_status (4)
 
     ``open`` binds the socket (else the first update does) and ``close`` releases it
-    (``smartgait.walking.remote_commands`` does both around a run).
+    (``smartgait.runs.execution.remote_commands`` does both around a run).
     """
 
     def __init__(

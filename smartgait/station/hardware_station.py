@@ -20,9 +20,9 @@ from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder
 
 from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
 from smartgait.joint_command import PD_BLOCKS
+from smartgait.messages import STATION_STATUS_FIELDS, StationPorts
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Scenario, validate_scenario
-from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
 from smartgait.timing import TimedLeafSystem
 
 READ_AHEAD = 0.05

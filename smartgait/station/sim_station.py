@@ -22,6 +22,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.systems.sensors import Accelerometer, Gyroscope
 
+from smartgait.messages import STATION_STATUS_FIELDS, StationPorts
 from smartgait.robot.description import (
     RobotDescription,
     add_robot_to_plant,
@@ -35,7 +36,6 @@ from smartgait.station.disturbances import DisturbanceInjector
 from smartgait.station.drives import JointDrives
 from smartgait.station.imu import ImuOrientation
 from smartgait.station.link_faults import SimulatedLinkFaults
-from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
 from smartgait.station.terrain import add_terrain
 
 

@@ -40,8 +40,8 @@ from pydrake.solvers import (
     SolverOptions,
 )
 
-from smartgait.gait.swing_trajectories import swing_reference
 from smartgait.robot.description import RobotDescription
+from smartgait.swing.baseline_curves import swing_reference
 from smartgait.swing.bezier import NUM_NODES, weights, weights_at_junction
 from smartgait.swing.leg_dynamics import SwingLegDynamics, solve3
 
@@ -173,7 +173,7 @@ class SwingCost:
 def baseline_curve(cost: SwingCost, kind: str):
     """A baseline (cycloid or polynomial) swing with the problem's end conditions, LCS.
 
-    The families are defined at rest at both ends in the WCS (swing_trajectories); the
+    The families are defined at rest at both ends in the WCS (smartgait.swing.baseline_curves); the
     body moves at v, so in the LCS the curve is the WCS one minus the body's travel,
     and its end velocities are -v, as eq. (8) asks."""
     T, v_d = cost.problem.swing_time, cost.end_velocity

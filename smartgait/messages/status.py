@@ -1,4 +1,4 @@
-"""The vectors that cross module boundaries, by name (Drake ``namedview``).
+"""The status vectors of the controller systems, by name (Drake ``namedview``).
 
 A system that outputs one of these builds it with the view, and a system (or a metric,
 or a test) that reads it reads the fields by name, never by index: ``WbcStatus(x).solved``,
@@ -69,3 +69,9 @@ def column(samples, view, field: str):
     """One field of a logged vector by name: ``samples`` is (time, entries), e.g. a
     logger's data transposed; ``view`` the vector's namedview."""
     return samples[:, view.get_fields().index(field)]
+
+
+def columns(samples, view, fields):
+    """Several fields of a logged vector by name, as (time, len(fields)) columns."""
+    names = view.get_fields()
+    return samples[:, [names.index(field) for field in fields]]

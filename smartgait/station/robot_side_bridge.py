@@ -1,38 +1,24 @@
-"""smartgait-bridge: the simulated LittleStrong behind the robot link, in its own process.
+"""The robot's side of the link around a sim station: the system smartgait-bridge runs.
 
-It plays the robot's side of docs/hardware_protocol.md: the sim station steps in real time
-(or at ``hardware.real_time_rate``), its measurements go out as state messages, and the
-newest joint command is applied as the robot's drivers would (torque, joint PD or
-damping, saturated at the peak torque). Faults can be injected into the state stream:
-dropped messages, delay, a frozen stream, garbage and NaN messages. At the end it writes
-the run's ground-truth metrics and what it saw of the link (loop latency, jitter,
-commands by mode, the damping latency after a freeze).
-
-    smartgait-bridge --scenario diagrams/scenarios/hardware_walk.yaml --metrics out/b.json
-    smartgait-bridge --drop 0.05 --freeze-at 2.0 --freeze-duration 0.2 --duration 6
-
-Like a real robot's drives, the bridge applies damping when no command came for
-``hardware.robot_command_timeout``. Until the first command arrives the simulated robot
-waits at its initial pose with its clock stopped (a real robot is at rest too), so the
-controller's start-up does not count against the robot.
+It plays the robot's end of docs/hardware_protocol.md: the station's measurements go out
+as state messages, and the newest joint command is applied as the robot's drivers would
+(torque, joint PD or damping, saturated at the peak torque). Faults can be injected into
+the state stream: dropped messages, delay, a frozen stream, garbage and NaN messages.
+``smartgait.runs.bridge`` runs it (its command line is ``smartgait-bridge``).
 """
 
 from __future__ import annotations
 
-import argparse
 import collections
 import dataclasses
 import math
-import signal
-import sys
 import time
-from pathlib import Path
 
 import msgpack
 import numpy as np
 import zmq
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
 from smartgait.hardware.protocol import (
     DAMPING,
@@ -47,9 +33,7 @@ from smartgait.hardware.protocol import (
 )
 from smartgait.joint_command import drive_torque
 from smartgait.robot.description import RobotDescription
-from smartgait.scenario import HardwareConfig, Scenario
-from smartgait.station import MakeStation, StationPorts
-from smartgait.visualization.replay import MeshcatReplay
+from smartgait.scenario import HardwareConfig
 
 STATE_RATE = 500.0
 """State messages per robot-clock second (the EtherCAT master's publish rate)."""
@@ -319,235 +303,3 @@ class RobotSideBridge(LeafSystem):
 
     def command_state_index(self):
         return self._command
-
-
-def _percentiles(values, scale=1e3) -> dict:
-    if not values:
-        return {"count": 0, "median": None, "p99": None, "max": None}
-    array = np.asarray(values) * scale
-    return {
-        "count": len(values),
-        "median": float(np.median(array)),
-        "p99": float(np.percentile(array, 99)),
-        "max": float(array.max()),
-    }
-
-
-def link_metrics(log: LinkLog, config: HardwareConfig, control_period: float) -> dict:
-    """The link figures (milliseconds, wall clock); jitter against ``control_period``
-    (robot clock)."""
-    period = control_period / config.real_time_rate
-    jitter = [abs(dt - period) for dt in log.command_intervals]
-    freeze = log.first_damping_after_freeze
-    return {
-        "real_time_rate": config.real_time_rate,
-        "loop_latency_ms": _percentiles(log.latencies),
-        "command_interval_ms": _percentiles(log.command_intervals),
-        "command_jitter_ms": _percentiles(jitter),
-        "commands_by_mode": dict(log.commands_by_mode),
-        "commands_rejected": log.commands_rejected,
-        "robot_side_damping_ticks": log.robot_side_damping_ticks,
-        "states_sent": log.states_sent,
-        "states_dropped": log.states_dropped,
-        "garbage_sent": log.garbage_sent,
-        "nan_sent": log.nan_sent,
-        "freeze_started_s": log.freeze_started_robot,
-        "damping_after_freeze_wall_ms": None if freeze is None else 1e3 * freeze[0],
-        "damping_after_freeze_robot_ms": None if freeze is None else 1e3 * freeze[1],
-    }
-
-
-def run_bridge(
-    scenario: Scenario,
-    faults: FaultInjection,
-    duration: float,
-    window_start: float | None = None,
-    wait_for_controller: bool = True,
-    stop=None,
-    replay_path: Path | None = None,
-) -> dict:
-    """Runs the simulated robot behind the link for ``duration`` robot-clock seconds (or
-    until ``stop()`` is true) and returns its metrics over that time; it then stays up a
-    little longer (``max_clock_lag + state_timeout``) for a controller that lags."""
-    from pydrake.systems.analysis import Simulator
-
-    from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
-    from smartgait.simulation import make_simulator
-
-    config = scenario.hardware
-    robot = RobotDescription.load(scenario.robot)
-    ports = StationPorts(robot.name)
-    context = zmq.Context()
-    state_socket = context.socket(zmq.PUB)
-    state_socket.setsockopt(zmq.SNDHWM, 100)
-    state_socket.setsockopt(zmq.LINGER, 0)
-    state_socket.bind(config.state_endpoint)
-    command_socket = context.socket(zmq.SUB)
-    command_socket.setsockopt(zmq.SUBSCRIBE, b"")
-    command_socket.setsockopt(zmq.LINGER, 0)
-    command_socket.bind(config.command_endpoint)
-    try:
-        builder = DiagramBuilder()
-        replay = MeshcatReplay() if replay_path else None
-        station = builder.AddNamedSystem(
-            "station", MakeStation(scenario, meshcat=replay.meshcat if replay else None)
-        )
-        bridge = builder.AddSystem(
-            RobotSideBridge(robot, config, faults, state_socket, command_socket)
-        )
-        for name, port in bridge._inputs.items():
-            builder.Connect(station.GetOutputPort(getattr(ports, name)), port)
-        builder.Connect(
-            bridge.get_output_port(), station.GetInputPort(ports.joint_torque_commanded)
-        )
-        loggers = RunLoggers.add(builder, station, ports, 0.002)
-        diagram = builder.Build()
-        simulator: Simulator = make_simulator(diagram, scenario)
-        root = simulator.get_mutable_context()
-        bridge_context = bridge.GetMyMutableContextFromRoot(root)
-        wall_start = time.perf_counter()
-        simulator.set_target_realtime_rate(config.real_time_rate)
-        if replay:
-            replay.start()
-        # Initialized before the wait, so the robot's clock starts the moment the first
-        # command arrives (the controller measures its lag from then).
-        simulator.Initialize()
-        if wait_for_controller:
-            # The robot waits at rest, its clock stopped, publishing its state.
-            while (stop is None or not stop()) and time.perf_counter() - wall_start < 600:
-                first = bridge.take_commands(0.0, (None, -math.inf))
-                if first[0] is not None:
-                    bridge_context.get_mutable_abstract_state(
-                        bridge.command_state_index()
-                    ).set_value(first)
-                    break
-                bridge.publish_state(bridge_context)
-                time.sleep(1.0 / STATE_RATE)
-        simulator.ResetStatistics()
-        wall_start = time.perf_counter()
-        step = 0.05
-
-        def advance_to(end):
-            while root.get_time() < end - 1e-9 and (stop is None or not stop()):
-                simulator.AdvanceTo(min(root.get_time() + step, end))
-
-        advance_to(duration)
-        wall = time.perf_counter() - wall_start
-        # A real robot does not vanish when a controller's run ends: stay up for as long
-        # as a controller within its limits may lag behind (max_clock_lag) plus
-        # state_timeout, so its last ticks still see a live robot. Not in the metrics.
-        advance_to(duration + config.max_clock_lag + config.state_timeout)
-        if replay:
-            replay.write(replay_path)
-    finally:
-        state_socket.close()
-        command_socket.close()
-        context.term()
-    record = RunRecord.from_loggers(loggers, diagram, root).until(duration)
-    plant = station.GetSubsystemByName("plant")
-    start = window_start if window_start is not None else 0.0
-    start = min(start, max(float(record.time[-1]) - 0.002, 0.0))
-    metrics = compute_metrics(robot, plant, record, window_start=start, wall_time_s=wall)
-    metrics["link"] = link_metrics(bridge.log, config, 1.0 / scenario.controller.rate)
-    metrics["faults"] = dataclasses.asdict(faults)
-    return metrics
-
-
-def bridge_command(
-    metrics: Path, scenario_text: str, scenario_file: Path | None = None, *args: str
-) -> list[str]:
-    """The command line that starts smartgait-bridge with this interpreter, writing its
-    metrics to ``metrics`` (for tests and benchmarks that run it beside a controller)."""
-    command = [sys.executable, "-m", "smartgait.hardware.bridge", "--scenario-text", scenario_text]
-    if scenario_file is not None:
-        command += ["--scenario", str(scenario_file)]
-    return [*command, "--metrics", str(metrics), *args]
-
-
-def _times(text: str) -> tuple[float, ...]:
-    return tuple(float(v) for v in text.split(",") if v.strip())
-
-
-def make_parser() -> argparse.ArgumentParser:
-    from smartgait.cli import make_argument_parser
-
-    parser = make_argument_parser(__doc__.splitlines()[0], None)
-    parser.add_argument("--duration", type=float, help="robot-clock seconds (default: scenario)")
-    parser.add_argument(
-        "--window-start", type=float, help="metrics from this robot time on [s] (default 0)"
-    )
-    parser.add_argument(
-        "--real-time-rate", type=float, help="robot clock / wall clock (default: scenario)"
-    )
-    parser.add_argument("--drop", type=float, default=0.0, help="share of states dropped")
-    parser.add_argument("--delay", type=float, default=0.0, help="added state delay [s]")
-    parser.add_argument("--freeze-at", type=float, default=math.inf, help="freeze time [s]")
-    parser.add_argument("--freeze-duration", type=float, default=0.0, help="[s]")
-    parser.add_argument("--garbage-at", type=_times, default=(), help="times, comma separated")
-    parser.add_argument("--nan-at", type=_times, default=(), help="times, comma separated")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the drops")
-    parser.add_argument(
-        "--no-wait",
-        action="store_true",
-        help="start the robot's clock at once instead of at the first command",
-    )
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    from smartgait.cli import scenario_from_args, write_outputs
-
-    args = make_parser().parse_args(argv)
-    scenario = scenario_from_args(args)
-    if args.real_time_rate is not None:
-        scenario.hardware.real_time_rate = args.real_time_rate
-    try:
-        faults = FaultInjection(
-            drop_fraction=args.drop,
-            delay=args.delay,
-            freeze_at=args.freeze_at,
-            freeze_duration=args.freeze_duration,
-            garbage_at=args.garbage_at,
-            nan_at=args.nan_at,
-            seed=args.seed,
-        )
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    stopping = []
-    signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
-    print(
-        f"bridge: robot state on {scenario.hardware.state_endpoint}, commands on "
-        f"{scenario.hardware.command_endpoint}, clock at {scenario.hardware.real_time_rate}x "
-        "real time",
-        flush=True,
-    )
-    try:
-        metrics = run_bridge(
-            scenario,
-            faults,
-            args.duration or scenario.duration,
-            window_start=args.window_start,
-            wait_for_controller=not args.no_wait,
-            stop=lambda: bool(stopping),
-            replay_path=args.replay,
-        )
-    except KeyboardInterrupt:
-        return 130
-    link = metrics["link"]
-    latency = link["loop_latency_ms"]
-    print(
-        f"bridge: {metrics['sim_time_s']:.2f} s of robot time; fell: {metrics['fell']}; "
-        f"loop latency median {latency['median']} ms, p99 {latency['p99']} ms; commands "
-        f"{link['commands_by_mode']}",
-        flush=True,
-    )
-    write_outputs(args, metrics)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-
-
-__all__ = ["FaultInjection", "RobotSideBridge", "bridge_command", "run_bridge"]

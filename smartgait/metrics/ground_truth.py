@@ -1,4 +1,4 @@
-"""Run metrics: what a person checks after a run, as a JSON-ready dict.
+"""Ground-truth run metrics: what a person checks after a simulated run, as a JSON-ready dict.
 
 Keys are documented in the README ("Metrics"). All figures over an evaluation window
 ``[window_start, end]`` of the run, from the sim-only ground truth and the torques the

@@ -1,4 +1,4 @@
-"""Command-line plumbing shared by the diagram scripts in ``diagrams/``."""
+"""Command-line plumbing shared by the diagram scripts in ``diagrams/`` and smartgait-bridge."""
 
 from __future__ import annotations
 
@@ -6,6 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from smartgait.metrics import write_metrics
 from smartgait.scenario import Scenario, ScenarioError, load_scenario
 
 
@@ -48,8 +49,6 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
 
 def write_outputs(args: argparse.Namespace, metrics: dict) -> None:
     """Reports the replay and writes the metrics file, as the user asked on the command line."""
-    from smartgait.metrics import write_metrics
-
     if args.replay:
         print(f"wrote replay {args.replay}")
     if args.metrics:

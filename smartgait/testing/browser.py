@@ -4,7 +4,7 @@ they would see: a screenshot and every error the page printed or threw.
 It speaks the DevTools protocol over ``--remote-debugging-pipe`` (file descriptors 3 and
 4 of the browser), so it needs nothing but a Chromium binary.
 
-    python -m smartgait.visualization.browser out/stand.html --screenshot shot.png
+    python -m smartgait.testing.browser out/stand.html --screenshot shot.png
 """
 
 from __future__ import annotations

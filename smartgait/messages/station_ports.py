@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 
+from pydrake.common.containers import namedview
+
 STATION_STATUS_FIELDS = (
     "state_age",
     "states_received",
@@ -25,6 +27,9 @@ the newest state's age [s], counts of states received, rejected as malformed and
 (sequence gaps), of commands sent and rejected (NaN, beyond a limit), of damping commands
 sent, of faults begun and of robot restarts (its sequence began again), and how far the
 controller's clock is behind the robot's [s]."""
+
+StationStatus = namedview("StationStatus", STATION_STATUS_FIELDS)
+"""The ``station_status`` vector by name: ``StationStatus(x).clock_lag``."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,182 @@
+"""The walking controller: every online system of the framework in one Diagram.
+
+``smartgait.runs`` wires it to a station (simulated or the real robot's) and runs it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from smartgait.control.body_planner import BodyTrajectoryPlanner
+from smartgait.control.commands import VelocityCommandSource
+from smartgait.control.standup import StandUpController
+from smartgait.control.supervisor import Supervisor
+from smartgait.control.wbc import WholeBodyController
+from smartgait.cycle.period_duty_schedule import PeriodDutySchedule
+from smartgait.cycle.table import PeriodDutyTable
+from smartgait.estimation.state_estimator import StateEstimator
+from smartgait.gait.rhythm_vector import RhythmToVector
+from smartgait.gait.scheduler import GaitScheduler
+from smartgait.gait.swing_planner import OPTIMIZED, SwingPlanner
+from smartgait.hardware.remote_command import RemoteCommandReceiver
+from smartgait.messages import StationPorts
+from smartgait.robot.description import RobotDescription
+from smartgait.scenario import Scenario
+from smartgait.swing.library import SwingLibrary
+
+
+def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
+    """The controller Diagram, with the station's port names (it sees nothing else of the
+    station, so the sim and the hardware station take it alike).
+
+    ::
+
+                 +---------------------------- controller ----------------------------+
+                 | command_source --> body_planner ------------------------+          |
+                 |        +----> period_duty_schedule (table) or fixed     |          |
+                 |        |                  | T, duty                     v          |
+      joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+   |
+      imu_*   -->|        ^                  |  rhythm     (swing library)        |   |
+                 |        +------------------+                                    v   |
+                 | standup_controller ----------------------------------> supervisor  |--> torque
+      fault  --->|   (the one mode machine: stand-up, WBC or damping; gates walking)  |
+                 +--------------------------------------------------------------------+
+
+    The supervisor (smartgait.control.supervisor) decides who drives the joints and
+    when walking may start: it gates the command source (``enable``), the scheduler
+    (``stand``), the WBC (``active``), restarts the stand-up and resets the estimator
+    (whose ``resets`` re-anchor the body planner and scheduler).
+
+    Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
+    ``imu_orientation_measured``, ``imu_angular_velocity_measured``,
+    ``imu_linear_acceleration_measured``, ``station_fault``; outputs
+    ``{robot}.joint_torque_commanded``, ``{robot}.joint_pd_commanded``, ``command``,
+    ``command_fresh``,
+    ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status`` (WbcStatus),
+    ``library_fallback``, ``standup_status`` (StandUpStatus), ``supervisor_status``
+    (SupervisorStatus).
+    """
+    ports = StationPorts(robot.name)
+    period = 1.0 / scenario.controller.rate
+    gait = scenario.gait
+    builder = DiagramBuilder()
+    if scenario.command.kind == "remote":
+        command = builder.AddSystem(
+            RemoteCommandReceiver(scenario.command, scenario.hardware, period)
+        )
+    else:
+        command = builder.AddSystem(
+            VelocityCommandSource(scenario.command, scenario.duration, period, scenario.random_seed)
+        )
+    estimator = builder.AddSystem(StateEstimator(robot, period))
+    offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
+    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period))
+    library = None
+    if gait.swing_trajectory == OPTIMIZED or gait.period_duty == "table":
+        library = SwingLibrary.load(robot, gait.swing_library or None)
+    swing = builder.AddSystem(
+        SwingPlanner(robot.leg_names, gait.swing_trajectory, gait.step_height, library)
+    )
+    body_planner = builder.AddSystem(
+        BodyTrajectoryPlanner(
+            robot.params.standing.body_height, scenario.controller.max_position_error, period
+        )
+    )
+    wbc = builder.AddSystem(
+        WholeBodyController(robot, scenario.controller, scenario.terrain.friction)
+    )
+    standup = builder.AddSystem(StandUpController(robot))
+    supervisor = builder.AddSystem(
+        Supervisor(robot.effort_limits, period, scenario.safety, scenario.hardware.damping_gain)
+    )
+    if gait.period_duty == "table":
+        table = PeriodDutyTable.load(robot, gait.period_duty_table or None, library)
+        period_duty = builder.AddSystem(PeriodDutySchedule(robot, table))
+        builder.Connect(command.GetOutputPort("command"), period_duty.GetInputPort("command"))
+        builder.Connect(command.GetOutputPort("target"), period_duty.GetInputPort("target"))
+        period_duty_port = period_duty.GetOutputPort("period_duty")
+    else:
+        period_duty = builder.AddNamedSystem(
+            "period_duty", ConstantVectorSource(np.array([gait.period, gait.duty]))
+        )
+        period_duty_port = period_duty.get_output_port()
+    n_legs = len(robot.leg_names)
+    no_lifts = builder.AddNamedSystem("no_lift_requests", ConstantVectorSource(np.zeros(n_legs)))
+    rhythm_vector = builder.AddSystem(RhythmToVector(robot.leg_names))
+
+    def export_input(name, *destinations):
+        port = builder.ExportInput(destinations[0], name)
+        for destination in destinations[1:]:
+            builder.ConnectInput(port, destination)
+
+    export_input(
+        ports.joint_position_measured,
+        estimator.GetInputPort("joint_position"),
+        scheduler.GetInputPort("joint_position"),
+        wbc.GetInputPort("joint_position"),
+        standup.GetInputPort("joint_position_measured"),
+    )
+    export_input(
+        ports.joint_velocity_measured,
+        estimator.GetInputPort("joint_velocity"),
+        wbc.GetInputPort("joint_velocity"),
+        standup.GetInputPort("joint_velocity_measured"),
+    )
+    export_input(ports.station_fault, supervisor.GetInputPort("station_fault"))
+    export_input(ports.imu_orientation_measured, estimator.GetInputPort("imu_orientation"))
+    export_input(
+        ports.imu_angular_velocity_measured,
+        estimator.GetInputPort("imu_angular_velocity"),
+        supervisor.GetInputPort("imu_angular_velocity"),
+    )
+    export_input(ports.imu_linear_acceleration_measured, estimator.GetInputPort("imu_acceleration"))
+
+    body_state = estimator.GetOutputPort("body_state")
+    rhythm = scheduler.GetOutputPort("rhythm")
+    for system in (scheduler, body_planner, wbc):
+        builder.Connect(body_state, system.GetInputPort("body_state"))
+    for system in (estimator, swing, wbc, rhythm_vector):
+        builder.Connect(rhythm, system.GetInputPort("rhythm"))
+    builder.Connect(command.GetOutputPort("command"), scheduler.GetInputPort("command"))
+    builder.Connect(command.GetOutputPort("command"), body_planner.GetInputPort("command"))
+    builder.Connect(period_duty_port, scheduler.GetInputPort("period_duty"))
+    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("lift_request"))
+    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
+    builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
+    builder.Connect(swing.GetOutputPort("foot_reference"), wbc.GetInputPort("foot_reference"))
+    for source, name in (
+        (wbc.GetOutputPort("joint_torque_commanded"), "wbc_torque"),
+        (wbc.GetOutputPort("status"), "wbc_status"),
+        (standup.GetOutputPort("joint_torque_commanded"), "standup_torque"),
+        (standup.GetOutputPort("joint_pd_commanded"), "standup_pd"),
+        (standup.GetOutputPort("status"), "standup_status"),
+        (command.GetOutputPort("command_fresh"), "command_fresh"),
+    ):
+        builder.Connect(source, supervisor.GetInputPort(name))
+    builder.Connect(supervisor.GetOutputPort("walk_enable"), command.GetInputPort("enable"))
+    builder.Connect(supervisor.GetOutputPort("stand"), scheduler.GetInputPort("stand"))
+    builder.Connect(supervisor.GetOutputPort("wbc_active"), wbc.GetInputPort("active"))
+    builder.Connect(supervisor.GetOutputPort("walking_reset"), estimator.GetInputPort("reset"))
+    resets = estimator.GetOutputPort("resets")
+    builder.Connect(resets, body_planner.GetInputPort("reset"))
+    builder.Connect(resets, scheduler.GetInputPort("reset"))
+    builder.Connect(supervisor.GetOutputPort("standup_restart"), standup.GetInputPort("restart"))
+    builder.Connect(supervisor.GetOutputPort("standup_active"), standup.GetInputPort("active"))
+    builder.ExportOutput(
+        supervisor.GetOutputPort("joint_torque_commanded"), ports.joint_torque_commanded
+    )
+    builder.ExportOutput(supervisor.GetOutputPort("joint_pd_commanded"), ports.joint_pd_commanded)
+    builder.ExportOutput(supervisor.GetOutputPort("status"), "supervisor_status")
+    builder.ExportOutput(command.GetOutputPort("command_fresh"), "command_fresh")
+    builder.ExportOutput(command.GetOutputPort("command"), "command")
+    builder.ExportOutput(body_state, "body_state_estimate")
+    builder.ExportOutput(rhythm, "rhythm")
+    builder.ExportOutput(rhythm_vector.get_output_port(), "rhythm_vector")
+    builder.ExportOutput(wbc.GetOutputPort("status"), "wbc_status")
+    builder.ExportOutput(swing.GetOutputPort("library_fallback"), "library_fallback")
+    builder.ExportOutput(standup.GetOutputPort("status"), "standup_status")
+    diagram = builder.Build()
+    diagram.set_name("controller")
+    return diagram

@@ -1,0 +1,75 @@
+"""The walking job: stand up, then walk the scenario's velocity command, in simulation
+(:func:`run_walk`) or on the robot (:func:`run_walk_on_hardware`). ``diagrams/walk.py``
+is the command line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from smartgait.metrics import RunRecord
+from smartgait.metrics.walk import Phases, controller_side_metrics, simulated_walk_metrics
+from smartgait.runs.assembly import build_run_diagram
+from smartgait.runs.execution import read_logs, run
+from smartgait.scenario import Scenario
+from smartgait.visualization.replay import MeshcatReplay
+
+
+@dataclasses.dataclass
+class WalkRun:
+    """A simulated walk."""
+
+    metrics: dict
+    record: RunRecord
+    """The ground truth, sampled."""
+    phases: Phases
+    logs: dict
+    """name -> (times, samples) of the controller's logged outputs (CONTROLLER_LOGS)."""
+
+    @property
+    def walk_start(self) -> float:
+        """When walking began (simulation time, s)."""
+        if self.phases.walk_start is None:
+            raise RuntimeError("the robot never started walking: " + str(self.metrics["safety"]))
+        return self.phases.walk_start
+
+
+@dataclasses.dataclass
+class HardwareWalkRun:
+    """A walk on the robot (or smartgait-bridge)."""
+
+    metrics: dict
+    """The controller side's figures: safety mode, link, estimated velocity, QP failures."""
+    logs: dict
+    """name -> (times, samples): CONTROLLER_LOGS, station_fault, station_status."""
+    phases: Phases
+
+
+def run_walk(
+    scenario: Scenario, replay_path: Path | None = None, settle_time: float | None = None
+) -> WalkRun:
+    """Simulates the walk; metrics cover the time from ``settle_time`` after walking
+    starts (default: once the command has had time to reach its first target)."""
+    replay = MeshcatReplay() if replay_path else None
+    built = build_run_diagram(scenario, "walking", meshcat=replay.meshcat if replay else None)
+    simulator, wall = run(built, scenario, replay, replay_path)
+    context = simulator.get_context()
+    record = RunRecord.from_loggers(built.ground_truth, built.diagram, context)
+    logs = read_logs(built.loggers, context)
+    plant = built.station.GetSubsystemByName("plant")
+    metrics, phases = simulated_walk_metrics(
+        built.robot, plant, record, logs, scenario, wall, settle_time
+    )
+    return WalkRun(metrics, record, phases, logs)
+
+
+def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
+    """Runs the walk against the robot at ``scenario.hardware`` for ``scenario.duration``
+    (robot-clock seconds)."""
+    built = build_run_diagram(scenario, "walking", hardware=True)
+    simulator, wall = run(built, scenario)
+    logs = read_logs(built.loggers, simulator.get_context())
+    fault_log = [record.as_dict() for record in built.station.link.fault_log()]
+    metrics, phases = controller_side_metrics(logs, scenario, wall, fault_log)
+    return HardwareWalkRun(metrics, logs, phases)
