@@ -35,7 +35,7 @@ from smartgait.scenario import load_scenario  # noqa: E402
 from smartgait.visualization.gait_plot import stance_intervals  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
-FIXED = "gait: {period_duty: fixed, period: 0.7, duty: 0.52}"
+FIXED = "gait: {period_duty: !Fixed {period: 0.7, duty: 0.52}}"
 
 
 def walk_metrics(run) -> dict:

@@ -34,8 +34,9 @@ SPEED = 0.3
 
 def plot(robot, scenario, directory: Path) -> list[Path]:
     gait = scenario.gait
-    swing_time = (1 - gait.duty) * gait.period
-    data = curves_for_plot(robot, LEG, SPEED, swing_time, gait.duty * gait.period, gait.step_height)
+    period, duty = gait.period_duty.period, gait.period_duty.duty  # a !Fixed pair
+    swing_time = (1 - duty) * period
+    data = curves_for_plot(robot, LEG, SPEED, swing_time, duty * period, gait.step_height)
     directory.mkdir(parents=True, exist_ok=True)
     fig = plt.figure(figsize=(7, 5))
     ax = fig.add_subplot(projection="3d")
@@ -86,7 +87,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     robot = RobotDescription.load(base.robot)
     gait = base.gait
-    swing_time, stance_time = (1 - gait.duty) * gait.period, gait.duty * gait.period
+    period, duty = gait.period_duty.period, gait.period_duty.duty  # a !Fixed pair
+    swing_time, stance_time = (1 - duty) * period, duty * period
     offline = offline_comparison(robot, LEG, args.speeds, swing_time, stance_time, gait.step_height)
     figures = {
         "offline_by_speed": offline,
@@ -109,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         for kind in KINDS:
             scenario = load_scenario(
                 filename=SCENARIOS / "walk_forward.yaml",
-                text=f"duration: {args.duration}\ngait: {{swing_trajectory: {kind}}}",
+                text=f"duration: {args.duration}\ngait: {{swing_trajectory: !{kind.title()} {{}}}}",
             )
             run = run_walk(scenario)
             m = run.metrics

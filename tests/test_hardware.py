@@ -203,7 +203,7 @@ def publish_velocity(endpoint: str, velocity, until: float, stop: threading.Even
 def test_stale_remote_command_stops_the_robot(tmp_path):
     """Teleop sends 0.3 m/s, then goes silent: the command goes stale (0.5 s robot time)
     and the robot comes to a stop, standing."""
-    text = loopback_hardware_text() + "\ncommand: {kind: remote}\nduration: 6.0"
+    text = loopback_hardware_text() + "\ncommand: !Remote {}\nduration: 6.0"
     scenario = load_scenario(WALK, text=text)
     stop = threading.Event()
     rate = scenario.hardware.real_time_rate

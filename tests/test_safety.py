@@ -19,11 +19,12 @@ from smartgait.hardware.protocol import (
     encode_velocity_command,
 )
 from smartgait.hardware.remote_command import RemoteCommandReceiver
-from smartgait.scenario import CommandConfig, HardwareConfig
+from smartgait.scenario import HardwareConfig, Remote
 from smartgait.testing.endpoints import loopback_endpoints
 
 N = 18
 PERIOD = 0.002
+SAFE_DAMPING = 2.5  # [N m s/rad], as LittleStrong's actuator.safe_damping
 
 
 def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
@@ -37,7 +38,7 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
     limits = np.full(N, 10.0)
     names = tuple(f"j{i}" for i in range(N))
     try:
-        with RobotLink(config, N, limits, PERIOD, names) as link:
+        with RobotLink(config, N, limits, PERIOD, names, safe_damping=SAFE_DAMPING) as link:
             state = RobotState(1, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
             deadline = time.monotonic() + 5.0
             while link.snapshot().state is None and time.monotonic() < deadline:
@@ -99,7 +100,7 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
 
 def test_remote_commands_are_validated_and_go_stale():
     config = HardwareConfig(**loopback_endpoints(), remote_command_timeout=0.3)
-    receiver = RemoteCommandReceiver(CommandConfig(), config, period=PERIOD)
+    receiver = RemoteCommandReceiver(Remote(), config, period=PERIOD)
     simulator = Simulator(receiver)
     context = simulator.get_mutable_context()
     receiver.GetInputPort("enable").FixValue(context, [1.0])
@@ -160,7 +161,7 @@ def test_link_logs_every_fault_with_the_figure_that_tripped_it():
                 link.send_command(np.zeros(N), state.seq)
 
     try:
-        with RobotLink(config, N, np.full(N, 10.0), PERIOD) as link:
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
             run(0.3)
             assert link.fault_log() == []  # the link coming up is not a fault
             run(0.3, robot=False)  # no state for 0.3 s

@@ -5,7 +5,6 @@ from pathlib import Path
 import pytest
 
 from smartgait.scenario import ScenarioError, load_scenario
-from smartgait.station import MakeStation
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "diagrams" / "scenarios"
 
@@ -57,10 +56,57 @@ def test_bad_values_are_rejected_naming_the_field(text, message):
         load_scenario(text=text)
 
 
-def test_unknown_leg_is_rejected_by_the_station():
-    scenario = load_scenario(text="disturbances: {foot_drags: [{leg: XR}]}")
+def test_unknown_leg_is_rejected_at_load():
     with pytest.raises(ScenarioError, match=r"foot_drags\[0\].leg = 'XR': not a leg.*BR, BL"):
-        MakeStation(scenario)
+        load_scenario(text="disturbances: {foot_drags: [{leg: XR}]}")
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("command: {kind: stroll}", r"command.kind: .* `command: !Stroll \{segment_time: 2.5\}`"),
+        (
+            "command: {stroll_segment_time: 3}",
+            r"command.stroll_segment_time: write `command: !Stroll",
+        ),
+        ("command: {profile: []}", r"command.profile: write `command: !Profile \{segments"),
+        (
+            "gait: {period_duty: fixed}",
+            r"gait.period_duty = 'fixed': .* `period_duty: !Fixed \{\}`",
+        ),
+        ("gait: {period: 0.5}", r"gait.period: write `gait: \{period_duty: !Fixed"),
+        ("gait: {period_duty_table: t.json}", r"gait.period_duty_table: write .*!Table \{file"),
+        ("gait: {swing_trajectory: cycloid}", r"`swing_trajectory: !Cycloid \{\}`"),
+        ("gait: {swing_library: l.npz}", r"gait.swing_library: write .*!Optimized \{library"),
+        ("hardware: {damping_gain: 3}", r"hardware.damping_gain: .*actuator.safe_damping"),
+        ("command: !Walk {}", r"command: unknown variant !Walk \(one of !Constant, !Profile"),
+        ("command: !Profile {}", r"command.segments: a !Profile needs at least one segment"),
+        ("command: !Stroll {segment_time: 0}", r"command.segment_time = 0.0: must be > 0"),
+        ("gait: {period_duty: !Fixed {duty: 1.2}}", r"gait.period_duty.duty = 1.2: must be in"),
+        ("terrain: !Fixed {}", r"terrain: takes no tag \(!Fixed\)"),
+    ],
+)
+def test_old_spellings_and_bad_variants_name_the_new_spelling(text, message):
+    with pytest.raises(ScenarioError, match=message):
+        load_scenario(text=text)
+
+
+def test_variants_are_tags_and_an_untagged_layer_edits_the_variant_in_force(tmp_path):
+    from smartgait.scenario import Constant, Cycloid, Fixed, Stroll, Table
+
+    default = load_scenario()
+    assert isinstance(default.command, Constant) and isinstance(default.gait.period_duty, Table)
+    path = tmp_path / "s.yaml"
+    path.write_text(
+        "command: !Stroll {segment_time: 3.0, max_velocity: [0.5, 0.3, 0.6]}\n"
+        "gait: {period_duty: !Fixed {period: 0.5}, swing_trajectory: !Cycloid {}}\n"
+    )
+    scenario = load_scenario(filename=path, text="command: {segment_time: 4.0}")
+    assert scenario.command == Stroll(max_velocity=[0.5, 0.3, 0.6], segment_time=4.0)
+    assert scenario.gait.period_duty == Fixed(period=0.5, duty=0.55)
+    assert isinstance(scenario.gait.swing_trajectory, Cycloid)
+    switched = load_scenario(filename=path, text="command: !Constant {velocity: [0.2, 0, 0]}")
+    assert switched.command == Constant(velocity=[0.2, 0.0, 0.0])
 
 
 def test_missing_file_is_a_clear_error(tmp_path):

@@ -102,8 +102,8 @@ def test_speed_ramp_tracks_at_cruise_and_stops():
         ("command: {velocity: [.nan, 0, 0]}", r"command.velocity\[0\] \(vx\) = nan"),
         ("command: {velocity: [0, 0.9, 0]}", r"command.velocity\[1\] \(vy\) = 0.9: beyond"),
         (
-            "command: {kind: profile, profile: [{duration: 1, velocity: [0, 0, .inf]}]}",
-            r"command.profile\[0\].velocity\[2\] \(yaw rate\) = inf",
+            "command: !Profile {segments: [{duration: 1, velocity: [0, 0, .inf]}]}",
+            r"command.segments\[0\].velocity\[2\] \(yaw rate\) = inf",
         ),
     ],
 )
@@ -115,10 +115,10 @@ def test_bad_commands_are_rejected_naming_them(text, message):
 @pytest.mark.parametrize(
     "gait, speed",
     [
-        ("{pattern: tetrapod, period: 0.9, duty: 0.7}", 0.2),
+        ("{pattern: tetrapod, period_duty: !Fixed {period: 0.9, duty: 0.7}}", 0.2),
         (
             "{offsets: {BR: 0.0, MR: 0.1667, FR: 0.3333, BL: 0.5, ML: 0.6667, FL: 0.8333}, "
-            "period: 1.2, duty: 0.85}",
+            "period_duty: !Fixed {period: 1.2, duty: 0.85}}",
             0.15,
         ),
     ],

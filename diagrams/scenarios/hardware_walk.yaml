@@ -3,8 +3,6 @@
 # run on a robot clock at a fifth of the wall clock; on the robot, real_time_rate is 1.
 initial_pose: {kind: standing}
 duration: 5.3   # stance held at 0.6 s, walking from 1.3 s, then 4 s of walking
-command:
-  kind: constant
-  velocity: [0.3, 0.0, 0.0]
-gait: {pattern: tripod, period_duty: fixed, period: 0.7, duty: 0.55}
+command: !Constant {velocity: [0.3, 0.0, 0.0]}
+gait: {pattern: tripod, period_duty: !Fixed {period: 0.7, duty: 0.55}}
 hardware: {real_time_rate: 0.2}

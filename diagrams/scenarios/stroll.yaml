@@ -2,8 +2,7 @@
 initial_pose: {kind: lying}
 duration: 16.0
 random_seed: 3
-command:
-  kind: stroll
-  stroll_segment_time: 2.5
+command: !Stroll
+  segment_time: 2.5
   max_velocity: [0.5, 0.3, 0.6]
 gait: {pattern: tripod}   # period and duty from the module B table

@@ -1,7 +1,5 @@
 # Tripod walk backward at 0.3 m/s.
 initial_pose: {kind: standing}
 duration: 7.1   # 0.6 s stand-up, 0.5 s settle, then 6 s of walking
-command:
-  kind: constant
-  velocity: [-0.3, 0.0, 0.0]
-gait: {pattern: tripod, period_duty: fixed, period: 0.7, duty: 0.55}
+command: !Constant {velocity: [-0.3, 0.0, 0.0]}
+gait: {pattern: tripod, period_duty: !Fixed {period: 0.7, duty: 0.55}}

@@ -3,10 +3,9 @@
 # reach, so this walk uses 0.45 s (module B's table picks the period per speed).
 initial_pose: {kind: standing}
 duration: 7.5
-command:
-  kind: profile
+command: !Profile
   max_acceleration: [0.5, 0.5, 1.0]
-  profile:
+  segments:
     - {duration: 4.0, velocity: [0.8, 0.0, 0.0]}   # ramp (1.6 s) and cruise
     - {duration: 2.0, velocity: [0.0, 0.0, 0.0]}   # ramp down and rest
-gait: {pattern: tripod, period_duty: fixed, period: 0.45, duty: 0.55}
+gait: {pattern: tripod, period_duty: !Fixed {period: 0.45, duty: 0.55}}

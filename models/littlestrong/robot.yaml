@@ -57,6 +57,7 @@ actuator:
   rotor_inertia: 6.0e-5            # [kg m^2], reflected: gear_ratio^2 * rotor_inertia
   peak_torque: 45.0               # [N m] at the joint
   max_speed: 12.0                 # [rad/s] at the joint
+  safe_damping: 2.5               # [N m s/rad] the drives' damping mode: the safe command
 
 contact:
   friction: 0.8

@@ -5,24 +5,24 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import BasicVector
 
-from smartgait.scenario import CommandConfig, validate_velocity_command
+from smartgait.scenario import Command, Constant, Profile, Stroll, validate_velocity_command
 from smartgait.timing import TimedLeafSystem
 
 
-def command_targets(
-    config: CommandConfig, duration: float, seed: int
-) -> list[tuple[float, np.ndarray]]:
+def command_targets(config: Command, duration: float, seed: int) -> list[tuple[float, np.ndarray]]:
     """The command as (start time, target) pairs, times from the start of walking."""
-    if config.kind == "constant":
+    if isinstance(config, Constant):
         return [(0.0, np.asarray(config.velocity, float))]
-    if config.kind == "profile":
+    if isinstance(config, Profile):
         targets, t = [], 0.0
-        for segment in config.profile:
+        for segment in config.segments:
             targets.append((t, np.asarray(segment.velocity, float)))
             t += segment.duration
         targets.append((t, np.zeros(3)))  # a profile ends with a stop
         return targets
-    # stroll: seeded random targets within 60% of the limits, sometimes a pause.
+    if not isinstance(config, Stroll):
+        raise ValueError(f"command {config!r}: not a scripted command (a !Remote is received)")
+    # Seeded random targets within 60% of the limits, sometimes a pause.
     rng = np.random.default_rng(seed)
     limits = 0.6 * np.asarray(config.max_velocity, float)
     targets, t = [], 0.0
@@ -32,7 +32,7 @@ def command_targets(
         if rng.random() < 0.15:
             target[:] = 0.0
         targets.append((t, target))
-        t += config.stroll_segment_time
+        t += config.segment_time
     return targets
 
 
@@ -63,7 +63,7 @@ class VelocityCommandSource(TimedLeafSystem):
     always fresh (``command_fresh`` = 1, unlike the RemoteCommandReceiver's).
     """
 
-    def __init__(self, config: CommandConfig, duration: float, period: float, seed: int = 0):
+    def __init__(self, config: Command, duration: float, period: float, seed: int = 0):
         super().__init__()
         self.set_name("command_source")
         self._targets = command_targets(config, duration, seed)

@@ -19,11 +19,11 @@ from smartgait.cycle.table import PeriodDutyTable
 from smartgait.estimation.state_estimator import StateEstimator
 from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
-from smartgait.gait.swing_planner import OPTIMIZED, SwingPlanner
+from smartgait.gait.swing_planner import SwingPlanner
 from smartgait.hardware.remote_command import RemoteCommandReceiver
 from smartgait.messages import StationPorts
 from smartgait.robot.description import RobotDescription
-from smartgait.scenario import Scenario
+from smartgait.scenario import Optimized, Remote, Scenario, Table, variant_name
 from smartgait.swing.library import SwingLibrary
 
 
@@ -62,7 +62,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     period = 1.0 / scenario.controller.rate
     gait = scenario.gait
     builder = DiagramBuilder()
-    if scenario.command.kind == "remote":
+    if isinstance(scenario.command, Remote):
         command = builder.AddSystem(
             RemoteCommandReceiver(scenario.command, scenario.hardware, period)
         )
@@ -74,10 +74,16 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
     scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period))
     library = None
-    if gait.swing_trajectory == OPTIMIZED or gait.period_duty == "table":
-        library = SwingLibrary.load(robot, gait.swing_library or None)
+    if isinstance(gait.swing_trajectory, Optimized) or isinstance(gait.period_duty, Table):
+        # The table's walking costs come from the library's swings, so it needs it too.
+        library_file = (
+            gait.swing_trajectory.library if isinstance(gait.swing_trajectory, Optimized) else ""
+        )
+        library = SwingLibrary.load(robot, library_file or None)
     swing = builder.AddSystem(
-        SwingPlanner(robot.leg_names, gait.swing_trajectory, gait.step_height, library)
+        SwingPlanner(
+            robot.leg_names, variant_name(gait.swing_trajectory), gait.step_height, library
+        )
     )
     body_planner = builder.AddSystem(
         BodyTrajectoryPlanner(
@@ -89,17 +95,18 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     )
     standup = builder.AddSystem(StandUpController(robot))
     supervisor = builder.AddSystem(
-        Supervisor(robot.effort_limits, period, scenario.safety, scenario.hardware.damping_gain)
+        Supervisor(robot.effort_limits, period, scenario.safety, robot.params.safe_damping)
     )
-    if gait.period_duty == "table":
-        table = PeriodDutyTable.load(robot, gait.period_duty_table or None, library)
+    if isinstance(gait.period_duty, Table):
+        table = PeriodDutyTable.load(robot, gait.period_duty.file or None, library)
         period_duty = builder.AddSystem(PeriodDutySchedule(robot, table))
         builder.Connect(command.GetOutputPort("command"), period_duty.GetInputPort("command"))
         builder.Connect(command.GetOutputPort("target"), period_duty.GetInputPort("target"))
         period_duty_port = period_duty.GetOutputPort("period_duty")
     else:
         period_duty = builder.AddNamedSystem(
-            "period_duty", ConstantVectorSource(np.array([gait.period, gait.duty]))
+            "period_duty",
+            ConstantVectorSource(np.array([gait.period_duty.period, gait.period_duty.duty])),
         )
         period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import enum
+import math
 import sys
 import threading
 import time
@@ -153,7 +154,7 @@ class RobotLink:
 
     Use as a context manager, or call ``start`` and ``close``::
 
-        with RobotLink(config, num_joints, effort_limits, control_period) as link:
+        with RobotLink(config, n, limits, period, safe_damping=2.5) as link:
             state = link.wait_for_first_state()
             ...
             link.send_command(tau, state.seq)
@@ -166,7 +167,12 @@ class RobotLink:
         effort_limits: np.ndarray,
         control_period: float,
         joint_names: tuple[str, ...] | None = None,
+        *,
+        safe_damping: float,
     ):
+        if not (math.isfinite(safe_damping) and safe_damping > 0):
+            raise ValueError(f"safe_damping = {safe_damping}: must be > 0 [N m s/rad]")
+        self._safe_damping = float(safe_damping)
         self.config = config
         self._n = num_joints
         self._joint_names = tuple(joint_names or (f"joint {i}" for i in range(num_joints)))
@@ -501,7 +507,7 @@ class RobotLink:
                 zeros,
                 zeros,
                 zeros,
-                np.full(self._n, self.config.damping_gain),
+                np.full(self._n, self._safe_damping),
             )
             tau = zeros
         else:

@@ -9,7 +9,7 @@ import zmq
 from pydrake.systems.framework import BasicVector
 
 from smartgait.hardware.protocol import ProtocolError, decode_velocity_command
-from smartgait.scenario import CommandConfig, HardwareConfig, ScenarioError
+from smartgait.scenario import CommandLimits, HardwareConfig, ScenarioError
 from smartgait.scenario import validate_velocity_command as validate
 from smartgait.timing import TimedLeafSystem
 
@@ -45,7 +45,7 @@ class RemoteCommandReceiver(TimedLeafSystem):
 
     def __init__(
         self,
-        command: CommandConfig,
+        command: CommandLimits,
         hardware: HardwareConfig,
         period: float,
     ):

@@ -5,7 +5,7 @@
 Keys: w/s forward/back, a/d left/right, q/e turn left/right, space stop, x quit. Each key
 press steps the command by the step sizes; the command goes out 20 times a second as a
 ``velocity_command`` message (docs/hardware_protocol.md) to the controller's
-RemoteCommandReceiver (``command.kind: remote``). When this program stops, the messages
+RemoteCommandReceiver (``command: !Remote {}``). When this program stops, the messages
 stop, and the controller brings the robot to a stop after ``remote_command_timeout``.
 """
 

@@ -25,7 +25,7 @@ from smartgait.messages import (
     rhythm_vector_view,
 )
 from smartgait.metrics.ground_truth import RunRecord, compute_metrics
-from smartgait.scenario import Scenario
+from smartgait.scenario import Scenario, variant_name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,12 +64,18 @@ class Phases:
         return min(self.walk_start + settle_time, end)
 
 
-def default_settle_time(scenario: Scenario) -> float:
+def default_settle_time(scenario: Scenario, leg_names, logs: dict, phases: Phases) -> float:
     """How long after walking starts the metrics window opens: time for the command to
-    reach its first target, plus one gait period."""
-    first = np.abs(np.asarray(scenario.command.velocity, float))
+    reach its first target, plus one gait period (the one in force when walking began,
+    from the logged rhythm)."""
+    first = np.abs(scenario.command.first_target())
     ramp = float(np.max(first / np.asarray(scenario.command.max_acceleration, float)))
-    return ramp + scenario.gait.period
+    times, rhythm = logs["rhythm_vector"]
+    periods = column(rhythm, rhythm_vector_view(leg_names), "period")
+    start = phases.walk_start if phases.walk_start is not None else np.inf
+    walking = np.flatnonzero(times >= start)
+    period = float(periods[walking[0]]) if len(walking) else 0.0
+    return ramp + period
 
 
 def swing_mask(logs: dict, leg_names, samples: int | None = None) -> np.ndarray:
@@ -95,7 +101,7 @@ def simulated_walk_metrics(
     n = len(record.time)
     swinging = swing_mask(logs, robot.leg_names, n)
     if settle_time is None:
-        settle_time = default_settle_time(scenario)
+        settle_time = default_settle_time(scenario, robot.leg_names, logs, phases)
     window_start = phases.window_start(settle_time, float(record.time[-1]))
     window = record.time >= window_start
     mean_command = logs["command"][1][:n][window].mean(axis=0)
@@ -115,11 +121,11 @@ def simulated_walk_metrics(
     metrics["walk"] = {
         **phases_metrics(phases),
         "gait": "custom" if scenario.gait.offsets else scenario.gait.pattern,
-        "period_duty": scenario.gait.period_duty,
+        "period_duty": variant_name(scenario.gait.period_duty),
         # Period and duty in force while walking (the table's change with speed).
         "period_s": _range(column(rhythm, view, "period")[walking_samples]),
         "duty": _range(column(rhythm, view, "duty")[walking_samples]),
-        "swing_trajectory": scenario.gait.swing_trajectory,
+        "swing_trajectory": variant_name(scenario.gait.swing_trajectory),
         # Share of swinging samples that the swing library did not cover (cycloid used).
         "library_fallback_share": float(
             np.sum(logs["library_fallback"][1][:n] > 0.5) / max(np.sum(swinging), 1)
@@ -133,14 +139,15 @@ def simulated_walk_metrics(
 
 
 def controller_side_metrics(
-    logs: dict, scenario: Scenario, wall_time_s: float, fault_log: list
+    logs: dict, scenario: Scenario, leg_names, wall_time_s: float, fault_log: list
 ) -> tuple[dict, Phases]:
     """A walk's figures from what the controller side knows (a hardware run: no ground
     truth): phases, the estimated velocity over the window, safety, the station's link
     status and ``fault_log`` (FaultRecord.as_dict of each), WBC solves."""
     phases = Phases.from_logs(logs)
     times, estimate = logs["body_state_estimate"]
-    window = times >= phases.window_start(default_settle_time(scenario), times[-1])
+    settle_time = default_settle_time(scenario, leg_names, logs, phases)
+    window = times >= phases.window_start(settle_time, times[-1])
     _, station_status = logs["station_status"]
     lag = column(station_status, StationStatus, "clock_lag")
     metrics = {

@@ -14,6 +14,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from smartgait.joint_command import MAX_KD
+
 PARAMETER_FILE_NAME = "robot.yaml"
 
 
@@ -84,6 +86,9 @@ class RobotParameters:
     rotor_inertia: float
     peak_torque: float
     max_speed: float
+    safe_damping: float
+    """Joint damping of the drives' damping mode [N m s/rad]: the safe command the
+    controller, the link and the drives fall back to."""
     friction: float
     standing: StandingPose
     lying: LyingPose
@@ -123,6 +128,15 @@ def _vector(value, size: int, where: str) -> np.ndarray:
     if array.shape != (size,) or not np.all(np.isfinite(array)):
         raise ParameterError(f"{where} = {value!r}: must be {size} finite numbers")
     return array
+
+
+def _safe_damping(value) -> float:
+    kd = _positive(value, "actuator.safe_damping")
+    if kd > MAX_KD:
+        raise ParameterError(
+            f"actuator.safe_damping = {kd}: beyond the drives' damping limit MAX_KD = {MAX_KD}"
+        )
+    return kd
 
 
 def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
@@ -243,6 +257,7 @@ def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
         ),
         peak_torque=_positive(_get(actuator, "peak_torque", "actuator"), "actuator.peak_torque"),
         max_speed=_positive(_get(actuator, "max_speed", "actuator"), "actuator.max_speed"),
+        safe_damping=_safe_damping(_get(actuator, "safe_damping", "actuator")),
         friction=_positive(
             _get(_get(data, "contact", where), "friction", "contact"), "contact.friction"
         ),

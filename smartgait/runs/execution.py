@@ -47,7 +47,7 @@ def simulate(
 
 @contextlib.contextmanager
 def remote_commands(controller):
-    """Opens the walking controller's remote command socket (``command.kind: remote``)
+    """Opens the walking controller's remote command socket (``command: !Remote {}``)
     before a run, so a bad endpoint fails before the robot moves, and closes it after."""
     source = (
         controller.GetSubsystemByName("command_source")

@@ -71,5 +71,7 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
     simulator, wall = run(built, scenario)
     logs = read_logs(built.loggers, simulator.get_context())
     fault_log = [record.as_dict() for record in built.station.link.fault_log()]
-    metrics, phases = controller_side_metrics(logs, scenario, wall, fault_log)
+    metrics, phases = controller_side_metrics(
+        logs, scenario, built.robot.leg_names, wall, fault_log
+    )
     return HardwareWalkRun(metrics, logs, phases)

@@ -22,7 +22,7 @@ from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
 from smartgait.joint_command import PD_BLOCKS
 from smartgait.messages import STATION_STATUS_FIELDS, StationPorts
 from smartgait.robot.description import RobotDescription
-from smartgait.scenario import Scenario, validate_scenario
+from smartgait.scenario import Scenario
 from smartgait.timing import TimedLeafSystem
 
 READ_AHEAD = 0.05
@@ -185,12 +185,18 @@ class HardwareStation(Diagram):
     def __init__(self, scenario: Scenario):
         super().__init__()
         robot = RobotDescription.load(scenario.robot)
-        validate_scenario(scenario, leg_names=robot.leg_names)
         self.robot = robot
         self.config = scenario.hardware
         period = 1.0 / scenario.controller.rate
         n = robot.num_joints
-        self.link = RobotLink(scenario.hardware, n, robot.effort_limits, period, robot.joint_names)
+        self.link = RobotLink(
+            scenario.hardware,
+            n,
+            robot.effort_limits,
+            period,
+            robot.joint_names,
+            safe_damping=robot.params.safe_damping,
+        )
         ports = StationPorts(robot.name)
         builder = DiagramBuilder()
         receiver = builder.AddSystem(RobotStateReceiver(self.link, n, period))

@@ -129,6 +129,7 @@ class RobotSideBridge(LeafSystem):
         n = robot.num_joints
         self._n = n
         self._config = config
+        self._safe_damping = robot.params.safe_damping
         self._faults = faults
         self._limits = robot.effort_limits
         self._state_socket = state_socket
@@ -177,7 +178,7 @@ class RobotSideBridge(LeafSystem):
         v = self._inputs["joint_velocity_measured"].Eval(context)
         stale = context.get_time() - received > self._config.robot_command_timeout
         if command is None or stale or command.mode == DAMPING:
-            kd = self._config.damping_gain if command is None or stale else command.kd
+            kd = self._safe_damping if command is None or stale else command.kd
             tau = -kd * v
         elif command.mode == PD:
             tau = drive_torque(command.tau_ff, command.q, command.qd, command.kp, command.kd, q, v)

@@ -30,7 +30,7 @@ from smartgait.robot.description import (
 )
 from smartgait.robot.parameters import load_robot_parameters
 from smartgait.robot.poses import named_pose
-from smartgait.scenario import Scenario, ScenarioError, validate_scenario
+from smartgait.scenario import Scenario
 from smartgait.station.contact_forces import FootContactForces
 from smartgait.station.disturbances import DisturbanceInjector
 from smartgait.station.drives import JointDrives
@@ -45,7 +45,7 @@ def MakeStation(
     """Builds the station for ``scenario``.
 
     Args:
-        scenario: the run's scenario (validated here against the robot's leg names).
+        scenario: the run's scenario (as load_scenario validated it).
         meshcat: if given, the station draws the robot, the terrain and contact forces
             there (per ``scenario.visualization``).
         hardware: the real robot instead of the simulation: a HardwareStation with the
@@ -87,14 +87,6 @@ def MakeStation(
 
         return HardwareStation(scenario)
     params = load_robot_parameters(resolve_robot_directory(scenario.robot))
-    validate_scenario(scenario, leg_names=params.leg_names)
-
-    if scenario.plant_config.discrete_contact_approximation not in ("sap", "similar", "lagged"):
-        raise ScenarioError(
-            "plant_config.discrete_contact_approximation = "
-            f"{scenario.plant_config.discrete_contact_approximation!r}: the station needs a "
-            "convex approximation (sap, similar or lagged) for stiff foot contact"
-        )
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
     instance = add_robot_to_plant(plant, params, Parser(plant))
@@ -113,7 +105,7 @@ def MakeStation(
     # law, saturated) -> plant actuation (in actuator order).
     link_faults = builder.AddSystem(
         SimulatedLinkFaults(
-            scenario.disturbances.link_faults, robot.num_joints, scenario.hardware.damping_gain
+            scenario.disturbances.link_faults, robot.num_joints, robot.params.safe_damping
         )
     )
     builder.ExportInput(

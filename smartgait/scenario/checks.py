@@ -1,0 +1,59 @@
+"""Value checks shared by the scenario's parts: each raises ScenarioError naming the
+field (its full path, e.g. ``terrain.trench.width``), the value and the limit."""
+
+from __future__ import annotations
+
+import math
+import typing
+
+
+class ScenarioError(ValueError):
+    """A scenario field is unknown, of the wrong type or out of range (named in the text)."""
+
+
+def finite(value, field: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{field} = {value!r}: must be a finite number")
+    return float(value)
+
+
+def positive(value, field: str) -> None:
+    if finite(value, field) <= 0:
+        raise ScenarioError(f"{field} = {value}: must be > 0")
+
+
+def non_negative(value, field: str) -> None:
+    if finite(value, field) < 0:
+        raise ScenarioError(f"{field} = {value}: must be >= 0")
+
+
+def vector(value, size: int, field: str) -> None:
+    if len(value) != size:
+        raise ScenarioError(f"{field} = {value}: must have {size} entries")
+    for i, v in enumerate(value):
+        finite(v, f"{field}[{i}]")
+
+
+def fraction(value, field: str) -> None:
+    """Strictly between 0 and 1."""
+    if not 0.0 < finite(value, field) < 1.0:
+        raise ScenarioError(f"{field} = {value}: must be in (0, 1)")
+
+
+AXES = ("vx", "vy", "yaw rate")
+
+
+def validate_velocity_command(
+    velocity: typing.Sequence[float], limits: typing.Sequence[float], field: str
+) -> None:
+    """Raises ScenarioError if a command is NaN or beyond its limits, naming both."""
+    if len(velocity) != 3:
+        raise ScenarioError(f"{field} = {list(velocity)}: must be [vx, vy, yaw rate]")
+    for i, (value, limit) in enumerate(zip(velocity, limits, strict=True)):
+        if not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ScenarioError(f"{field}[{i}] ({AXES[i]}) = {value}: must be a finite number")
+        if abs(value) > limit + 1e-12:
+            raise ScenarioError(
+                f"{field}[{i}] ({AXES[i]}) = {value}: beyond the limit {limit} "
+                f"(command.max_velocity[{i}])"
+            )

@@ -1,0 +1,239 @@
+"""Loading a scenario: defaults, then a file, then ``--scenario-text``, each laid over the
+last, then validated once against the robot.
+
+Before Drake's ``yaml_load_typed`` reads a YAML layer, :func:`check_yaml_against_schema`
+walks it against the schema so that an unknown key or a wrong type fails with the
+field's full name (``terrain.trench.width``), and spellings of older versions fail
+with the new one. Variants are YAML tags (``command: !Stroll {segment_time: 2.5}``);
+an untagged mapping edits the variant already in force (a file's ``!Stroll`` takes a
+later ``command: {segment_time: 3}``), and a tag switches it.
+
+Example::
+
+    scenario = load_scenario(filename="diagrams/scenarios/stand.yaml",
+                             text="initial_pose: {kind: lying}")
+"""
+
+# No "from __future__ import annotations": the schema's types are read as objects.
+import dataclasses
+import types
+import typing
+from pathlib import Path
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+from smartgait.robot.description import resolve_robot_directory
+from smartgait.robot.parameters import ParameterError, load_robot_parameters
+from smartgait.scenario.checks import ScenarioError
+from smartgait.scenario.schema import Scenario
+from smartgait.scenario.validation import validate_scenario
+
+TAG = "_tag"
+"""Where a parsed mapping keeps its YAML tag (Drake's convention)."""
+
+RENAMED = {
+    ("command", "kind"): "the command's variant is a YAML tag now: write e.g. "
+    "`command: !Stroll {segment_time: 2.5}` (one of !Constant, !Profile, !Stroll, !Remote)",
+    ("command", "profile"): "write `command: !Profile {segments: [...]}`",
+    ("command", "stroll_segment_time"): "write `command: !Stroll {segment_time: ...}`",
+    ("gait", "period"): "write `gait: {period_duty: !Fixed {period: ..., duty: ...}}`",
+    ("gait", "duty"): "write `gait: {period_duty: !Fixed {period: ..., duty: ...}}`",
+    ("gait", "period_duty_table"): "write `gait: {period_duty: !Table {file: ...}}`",
+    ("gait", "swing_library"): "write `gait: {swing_trajectory: !Optimized {library: ...}}`",
+    ("hardware", "damping_gain"): "the damping of the safe command is the drives' own: "
+    "actuator.safe_damping in the robot's parameter file",
+}
+"""(field path, old key) -> how to write it now."""
+
+
+class _TaggedMapping(dict):
+    """A parsed YAML mapping and its tag, for writing the tag back out."""
+
+
+class _Loader(yaml.SafeLoader):
+    """PyYAML's safe loader, plus ``!Tag`` on a mapping (kept under TAG)."""
+
+
+def _construct_tagged(loader, suffix, node):
+    if not isinstance(node, yaml.MappingNode):
+        raise ScenarioError(
+            f"line {node.start_mark.line + 1}: the tag !{suffix} must be on a mapping, "
+            f"e.g. !{suffix} {{}}"
+        )
+    mapping = _TaggedMapping(loader.construct_mapping(node, deep=True))
+    mapping[TAG] = "!" + suffix
+    return mapping
+
+
+_Loader.add_multi_constructor("!", _construct_tagged)
+
+
+class _Dumper(yaml.SafeDumper):
+    pass
+
+
+def _represent_tagged(dumper, mapping):
+    data = {k: v for k, v in mapping.items() if k != TAG}
+    if TAG in mapping:
+        return dumper.represent_mapping(mapping[TAG], data)
+    return dumper.represent_dict(data)
+
+
+_Dumper.add_representer(_TaggedMapping, _represent_tagged)
+
+
+def _schema_fields(schema) -> dict | None:
+    """Field name -> type for a dataclass or a Drake config struct, else None."""
+    if dataclasses.is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
+    fields = getattr(schema, "__fields__", None)
+    if isinstance(fields, tuple):
+        return {f.name: f.type for f in fields}
+    return None
+
+
+def _type_name(kind) -> str:
+    return {float: "a number", int: "an integer", str: "a string", bool: "true or false"}.get(
+        kind, getattr(kind, "__name__", str(kind))
+    )
+
+
+def _union_options(schema) -> list | None:
+    origin = typing.get_origin(schema)
+    if origin is typing.Union or origin is types.UnionType:
+        return [a for a in typing.get_args(schema) if a is not type(None)]
+    return None
+
+
+def _tags(options) -> str:
+    return ", ".join(f"!{o.__name__}" for o in options)
+
+
+def check_yaml_against_schema(data, schema, path: str = "", current=None):
+    """Raises ScenarioError naming the first unknown field or wrong type in ``data``.
+
+    ``current`` is the value the layer is laid over (it picks the variant of an untagged
+    mapping). Returns ``data`` with each variant's tag made explicit, for Drake.
+    """
+    name = path or "scenario"
+    options = _union_options(schema)
+    if options is not None:
+        if data is None:
+            return data
+        variants = [o for o in options if dataclasses.is_dataclass(o)]
+        if len(options) == 1:  # Optional[X]
+            return check_yaml_against_schema(data, options[0], path, current)
+        if not isinstance(data, dict):
+            named = [o for o in variants if isinstance(data, str) and o.__name__.lower() == data]
+            example = (named or variants)[0].__name__
+            raise ScenarioError(
+                f"{name} = {data!r}: a variant is a YAML tag on a mapping now, e.g. "
+                f"`{path.rsplit('.', 1)[-1]}: !{example} {{}}` (one of {_tags(variants)})"
+            )
+        tag = data.get(TAG)
+        if tag is not None:
+            chosen = next((o for o in variants if "!" + o.__name__ == tag), None)
+            if chosen is None:
+                raise ScenarioError(f"{name}: unknown variant {tag} (one of {_tags(variants)})")
+        else:
+            chosen = type(current) if isinstance(current, tuple(variants)) else variants[0]
+        if not isinstance(current, chosen):
+            current = None
+        checked = check_yaml_against_schema(
+            {k: v for k, v in data.items() if k != TAG}, chosen, path, current
+        )
+        tagged = _TaggedMapping(checked)
+        tagged[TAG] = "!" + chosen.__name__
+        return tagged
+    origin = typing.get_origin(schema)
+    if origin is dict:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{name}: expected a mapping, got {data!r}")
+        _, value_type = typing.get_args(schema)
+        return {
+            key: check_yaml_against_schema(value, value_type, f"{path}.{key}")
+            for key, value in data.items()
+        }
+    if origin is list:
+        if not isinstance(data, list):
+            raise ScenarioError(f"{name}: expected a list, got {data!r}")
+        (item,) = typing.get_args(schema)
+        return [check_yaml_against_schema(v, item, f"{path}[{i}]") for i, v in enumerate(data)]
+    fields = _schema_fields(schema)
+    if fields is not None:
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{name}: expected a mapping of fields, got {data!r}")
+        if TAG in data:
+            raise ScenarioError(f"{name}: takes no tag ({data[TAG]})")
+        checked = {}
+        for key, value in data.items():
+            if key not in fields:
+                hint = RENAMED.get((path, key))
+                if hint:
+                    raise ScenarioError(f"{name}.{key}: {hint}")
+                raise ScenarioError(f"{name}: unknown field {key!r} (fields: {', '.join(fields)})")
+            child = getattr(current, key, None) if current is not None else None
+            field_path = f"{path}.{key}" if path else key
+            checked[key] = check_yaml_against_schema(value, fields[key], field_path, child)
+        return checked
+    if schema is float:
+        ok = isinstance(data, (int, float)) and not isinstance(data, bool)
+    elif schema is int:
+        ok = isinstance(data, int) and not isinstance(data, bool)
+    elif schema is bool:
+        ok = isinstance(data, bool)
+    elif schema is str:
+        ok = isinstance(data, str)
+    else:
+        ok = True  # Drake-specific leaf types (e.g. Rgba): Drake checks them.
+    if not ok:
+        raise ScenarioError(f"{name}: expected {_type_name(schema)}, got {data!r}")
+    return data
+
+
+def _overlay(scenario: Scenario, text: str, source: str) -> Scenario:
+    try:
+        data = yaml.load(text, Loader=_Loader)  # noqa: S506 (a safe loader plus tags)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    if data is None:
+        return scenario
+    checked = check_yaml_against_schema(data, Scenario, current=scenario)
+    try:
+        return yaml_load_typed(
+            schema=Scenario, data=yaml.dump(checked, Dumper=_Dumper), defaults=scenario
+        )
+    except (RuntimeError, ValueError) as e:
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def robot_leg_names(scenario: Scenario) -> tuple[str, ...]:
+    """The leg names of the scenario's robot (from its parameter file)."""
+    try:
+        return tuple(load_robot_parameters(resolve_robot_directory(scenario.robot)).leg_names)
+    except (ParameterError, FileNotFoundError, OSError) as e:
+        raise ScenarioError(f"robot = {scenario.robot!r}: {e}") from None
+
+
+def load_scenario(
+    filename: str | Path | None = None,
+    text: str | None = None,
+    validate: bool = True,
+) -> Scenario:
+    """Defaults, overlaid by ``filename`` then by ``text``; validated against the robot
+    unless told not to."""
+    scenario = Scenario()
+    if filename is not None:
+        path = Path(filename)
+        if not path.exists():
+            raise ScenarioError(f"scenario file {path} does not exist")
+        scenario = _overlay(scenario, path.read_text(), str(path))
+    if text:
+        scenario = _overlay(scenario, text, "--scenario-text")
+    if validate:
+        validate_scenario(scenario, robot_leg_names(scenario))
+    return scenario

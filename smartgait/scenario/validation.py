@@ -1,0 +1,146 @@
+"""The scenario's values checked once, at load: ranges, sizes and the robot's leg names.
+
+Each variant (command, period & duty, swing trajectory) checks its own fields; this
+checks the rest. Every error is a ScenarioError naming the field, the value and the
+limit.
+"""
+
+from __future__ import annotations
+
+import math
+import typing
+
+from smartgait.scenario.checks import ScenarioError, finite, non_negative, positive, vector
+from smartgait.scenario.schema import GAIT_PATTERNS, INITIAL_POSE_KINDS, Scenario
+
+
+def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> None:
+    """Checks values the types cannot: ranges, sizes, and leg names against the robot's
+    (``leg_names``). load_scenario calls it; a scenario built in code can call it too.
+
+    Raises:
+        ScenarioError: naming the field, its value and the limit.
+    """
+    positive(scenario.duration, "duration")
+    positive(scenario.plant_config.time_step, "plant_config.time_step")
+    approximation = scenario.plant_config.discrete_contact_approximation
+    if approximation not in ("sap", "similar", "lagged"):
+        raise ScenarioError(
+            f"plant_config.discrete_contact_approximation = {approximation!r}: the station "
+            "needs a convex approximation (sap, similar or lagged) for stiff foot contact"
+        )
+    if scenario.random_seed < 0:
+        raise ScenarioError(f"random_seed = {scenario.random_seed}: must be >= 0")
+    terrain = scenario.terrain
+    positive(terrain.friction, "terrain.friction")
+    if terrain.trench is not None:
+        trench = terrain.trench
+        vector(trench.center, 2, "terrain.trench.center")
+        positive(trench.width, "terrain.trench.width")
+        positive(trench.depth, "terrain.trench.depth")
+        finite(trench.heading, "terrain.trench.heading")
+        if trench.extent <= trench.width:
+            raise ScenarioError(
+                f"terrain.trench.extent = {trench.extent}: must exceed the width {trench.width}"
+            )
+    for i, box in enumerate(terrain.boxes):
+        vector(box.center, 3, f"terrain.boxes[{i}].center")
+        vector(box.size, 3, f"terrain.boxes[{i}].size")
+        for j, s in enumerate(box.size):
+            positive(s, f"terrain.boxes[{i}].size[{j}]")
+        finite(box.yaw, f"terrain.boxes[{i}].yaw")
+    dt = scenario.plant_config.time_step
+    for i, kick in enumerate(scenario.disturbances.body_kicks):
+        field = f"disturbances.body_kicks[{i}]"
+        non_negative(kick.time, f"{field}.time")
+        vector(kick.direction, 3, f"{field}.direction")
+        if math.hypot(*kick.direction) < 1e-9:
+            raise ScenarioError(f"{field}.direction = {kick.direction}: must not be zero")
+        positive(kick.impulse, f"{field}.impulse")
+        positive(kick.duration, f"{field}.duration")
+        if kick.duration < dt - 1e-12:
+            raise ScenarioError(
+                f"{field}.duration = {kick.duration}: must be at least the plant time step {dt}"
+            )
+    for i, drag in enumerate(scenario.disturbances.foot_drags):
+        field = f"disturbances.foot_drags[{i}]"
+        non_negative(drag.start, f"{field}.start")
+        if finite(drag.end, f"{field}.end") <= drag.start:
+            raise ScenarioError(f"{field}.end = {drag.end}: must be after start = {drag.start}")
+        vector(drag.force, 3, f"{field}.force")
+        if drag.leg not in leg_names:
+            raise ScenarioError(
+                f"{field}.leg = {drag.leg!r}: not a leg of this robot "
+                f"(legs: {', '.join(leg_names)})"
+            )
+    for i, fault in enumerate(scenario.disturbances.link_faults):
+        field = f"disturbances.link_faults[{i}]"
+        non_negative(fault.start, f"{field}.start")
+        if finite(fault.end, f"{field}.end") <= fault.start:
+            raise ScenarioError(f"{field}.end = {fault.end}: must be after start = {fault.start}")
+        if not 1 <= fault.code <= 6:
+            raise ScenarioError(f"{field}.code = {fault.code}: must be a LinkFault code, 1..6")
+    scenario.command.validate("command")
+    gait = scenario.gait
+    for leg, offset in gait.offsets.items():
+        if not 0.0 <= finite(offset, f"gait.offsets.{leg}") < 1.0:
+            raise ScenarioError(f"gait.offsets.{leg} = {offset}: must be in [0, 1)")
+        if leg not in leg_names:
+            raise ScenarioError(
+                f"gait.offsets.{leg}: not a leg of this robot (legs: {', '.join(leg_names)})"
+            )
+    if gait.offsets and set(gait.offsets) != set(leg_names):
+        raise ScenarioError(
+            f"gait.offsets: needs every leg ({', '.join(leg_names)}), has {', '.join(gait.offsets)}"
+        )
+    if gait.pattern not in GAIT_PATTERNS:
+        raise ScenarioError(
+            f"gait.pattern = {gait.pattern!r}: must be one of {', '.join(GAIT_PATTERNS)}"
+        )
+    gait.period_duty.validate("gait.period_duty")
+    gait.swing_trajectory.validate("gait.swing_trajectory")
+    non_negative(gait.step_height, "gait.step_height")
+    control = scenario.controller
+    positive(control.rate, "controller.rate")
+    for name in ("body_kp", "body_kd"):
+        vector(getattr(control, name), 3, f"controller.{name}")
+    hardware = scenario.hardware
+    for name in ("state_endpoint", "command_endpoint", "remote_command_endpoint"):
+        endpoint = getattr(hardware, name)
+        if "://" not in endpoint:
+            raise ScenarioError(
+                f"hardware.{name} = {endpoint!r}: must be a ZeroMQ endpoint such as "
+                "tcp://127.0.0.1:5601"
+            )
+    for name in (
+        "state_timeout",
+        "connect_timeout",
+        "remote_command_timeout",
+        "robot_command_timeout",
+        "controller_timeout",
+        "real_time_rate",
+        "max_clock_lag",
+    ):
+        positive(getattr(hardware, name), f"hardware.{name}")
+    if hardware.healthy_messages_to_clear < 1:
+        raise ScenarioError(
+            f"hardware.healthy_messages_to_clear = {hardware.healthy_messages_to_clear}: "
+            "must be >= 1"
+        )
+    safety, period = scenario.safety, 1.0 / control.rate
+    for name in ("damping_delay", "resume_delay", "standup_timeout"):
+        if finite(getattr(safety, name), f"safety.{name}") < period - 1e-12:
+            raise ScenarioError(
+                f"safety.{name} = {getattr(safety, name)}: must be at least the control "
+                f"period {period} s (controller.rate {control.rate} Hz)"
+            )
+    if safety.max_restands < 0:
+        raise ScenarioError(f"safety.max_restands = {safety.max_restands}: must be >= 0")
+    pose = scenario.initial_pose
+    if pose.kind not in INITIAL_POSE_KINDS:
+        raise ScenarioError(
+            f"initial_pose.kind = {pose.kind!r}: must be one of {', '.join(INITIAL_POSE_KINDS)}"
+        )
+    vector(pose.position, 2, "initial_pose.position")
+    finite(pose.yaw, "initial_pose.yaw")
+    non_negative(pose.joint_noise, "initial_pose.joint_noise")
