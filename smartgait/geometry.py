@@ -39,3 +39,16 @@ def world_to_heading(yaw: float, x: float, y: float) -> tuple[float, float]:
     """A horizontal vector (x, y) in WCS axes, in the heading frame."""
     c, s = math.cos(yaw), math.sin(yaw)
     return c * x + s * y, -s * x + c * y
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise a x b for (n, 3) arrays (either may be a single 3-vector, broadcast)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )

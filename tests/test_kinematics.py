@@ -121,3 +121,23 @@ def test_single_leg_plant_is_the_same_leg(robot, full_plant, leg):
     M = plant.CalcMassMatrix(context)
     reflected = robot.params.gear_ratio**2 * robot.params.rotor_inertia
     assert M[model.v_joint_index[2], model.v_joint_index[2]] > reflected
+
+
+def test_all_legs_in_one_pass_match_each_leg(robot):
+    from smartgait.robot.all_legs import AllLegsKinematics
+
+    rng = np.random.default_rng(3)
+    kinematics = AllLegsKinematics(robot)
+    for _ in range(5):
+        q = random_joint_angles(robot, rng)
+        qd = rng.uniform(-3, 3, robot.num_joints)
+        offset = rng.uniform(-0.03, 0.03, 3)
+        feet = kinematics.feet_bcs(q)
+        jacobians = kinematics.jacobians(q)
+        velocities = kinematics.rolling_point_velocities(q, qd, offset)
+        for i, leg in enumerate(robot.leg_names):
+            one, sl = robot.legs[leg], robot.leg_slice(leg)
+            np.testing.assert_allclose(feet[i], robot.feet_bcs(q)[leg], atol=1e-12)
+            np.testing.assert_allclose(jacobians[i], one.jacobian(q[sl]), atol=1e-12)
+            expected = one.rolling_point_velocity(q[sl], qd[sl], offset)
+            np.testing.assert_allclose(velocities[i], expected, atol=1e-12)

@@ -46,8 +46,10 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
 
     The supervisor (smartgait.control.supervisor) decides who drives the joints and
     when walking may start: it gates the command source (``enable``), the scheduler
-    (``stand``), the WBC (``active``), restarts the stand-up and resets the estimator
-    (whose ``resets`` re-anchor the body planner and scheduler).
+    (``stand``), the WBC (``active``), restarts the stand-up and resets the estimator.
+    The body planner and scheduler re-anchor on the estimator's ``resets`` count rather
+    than on the supervisor's request: they must take the pose the estimator output
+    *after* its reset, and its count changes in the same update as that pose.
 
     Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
     ``imu_orientation_measured``, ``imu_angular_velocity_measured``,

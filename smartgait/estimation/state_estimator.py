@@ -7,15 +7,15 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 
-from smartgait.geometry import GRAVITY, cross3
+from smartgait.geometry import GRAVITY, cross_rows
 from smartgait.messages import BODY_STATE_SIZE, GaitRhythm
+from smartgait.robot.all_legs import AllLegsKinematics
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
 
 ACCEL_NOISE = 1.0  # process noise of the accelerometer-driven prediction [m/s^2]
 VELOCITY_NOISE = 0.08  # leg-odometry velocity measurement, per axis [m/s]
 HEIGHT_NOISE = 0.005  # stance-foot height measurement [m]
-HEIGHT_ROW = np.array([[0.0, 0.0, 1.0, 0.0, 0.0, 0.0]])
 
 
 class StateEstimator(TimedLeafSystem):
@@ -58,6 +58,19 @@ class StateEstimator(TimedLeafSystem):
         self.robot = robot
         self._dt = period
         n_legs = len(robot.leg_names)
+        self._kinematics = AllLegsKinematics(robot)
+        self._all_legs = np.ones(n_legs, bool)
+        self._down = np.array([0.0, 0.0, -robot.params.foot_radius])
+        # The filter's constant matrices: transition, process noise, measurement model
+        # (velocity rows, then height) and one leg's measurement noise.
+        self._F = np.eye(6)
+        self._F[:3, 3:] = np.eye(3) * period
+        G = np.vstack([0.5 * period * period * np.eye(3), period * np.eye(3)])
+        self._Q = G @ G.T * ACCEL_NOISE**2
+        self._H = np.zeros((4, 6))
+        self._H[:3, 3:] = np.eye(3)
+        self._H[3, 2] = 1.0
+        self._R = np.diag([VELOCITY_NOISE**2] * 3 + [HEIGHT_NOISE**2])
         self._orientation = self.DeclareVectorInputPort("imu_orientation", 4)
         self._gyro = self.DeclareVectorInputPort("imu_angular_velocity", 3)
         self._accel = self.DeclareVectorInputPort("imu_acceleration", 3)
@@ -129,42 +142,34 @@ class StateEstimator(TimedLeafSystem):
         # Predict.
         x = x_prev[[0, 1, 2, 7, 8, 9]].copy()
         a_world = Rm @ accel + GRAVITY
-        F = np.eye(6)
-        F[:3, 3:] = np.eye(3) * dt
-        x = F @ x + np.concatenate([0.5 * dt * dt * a_world, dt * a_world])
-        G = np.vstack([0.5 * dt * dt * np.eye(3), dt * np.eye(3)])
-        P = F @ P @ F.T + G @ G.T * ACCEL_NOISE**2
+        x = self._F @ x + np.concatenate([0.5 * dt * dt * a_world, dt * a_world])
+        P = self._F @ P @ self._F.T + self._Q
 
-        # Correct with every stance leg whose readings are finite.
-        measurements, rows, noise = [], [], []
+        # Correct with the stance legs, if every reading is finite. Each stance leg
+        # measures the body velocity (3) and height (1) with the same model and noise, so
+        # their mean with the noise divided by their number is the same update as all of
+        # them stacked (the information adds up), at a 4x4 solve instead of 24x24.
         if np.all(np.isfinite(q)) and np.all(np.isfinite(qd)):
-            for i, leg in enumerate(robot.leg_names):
-                stance = not rhythm.legs[leg].swinging if rhythm.legs else True
-                r = robot.hip_positions[leg] + robot.legs[leg].forward(q[robot.leg_slice(leg)])
-                r_world = Rm @ r
-                if stance and holds[i, 3] < 0.5:  # touched down: record the foothold
-                    holds[i, :2] = (x[:3] + r_world)[:2]
-                    holds[i, 2] = robot.params.foot_radius  # flat ground: see the docstring
-                holds[i, 3] = 1.0 if stance else 0.0
-                if not stance:
-                    continue
+            stance = rhythm.stance_mask(robot.leg_names) if rhythm.legs else self._all_legs
+            r_world = self._kinematics.feet_bcs(q) @ Rm.T
+            touched = stance & (holds[:, 3] < 0.5)  # touched down: record the foothold
+            holds[touched, :2] = x[:2] + r_world[touched, :2]
+            holds[touched, 2] = robot.params.foot_radius  # flat ground: see the docstring
+            holds[:, 3] = stance
+            count = int(np.count_nonzero(stance))
+            if count:
                 # The foot sphere rolls: the shank's point at the ground contact is the
                 # one at rest, not the sphere's centre.
-                down_world = np.array([0.0, 0.0, -robot.params.foot_radius])
-                down_body = Rm.T @ down_world
-                sl = robot.leg_slice(leg)
-                v_rel = robot.legs[leg].rolling_point_velocity(q[sl], qd[sl], down_body)
-                v_leg = -cross3(omega, r_world + down_world) - Rm @ v_rel
-                measurements += [v_leg, [holds[i, 2] - r_world[2]]]
-                rows += [np.hstack([np.zeros((3, 3)), np.eye(3)]), HEIGHT_ROW]
-                noise += [np.full(3, VELOCITY_NOISE**2), [HEIGHT_NOISE**2]]
-        if measurements:
-            H = np.vstack(rows)
-            z = np.concatenate(measurements)
-            S = H @ P @ H.T + np.diag(np.concatenate(noise))
-            K = np.linalg.solve(S, H @ P).T
-            x = x + K @ (z - H @ x)
-            P = (np.eye(6) - K @ H) @ P
+                v_rel = self._kinematics.rolling_point_velocities(q, qd, Rm.T @ self._down)
+                v_legs = -cross_rows(omega, r_world + self._down) - v_rel @ Rm.T
+                z = np.empty(4)
+                z[:3] = v_legs[stance].mean(axis=0)
+                z[3] = np.mean(holds[stance, 2] - r_world[stance, 2])
+                H = self._H
+                S = H @ P @ H.T + self._R / count
+                K = np.linalg.solve(S, H @ P).T
+                x = x + K @ (z - H @ x)
+                P = (np.eye(6) - K @ H) @ P
         P = 0.5 * (P + P.T)
         estimate = np.concatenate([x[:3], R.ToQuaternion().wxyz(), x[3:], omega])
         discrete_state.set_value(self._estimate, estimate)

@@ -15,6 +15,8 @@ float arrays and pydrake AutoDiffXd arrays alike (gradients for the optimizers).
 from __future__ import annotations
 
 import dataclasses
+import functools
+import math
 
 import numpy as np
 
@@ -61,7 +63,7 @@ class LegKinematics:
         """Largest thigh-joint-to-foot distance (knee straight)."""
         return self.thigh_length + self.shank_length
 
-    @property
+    @functools.cached_property
     def reach_min(self) -> float:
         """Smallest thigh-joint-to-foot distance the shank limit allows."""
         l1, l2 = self.thigh_length, self.shank_length
@@ -115,28 +117,30 @@ class LegKinematics:
             WorkspaceError: p is out of reach, or (with check_limits) the angles leave the
                 joint limits. The message names the point, the distance and the limit.
         """
+        # math, not numpy: this runs for every foothold the scheduler checks, every tick,
+        # and numpy's functions on scalars cost a microsecond each.
         px, py, pz = (float(v) for v in p)
         d = self.lateral_offset
         l1, l2 = self.thigh_length, self.shank_length
         r_yz_sq = py * py + pz * pz
         if r_yz_sq < d * d:
             raise WorkspaceError(
-                f"leg {self.name}: foot {np.round(p, 4).tolist()} is {np.sqrt(r_yz_sq):.4f} m "
+                f"leg {self.name}: foot {np.round(p, 4).tolist()} is {math.sqrt(r_yz_sq):.4f} m "
                 f"from the hip axis, inside the lateral offset {abs(d):.4f} m"
             )
-        zs = -np.sqrt(r_yz_sq - d * d)
-        q1 = np.arctan2(pz, py) - np.arctan2(zs, d)
-        q1 = (q1 + np.pi) % (2 * np.pi) - np.pi
-        reach = np.hypot(px, zs)
+        zs = -math.sqrt(r_yz_sq - d * d)
+        q1 = math.atan2(pz, py) - math.atan2(zs, d)
+        q1 = (q1 + math.pi) % (2 * math.pi) - math.pi
+        reach = math.hypot(px, zs)
         if reach > self.reach_max + 1e-12 or reach < abs(l1 - l2) - 1e-12:
             raise WorkspaceError(
                 f"leg {self.name}: foot {np.round(p, 4).tolist()} is {reach:.4f} m from the "
                 f"thigh joint; the leg reaches [{abs(l1 - l2):.4f}, {self.reach_max:.4f}] m"
             )
-        c3 = np.clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
-        q3 = np.arccos(c3)
-        alpha = np.arctan2(-px, -zs)
-        q2 = alpha - np.arctan2(l2 * np.sin(q3), l1 + l2 * np.cos(q3))
+        c3 = min(max((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0), 1.0)
+        q3 = math.acos(c3)
+        alpha = math.atan2(-px, -zs)
+        q2 = alpha - math.atan2(l2 * math.sin(q3), l1 + l2 * math.cos(q3))
         q = np.array([q1, q2, q3])
         if check_limits:
             self.check_joint_limits(q, p)
@@ -162,7 +166,7 @@ class LegKinematics:
     def check_joint_limits(self, q, p=None, tolerance: float = 1e-9) -> None:
         """Raises WorkspaceError naming the joint, the angle and its limits."""
         for i, joint in enumerate(("hip", "thigh", "shank")):
-            if not self.lower[i] - tolerance <= q[i] <= self.upper[i] + tolerance:
+            if not float(self.lower[i]) - tolerance <= q[i] <= float(self.upper[i]) + tolerance:
                 where = f" for foot {np.round(p, 4).tolist()}" if p is not None else ""
                 raise WorkspaceError(
                     f"leg {self.name}: {self.name}_{joint} = {q[i]:.4f} rad{where} is outside "
@@ -177,11 +181,11 @@ class LegKinematics:
             return False
         if margin <= 0:
             return True
-        px, py, pz = p
-        zs = -np.sqrt(max(py * py + pz * pz - self.lateral_offset**2, 0.0))
-        reach = np.hypot(px, zs)
+        px, py, pz = (float(v) for v in p)
+        zs = -math.sqrt(max(py * py + pz * pz - self.lateral_offset**2, 0.0))
+        reach = math.hypot(px, zs)
+        lower, upper = self.lower, self.upper
         return bool(
             self.reach_min + margin <= reach <= self.reach_max - margin
-            and np.all(q >= self.lower)
-            and np.all(q <= self.upper)
+            and all(lower[i] <= q[i] <= upper[i] for i in range(3))
         )

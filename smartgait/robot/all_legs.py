@@ -1,0 +1,72 @@
+"""Every leg's kinematics in one vectorized pass: the controller's per-tick hot path.
+
+LegKinematics works on one leg; the estimator and scheduler need all six every 2 ms, and
+six passes of small NumPy expressions cost more than the arithmetic itself (each NumPy
+call on a scalar is about a microsecond). Here the same formulas act on (legs,) arrays;
+tests check them against LegKinematics.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smartgait.geometry import cross_rows
+from smartgait.robot.description import RobotDescription
+
+
+class AllLegsKinematics:
+    """Forward kinematics, Jacobians and rolling-point velocities of all legs at once.
+
+    Joint vectors are the description's 18-vectors (legs in ``robot.leg_names`` order,
+    hip/thigh/shank each); positions are (legs, 3) arrays, in the BCS where named so.
+    """
+
+    def __init__(self, robot: RobotDescription):
+        legs = [robot.legs[leg] for leg in robot.leg_names]
+        self.leg_names = tuple(robot.leg_names)
+        self.l1 = np.array([leg.thigh_length for leg in legs])
+        self.l2 = np.array([leg.shank_length for leg in legs])
+        self.d = np.array([leg.lateral_offset for leg in legs])
+        self.hips = np.array([robot.hip_positions[leg] for leg in robot.leg_names])
+
+    def _angles(self, q: np.ndarray):
+        q = np.asarray(q, float).reshape(-1, 3)
+        q1, q2, q23 = q[:, 0], q[:, 1], q[:, 1] + q[:, 2]
+        return np.sin(q1), np.cos(q1), np.sin(q2), np.cos(q2), np.sin(q23), np.cos(q23)
+
+    def feet_lcs(self, q: np.ndarray) -> np.ndarray:
+        """Foot centres in each leg's LCS (BCS axes at the hip), (legs, 3)."""
+        s1, c1, s2, c2, s23, c23 = self._angles(q)
+        xs = -self.l1 * s2 - self.l2 * s23
+        zs = -self.l1 * c2 - self.l2 * c23
+        return np.stack([xs, c1 * self.d - s1 * zs, s1 * self.d + c1 * zs], axis=1)
+
+    def feet_bcs(self, q: np.ndarray) -> np.ndarray:
+        """Foot centres in the BCS, (legs, 3)."""
+        return self.hips + self.feet_lcs(q)
+
+    def jacobians(self, q: np.ndarray) -> np.ndarray:
+        """d(foot in LCS)/d(leg joints), (legs, 3, 3)."""
+        s1, c1, s2, c2, s23, c23 = self._angles(q)
+        zs = -self.l1 * c2 - self.l2 * c23
+        dxs2, dxs3 = -self.l1 * c2 - self.l2 * c23, -self.l2 * c23
+        dzs2, dzs3 = self.l1 * s2 + self.l2 * s23, self.l2 * s23
+        J = np.zeros((len(self.l1), 3, 3))
+        J[:, 0, 1], J[:, 0, 2] = dxs2, dxs3
+        J[:, 1, 0], J[:, 1, 1], J[:, 1, 2] = -s1 * self.d - c1 * zs, -s1 * dzs2, -s1 * dzs3
+        J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = c1 * self.d - s1 * zs, c1 * dzs2, c1 * dzs3
+        return J
+
+    def rolling_point_velocities(
+        self, q: np.ndarray, qdot: np.ndarray, offset_bcs: np.ndarray
+    ) -> np.ndarray:
+        """Velocity relative to the body (BCS axes) of each shank's material point at
+        ``offset_bcs`` (3,) from its foot centre, (legs, 3): LegKinematics'
+        rolling_point_velocity for every leg."""
+        q = np.asarray(q, float)
+        qdot = np.asarray(qdot, float).reshape(-1, 3)
+        s1, c1 = np.sin(q[0::3]), np.cos(q[0::3])
+        linear = np.einsum("lij,lj->li", self.jacobians(q), qdot)
+        pitch = qdot[:, 1] + qdot[:, 2]
+        w = np.stack([qdot[:, 0], c1 * pitch, s1 * pitch], axis=1)  # shank, relative
+        return linear + cross_rows(w, offset_bcs)
