@@ -1,11 +1,13 @@
 """Each controller system's own compute time per control tick (for diagrams/benchmark.py).
 
 Controller systems derive from ``TimedLeafSystem``. While a ``SystemTimers`` is active
-(``with SystemTimers(period) as timers:`` around building the diagram), every periodic
-event and output calculation a system declares is wrapped by a timer that adds its
-*self* time (minus the time of other timed systems it evaluates inside, e.g. an input
-whose calculation runs upstream) to that system's total for the current tick. Outside
-such a block nothing is wrapped: no cost in normal runs.
+(``with SystemTimers(period) as timers:`` around building and running the diagram), every
+periodic event and output calculation a system declares is wrapped by a timer that adds
+its *self* time to that system's total for the current tick. Self time leaves out the
+evaluation of the system's inputs: whatever computes an input counts it (another timed
+system, its own; the simulated station's sensor models, nobody: on the robot they are
+the link's message decoding). Outside such a block nothing is wrapped: no cost in
+normal runs.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import collections
 import time
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import InputPort, LeafSystem
 
 _active: SystemTimers | None = None
 
@@ -30,11 +32,31 @@ class SystemTimers:
     def __enter__(self) -> SystemTimers:
         global _active
         _active = self
+        self._input_eval = InputPort.Eval
+        InputPort.Eval = self._timed_eval(self._input_eval)
         return self
 
     def __exit__(self, *exc) -> None:
         global _active
         _active = None
+        InputPort.Eval = self._input_eval
+
+    def _timed_eval(self, evaluate):
+        """InputPort.Eval, its time taken out of the timed calculation it runs in."""
+        nested = self._nested
+
+        def timed_eval(port, context):
+            if not nested:
+                return evaluate(port, context)
+            start = time.perf_counter()
+            nested.append(0.0)
+            try:
+                return evaluate(port, context)
+            finally:
+                nested.pop()  # timed systems upstream counted their own time
+                nested[-1] += time.perf_counter() - start
+
+        return timed_eval
 
     def wrap(self, system: str, callback):
         """``callback`` (whose first argument is a Context) timed for ``system``."""

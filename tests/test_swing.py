@@ -35,6 +35,12 @@ def test_bezier_derivatives_are_consistent():
         np.testing.assert_allclose(dv, a, rtol=1e-6, atol=1e-5)
     # Partition of unity: the weights of a position sum to one.
     assert weights(0.27, 0.4, 0).sum() == pytest.approx(1.0)
+    # evaluate() (the planner's one-product path) is the node weights' answer.
+    for t in (0.0, 0.05, 0.2, 0.31, 0.4):
+        p, v, a = curve.evaluate(t)
+        np.testing.assert_allclose(p, weights(t, 0.4, 0) @ curve.nodes, atol=1e-12)
+        np.testing.assert_allclose(v, weights(t, 0.4, 1) @ curve.nodes, atol=1e-10)
+        np.testing.assert_allclose(a, weights(t, 0.4, 2) @ curve.nodes, atol=1e-8)
 
 
 def test_optimized_curve_meets_the_boundary_and_continuity_conditions(forward_solution, robot):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, DiagramBuilder
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from smartgait import timing
 from smartgait.timing import SystemTimers, TimedLeafSystem
@@ -73,6 +73,33 @@ def test_each_system_gets_its_own_time_per_tick(monkeypatch):
     np.testing.assert_allclose(per_tick["upstream"], 0.002)
     np.testing.assert_allclose(per_tick["controller"], 0.003)
     assert timers.per_tick(start_time=5 * PERIOD)["controller"].size == 5
+
+
+class Sensor(LeafSystem):
+    """An untimed output (a simulated sensor of the station) that costs 3 'ms'."""
+
+    def __init__(self, clock):
+        super().__init__()
+
+        def calc(context, output):
+            clock.now += 0.003
+            output.SetFromVector([1.0])
+
+        self.DeclareVectorOutputPort("y", BasicVector(1), calc)
+
+
+def test_inputs_computed_outside_the_timed_systems_count_for_nobody(monkeypatch):
+    clock = FakeClock()
+    monkeypatch.setattr(timing.time, "perf_counter", clock)
+    with SystemTimers(PERIOD) as timers:
+        builder = DiagramBuilder()
+        sensor = builder.AddSystem(Sensor(clock))
+        down = builder.AddSystem(Downstream(clock))
+        builder.Connect(sensor.get_output_port(), down.get_input_port())
+        Simulator(builder.Build()).AdvanceTo(10 * PERIOD - 1e-9)
+    per_tick = timers.per_tick()
+    np.testing.assert_allclose(per_tick["downstream"], 0.001)
+    np.testing.assert_allclose(per_tick["controller"], 0.001)
 
 
 def test_nothing_is_timed_outside_an_active_block(monkeypatch):

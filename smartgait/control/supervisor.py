@@ -266,7 +266,10 @@ class Supervisor(TimedLeafSystem):
 
     @staticmethod
     def _nonfinite(values) -> bool:
-        return values is not None and not all(np.all(np.isfinite(v)) for v in values)
+        # Both vectors spelled out: a generator over them cost more than the checks.
+        return values is not None and not (
+            np.isfinite(values[0]).all() and np.isfinite(values[1]).all()
+        )
 
     def _calc_torque(self, context, output) -> None:
         command = self._owner_command(context, self._mode(context))

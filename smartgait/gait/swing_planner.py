@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector, ValueProducer
@@ -33,9 +35,8 @@ def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: fl
         curve = TwoSegmentBezier(curve, duration)
     t = s * duration
     p_l, v_l, a_l = curve.evaluate(t)
-    p_l0 = curve.position(0.0)
-    p_lT = curve.position(duration)
-    c, sn = np.cos(leg_rhythm.lift_off_yaw), np.sin(leg_rhythm.lift_off_yaw)
+    p_l0, p_lT = curve.start, curve.end
+    c, sn = math.cos(leg_rhythm.lift_off_yaw), math.sin(leg_rhythm.lift_off_yaw)
     R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
     v_b = np.array([*leg_rhythm.lift_off_velocity, 0.0])
     p0 = leg_rhythm.lift_off_position

@@ -98,6 +98,19 @@ class TwoSegmentBezier:
             raise ValueError(f"swing time {duration} must be > 0")
         self.nodes = nodes
         self.duration = float(duration)
+        # Per segment, the power-basis coefficients of position, velocity and
+        # acceleration side by side (5 x 9, time derivatives scaled in): evaluate() is
+        # then one small product per tick, the swing planner's hot path.
+        self._power = []
+        for sigma in (0, 1):
+            segment = nodes[JUNCTION * sigma : JUNCTION * sigma + DEGREE + 1]
+            blocks = [
+                _COEFFICIENTS[order].T @ segment * (2.0 / self.duration) ** order
+                for order in range(3)
+            ]
+            self._power.append(np.hstack(blocks))
+        self.start = self.position(0.0)
+        self.end = self.position(self.duration)
 
     def position(self, t: float):
         return weights(t, self.duration, 0) @ self.nodes
@@ -110,4 +123,7 @@ class TwoSegmentBezier:
 
     def evaluate(self, t: float):
         """(position, velocity, acceleration) at t."""
-        return self.position(t), self.velocity(t), self.acceleration(t)
+        sigma, r = segment_and_rhythm(t, self.duration)
+        r2 = r * r
+        values = np.array([1.0, r, r2, r2 * r, r2 * r2]) @ self._power[sigma]
+        return values[0:3], values[3:6], values[6:9]
