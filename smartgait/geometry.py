@@ -52,3 +52,9 @@ def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         ],
         axis=-1,
     )
+
+
+def finite_or_zero(v: np.ndarray) -> np.ndarray:
+    """``v`` itself when every entry is finite (the usual case, checked fast), else a copy
+    with NaN as 0 and infinities as the largest finite floats (``np.nan_to_num``)."""
+    return v if np.isfinite(v).all() else np.nan_to_num(v)

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-from smartgait.geometry import heading_to_world
+from smartgait.geometry import finite_or_zero, heading_to_world
 from smartgait.messages import BODY_STATE_SIZE, BodyState
 from smartgait.timing import TimedLeafSystem
 
@@ -56,18 +58,21 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
             reference[:2] = body.position[:2]
             reference[5] = body.yaw
             discrete_state.set_value(self._anchored, [1.0, reset])
-        command = np.nan_to_num(self._command.Eval(context))
-        yaw = reference[5]
-        velocity = np.array([*heading_to_world(yaw, command[0], command[1]), 0.0])
-        xy = reference[:2] + velocity[:2] * self._dt
-        error = xy - body.position[:2]
-        norm = np.linalg.norm(error)
-        if norm > self._max_error:
-            xy = body.position[:2] + error * (self._max_error / norm)
-        yaw_next = yaw + command[2] * self._dt
-        yaw_error = np.arctan2(np.sin(yaw_next - body.yaw), np.cos(yaw_next - body.yaw))
-        yaw_next = body.yaw + np.clip(yaw_error, -MAX_YAW_ERROR, MAX_YAW_ERROR)
-        reference = np.concatenate(
-            [[*xy, self._height], [0.0, 0.0, yaw_next], velocity, [0.0, 0.0, command[2]]]
+        command = finite_or_zero(self._command.Eval(context))
+        yaw = float(reference[5])
+        vx, vy = heading_to_world(yaw, float(command[0]), float(command[1]))
+        x = float(reference[0]) + vx * self._dt
+        y = float(reference[1]) + vy * self._dt
+        ex, ey = x - float(body.position[0]), y - float(body.position[1])
+        norm = math.hypot(ex, ey)
+        if norm > self._max_error:  # keep the target within reach of the estimate
+            scale = self._max_error / norm
+            x, y = float(body.position[0]) + ex * scale, float(body.position[1]) + ey * scale
+        body_yaw = body.yaw
+        yaw_next = yaw + float(command[2]) * self._dt
+        yaw_error = math.atan2(math.sin(yaw_next - body_yaw), math.cos(yaw_next - body_yaw))
+        yaw_next = body_yaw + min(max(yaw_error, -MAX_YAW_ERROR), MAX_YAW_ERROR)
+        reference = np.array(
+            [x, y, self._height, 0.0, 0.0, yaw_next, vx, vy, 0.0, 0.0, 0.0, float(command[2])]
         )
         discrete_state.set_value(self._reference, reference)

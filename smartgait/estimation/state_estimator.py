@@ -7,7 +7,7 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 
-from smartgait.geometry import GRAVITY, cross_rows
+from smartgait.geometry import GRAVITY, cross_rows, finite_or_zero
 from smartgait.messages import BODY_STATE_SIZE, GaitRhythm
 from smartgait.robot.all_legs import AllLegsKinematics
 from smartgait.robot.description import RobotDescription
@@ -132,8 +132,8 @@ class StateEstimator(TimedLeafSystem):
         holds = context.get_discrete_state(self._footholds).get_value().reshape(-1, 4).copy()
         R = self._rotation(context)
         Rm = R.matrix()
-        omega = Rm @ np.nan_to_num(self._gyro.Eval(context))
-        accel = np.nan_to_num(self._accel.Eval(context))
+        omega = Rm @ finite_or_zero(self._gyro.Eval(context))
+        accel = finite_or_zero(self._accel.Eval(context))
         q = self._q.Eval(context)
         qd = self._v.Eval(context)
         rhythm: GaitRhythm = self._rhythm.Eval(context)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import dataclasses
+import math
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -18,38 +18,62 @@ ANGULAR_VELOCITY = slice(10, 13)
 """The body-state vector's parts, for logs of it (rows of samples): ``log[:, POSITION]``."""
 
 
-@dataclasses.dataclass
 class BodyState:
-    position: np.ndarray
-    rotation: RotationMatrix
-    linear_velocity: np.ndarray
-    angular_velocity: np.ndarray
+    """The body's pose and twist (WCS): ``position``, ``rotation`` (a RotationMatrix),
+    ``linear_velocity``, ``angular_velocity``.
+
+    Read from the 13-vector every tick by several systems, so :meth:`from_vector` keeps
+    the quaternion and builds the RotationMatrix only when one is asked for (``yaw``
+    comes straight from the quaternion).
+    """
+
+    def __init__(self, position, rotation: RotationMatrix, linear_velocity, angular_velocity):
+        self.position = np.asarray(position, float)
+        self._rotation = rotation
+        self._wxyz = None
+        self.linear_velocity = np.asarray(linear_velocity, float)
+        self.angular_velocity = np.asarray(angular_velocity, float)
 
     @staticmethod
     def from_vector(x: np.ndarray) -> BodyState:
-        q = np.asarray(x[3:7], float)
-        norm = np.linalg.norm(q)
-        q = q / norm if norm > 0 else np.array([1.0, 0.0, 0.0, 0.0])
-        return BodyState(
-            position=np.asarray(x[0:3], float),
-            rotation=RotationMatrix(Quaternion(q)),
-            linear_velocity=np.asarray(x[7:10], float),
-            angular_velocity=np.asarray(x[10:13], float),
-        )
+        w, qx, qy, qz = (float(v) for v in x[3:7])
+        norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+        if norm > 0 and math.isfinite(norm):
+            wxyz = (w / norm, qx / norm, qy / norm, qz / norm)
+        else:
+            wxyz = (1.0, 0.0, 0.0, 0.0)
+        state = BodyState.__new__(BodyState)
+        state.position = np.array(x[0:3], float)
+        state._rotation = None
+        state._wxyz = wxyz
+        state.linear_velocity = np.array(x[7:10], float)
+        state.angular_velocity = np.array(x[10:13], float)
+        return state
+
+    @property
+    def rotation(self) -> RotationMatrix:
+        if self._rotation is None:
+            self._rotation = RotationMatrix(Quaternion(np.array(self._wxyz)))
+        return self._rotation
+
+    @property
+    def wxyz(self) -> np.ndarray:
+        """The orientation as a unit quaternion [w, x, y, z]."""
+        if self._wxyz is None:
+            return self.rotation.ToQuaternion().wxyz()
+        return np.array(self._wxyz)
 
     def to_vector(self) -> np.ndarray:
         return np.concatenate(
-            [
-                self.position,
-                self.rotation.ToQuaternion().wxyz(),
-                self.linear_velocity,
-                self.angular_velocity,
-            ]
+            [self.position, self.wxyz, self.linear_velocity, self.angular_velocity]
         )
 
     @property
     def yaw(self) -> float:
-        return float(RollPitchYaw(self.rotation).yaw_angle())
+        if self._wxyz is None:
+            return float(RollPitchYaw(self.rotation).yaw_angle())
+        w, x, y, z = self._wxyz
+        return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
     @staticmethod
     def from_plant_state(x: np.ndarray) -> BodyState:
