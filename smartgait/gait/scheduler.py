@@ -3,10 +3,11 @@ Gait Adaptor) plus the period and duty into the gait rhythm every leg follows.""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 
-from smartgait.geometry import heading_rotation
 from smartgait.messages import BODY_STATE_SIZE, BodyState, GaitRhythm, LegRhythm
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
@@ -107,35 +108,48 @@ class GaitScheduler(TimedLeafSystem):
     def plan_foothold(
         self, leg: str, body: BodyState, command: np.ndarray, remaining: float, stance: float
     ) -> tuple[np.ndarray, bool]:
-        """Planned touch-down foot centre (WCS) and whether it had to be clamped."""
-        yaw = body.yaw
-        yaw_td = yaw + command[2] * remaining
+        """Planned touch-down foot centre (WCS) and whether it had to be clamped.
 
-        v_cmd = heading_rotation(yaw) @ np.array([command[0], command[1], 0.0])
-        body_td = body.position + v_cmd * remaining
-        xy = self.robot.params.standing.footprint[leg]
-        r = heading_rotation(yaw_td) @ np.array([xy[0], xy[1], 0.0])
-        v_foot = v_cmd + command[2] * np.array([-r[1], r[0], 0.0])
-        v_error = np.array([*body.linear_velocity[:2], 0.0]) - v_cmd
-        nominal = body_td + r
-        offset = 0.5 * stance * v_foot + FOOTHOLD_VELOCITY_GAIN * v_error
-        offset[2] = 0.0
-        # Keep the foot reachable at touch-down and at the end of its stance stroke.
+        Every vector here is horizontal but the body's position, so the arithmetic is on
+        scalars (it runs for each swinging leg every tick)."""
+        cx, cy, wz = float(command[0]), float(command[1]), float(command[2])
+        yaw = body.yaw
+        yaw_td = yaw + wz * remaining
+        c, s = math.cos(yaw), math.sin(yaw)
+        vcx, vcy = c * cx - s * cy, s * cx + c * cy  # commanded velocity, WCS
+        # The hip's foothold at touch-down (the footprint about the predicted body).
+        fx, fy = self.robot.params.standing.footprint[leg]
+        ct, st = math.cos(yaw_td), math.sin(yaw_td)
+        rx, ry = ct * fx - st * fy, st * fx + ct * fy
+        nominal_x = float(body.position[0]) + vcx * remaining + rx
+        nominal_y = float(body.position[1]) + vcy * remaining + ry
+        # The foot's ground velocity over the coming stance, and the velocity error.
+        vfx, vfy = vcx - wz * ry, vcy + wz * rx
+        ox = 0.5 * stance * vfx + FOOTHOLD_VELOCITY_GAIN * (float(body.linear_velocity[0]) - vcx)
+        oy = 0.5 * stance * vfy + FOOTHOLD_VELOCITY_GAIN * (float(body.linear_velocity[1]) - vcy)
+        # Keep the foot reachable at touch-down and at the end of its stance stroke (in
+        # the LCS of the body at touch-down, at the nominal height).
         kin = self.robot.legs[leg]
-        hip = self.robot.hip_positions[leg]
-        height = self.robot.params.standing.body_height
-        foot_z = self.robot.params.foot_radius - height - hip[2]
-        rotation = heading_rotation(-yaw_td)
+        hx, hy, hz = self.robot.hip_positions[leg]
+        foot_z = self.robot.params.foot_radius - self.robot.params.standing.body_height - hz
+        sx = ct * vfx * stance + st * vfy * stance
+        sy = -st * vfx * stance + ct * vfy * stance
         clamped = False
         for scale in (1.0, 0.8, 0.6, 0.4, 0.2, 0.0):
-            p_td = rotation @ (nominal + scale * offset - body_td) - hip
-            stroke = rotation @ (v_foot * stance)
-            ends = [p_td, p_td - stroke]
-            if all(kin.in_workspace([e[0], e[1], foot_z], WORKSPACE_MARGIN) for e in ends):
+            a, b = rx + scale * ox, ry + scale * oy
+            px, py = ct * a + st * b - hx, -st * a + ct * b - hy
+            if kin.in_workspace((px, py, foot_z), WORKSPACE_MARGIN) and kin.in_workspace(
+                (px - sx, py - sy, foot_z), WORKSPACE_MARGIN
+            ):
                 break
             clamped = True
-        foothold = nominal + scale * offset
-        foothold[2] = self.robot.params.foot_radius - TOUCH_DOWN_DEPTH
+        foothold = np.array(
+            [
+                nominal_x + scale * ox,
+                nominal_y + scale * oy,
+                self.robot.params.foot_radius - TOUCH_DOWN_DEPTH,
+            ]
+        )
         return foothold, clamped
 
     # -- events --------------------------------------------------------------------------
