@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 
@@ -22,7 +23,9 @@ class StateEstimator(TimedLeafSystem):
     """Orientation and angular velocity from the IMU; body position and velocity from a
     Kalman filter that predicts with the accelerometer and corrects with the stance legs.
 
-    The filter state is [position, velocity] (WCS, 6). Prediction integrates the world
+    The filter state is [position, velocity] (WCS, 6). Nothing couples the axes (the
+    prediction and each measurement act on one axis, with independent noise), so it
+    runs as three two-state filters [p_i, v_i] on scalars. Prediction integrates the world
     acceleration R a_imu + g. Each stance leg (per the gait rhythm) gives two
     measurements. Velocity: the shank's material point at the ground contact is at rest
     (the foot sphere rolls, so its centre is not), which gives
@@ -61,16 +64,10 @@ class StateEstimator(TimedLeafSystem):
         self._kinematics = AllLegsKinematics(robot)
         self._all_legs = np.ones(n_legs, bool)
         self._down = np.array([0.0, 0.0, -robot.params.foot_radius])
-        # The filter's constant matrices: transition, process noise, measurement model
-        # (velocity rows, then height) and one leg's measurement noise.
-        self._F = np.eye(6)
-        self._F[:3, 3:] = np.eye(3) * period
-        G = np.vstack([0.5 * period * period * np.eye(3), period * np.eye(3)])
-        self._Q = G @ G.T * ACCEL_NOISE**2
-        self._H = np.zeros((4, 6))
-        self._H[:3, 3:] = np.eye(3)
-        self._H[3, 2] = 1.0
-        self._R = np.diag([VELOCITY_NOISE**2] * 3 + [HEIGHT_NOISE**2])
+        # Each axis's process noise: the acceleration noise through [dt^2 / 2, dt].
+        self._q_pp = (0.5 * period * period * ACCEL_NOISE) ** 2
+        self._q_pv = 0.5 * period**3 * ACCEL_NOISE**2
+        self._q_vv = (period * ACCEL_NOISE) ** 2
         self._orientation = self.DeclareVectorInputPort("imu_orientation", 4)
         self._gyro = self.DeclareVectorInputPort("imu_angular_velocity", 3)
         self._accel = self.DeclareVectorInputPort("imu_acceleration", 3)
@@ -78,9 +75,9 @@ class StateEstimator(TimedLeafSystem):
         self._v = self.DeclareVectorInputPort("joint_velocity", robot.num_joints)
         self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(GaitRhythm()))
         self._estimate = self.DeclareDiscreteState(BODY_STATE_SIZE)
-        # Filter covariance (6x6) and footholds (3 per leg, the foot centre at touch-down)
-        # with stance flags (1 per leg).
-        self._covariance = self.DeclareDiscreteState(36)
+        # Filter covariance per axis [P_pp, P_pv, P_vv] (x, y, z), and footholds (3 per
+        # leg, the foot centre at touch-down) with stance flags (1 per leg).
+        self._covariance = self.DeclareDiscreteState(9)
         self._footholds = self.DeclareDiscreteState(4 * n_legs)
         self._reset = self.DeclareVectorInputPort("reset", 1)
         self._resets = self.DeclareDiscreteState(1)
@@ -90,11 +87,45 @@ class StateEstimator(TimedLeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _rotation(self, context) -> RotationMatrix:
-        q = np.asarray(self._orientation.Eval(context), float)
-        norm = np.linalg.norm(q)
-        if not np.isfinite(norm) or norm < 1e-6:
-            return RotationMatrix()
-        return RotationMatrix(Quaternion(q / norm))
+        return RotationMatrix(self._attitude(context)[0])
+
+    def _attitude(self, context) -> tuple[np.ndarray, list]:
+        """(R 3x3, unit quaternion [w, x, y, z] with w >= 0) of the IMU's orientation,
+        the identity if it is not a usable quaternion; on scalars (every tick)."""
+        w, x, y, z = (float(v) for v in self._orientation.Eval(context))
+        norm = math.sqrt(w * w + x * x + y * y + z * z)
+        if not math.isfinite(norm) or norm < 1e-6:
+            return np.eye(3), [1.0, 0.0, 0.0, 0.0]
+        if w < 0:  # the same rotation, with Drake's canonical sign
+            norm = -norm
+        w, x, y, z = w / norm, x / norm, y / norm, z / norm
+        R = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        return R, [w, x, y, z]
+
+    @staticmethod
+    def _correct(x: list, P: np.ndarray, axis: int, of_position: bool, z: float, r: float):
+        """Kalman update, in place, of axis ``axis``'s [p, v] (``x[axis]``,
+        ``x[3 + axis]``; covariance row ``P[axis]`` = [P_pp, P_pv, P_vv]) by a measurement
+        ``z`` of its position (``of_position``) or its velocity, noise variance ``r``."""
+        pp, pv, vv = (float(v) for v in P[axis])
+        if of_position:  # H = [1, 0]
+            s = pp + r
+            k_p, k_v = pp / s, pv / s
+            innovation = z - x[axis]
+            P[axis] = (pp - k_p * pp, pv - k_p * pv, vv - k_v * pv)
+        else:  # H = [0, 1]
+            s = vv + r
+            k_p, k_v = pv / s, vv / s
+            innovation = z - x[3 + axis]
+            P[axis] = (pp - k_p * pv, pv - k_p * vv, vv - k_v * vv)
+        x[axis] += k_p * innovation
+        x[3 + axis] += k_v * innovation
 
     def _initialize(self, context, discrete_state, xy=None) -> None:
         """Start-up (``xy`` None: at the origin) or a reset (at ``xy``)."""
@@ -112,7 +143,7 @@ class StateEstimator(TimedLeafSystem):
             position = np.array([*xy, float(np.median(heights))])
         estimate = np.concatenate([position, R.ToQuaternion().wxyz(), np.zeros(6)])
         discrete_state.set_value(self._estimate, estimate)
-        discrete_state.set_value(self._covariance, (np.eye(6) * 1e-4).flatten())
+        discrete_state.set_value(self._covariance, np.tile([1e-4, 0.0, 1e-4], 3))
         holds = []
         for leg in self.robot.leg_names:
             foothold = position + R @ feet[leg]
@@ -128,10 +159,9 @@ class StateEstimator(TimedLeafSystem):
             self._initialize(context, discrete_state, xy=x_prev[:2])
             discrete_state.set_value(self._resets, [resets + 1.0])
             return
-        P = context.get_discrete_state(self._covariance).get_value().reshape(6, 6)
+        P = context.get_discrete_state(self._covariance).get_value().reshape(3, 3).copy()
         holds = context.get_discrete_state(self._footholds).get_value().reshape(-1, 4).copy()
-        R = self._rotation(context)
-        Rm = R.matrix()
+        Rm, wxyz = self._attitude(context)
         omega = Rm @ finite_or_zero(self._gyro.Eval(context))
         accel = finite_or_zero(self._accel.Eval(context))
         q = self._q.Eval(context)
@@ -139,39 +169,46 @@ class StateEstimator(TimedLeafSystem):
         rhythm: GaitRhythm = self._rhythm.Eval(context)
         dt = self._dt
 
-        # Predict.
-        x = x_prev[[0, 1, 2, 7, 8, 9]].copy()
+        # Predict, axis by axis: x = [p_x, p_y, p_z, v_x, v_y, v_z].
         a_world = Rm @ accel + GRAVITY
-        x = self._F @ x + np.concatenate([0.5 * dt * dt * a_world, dt * a_world])
-        P = self._F @ P @ self._F.T + self._Q
+        x = [float(v) for v in x_prev[[0, 1, 2, 7, 8, 9]]]
+        for axis in range(3):
+            a = float(a_world[axis])
+            x[axis] += x[3 + axis] * dt + 0.5 * a * dt * dt
+            x[3 + axis] += a * dt
+            pp, pv, vv = (float(v) for v in P[axis])
+            P[axis] = (
+                pp + 2 * dt * pv + dt * dt * vv + self._q_pp,
+                pv + dt * vv + self._q_pv,
+                vv + self._q_vv,
+            )
 
         # Correct with the stance legs, if every reading is finite. Each stance leg
         # measures the body velocity (3) and height (1) with the same model and noise, so
         # their mean with the noise divided by their number is the same update as all of
-        # them stacked (the information adds up), at a 4x4 solve instead of 24x24.
+        # them one by one (the information adds up).
         if np.all(np.isfinite(q)) and np.all(np.isfinite(qd)):
             stance = rhythm.stance_mask(robot.leg_names) if rhythm.legs else self._all_legs
-            r_world = self._kinematics.feet_bcs(q) @ Rm.T
+            feet, v_rel = self._kinematics.feet_and_rolling_velocities(q, qd, Rm.T @ self._down)
+            r_world = feet @ Rm.T
             touched = stance & (holds[:, 3] < 0.5)  # touched down: record the foothold
-            holds[touched, :2] = x[:2] + r_world[touched, :2]
+            holds[touched, 0] = x[0] + r_world[touched, 0]
+            holds[touched, 1] = x[1] + r_world[touched, 1]
             holds[touched, 2] = robot.params.foot_radius  # flat ground: see the docstring
             holds[:, 3] = stance
             count = int(np.count_nonzero(stance))
             if count:
                 # The foot sphere rolls: the shank's point at the ground contact is the
                 # one at rest, not the sphere's centre.
-                v_rel = self._kinematics.rolling_point_velocities(q, qd, Rm.T @ self._down)
                 v_legs = -cross_rows(omega, r_world + self._down) - v_rel @ Rm.T
-                z = np.empty(4)
-                z[:3] = v_legs[stance].mean(axis=0)
-                z[3] = np.mean(holds[stance, 2] - r_world[stance, 2])
-                H = self._H
-                S = H @ P @ H.T + self._R / count
-                K = np.linalg.solve(S, H @ P).T
-                x = x + K @ (z - H @ x)
-                P = (np.eye(6) - K @ H) @ P
-        P = 0.5 * (P + P.T)
-        estimate = np.concatenate([x[:3], R.ToQuaternion().wxyz(), x[3:], omega])
+                velocity = v_legs[stance].mean(axis=0)
+                height = float(np.mean(holds[stance, 2] - r_world[stance, 2]))
+                for axis in range(3):
+                    self._correct(
+                        x, P, axis, False, float(velocity[axis]), VELOCITY_NOISE**2 / count
+                    )
+                self._correct(x, P, 2, True, height, HEIGHT_NOISE**2 / count)
+        estimate = np.array([*x[:3], *wxyz, *x[3:], *omega])
         discrete_state.set_value(self._estimate, estimate)
-        discrete_state.set_value(self._covariance, P.flatten())
-        discrete_state.set_value(self._footholds, holds.flatten())
+        discrete_state.set_value(self._covariance, P.ravel())
+        discrete_state.set_value(self._footholds, holds.ravel())

@@ -57,6 +57,41 @@ class AllLegsKinematics:
         J[:, 2, 0], J[:, 2, 1], J[:, 2, 2] = c1 * self.d - s1 * zs, c1 * dzs2, c1 * dzs3
         return J
 
+    def feet_and_rolling_velocities(
+        self, q: np.ndarray, qdot: np.ndarray, offset_bcs: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(feet_bcs(q), rolling_point_velocities(q, qdot, offset_bcs)) with one set of
+        sines and cosines and the Jacobian-velocity products written out (the
+        estimator's pass, every tick)."""
+        q = np.asarray(q, float)
+        qd = np.asarray(qdot, float)
+        s1, c1, s2, c2, s23, c23 = self._angles(q)
+        l1, l2, d = self.l1, self.l2, self.d
+        qd1, qd2, qd3 = qd[0::3], qd[1::3], qd[2::3]
+        xs = -l1 * s2 - l2 * s23
+        zs = -l1 * c2 - l2 * c23
+        feet = np.empty((len(l1), 3))
+        feet[:, 0] = xs
+        feet[:, 1] = c1 * d - s1 * zs
+        feet[:, 2] = s1 * d + c1 * zs
+        feet += self.hips
+        pitch = qd2 + qd3
+        dxs = zs * qd2 - l2 * c23 * qd3  # d xs/dt (d xs/d q2 = zs)
+        dzs = -xs * qd2 + l2 * s23 * qd3  # d zs/dt (d zs/d q2 = -xs)
+        # The foot in the LCS is rotated by the hip angle: y = c1 d - s1 zs, z = s1 d + c1 zs.
+        velocity = np.empty((len(l1), 3))
+        velocity[:, 0] = dxs
+        velocity[:, 1] = -(s1 * d + c1 * zs) * qd1 - s1 * dzs
+        velocity[:, 2] = (c1 * d - s1 * zs) * qd1 + c1 * dzs
+        # Plus the shank's rotation (qd1 about x; the thigh and knee pitch about the
+        # hip-rotated y axis) carrying the offset point.
+        wx, wy, wz = qd1, c1 * pitch, s1 * pitch
+        ox, oy, oz = float(offset_bcs[0]), float(offset_bcs[1]), float(offset_bcs[2])
+        velocity[:, 0] += wy * oz - wz * oy
+        velocity[:, 1] += wz * ox - wx * oz
+        velocity[:, 2] += wx * oy - wy * ox
+        return feet, velocity
+
     def rolling_point_velocities(
         self, q: np.ndarray, qdot: np.ndarray, offset_bcs: np.ndarray
     ) -> np.ndarray:
