@@ -8,6 +8,7 @@ at a time fixed in advance, in simulation and on the robot alike.
 from __future__ import annotations
 
 import enum
+import math
 
 import numpy as np
 from pydrake.systems.framework import BasicVector
@@ -228,7 +229,7 @@ class Supervisor(TimedLeafSystem):
         if OWNERS[mode] == "wbc" or mode == ControllerMode.WBC_FALLBACK:
             return 1.0
         standing_up = mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING)
-        return float(standing_up and np.isfinite(x[_I["holding_since"]]))
+        return float(standing_up and math.isfinite(x[_I["holding_since"]]))
 
     @staticmethod
     def _standup_active(x) -> float:
@@ -297,7 +298,9 @@ class Supervisor(TimedLeafSystem):
     # -- the mode machine -------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         t = context.get_time()
-        x = context.get_discrete_state(self._state).get_value().copy()
+        # A list of floats: the mode machine's arithmetic is on scalars, where numpy's
+        # scalar types cost more than the logic.
+        x = context.get_discrete_state(self._state).get_value().tolist()
         mode = ControllerMode(int(x[_I["mode"]]))
         cfg = self._config
         fault = float(self._fault.Eval(context)[0])
@@ -308,8 +311,8 @@ class Supervisor(TimedLeafSystem):
 
         def since(name, condition):
             if not condition:
-                x[_I[name]] = np.nan
-            elif not np.isfinite(x[_I[name]]):
+                x[_I[name]] = math.nan
+            elif not math.isfinite(x[_I[name]]):
                 x[_I[name]] = t
             return t - x[_I[name]] if condition else -1.0
 
@@ -318,9 +321,8 @@ class Supervisor(TimedLeafSystem):
         # Leaky station-fault time: grows while the station is at fault, drains as fast
         # while it is healthy (an intermittent fault adds up, one short fault does not),
         # and never exceeds damping_delay (a long fault is not remembered after it ends).
-        x[_I["fault_time"]] = np.clip(
-            x[_I["fault_time"]] + (self._dt if not station_ok else -self._dt),
-            0.0,
+        x[_I["fault_time"]] = min(
+            max(x[_I["fault_time"]] + (self._dt if not station_ok else -self._dt), 0.0),
             cfg.damping_delay,
         )
         fault_lasted = not station_ok and x[_I["fault_time"]] >= cfg.damping_delay - 1e-9
@@ -393,15 +395,16 @@ class Supervisor(TimedLeafSystem):
             x[_I["mode"]] = float(new)
             x[_I["since"]] = t
             x[_I["cause"]] = float(cause)
-            x[_I["holding_since"]] = np.nan
+            x[_I["holding_since"]] = math.nan
             # Health counts from the mode's start: resume_delay of it in the new mode
             # before the next step (walking after a hand-over, a re-stand after damping).
-            x[_I["healthy_since"]] = t if station_ok and fresh else np.nan
-            x[_I["station_ok_since"]] = t if station_ok else np.nan
-        discrete_state.set_value(self._state, x)
+            x[_I["healthy_since"]] = t if station_ok and fresh else math.nan
+            x[_I["station_ok_since"]] = t if station_ok else math.nan
+        discrete_state.set_value(self._state, np.array(x))
         for name, read in self._flag_reads.items():
             discrete_state.set_value(self._flags[name], [read(x)])
 
     def _still(self, context) -> bool:
-        w = self._gyro.Eval(context)
-        return bool(np.all(np.isfinite(w)) and np.linalg.norm(w) < STILL_RATE)
+        wx, wy, wz = (float(v) for v in self._gyro.Eval(context))
+        rate = math.sqrt(wx * wx + wy * wy + wz * wz)
+        return math.isfinite(rate) and rate < STILL_RATE
