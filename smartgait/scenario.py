@@ -58,8 +58,27 @@ class Trench:
 
 
 @dataclasses.dataclass
+class Slope:
+    """Ground that is one inclined plane instead of the flat ground.
+
+    Its surface passes through ``origin`` at z = 0 and falls by ``tan(angle)`` per metre
+    along ``downhill_heading``: z = -tan(angle) (p - origin) . (cos h, sin h). A robot
+    facing +x on ``downhill_heading: -1.5708`` stands across the slope, its right side
+    downhill.
+    """
+
+    angle: float = 0.26
+    """Inclination from the horizontal [rad], in [0, pi/2)."""
+    downhill_heading: float = -1.5708
+    """Direction the ground falls toward, from +x about +z [rad]."""
+    origin: list[float] = _list(0.0, 0.0)
+    """A point [x, y] of the surface at z = 0, WCS [m]."""
+
+
+@dataclasses.dataclass
 class TerrainBox:
-    """A box obstacle or step (WCS)."""
+    """A box obstacle or step (WCS). A box under the robot's start pose is allowed: the
+    robot is then started above it and lets it settle (see InitialPose)."""
 
     center: list[float] = _list(1.0, 0.0, 0.025)
     """Box centre [m]."""
@@ -71,12 +90,14 @@ class TerrainBox:
 
 @dataclasses.dataclass
 class Terrain:
-    """The ground: flat at z = 0, optionally cut by a trench, plus any boxes on it."""
+    """The ground: flat at z = 0, or one slope, or cut by a trench, plus any boxes on it."""
 
     friction: float = 0.8
     """Coulomb friction of the ground (combined with the feet's by Drake's rule)."""
     trench: Trench | None = None
     """If set, the flat ground is replaced by two platforms with this gap."""
+    slope: Slope | None = None
+    """If set, the flat ground is replaced by this inclined plane (not with a trench)."""
     boxes: list[TerrainBox] = dataclasses.field(default_factory=list)
 
 
@@ -282,7 +303,16 @@ INITIAL_POSE_KINDS = ("standing", "lying", "hanging")
 
 @dataclasses.dataclass
 class InitialPose:
-    """Where and how the robot starts."""
+    """Where and how the robot starts.
+
+    The pose rests on the real terrain. On a slope it is placed on the plane: ``lying``
+    with its belly on it and ``standing`` with its feet on it (the body parallel to the
+    slope, the joints as on flat ground), ``hanging`` level with its lowest foot the
+    robot's hanging clearance above the highest ground under a foot. Where the pose so
+    placed would cut into a box (a box under its belly, say), the station lifts it clear
+    of the boxes and lets it settle, joints locked at the pose's angles, before the run:
+    the run starts from the pose it came to rest in (tilted onto the box).
+    """
 
     kind: str = "standing"
     """``standing`` (nominal stance, feet on the ground), ``lying`` (on the belly, legs
@@ -525,6 +555,19 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str] | None
             raise ScenarioError(
                 f"terrain.trench.extent = {trench.extent}: must exceed the width {trench.width}"
             )
+    if terrain.slope is not None:
+        slope = terrain.slope
+        if terrain.trench is not None:
+            raise ScenarioError(
+                "terrain.slope: cannot be combined with terrain.trench (each replaces the "
+                "flat ground)"
+            )
+        if not 0.0 <= _finite(slope.angle, "terrain.slope.angle") < 0.5 * math.pi:
+            raise ScenarioError(
+                f"terrain.slope.angle = {slope.angle}: must be in [0, {0.5 * math.pi:.4f}) rad"
+            )
+        _finite(slope.downhill_heading, "terrain.slope.downhill_heading")
+        _vector(slope.origin, 2, "terrain.slope.origin")
     for i, box in enumerate(terrain.boxes):
         _vector(box.center, 3, f"terrain.boxes[{i}].center")
         _vector(box.size, 3, f"terrain.boxes[{i}].size")

@@ -50,6 +50,14 @@ def test_text_overrides_the_file():
             "disturbances: {foot_drags: [{start: 2.0, end: 1.0}]}",
             r"foot_drags\[0\].end = 1.0: must be after start = 2.0",
         ),
+        ("terrain: {slope: {angle: 1.6}}", r"terrain.slope.angle = 1.6: must be in \[0, 1.5708\)"),
+        ("terrain: {slope: {angle: -0.1}}", r"terrain.slope.angle = -0.1: must be in \[0, "),
+        ("terrain: {slope: {angel: 0.2}}", "terrain.slope: unknown field 'angel'"),
+        ("terrain: {slope: {origin: [1.0]}}", r"terrain.slope.origin = \[1.0\]: must have 2"),
+        (
+            "terrain: {slope: {}, trench: {}}",
+            "terrain.slope: cannot be combined with terrain.trench",
+        ),
     ],
 )
 def test_bad_values_are_rejected_naming_the_field(text, message):

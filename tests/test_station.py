@@ -112,3 +112,84 @@ def test_box_under_the_robot_catches_it(robot):
     x = station.GetOutputPort(PORTS.state_ground_truth).Eval(context)
     half_height = 0.5 * robot.params.body_size[2]
     assert x[6] == pytest.approx(0.1 + half_height, abs=0.01)
+
+
+# A 15 degree slope falling to the right of a robot facing +x.
+SIDE_SLOPE = "terrain: {slope: {angle: 0.2618, downhill_heading: -1.5708}}"
+BOX_UNDER_RIGHT_SIDE = "terrain: {boxes: [{center: [0, -0.11, 0.05], size: [0.4, 0.08, 0.1]}]}"
+
+
+def start_pose(scenario_text):
+    """(station, its plant, the plant's context) at the scenario's start."""
+    station = MakeStation(load_scenario(text=scenario_text))
+    context = station.CreateDefaultContext()
+    plant = station.GetSubsystemByName("plant")
+    return station, plant, plant.GetMyContextFromRoot(context)
+
+
+def body_bottom_clearance(robot, plant, plant_context, terrain):
+    """Height of each bottom corner of the body over the terrain under it [m]."""
+    from smartgait.station.terrain import terrain_height
+
+    X_WB = plant.EvalBodyPoseInWorld(plant_context, plant.GetBodyByName("body"))
+    half = 0.5 * robot.params.body_size
+    corners = [X_WB @ (half * [sx, sy, -1.0]) for sx in (-1, 1) for sy in (-1, 1)]
+    return np.array([c[2] - terrain_height(terrain, c[0], c[1]) for c in corners])
+
+
+def test_lying_on_a_slope_starts_with_its_belly_on_it(robot):
+    from pydrake.math import RollPitchYaw
+
+    _, plant, context = start_pose("initial_pose: {kind: lying}\n" + SIDE_SLOPE)
+    X_WB = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("body"))
+    # Tilted with the ground (left side up), every bottom corner as high above the slope
+    # (along its normal) as it is above flat ground in the lying pose.
+    np.testing.assert_allclose(RollPitchYaw(X_WB.rotation()).vector(), [0.2618, 0, 0], atol=1e-5)
+    terrain = load_scenario(text=SIDE_SLOPE).terrain
+    gap = robot.params.lying.body_height - 0.5 * robot.params.body_size[2]
+    np.testing.assert_allclose(
+        body_bottom_clearance(robot, plant, context, terrain), gap / np.cos(0.2618), atol=1e-9
+    )
+
+
+def test_standing_on_a_slope_starts_with_every_foot_on_it(robot):
+    from smartgait.station.terrain import ground_plane
+
+    _, plant, context = start_pose("initial_pose: {kind: standing}\n" + SIDE_SLOPE)
+    point, normal = ground_plane(load_scenario(text=SIDE_SLOPE).terrain)
+    for leg in robot.leg_names:
+        foot = plant.GetFrameByName(f"{leg}_foot").CalcPoseInWorld(context).translation()
+        # The foot sphere touches the plane: its centre one radius from it.
+        assert normal @ (foot - point) == pytest.approx(robot.params.foot_radius, abs=1e-9), leg
+
+
+def test_a_box_under_one_side_of_the_belly_tilts_the_lying_robot_onto_it(robot):
+    _, plant, context = start_pose("initial_pose: {kind: lying}\n" + BOX_UNDER_RIGHT_SIDE)
+    X_WB = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("body"))
+    from pydrake.math import RollPitchYaw
+
+    roll, pitch, _ = RollPitchYaw(X_WB.rotation()).vector()
+    # The right side (the box's) up, the left side down: a roll of well over 10 degrees,
+    # and it came to rest there, not cutting into the box (the point contact's
+    # penetration aside, about a millimetre).
+    assert roll < -0.2 and abs(pitch) < 0.01
+    terrain = load_scenario(text=BOX_UNDER_RIGHT_SIDE).terrain
+    assert body_bottom_clearance(robot, plant, context, terrain).min() > -0.003
+    # The pose a plain placement would give (flat on the ground, centre at the lying
+    # height) would cut 0.1 m into the box.
+    assert X_WB.translation()[2] > robot.params.lying.body_height + 0.05
+
+
+def test_hanging_over_a_slope_starts_level_its_lowest_foot_clear_of_the_ground(robot):
+    from smartgait.station.terrain import terrain_height
+
+    _, plant, context = start_pose("initial_pose: {kind: hanging}\n" + SIDE_SLOPE)
+    X_WB = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("body"))
+    np.testing.assert_allclose(X_WB.rotation().matrix(), np.eye(3), atol=1e-12)
+    terrain = load_scenario(text=SIDE_SLOPE).terrain
+    gaps = []
+    for leg in robot.leg_names:
+        foot = plant.GetFrameByName(f"{leg}_foot").CalcPoseInWorld(context).translation()
+        gaps.append(foot[2] - robot.params.foot_radius - terrain_height(terrain, *foot[:2]))
+    # The uphill feet are the nearest to the ground, the hanging clearance above it.
+    assert min(gaps) == pytest.approx(robot.params.hanging.clearance, abs=1e-9)

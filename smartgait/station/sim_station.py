@@ -36,7 +36,8 @@ from smartgait.station.drives import JointDrives
 from smartgait.station.imu import ImuOrientation
 from smartgait.station.link_faults import SimulatedLinkFaults
 from smartgait.station.ports import STATION_STATUS_FIELDS, StationPorts
-from smartgait.station.terrain import add_terrain
+from smartgait.station.settle import settle_on_boxes
+from smartgait.station.terrain import add_terrain, ground_plane, slope_rotation, terrain_height
 
 
 def MakeStation(
@@ -78,8 +79,9 @@ def MakeStation(
     accelerometer and gyroscope on the ``imu`` frame, the joint drives (the torque plus
     the PD law of ``joint_pd_commanded``, saturated at the peak torque: JointDrives), and
     the scenario's disturbances, link faults among them (SimulatedLinkFaults). The robot
-    starts in the scenario's initial pose; ``initial_pose.joint_noise`` is drawn when
-    the context is randomized
+    starts in the scenario's initial pose, on the terrain (``initial_body_pose``; settled
+    onto any box it would cut into: smartgait.station.settle); ``initial_pose.joint_noise``
+    is drawn when the context is randomized
     (``station.SetRandomContext(context, RandomGenerator(scenario.random_seed))``).
     """
     if hardware:
@@ -101,7 +103,7 @@ def MakeStation(
     add_terrain(plant, scenario.terrain)
     plant.Finalize()
     robot = RobotDescription.from_plant(params, plant, instance)
-    _set_initial_pose(plant, instance, robot, scenario)
+    _set_initial_pose(plant, instance, robot, scenario, params)
 
     ports = StationPorts(params.name)
     joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
@@ -250,13 +252,46 @@ def _add_visualization(builder, plant, scene_graph, meshcat, scenario, robot) ->
     meshcat.SetCameraPose(np.array([x - 0.9, y - 1.6, 0.9]), np.array([x, y, 0.2]))
 
 
-def _set_initial_pose(plant, instance, robot: RobotDescription, scenario: Scenario) -> None:
+def initial_body_pose(robot: RobotDescription, scenario: Scenario) -> RigidTransform:
+    """The start pose's body pose on the terrain's ground plane, boxes aside.
+
+    ``lying`` and ``standing`` lie on the ground's plane (flat ground or a slope): the body
+    tilted with it, its centre the pose's body height above it along the normal.
+    ``hanging`` stays level, its lowest foot the pose's clearance above the highest
+    ground (the plane, or a box on it) under any foot. On flat ground: at the pose's body
+    height, level, as always.
+    """
     pose_config = scenario.initial_pose
     pose = named_pose(robot, pose_config.kind)
     x, y = pose_config.position
-    X_WB = RigidTransform(
-        RotationMatrix.MakeZRotation(pose_config.yaw), np.array([x, y, pose.body_height])
-    )
+    R_yaw = RotationMatrix.MakeZRotation(pose_config.yaw)
+    if pose_config.kind == "hanging":
+        # The hanging pose's height is its clearance over flat ground at z = 0: raise it
+        # by the highest ground under a foot (the ground's plane, or a box on it; a
+        # trench's gap does not lower it).
+        point, normal = ground_plane(scenario.terrain)
+        ground = -np.inf
+        for foot in robot.feet_bcs(pose.joint_positions).values():
+            fx, fy = np.array([x, y]) + (R_yaw @ foot)[:2]
+            plane = (
+                point[2] - (normal[0] * (fx - point[0]) + normal[1] * (fy - point[1])) / normal[2]
+            )
+            ground = max(ground, plane, terrain_height(scenario.terrain, fx, fy))
+        return RigidTransform(R_yaw, np.array([x, y, ground + pose.body_height]))
+    point, normal = ground_plane(scenario.terrain)
+    tilt = slope_rotation(scenario.terrain.slope) if scenario.terrain.slope else RotationMatrix()
+    # The centre, above (x, y), at the body height from the plane along its normal.
+    offset = normal[0] * (x - point[0]) + normal[1] * (y - point[1])
+    z = point[2] + (pose.body_height - offset) / normal[2]
+    return RigidTransform(tilt @ R_yaw, np.array([x, y, z]))
+
+
+def _set_initial_pose(plant, instance, robot: RobotDescription, scenario: Scenario, params):
+    pose_config = scenario.initial_pose
+    pose = named_pose(robot, pose_config.kind)
+    X_WB = initial_body_pose(robot, scenario)
+    if scenario.terrain.boxes:
+        X_WB = settle_on_boxes(scenario, params, X_WB, pose.joint_positions)
     plant.SetDefaultFloatingBaseBodyPose(plant.GetBodyByName("body", instance), X_WB)
     for name, angle in zip(robot.joint_names, pose.joint_positions, strict=True):
         joint = plant.GetJointByName(name, instance)
