@@ -54,6 +54,8 @@ def physics_only_realtime_factor(scenario: Scenario) -> float:
         context, robot.standing_joint_positions()
     )
     standup.GetInputPort("joint_velocity_measured").FixValue(context, np.zeros(robot.num_joints))
+    standup.GetInputPort("imu_orientation").FixValue(context, [1.0, 0.0, 0.0, 0.0])  # level
+    standup.GetInputPort("imu_angular_velocity").FixValue(context, np.zeros(3))
     state = context.Clone()
     standup.ExecuteInitializationEvents(state)
     hold = standup.GetOutputPort("joint_torque_commanded").Eval(state).copy()

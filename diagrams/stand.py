@@ -21,7 +21,7 @@ from smartgait.standing import run_stand
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 KICK_DELAY = 1.0
-"""A --kick lands this long after the stand-up has finished [s]."""
+"""A --kick lands this long after the stand-up has finished (on flat ground) [s]."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -44,15 +44,23 @@ def main(argv: list[str] | None = None) -> int:
         scenario.duration = max(scenario.duration, kick_time + 2.0)
     run = run_stand(scenario, replay_path=args.replay)
     m = run.metrics
+    standup = m["standup"]
+    if standup["completed"]:
+        outcome = f"stood up level ({standup['plan']} plan) in {standup['duration_s']:.2f} s"
+    elif standup["failure"]:
+        outcome = f"could not stand up level ({standup['plan']} plan): {standup['failure']}"
+    else:
+        outcome = f"still standing up ({standup['plan']} plan) at the end of the run"
+    tilt = standup["final_tilt_rad"]
     print(
-        f"stood up ({m['standup']['plan']} plan) in {m['standup']['duration_s']:.2f} s; "
-        f"fell: {m['fell']}; body height {m['body_height']['final_m']:.3f} m "
-        f"(nominal {m['body_height']['nominal_m']:.3f}); "
-        f"max slip {m['slip']['max_m'] * 1e3:.1f} mm; "
+        f"{outcome}; fell: {m['fell']}; height above the feet "
+        f"{standup['height_above_feet_m']:.3f} m (stance {standup['stance_height_m']:.3f}, "
+        f"nominal {m['body_height']['nominal_m']:.3f}); roll {tilt['roll']:.4f}, pitch "
+        f"{tilt['pitch']:.4f} rad; max slip {m['slip']['max_m'] * 1e3:.1f} mm; "
         f"real-time factor {m['realtime_factor']:.2f}"
     )
     write_outputs(args, m)
-    return 1 if m["fell"] else 0
+    return 1 if m["fell"] or standup["failure"] else 0
 
 
 if __name__ == "__main__":

@@ -34,11 +34,32 @@ StandUpStatus = namedview(
         "progress",
         # progress in the segment, 0..1
         "holding",
-        # 1.0 once the plan is done and the stance is held
+        # 1.0 while the stand-up's last stage is done and its stance holds, the body
+        # level (IMU roll and pitch within LEVEL_TOLERANCE) and still (gyroscope under
+        # HOLD_STILL_RATE, every joint under JOINT_STILL_RATE); the supervisor hands over
+        # to walking on this
         "clipped_joints",
         # joints whose PD torque would pass the actuator limit this tick
         "restarts_answered",
         # the ``restart`` count its plan answers (a restart is under way once it is up)
+        "plan",
+        # the stand-up's plan: PLAN_KINDS index (0 full, 1 direct)
+        "stage",
+        # index of the stage under way (0: the first plan; each touch-down or levelling
+        # stage after it adds one)
+        "levelling_stages",
+        # levelling stages begun
+        "roll",
+        # body roll by the IMU [rad] (NaN while the IMU reads bad)
+        "pitch",
+        # body pitch by the IMU [rad] (NaN while the IMU reads bad)
+        "stance_height",
+        # the height it stands at above the mean foot contact [m]: nominal, or lower
+        # where the downhill legs reach no higher
+        "failed",
+        # 1.0 once it cannot level the body (ground too steep for the legs, no ground
+        # under a foot within reach, still tilted after the last levelling stage): it
+        # holds the stance it has and never reports holding
     ],
 )
 """The stand-up controller's ``status`` output."""

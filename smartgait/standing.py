@@ -8,16 +8,18 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import LogVectorOutput
 
-from smartgait.control.standup import StandUpController
-from smartgait.control.standup_plan import StandUpPlan
-from smartgait.metrics import RunLoggers, RunRecord, compute_metrics
+from smartgait.control.standup import PLAN_KINDS, StandUpController
+from smartgait.messages import StandUpStatus, column
+from smartgait.metrics import RunLoggers, RunRecord, body_trajectory, compute_metrics
 from smartgait.robot.description import RobotDescription
-from smartgait.robot.poses import named_pose
 from smartgait.scenario import Scenario
 from smartgait.simulation import make_simulator, simulate
 from smartgait.station import MakeStation, StationPorts
+from smartgait.station.terrain import terrain_height
 from smartgait.visualization.replay import MeshcatReplay
 
 LOG_PERIOD = 0.002
@@ -30,19 +32,27 @@ class StandRun:
     record: RunRecord
     diagram: Diagram
     standup_duration: float
+    """When the stand-up first reported its stance held [s] (the run's duration if never)."""
+    standup_status: tuple[np.ndarray, np.ndarray]
+    """The stand-up controller's logged status: (times, StandUpStatus samples)."""
 
 
 def build_stand_diagram(
     scenario: Scenario, meshcat=None
 ) -> tuple[Diagram, RobotDescription, RunLoggers]:
-    """station + StandUpController, with loggers on the ground truth and torques.
+    """station + StandUpController, with loggers on the ground truth and torques, and on
+    the controller's status (the system ``standup_status_logger``).
 
     ::
 
         +---------+  joint_position_measured  +-------------------+
         |         |-------------------------->|                   |
         |         |  joint_velocity_measured  |                   |
-        | station |-------------------------->| StandUpController |
+        |         |-------------------------->|                   |
+        |         |  imu_orientation_measured |                   |
+        | station |-------------------------->| StandUpController |--> status
+        |         |  imu_angular_velocity_m.  |                   |
+        |         |-------------------------->|                   |
         |         |<--------------------------|                   |
         |         |  joint_torque_commanded   |                   |
         |         |<--------------------------|                   |
@@ -53,19 +63,31 @@ def build_stand_diagram(
     robot = RobotDescription.load(scenario.robot)
     ports = StationPorts(robot.name)
     controller = builder.AddNamedSystem("standup_controller", StandUpController(robot))
-    builder.Connect(
-        station.GetOutputPort(ports.joint_position_measured),
-        controller.GetInputPort("joint_position_measured"),
-    )
-    builder.Connect(
-        station.GetOutputPort(ports.joint_velocity_measured),
-        controller.GetInputPort("joint_velocity_measured"),
-    )
+    connect_measurements(builder, station, controller, ports)
     connect_commands(builder, controller, station, ports)
     loggers = RunLoggers.add(builder, station, ports, LOG_PERIOD)
+    status_logger = LogVectorOutput(controller.GetOutputPort("status"), builder, LOG_PERIOD)
+    status_logger.set_name("standup_status_logger")
     diagram = builder.Build()
     diagram.set_name("stand")
     return diagram, robot, loggers
+
+
+STANDUP_MEASUREMENTS = {
+    "joint_position_measured": "joint_position_measured",
+    "joint_velocity_measured": "joint_velocity_measured",
+    "imu_orientation": "imu_orientation_measured",
+    "imu_angular_velocity": "imu_angular_velocity_measured",
+}
+"""The stand-up controller's measurement inputs and the station outputs they read."""
+
+
+def connect_measurements(builder, station, standup: StandUpController, ports: StationPorts):
+    """The station's joint and IMU measurements to the stand-up controller."""
+    for inport, quantity in STANDUP_MEASUREMENTS.items():
+        builder.Connect(
+            station.GetOutputPort(getattr(ports, quantity)), standup.GetInputPort(inport)
+        )
 
 
 def connect_commands(builder, standup: StandUpController, station, ports: StationPorts) -> None:
@@ -80,34 +102,73 @@ def connect_commands(builder, standup: StandUpController, station, ports: Statio
 
 
 def run_stand(scenario: Scenario, replay_path: Path | None = None) -> StandRun:
-    """Simulates the scenario; metrics are over the time after the stand-up finishes."""
+    """Simulates the scenario; metrics are over the time after the stand-up reports that
+    its stance holds (level and still), or the run's last sample if it never does."""
     replay = MeshcatReplay() if replay_path else None
     diagram, robot, loggers = build_stand_diagram(
         scenario, meshcat=replay.meshcat if replay else None
     )
     simulator = make_simulator(diagram, scenario)
     context = simulator.get_mutable_context()
-
     station = diagram.GetSubsystemByName("station")
     plant = station.GetSubsystemByName("plant")
-    ports = StationPorts(robot.name)
-    q0 = station.GetOutputPort(ports.joint_position_measured).Eval(
-        station.GetMyContextFromRoot(context)
-    )
-    plan = StandUpPlan(robot, q0)  # the plan the controller will build at initialization
     wall = simulate(simulator, scenario.duration, replay, replay_path)
     record = RunRecord.from_loggers(loggers, diagram, context)
-    window_start = min(plan.duration, scenario.duration)
+    status_log = diagram.GetSubsystemByName("standup_status_logger").FindLog(context)
+    times, status = status_log.sample_times(), status_log.data().T
+    holding = column(status, StandUpStatus, "holding") > 0.5
+    held = bool(np.any(holding))
+    held_at = float(times[np.argmax(holding)]) if held else None
+    window_start = held_at if held else float(record.time[-1])
     metrics = compute_metrics(robot, plant, record, window_start=window_start, wall_time_s=wall)
+    controller = diagram.GetSubsystemByName("standup_controller")
+    run = controller.run(controller.GetMyContextFromRoot(context))
+    first, last = StandUpStatus(status[0]), StandUpStatus(status[-1])
+    nominal = robot.params.standing.body_height
+    above = height_above_feet(robot, plant, scenario, record.state[-1])
+    end = RunRecord(
+        record.time[-1:], record.state[-1:], record.torque[-1:], record.foot_forces[-1:]
+    )
+    body = body_trajectory(end)
     metrics["standup"] = {
         "start_pose": scenario.initial_pose.kind,
-        "plan": plan.kind,
-        "duration_s": plan.duration,
-        "completed": scenario.duration >= plan.duration,
+        "plan": PLAN_KINDS[int(first.plan)],
+        "duration_s": held_at,
+        "completed": held,
+        "stages": int(last.stage) + 1,
+        "levelling_stages": int(last.levelling_stages),
+        "failure": run.failure,
+        "stance_height_m": float(last.stance_height),
+        "height_above_feet_m": above,
+        "height_error_m": above - float(last.stance_height),
+        "below_nominal_m": nominal - float(last.stance_height),
+        "final_tilt_rad": {"roll": float(body["rpy"][-1, 0]), "pitch": float(body["rpy"][-1, 1])},
+        "final_speed": {
+            "linear_mps": float(np.linalg.norm(body["linear_velocity"][-1])),
+            "angular_radps": float(np.linalg.norm(body["angular_velocity"][-1])),
+        },
     }
-    nominal = named_pose(robot, "standing").body_height
-    metrics["standup"]["height_error_m"] = metrics["body_height"]["final_m"] - nominal
-    return StandRun(metrics, record, diagram, plan.duration)
+    duration = held_at if held else scenario.duration
+    return StandRun(metrics, record, diagram, duration, (times.copy(), status.copy()))
+
+
+def height_above_feet(robot: RobotDescription, plant, scenario: Scenario, x: np.ndarray) -> float:
+    """The body centre's height above the mean terrain height (ground truth) under the
+    six feet [m], for the plant state ``x``: the stance height on any terrain; on flat
+    ground, the body centre's height."""
+    context = plant.CreateDefaultContext()
+    instance = plant.GetModelInstanceByName(robot.name)
+    plant.SetPositionsAndVelocities(context, instance, x)
+    ground = [
+        terrain_height(
+            scenario.terrain,
+            *plant.GetFrameByName(f"{leg}_foot", instance)
+            .CalcPoseInWorld(context)
+            .translation()[:2],
+        )
+        for leg in robot.leg_names
+    ]
+    return float(x[6] - np.mean(ground))
 
 
 def run_stand_on_hardware(scenario: Scenario) -> dict:
@@ -116,8 +177,6 @@ def run_stand_on_hardware(scenario: Scenario) -> dict:
     name -> (times, samples): the measured joint angles, the station's fault code and
     status (STATION_STATUS_FIELDS); and ``wall_time_s`` and the link's ``fault_log``
     (FaultRecord.as_dict of each)."""
-    from pydrake.systems.primitives import LogVectorOutput
-
     from smartgait.station.hardware_station import run_realtime
 
     robot = RobotDescription.load(scenario.robot)
@@ -125,10 +184,7 @@ def run_stand_on_hardware(scenario: Scenario) -> dict:
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeStation(scenario, hardware=True))
     controller = builder.AddNamedSystem("standup_controller", StandUpController(robot))
-    for quantity in ("joint_position_measured", "joint_velocity_measured"):
-        builder.Connect(
-            station.GetOutputPort(getattr(ports, quantity)), controller.GetInputPort(quantity)
-        )
+    connect_measurements(builder, station, controller, ports)
     connect_commands(builder, controller, station, ports)
     loggers = {
         name: LogVectorOutput(station.GetOutputPort(getattr(ports, name)), builder, LOG_PERIOD)

@@ -56,7 +56,9 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
       fault  --->|   (the one mode machine: stand-up, WBC or damping; gates walking)  |
                  +--------------------------------------------------------------------+
 
-    The supervisor (smartgait.control.supervisor) decides who drives the joints and
+    The stand-up controller reads the joints and the IMU (it levels the body by the
+    IMU's attitude and reports its stance held only while level and still). The
+    supervisor (smartgait.control.supervisor) decides who drives the joints and
     when walking may start: it gates the command source (``enable``), the scheduler
     (``stand``), the WBC (``active``), restarts the stand-up and resets the estimator
     (whose ``resets`` re-anchor the body planner and scheduler).
@@ -137,11 +139,16 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         standup.GetInputPort("joint_velocity_measured"),
     )
     export_input(ports.station_fault, supervisor.GetInputPort("station_fault"))
-    export_input(ports.imu_orientation_measured, estimator.GetInputPort("imu_orientation"))
+    export_input(
+        ports.imu_orientation_measured,
+        estimator.GetInputPort("imu_orientation"),
+        standup.GetInputPort("imu_orientation"),
+    )
     export_input(
         ports.imu_angular_velocity_measured,
         estimator.GetInputPort("imu_angular_velocity"),
         supervisor.GetInputPort("imu_angular_velocity"),
+        standup.GetInputPort("imu_angular_velocity"),
     )
     export_input(ports.imu_linear_acceleration_measured, estimator.GetInputPort("imu_acceleration"))
 

@@ -155,3 +155,37 @@ def test_a_link_fault_mid_walk_damps_stands_up_again_and_walks_on():
     assert z[(run.record.time > 2.9) & (run.record.time < 3.3)].min() < 0.15
     assert mean_velocity(run, resumed + 1.0, 10.0)[0] == pytest.approx(0.3, rel=0.15)
     assert run.metrics["wbc"]["failed_solves"] == 0
+
+
+def test_a_walk_started_lying_tilted_on_a_box_hands_over_to_walking():
+    """Lying tilted (about 18 degrees) onto a 0.1 m box under one side of the belly, the
+    robot stands up level by its IMU; the supervisor hands over to the walking controller
+    once the stance holds level and still, and the robot walks the command."""
+    from smartgait.control.supervisor import HOLD_BEFORE_WALKING
+    from smartgait.metrics import body_trajectory
+
+    run = walk(
+        "walk_forward.yaml",
+        "initial_pose: {kind: lying}\nduration: 9.0\n"
+        "terrain: {boxes: [{center: [0, -0.11, 0.05], size: [0.4, 0.08, 0.1]}]}",
+    )
+    m = run.metrics
+    body = body_trajectory(run.record)
+    assert body["rpy"][0, 0] < -0.2  # it started tilted onto the box
+    modes = [(tr["mode"], tr["cause"]) for tr in m["safety"]["transitions"]]
+    assert modes == [
+        ("STANDING_UP", "START"),
+        ("STAND_STILL", "STANCE_HELD"),
+        ("WALKING", "HEALTHY"),
+    ]
+    phases = m["walk"]
+    assert phases["handover_s"] - phases["standup_end_s"] == pytest.approx(
+        HOLD_BEFORE_WALKING, abs=0.01
+    )
+    # Level when the walking controller took the joints (ground truth).
+    at_handover = np.argmax(run.record.time >= phases["handover_s"])
+    assert np.abs(body["rpy"][at_handover, :2]).max() < 0.03
+    assert_balanced(run)
+    assert m["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)
+    assert m["slip"]["max_m"] < MAX_SLIP
+    assert m["wbc"]["failed_solves"] == 0

@@ -95,3 +95,13 @@ standup:
   step_time: 0.5                  # each tripod's repositioning step [s]
   step_height: 0.05               # [m]
   direct_time: 0.6                # legs-extended start: straight to the stance [s]
+  # Levelling (a body tilted on a slope or an obstacle, by the IMU): the body is brought
+  # level with its feet fixed on the ground, the feet stepped onto the footprint, at the
+  # nominal height above the mean foot height where the downhill legs reach it.
+  level_time: 1.0                 # a standing body brought level [s]
+  level_min_height: 0.25          # lowest level stance; steeper ground is refused [m]
+  reach_margin: 0.01              # every leg this far inside its reach [m]
+  touch_force: 15.0               # a foot pressed this hard [N] has touched the ground
+  touchdown_speed: 0.1            # feet lowered to the ground at most this fast [m/s]
+  touchdown_depth: 0.25           # ...and at most this far down from the crouch [m]
+  belly_clearance: 0.02           # the body rises this far clear of what it lay on [m]

@@ -121,7 +121,8 @@ class Supervisor(TimedLeafSystem):
     within ``standup_timeout`` leads to DAMPING too; after ``max_restands`` re-stands the
     robot stays in DAMPING.
 
-    The hand-over to the WBC: the stand-up reports that it holds its stance, the
+    The hand-over to the WBC: the stand-up reports that it holds its stance (it does so
+    only while the body is level and still by its own IMU and joint readings), the
     gyroscope reads under STILL_RATE, and the WBC (``wbc_active`` from the moment the
     stance holds) has solved every tick, all for HOLD_BEFORE_WALKING; then ``walking_reset`` counts
     up (the estimator, and through it the body planner and scheduler, start again from

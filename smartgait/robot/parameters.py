@@ -57,6 +57,13 @@ class StandUpParameters:
     step_time: float
     step_height: float
     direct_time: float
+    level_time: float
+    level_min_height: float
+    reach_margin: float
+    touch_force: float
+    touchdown_speed: float
+    touchdown_depth: float
+    belly_clearance: float
 
 
 @dataclasses.dataclass(frozen=True)
