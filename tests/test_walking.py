@@ -189,3 +189,40 @@ def test_a_walk_started_lying_tilted_on_a_box_hands_over_to_walking():
     assert m["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)
     assert m["slip"]["max_m"] < MAX_SLIP
     assert m["wbc"]["failed_solves"] == 0
+
+
+def test_a_collapse_onto_a_box_mid_walk_stands_up_level_and_walks_on():
+    """A 0.3 s stale link mid-walk over a 0.1 m box: damping lets the robot collapse,
+    tilted onto the box; the re-stand, from that attitude, levels the body by the IMU,
+    and the robot walks on once the stance holds level and still."""
+    from smartgait.messages import StandUpStatus, column
+    from smartgait.metrics import body_trajectory
+
+    run = walk(
+        "walk_forward.yaml",
+        "duration: 11.0\n"
+        "terrain: {boxes: [{center: [0.1, -0.11, 0.05], size: [0.4, 0.08, 0.1]}]}\n"
+        "disturbances: {link_faults: [{start: 1.4, end: 1.7, code: 2}]}",
+    )
+    safety = run.metrics["safety"]
+    after = [(tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 1.4]
+    assert after == [
+        ("STAND_STILL", "STATION_FAULT"),
+        ("DAMPING", "STATION_FAULT"),
+        ("RECOVERING", "HEALTHY"),
+        ("STAND_STILL", "STANCE_HELD"),
+        ("WALKING", "HEALTHY"),
+    ]
+    restand = safety["first_entry_s"]["RECOVERING"]
+    held, resumed = (tr["t"] for tr in safety["transitions"][-2:])
+    body = body_trajectory(run.record)
+    t = run.record.time
+    # It lay tilted onto the box when the re-stand began, and stood level.
+    assert body["rpy"][np.argmax(t >= restand), 0] < -0.15
+    assert np.abs(body["rpy"][np.argmax(t >= held), :2]).max() < 0.03
+    times, status = run.logs["standup_status"]
+    assert column(status, StandUpStatus, "levelling_stages")[times > restand].max() >= 1
+    assert not np.any(column(status, StandUpStatus, "failed") > 0.5)
+    assert mean_velocity(run, resumed + 1.0, 11.0)[0] == pytest.approx(0.3, rel=0.15)
+    assert np.abs(body["rpy"][t > resumed, :2]).max() < MAX_TILT
+    assert run.metrics["wbc"]["failed_solves"] == 0
