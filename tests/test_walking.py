@@ -155,3 +155,74 @@ def test_a_link_fault_mid_walk_damps_stands_up_again_and_walks_on():
     assert z[(run.record.time > 2.9) & (run.record.time < 3.3)].min() < 0.15
     assert mean_velocity(run, resumed + 1.0, 10.0)[0] == pytest.approx(0.3, rel=0.15)
     assert run.metrics["wbc"]["failed_solves"] == 0
+
+
+def test_a_walk_started_lying_tilted_on_a_box_hands_over_to_walking():
+    """Lying tilted (about 18 degrees) onto a 0.1 m box under one side of the belly, the
+    robot stands up level by its IMU; the supervisor hands over to the walking controller
+    once the stance holds level and still, and the robot walks the command."""
+    from smartgait.control.supervisor import HOLD_BEFORE_WALKING
+    from smartgait.metrics import body_trajectory
+
+    run = walk(
+        "walk_forward.yaml",
+        "initial_pose: {kind: lying}\nduration: 9.0\n"
+        "terrain: {boxes: [{center: [0, -0.11, 0.05], size: [0.4, 0.08, 0.1]}]}",
+    )
+    m = run.metrics
+    body = body_trajectory(run.record)
+    assert body["rpy"][0, 0] < -0.2  # it started tilted onto the box
+    modes = [(tr["mode"], tr["cause"]) for tr in m["safety"]["transitions"]]
+    assert modes == [
+        ("STANDING_UP", "START"),
+        ("STAND_STILL", "STANCE_HELD"),
+        ("WALKING", "HEALTHY"),
+    ]
+    phases = m["walk"]
+    assert phases["handover_s"] - phases["standup_end_s"] == pytest.approx(
+        HOLD_BEFORE_WALKING, abs=0.01
+    )
+    # Level when the walking controller took the joints (ground truth).
+    at_handover = np.argmax(run.record.time >= phases["handover_s"])
+    assert np.abs(body["rpy"][at_handover, :2]).max() < 0.03
+    assert_balanced(run)
+    assert m["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)
+    assert m["slip"]["max_m"] < MAX_SLIP
+    assert m["wbc"]["failed_solves"] == 0
+
+
+def test_a_collapse_onto_a_box_mid_walk_stands_up_level_and_walks_on():
+    """A 0.3 s stale link mid-walk over a 0.1 m box: damping lets the robot collapse,
+    tilted onto the box; the re-stand, from that attitude, levels the body by the IMU,
+    and the robot walks on once the stance holds level and still."""
+    from smartgait.messages import StandUpStatus, column
+    from smartgait.metrics import body_trajectory
+
+    run = walk(
+        "walk_forward.yaml",
+        "duration: 11.0\n"
+        "terrain: {boxes: [{center: [0.1, -0.11, 0.05], size: [0.4, 0.08, 0.1]}]}\n"
+        "disturbances: {link_faults: [{start: 1.4, end: 1.7, code: 2}]}",
+    )
+    safety = run.metrics["safety"]
+    after = [(tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 1.4]
+    assert after == [
+        ("STAND_STILL", "STATION_FAULT"),
+        ("DAMPING", "STATION_FAULT"),
+        ("RECOVERING", "HEALTHY"),
+        ("STAND_STILL", "STANCE_HELD"),
+        ("WALKING", "HEALTHY"),
+    ]
+    restand = safety["first_entry_s"]["RECOVERING"]
+    held, resumed = (tr["t"] for tr in safety["transitions"][-2:])
+    body = body_trajectory(run.record)
+    t = run.record.time
+    # It lay tilted onto the box when the re-stand began, and stood level.
+    assert body["rpy"][np.argmax(t >= restand), 0] < -0.15
+    assert np.abs(body["rpy"][np.argmax(t >= held), :2]).max() < 0.03
+    times, status = run.logs["standup_status"]
+    assert column(status, StandUpStatus, "levelling_stages")[times > restand].max() >= 1
+    assert not np.any(column(status, StandUpStatus, "failed") > 0.5)
+    assert mean_velocity(run, resumed + 1.0, 11.0)[0] == pytest.approx(0.3, rel=0.15)
+    assert np.abs(body["rpy"][t > resumed, :2]).max() < MAX_TILT
+    assert run.metrics["wbc"]["failed_solves"] == 0

@@ -92,6 +92,15 @@ def add_walking_controller(
     return controller, loggers
 
 
+STANDUP_MEASUREMENTS = {
+    "joint_position_measured": "joint_position_measured",
+    "joint_velocity_measured": "joint_velocity_measured",
+    "imu_orientation": "imu_orientation_measured",
+    "imu_angular_velocity": "imu_angular_velocity_measured",
+}
+"""The stand-up controller's measurement inputs and the station outputs they read."""
+
+
 def add_standup_controller(builder: DiagramBuilder, station, robot: RobotDescription):
     """The stand-up controller alone (the standing job), wired to ``station``.
 
@@ -100,7 +109,11 @@ def add_standup_controller(builder: DiagramBuilder, station, robot: RobotDescrip
         +---------+  joint_position_measured  +-------------------+
         |         |-------------------------->|                   |
         |         |  joint_velocity_measured  |                   |
-        | station |-------------------------->| StandUpController |
+        |         |-------------------------->|                   |
+        |         |  imu_orientation_measured |                   |
+        | station |-------------------------->| StandUpController |--> status
+        |         |  imu_angular_velocity_m.  |                   |
+        |         |-------------------------->|                   |
         |         |<--------------------------|                   |
         |         |  joint_torque_commanded   |                   |
         |         |<--------------------------|                   |
@@ -108,9 +121,9 @@ def add_standup_controller(builder: DiagramBuilder, station, robot: RobotDescrip
     """
     ports = StationPorts(robot.name)
     controller = builder.AddNamedSystem("standup_controller", StandUpController(robot))
-    for quantity in ("joint_position_measured", "joint_velocity_measured"):
+    for inport, quantity in STANDUP_MEASUREMENTS.items():
         builder.Connect(
-            station.GetOutputPort(getattr(ports, quantity)), controller.GetInputPort(quantity)
+            station.GetOutputPort(getattr(ports, quantity)), controller.GetInputPort(inport)
         )
     builder.Connect(
         controller.GetOutputPort("joint_torque_commanded"),
@@ -151,7 +164,9 @@ def build_run_diagram(
         system, loggers = add_walking_controller(builder, station, robot, scenario)
     else:
         system = add_standup_controller(builder, station, robot)
-        loggers = {}
+        loggers = {
+            "standup_status": LogVectorOutput(system.GetOutputPort("status"), builder, LOG_PERIOD)
+        }
     ground_truth = None
     if hardware:
         names = HARDWARE_STATION_LOGS

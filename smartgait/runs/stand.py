@@ -8,14 +8,13 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 from pydrake.systems.framework import Diagram
 
-from smartgait.control.standup_plan import StandUpPlan
-from smartgait.messages import StationPorts
 from smartgait.metrics import RunRecord, compute_metrics
-from smartgait.metrics.stand import standup_metrics
+from smartgait.metrics.stand import held_at, standup_metrics
 from smartgait.runs.assembly import build_run_diagram
-from smartgait.runs.execution import make_simulator, read_logs, run
+from smartgait.runs.execution import read_logs, run
 from smartgait.scenario import Scenario
 from smartgait.visualization.replay import MeshcatReplay
 
@@ -26,38 +25,39 @@ class StandRun:
     record: RunRecord
     diagram: Diagram
     standup_duration: float
+    """When the stand-up first reported its stance held [s] (the run's duration if never)."""
+    standup_status: tuple[np.ndarray, np.ndarray]
+    """The stand-up controller's logged status: (times, StandUpStatus samples)."""
 
 
 def run_stand(scenario: Scenario, replay_path: Path | None = None) -> StandRun:
-    """Simulates the scenario; metrics are over the time after the stand-up finishes."""
+    """Simulates the scenario; metrics are over the time after the stand-up reports that
+    its stance holds (level and still), or the run's last sample if it never does."""
     replay = MeshcatReplay() if replay_path else None
     built = build_run_diagram(scenario, "standup", meshcat=replay.meshcat if replay else None)
-    station = built.station
-    ports = StationPorts(built.robot.name)
-    simulator = make_simulator(built.diagram, scenario)
-    # The plan the controller will build at initialization, from the same measurement
-    # (the start pose as drawn from the scenario's seed).
-    q0 = station.GetOutputPort(ports.joint_position_measured).Eval(
-        station.GetMyContextFromRoot(simulator.get_context())
-    )
-    plan = StandUpPlan(built.robot, q0)
-    simulator, wall = run(built, scenario, replay, replay_path, simulator)
-    record = RunRecord.from_loggers(built.ground_truth, built.diagram, simulator.get_context())
-    plant = station.GetSubsystemByName("plant")
-    window_start = min(plan.duration, scenario.duration)
+    simulator, wall = run(built, scenario, replay, replay_path)
+    context = simulator.get_context()
+    record = RunRecord.from_loggers(built.ground_truth, built.diagram, context)
+    status = read_logs(built.loggers, context)["standup_status"]
+    held = held_at(status)
+    window_start = held if held is not None else float(record.time[-1])
+    plant = built.station.GetSubsystemByName("plant")
     metrics = compute_metrics(
         built.robot, plant, record, window_start=window_start, wall_time_s=wall
     )
-    metrics["standup"] = standup_metrics(built.robot, scenario, plan, metrics)
-    return StandRun(metrics, record, built.diagram, plan.duration)
+    controller = built.controller
+    failure = controller.run(controller.GetMyContextFromRoot(context)).failure
+    metrics["standup"] = standup_metrics(built.robot, scenario, plant, record, status, failure)
+    duration = held if held is not None else scenario.duration
+    return StandRun(metrics, record, built.diagram, duration, status)
 
 
 def run_stand_on_hardware(scenario: Scenario) -> dict:
     """The stand-up controller on the hardware station (the robot or smartgait-bridge) for
     ``scenario.duration`` robot-clock seconds; returns the controller side's logs, as
-    name -> (times, samples): the measured joint angles, the station's fault code and
-    status (STATION_STATUS_FIELDS); and ``wall_time_s`` and the link's ``fault_log``
-    (FaultRecord.as_dict of each)."""
+    name -> (times, samples): the measured joint angles, the stand-up's status, the
+    station's fault code and status (STATION_STATUS_FIELDS); and ``wall_time_s`` and the
+    link's ``fault_log`` (FaultRecord.as_dict of each)."""
     built = build_run_diagram(scenario, "standup", hardware=True)
     simulator, wall = run(built, scenario)
     logs = read_logs(built.loggers, simulator.get_context())

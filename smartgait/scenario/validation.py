@@ -43,6 +43,19 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
             raise ScenarioError(
                 f"terrain.trench.extent = {trench.extent}: must exceed the width {trench.width}"
             )
+    if terrain.slope is not None:
+        slope = terrain.slope
+        if terrain.trench is not None:
+            raise ScenarioError(
+                "terrain.slope: cannot be combined with terrain.trench (each replaces the "
+                "flat ground)"
+            )
+        if not 0.0 <= finite(slope.angle, "terrain.slope.angle") < 0.5 * math.pi:
+            raise ScenarioError(
+                f"terrain.slope.angle = {slope.angle}: must be in [0, {0.5 * math.pi:.4f}) rad"
+            )
+        finite(slope.downhill_heading, "terrain.slope.downhill_heading")
+        vector(slope.origin, 2, "terrain.slope.origin")
     for i, box in enumerate(terrain.boxes):
         vector(box.center, 3, f"terrain.boxes[{i}].center")
         vector(box.size, 3, f"terrain.boxes[{i}].size")
