@@ -132,6 +132,16 @@ def test_other_gaits_walk(gait, speed):
     assert_balanced(run)
 
 
+RESTAND_TRANSITIONS = [
+    ("STAND_STILL", "STATION_FAULT"),
+    ("DAMPING", "STATION_FAULT"),
+    ("RECOVERING", "HEALTHY"),
+    ("STAND_STILL", "STANCE_HELD"),
+    ("WALKING", "HEALTHY"),
+]
+"""The supervisor's modes after a link fault mid-walk: stop, damp, stand up, walk on."""
+
+
 def test_a_link_fault_mid_walk_damps_stands_up_again_and_walks_on():
     """The simulated station plays a 0.3 s stale link mid-walk (damping, as the link's
     watchdog would send): the supervisor stops, damps, stands the robot up again from
@@ -142,13 +152,7 @@ def test_a_link_fault_mid_walk_damps_stands_up_again_and_walks_on():
     )
     safety = run.metrics["safety"]
     after = [(tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 2.5]
-    assert after == [
-        ("STAND_STILL", "STATION_FAULT"),
-        ("DAMPING", "STATION_FAULT"),
-        ("RECOVERING", "HEALTHY"),
-        ("STAND_STILL", "STANCE_HELD"),
-        ("WALKING", "HEALTHY"),
-    ]
+    assert after == RESTAND_TRANSITIONS
     resumed = safety["transitions"][-1]["t"]
     # It lay in damping (body near the ground), then stood and walked on at the command.
     z = run.record.state[:, 6]
@@ -206,13 +210,7 @@ def test_a_collapse_onto_a_box_mid_walk_stands_up_level_and_walks_on():
     )
     safety = run.metrics["safety"]
     after = [(tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 1.4]
-    assert after == [
-        ("STAND_STILL", "STATION_FAULT"),
-        ("DAMPING", "STATION_FAULT"),
-        ("RECOVERING", "HEALTHY"),
-        ("STAND_STILL", "STANCE_HELD"),
-        ("WALKING", "HEALTHY"),
-    ]
+    assert after == RESTAND_TRANSITIONS
     restand = safety["first_entry_s"]["RECOVERING"]
     held, resumed = (tr["t"] for tr in safety["transitions"][-2:])
     body = body_trajectory(run.record)

@@ -27,6 +27,13 @@ def non_negative(value, field: str) -> None:
         raise ScenarioError(f"{field} = {value}: must be >= 0")
 
 
+def interval(start, end, field: str) -> None:
+    """``field.start`` >= 0 and ``field.end`` after it."""
+    non_negative(start, f"{field}.start")
+    if finite(end, f"{field}.end") <= start:
+        raise ScenarioError(f"{field}.end = {end}: must be after start = {start}")
+
+
 def vector(value, size: int, field: str) -> None:
     if len(value) != size:
         raise ScenarioError(f"{field} = {value}: must have {size} entries")

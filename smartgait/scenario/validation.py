@@ -10,7 +10,14 @@ from __future__ import annotations
 import math
 import typing
 
-from smartgait.scenario.checks import ScenarioError, finite, non_negative, positive, vector
+from smartgait.scenario.checks import (
+    ScenarioError,
+    finite,
+    interval,
+    non_negative,
+    positive,
+    vector,
+)
 from smartgait.scenario.schema import GAIT_PATTERNS, INITIAL_POSE_KINDS, Scenario
 
 
@@ -77,9 +84,7 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
             )
     for i, drag in enumerate(scenario.disturbances.foot_drags):
         field = f"disturbances.foot_drags[{i}]"
-        non_negative(drag.start, f"{field}.start")
-        if finite(drag.end, f"{field}.end") <= drag.start:
-            raise ScenarioError(f"{field}.end = {drag.end}: must be after start = {drag.start}")
+        interval(drag.start, drag.end, field)
         vector(drag.force, 3, f"{field}.force")
         if drag.leg not in leg_names:
             raise ScenarioError(
@@ -88,9 +93,7 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
             )
     for i, fault in enumerate(scenario.disturbances.link_faults):
         field = f"disturbances.link_faults[{i}]"
-        non_negative(fault.start, f"{field}.start")
-        if finite(fault.end, f"{field}.end") <= fault.start:
-            raise ScenarioError(f"{field}.end = {fault.end}: must be after start = {fault.start}")
+        interval(fault.start, fault.end, field)
         if not 1 <= fault.code <= 6:
             raise ScenarioError(f"{field}.code = {fault.code}: must be a LinkFault code, 1..6")
     scenario.command.validate("command")
