@@ -11,7 +11,8 @@ import enum
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector, ValueProducer
 
 from smartgait.joint_command import PD_BLOCKS, damping_pd, no_pd
 from smartgait.messages import StandUpStatus, SupervisorStatus, WbcStatus
@@ -194,6 +195,14 @@ class Supervisor(TimedLeafSystem):
         self._state = self.DeclareDiscreteState(initial)
         self._no_pd = no_pd(n)
         self._damping_pd = damping_pd(n, damping_gain)
+        # The command is chosen once per tick for both outputs (torque and PD).
+        self._command = self.DeclareCacheEntry(
+            description="the owner's (torque, PD command), or None for damping",
+            value_producer=ValueProducer(
+                allocate=lambda: AbstractValue.Make((None,)), calc=self._calc_command
+            ),
+            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
+        )
         self.DeclareVectorOutputPort("joint_torque_commanded", BasicVector(n), self._calc_torque)
         self.DeclareVectorOutputPort(
             "joint_pd_commanded", BasicVector(PD_BLOCKS * n), self._calc_pd
@@ -273,15 +282,18 @@ class Supervisor(TimedLeafSystem):
             np.isfinite(values[0]).all() and np.isfinite(values[1]).all()
         )
 
+    def _calc_command(self, context, value) -> None:
+        value.set_value((self._owner_command(context, self._mode(context)),))
+
     def _calc_torque(self, context, output) -> None:
-        command = self._owner_command(context, self._mode(context))
+        (command,) = self._command.Eval(context)
         if command is None:
             output.SetFromVector(np.zeros(output.size()))  # damping: the drives' PD alone
         else:
             output.SetFromVector(np.clip(command[0], -self._limits, self._limits))
 
     def _calc_pd(self, context, output) -> None:
-        command = self._owner_command(context, self._mode(context))
+        (command,) = self._command.Eval(context)
         output.SetFromVector(self._damping_pd if command is None else command[1])
 
     def _calc_status(self, context, output) -> None:
