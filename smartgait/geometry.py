@@ -58,3 +58,32 @@ def finite_or_zero(v: np.ndarray) -> np.ndarray:
     """``v`` itself when every entry is finite (the usual case, checked fast), else a copy
     with NaN as 0 and infinities as the largest finite floats (``np.nan_to_num``)."""
     return v if np.isfinite(v).all() else np.nan_to_num(v)
+
+
+def orientation_error(rpy_desired, quaternion_wxyz) -> tuple[float, float, float]:
+    """The rotation vector (axis x angle, angle in [0, pi]) of R_desired R^T, WCS: the
+    rotation that takes the orientation ``quaternion_wxyz`` (unit, body to world) to the
+    one of the roll-pitch-yaw angles ``rpy_desired`` (Drake's RollPitchYaw: R = Rz Ry Rx).
+
+    In quaternions, without building the rotation matrices (a third of the time); pass
+    Python floats (``array.tolist()``): numpy scalars would make every product slow."""
+    roll, pitch, yaw = rpy_desired
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    dw = cr * cp * cy + sr * sp * sy
+    dx = sr * cp * cy - cr * sp * sy
+    dy = cr * sp * cy + sr * cp * sy
+    dz = cr * cp * sy - sr * sp * cy
+    w, x, y, z = quaternion_wxyz
+    # e = desired * conjugate(actual)
+    ew = dw * w + dx * x + dy * y + dz * z
+    ex = -dw * x + dx * w - dy * z + dz * y
+    ey = -dw * y + dx * z + dy * w - dz * x
+    ez = -dw * z - dx * y + dy * x + dz * w
+    if ew < 0.0:  # the same rotation, the shorter way round
+        ew, ex, ey, ez = -ew, -ex, -ey, -ez
+    s = math.sqrt(ex * ex + ey * ey + ez * ez)
+    # angle / sin(angle / 2), continuous at 0 (where it tends to 2)
+    k = 2.0 * math.atan2(s, ew) / s if s > 1e-12 else 2.0
+    return k * ex, k * ey, k * ez

@@ -83,7 +83,7 @@ def test_period_change_keeps_every_leg_phase_continuous(robot):
 
 
 class FailingSolver:
-    """Stands in for the WBC's QP workspace: every solve fails."""
+    """Stands in for the WBC's QP solver workspace: every solve fails."""
 
     def solve(self, *args):
         return None
@@ -110,7 +110,7 @@ def test_failed_solves_hold_the_last_good_torques_and_are_counted(robot):
     # Torques hold the robot: they match the static stance feed-forward's scale.
     assert 1.0 < np.abs(tau_good).max() < 20.0
 
-    wbc._qp = FailingSolver()
+    wbc._solvers = [FailingSolver()] * (len(robot.leg_names) + 1)
     first = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     np.testing.assert_allclose(first.get_vector(0).get_value(), tau_good)  # held
     status = WbcStatus(first.get_vector(1).get_value())
@@ -123,7 +123,7 @@ def test_failed_solves_hold_the_last_good_torques_and_are_counted(robot):
     np.testing.assert_allclose(second.get_vector(0).get_value(), tau_good)
 
     # A NaN input is a failed tick too, never an exception.
-    wbc._qp = FailingSolver()
+    wbc._solvers = [FailingSolver()] * (len(robot.leg_names) + 1)
     wbc.GetInputPort("joint_velocity").FixValue(context, np.full(18, np.nan))
     third = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     assert np.all(np.isfinite(third.get_vector(0).get_value()))

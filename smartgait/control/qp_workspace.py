@@ -1,18 +1,82 @@
-"""A persistent OSQP workspace for a QP whose sparsity never changes, only its values.
+"""Persistent QP workspaces: set up once, updated in place through the solver's own API.
 
-    minimize 1/2 x' P x + q' x   subject to   lower <= A x <= upper
-
-OSQP is set up once, with the union of every nonzero the problem can have; each solve
-writes the new values in place (``update``), so it repeats neither the allocation nor
-the symbolic analysis of the KKT system, and warm-starts from the previous solution.
-Through MathematicalProgram every solve did both, which was most of a 2 ms control tick.
+``DaqpWorkspace`` (the whole-body controller's): a small dense strictly convex QP with a
+fixed number of variables and constraints, solved by DAQP's dual active-set method,
+warm-started from the previous solve's active set. ``QpWorkspace``: a sparse QP in OSQP
+(the solver before; the reference in tests and diagrams/wbc_solver_benchmark.py).
 """
 
 from __future__ import annotations
 
+import daqp
 import numpy as np
 import osqp
 import scipy.sparse as sparse
+
+DAQP_SOLVED = 1
+"""DAQP's exit flag for an optimal solution (others: infeasible, cycling, iteration
+limit, ...; 2 is 'optimal with soft constraints violated', which this QP has none of)."""
+DAQP_EQUALITY = 5
+"""DAQP's constraint sense for an equality (active and immutable)."""
+
+
+class DaqpWorkspace:
+    """minimize 1/2 x' H x + g' x  subject to  lower <= [I; A] x <= upper, the first
+    ``n_eq`` rows of A equalities (lower = upper there).
+
+    ``lower`` and ``upper`` hold the n variable bounds first, then A's m rows (DAQP's
+    layout); +-inf marks a missing bound. Every array is read in place at each
+    ``solve``: the caller keeps them and overwrites their values between solves.
+
+    DAQP eliminates the equalities before its active-set iterations (``eq_reduction``
+    forced on: left to itself it does so only when set up, not after an update, and
+    forming the full problem costs half again as much). Each solve starts from the
+    equalities alone (``warm_start=False``: the solution is a function of this solve's
+    data only) or from the previous solve's active set.
+    """
+
+    SETTINGS = {"eq_reduction": 1, "eps_prox": 0.0}
+    """eps_prox 0: no proximal iterations, H is positive definite."""
+
+    def __init__(self, H, g, A, lower, upper, n_eq: int, warm_start: bool = False, settings=None):
+        self.n, self.m = A.shape[1], A.shape[0]
+        for name, array in (("H", H), ("g", g), ("A", A), ("lower", lower), ("upper", upper)):
+            if array.dtype != np.float64 or not array.flags.c_contiguous:
+                raise ValueError(f"DaqpWorkspace: {name} must be C-contiguous float64")
+        bounds = (self.n + self.m,)
+        if H.shape != (self.n, self.n) or lower.shape != bounds or upper.shape != bounds:
+            raise ValueError(
+                f"DaqpWorkspace: H {H.shape}, A {A.shape}, bounds {lower.shape}; need n x n, "
+                f"m x n and n + m"
+            )
+        self._data = (H, g, A, upper, lower)
+        self._cold_sense = np.zeros(self.n + self.m, np.intc)
+        self._cold_sense[self.n : self.n + n_eq] = DAQP_EQUALITY
+        self._model = daqp.Model()
+        self._settings = {**self.SETTINGS, **(settings or {})}
+        self._set_up = False
+        self.warm_start = warm_start
+        self._cold = True
+
+    def solve(self) -> np.ndarray | None:
+        """The solution of the problem the arrays hold now, or None if DAQP found none."""
+        H, g, A, upper, lower = self._data
+        if not self._set_up:
+            flag, _ = self._model.setup(H, g, A, upper, lower, self._cold_sense)
+            if flag < 0:
+                return None  # a singular H or bad data: set up again next time
+            self._model.settings = self._settings
+            self._set_up = True
+        else:
+            # Without ``sense`` DAQP keeps the previous solve's active set.
+            sense = self._cold_sense if self._cold or not self.warm_start else None
+            if self._model.update(H=H, f=g, A=A, bupper=upper, blower=lower, sense=sense) < 0:
+                self._cold = True
+                return None
+        x, _, flag, _ = self._model.solve()
+        self._cold = flag != DAQP_SOLVED or not np.isfinite(x).all()
+        return None if self._cold else x
+
 
 DEFAULT_SETTINGS = {
     "eps_abs": 1e-5,

@@ -1,21 +1,22 @@
-"""The Whole-Body Controller: one weighted QP per tick over accelerations, contact forces
-and joint torques."""
+"""The Whole-Body Controller: one small dense QP per tick over accelerations and contact
+forces, the joint torques recovered from the dynamics."""
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RollPitchYaw, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable
-from pydrake.systems.framework import ValueProducer
 
 from smartgait.control.body_planner import BODY_REFERENCE_SIZE
-from smartgait.control.qp_workspace import QpWorkspace
+from smartgait.control.qp_workspace import DaqpWorkspace
 from smartgait.control.static_support import make_control_plant
+from smartgait.control.wbc_qp import WbcProblem, WbcQp, WbcWeights
 from smartgait.gait.swing_planner import FOOT_REFERENCE_SIZE
-from smartgait.messages import BODY_STATE_SIZE, BodyState, GaitRhythm, WbcStatus
+from smartgait.geometry import orientation_error
+from smartgait.messages import BODY_STATE_SIZE, GaitRhythm, WbcStatus
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import ControllerConfig
 from smartgait.timing import TimedLeafSystem
@@ -30,28 +31,29 @@ CONTACT_DAMPING = 20.0
 """Stance feet: commanded foot acceleration = -this x foot velocity [1/s]."""
 
 
-def rotation_log(R: RotationMatrix) -> np.ndarray:
-    """The rotation vector (axis x angle) of R."""
-    angle_axis = R.ToAngleAxis()
-    return angle_axis.axis() * angle_axis.angle()
-
-
 class WholeBodyController(TimedLeafSystem):
-    """Floating-base whole-body control as one QP, built once, updated in place.
+    """Floating-base whole-body control as one QP per tick, over accelerations and contact
+    forces only; the joint torques follow from the joint rows of the dynamics.
 
-    Decision variables: generalized accelerations (nv), a contact force per foot (3 per
-    leg, WCS) and joint torques (18). Constraints: floating-base dynamics
-    M vdot + C v = tau_g + B tau + sum J_i^T f_i; stance feet do not accelerate (with a
-    damping term on their velocity); friction pyramid (FRICTION_MARGIN x mu); normal
-    force between min_normal_force and a bound that ramps up after touch-down; swinging
-    feet carry no force; joint torques within the actuator limits. Costs: body pose and
-    twist tracking (PD to the body reference), swing-foot tracking (PD to the foot
-    reference plus its acceleration), and a small regularization. Any subset of legs may
-    be in stance.
+    Decision variables: generalized accelerations vdot (nv) and a contact force per foot
+    (3 per leg, WCS). With M vdot + C v = tau_g + B tau + sum J_i^T f_i, the six
+    floating-base rows are equality constraints and the joint rows give the torques,
+    tau = M_j vdot + h_j - J_j^T f, so the torque limits and the torque costs are written
+    on (vdot, f) (smartgait.control.wbc_qp: the formulation, and the larger one with the
+    torques as variables that it replaced and is checked against). Stance feet do not
+    accelerate (with a damping term on their velocity); friction pyramid (FRICTION_MARGIN
+    x mu); normal force between min_normal_force and a bound that ramps up after
+    touch-down; swinging feet carry no force. Costs: body pose and twist tracking (PD to
+    the body reference), swing-foot tracking (PD to the foot reference plus its
+    acceleration), a small regularization on accelerations, forces and torques, and the
+    extra torque weight. Any subset of legs may be in stance.
 
-    The QP's structure is fixed at construction (a QpWorkspace: OSQP set up once); every
-    tick writes its values in place and solves, warm-started from the previous tick's
-    solution.
+    A swinging foot's force is no variable: the QP's size follows the number of stance
+    legs k (24 + 3k variables, 6 + 3k equalities, 4k + 18 inequalities and k bounds for
+    LittleStrong: 33 variables on a tripod). One QP's arrays and one solver workspace
+    per k are allocated at construction and written in place every tick; DAQP (a dense
+    dual active-set solver, qp_workspace.DaqpWorkspace) solves it, starting from the
+    active set of the last solve of the same size.
 
     A failed solve never raises: the torque output holds the last good torques, and the
     ``status`` (WbcStatus) says the solve failed and how many times in a row; what to do
@@ -74,6 +76,15 @@ class WholeBodyController(TimedLeafSystem):
     While ``active`` is connected and 0 (the safety supervisor has the joints: damping
     or a re-stand) no QP is solved and the torque output holds; the solve time status is
     0. That keeps a robot lying in damping from slowing the controller down.
+
+    Scratch space lives in the system, not in the Context: the control plant's context,
+    the QPs' arrays and the solver workspaces. Each tick overwrites what it reads of it,
+    so no tick's result depends on another through it (the solver's starting active set
+    changes how fast it finds the one optimum of a strictly convex QP, not which); but one
+    instance must not update two contexts at once from different threads.
+
+    ``problem_log``: set it to a list and every tick that builds a QP appends a copy of
+    its WbcProblem (diagrams/wbc_solver_benchmark.py records a walk's QPs with it).
     """
 
     def __init__(self, robot: RobotDescription, config: ControllerConfig, friction: float):
@@ -85,95 +96,92 @@ class WholeBodyController(TimedLeafSystem):
         plant = make_control_plant(robot)
         self._plant = plant
         instance = plant.GetModelInstanceByName(robot.name)
-        self._body = plant.GetBodyByName("body", instance)
+        body = plant.GetBodyByName("body", instance)
         self._feet = [plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names]
+        self._world = plant.world_frame()
         joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
-        self._q_joint = np.array([j.position_start() for j in joints])
-        self._v_joint = np.array([j.velocity_start() for j in joints])
-        self._q_base = self._body.floating_positions_start()
-        self._v_base = self._body.floating_velocities_start_in_v()
-        self._nv = plant.num_velocities()
-        self._nl = len(robot.leg_names)
-        self._nj = robot.num_joints
-        self._B = plant.MakeActuationMatrix() @ plant.MakeActuatorSelectorMatrix(
+        self._nv = nv = plant.num_velocities()
+        self._nq = nq = plant.num_positions()
+        self._nl = nl = len(robot.leg_names)
+        self._nj = nj = robot.num_joints
+        # The QP (wbc_qp) and the state copied below assume the plant's layout: the
+        # floating base first (quaternion wxyz, position; angular, linear velocity), then
+        # one position and velocity per joint in the robot's joint order, each joint
+        # driven by one unit-gain actuator (tau enters the dynamics as B = [0; I]).
+        B = plant.MakeActuationMatrix() @ plant.MakeActuatorSelectorMatrix(
             [j.index() for j in joints]
         )
-        self._mu = FRICTION_MARGIN * friction
+        layout_ok = (
+            body.floating_positions_start() == 0
+            and body.floating_velocities_start_in_v() == 0
+            and [j.position_start() for j in joints] == list(range(7, nq))
+            and [j.velocity_start() for j in joints] == list(range(6, nv))
+            and np.array_equal(B, np.vstack([np.zeros((6, nj)), np.eye(nj)]))
+        )
+        if not layout_ok:
+            raise ValueError(
+                f"WholeBodyController: the control plant of {robot.name} does not have the "
+                "floating base's coordinates first, then one per joint in the robot's joint "
+                "order, each joint driven by its own unit-gain actuator"
+            )
         g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
         self._max_force = MAX_FORCE_PER_WEIGHT * robot.total_mass * g
-        self._build_program()
+        weights = WbcWeights(
+            mu=FRICTION_MARGIN * friction,
+            min_normal_force=config.min_normal_force,
+            effort_limits=robot.effort_limits,
+            body_weight=config.body_weight,
+            swing_weight=config.swing_weight,
+            regularization=config.regularization,
+            torque_weight=config.torque_weight,
+        )
+        self._problem = WbcProblem(nv, nl)
+        self.qp = WbcQp(nv, nl, weights)
+        # One solver workspace per number of stance legs (the QP's size), each starting
+        # from its last solve's active set (diagrams/wbc_solver_benchmark.py: a third
+        # faster than from the equalities alone, the same solutions).
+        self._solvers = [
+            DaqpWorkspace(qp.H, qp.g, qp.A, qp.all_lower, qp.all_upper, qp.n_eq, warm_start=True)
+            for qp in self.qp.by_count
+        ]
+        self.problem_log: list[WbcProblem] | None = None
+
+        # Scratch space, written in place each tick (see the class docstring).
+        self._plant_context = plant.CreateDefaultContext()
+        self._state = np.zeros(nq + nv)
+        self._jdv = np.zeros(3 * nl)
+        self._foot_position = np.zeros(3 * nl)
+        self._foot_velocity = np.zeros(3 * nl)
+        self._swing = np.zeros(3 * nl)
+        self._stance_point = np.zeros(3)
+        self._swing_point = np.zeros(3)
+        self._foot_radius = robot.params.foot_radius
+        # Body task, as 6-vectors in the floating base's velocity order (angular, linear):
+        # gains, and where the reference and the body state keep each entry.
+        self._body_kp = np.r_[np.full(3, config.orientation_kp), config.body_kp]
+        self._body_kd = np.r_[np.full(3, config.orientation_kd), config.body_kd]
+        self._twist_reference = np.r_[9:12, 6:9]
+        self._twist_state = np.r_[10:13, 7:10]
+        self._pose_error = np.zeros(6)
+        self._twist_error = np.zeros(6)
+        # The foot reference's position, velocity and acceleration rows, per leg.
+        per_leg = np.arange(nl)[:, None] * FOOT_REFERENCE_SIZE + np.arange(3)
+        self._reference_rows = [(per_leg + offset).ravel() for offset in (0, 3, 6)]
 
         self._body_state = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._body_reference = self.DeclareVectorInputPort("body_reference", BODY_REFERENCE_SIZE)
-        self._q = self.DeclareVectorInputPort("joint_position", self._nj)
-        self._v = self.DeclareVectorInputPort("joint_velocity", self._nj)
+        self._q = self.DeclareVectorInputPort("joint_position", nj)
+        self._v = self.DeclareVectorInputPort("joint_velocity", nj)
         self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(GaitRhythm()))
         self._foot_reference = self.DeclareVectorInputPort(
-            "foot_reference", FOOT_REFERENCE_SIZE * self._nl
+            "foot_reference", FOOT_REFERENCE_SIZE * nl
         )
         self._active = self.DeclareVectorInputPort("active", 1)
-        self._torque = self.DeclareDiscreteState(self._nj)
+        self._torque = self.DeclareDiscreteState(nj)
         self._status = self.DeclareDiscreteState(len(WbcStatus.get_fields()))
-        self._warm_start = self.DeclareDiscreteState(self._n)
         self.DeclareStateOutputPort("joint_torque_commanded", self._torque)
         self.DeclareStateOutputPort("status", self._status)
-        model = self._plant.CreateDefaultContext()
-        self._plant_context_cache = self.DeclareCacheEntry(
-            description="control plant at the estimate",
-            value_producer=ValueProducer(
-                allocate=lambda: AbstractValue.Make(model.Clone()), calc=self._calc_plant_context
-            ),
-            prerequisites_of_calc={self.all_input_ports_ticket()},
-        )
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
-
-    # -- set-up --------------------------------------------------------------------------
-
-    def _build_program(self) -> None:
-        """The QP's fixed structure: x = [vdot, contact forces, joint torques]; rows of
-        A = [dynamics (nv), stance feet (3 per leg), friction pyramid (4 per leg),
-        bounds (identity)]. Only the values change from tick to tick."""
-        nv, nl, nj = self._nv, self._nl, self._nj
-        self._n = n = nv + 3 * nl + nj
-        self._n_eq = n_eq = nv + 3 * nl
-        friction = np.zeros((4 * nl, n))
-        for i in range(nl):
-            for k, (axis, sign) in enumerate(((0, 1.0), (0, -1.0), (1, 1.0), (1, -1.0))):
-                friction[4 * i + k, nv + 3 * i + axis] = sign
-                friction[4 * i + k, nv + 3 * i + 2] = -self._mu
-        # Nonzeros the values can take: the mass matrix, the foot Jacobians and the
-        # tasks built on them are taken dense over the accelerations (a few hundred
-        # entries, and no structural assumption about the plant); the rest is exact.
-        p_pattern = np.zeros((n, n), bool)
-        p_pattern[:nv, :nv] = True
-        a_eq = np.zeros((n_eq, n), bool)
-        a_eq[:nv, : nv + 3 * nl] = True  # M, -J^T
-        a_eq[:nv, nv + 3 * nl :] = self._B != 0.0  # -B
-        a_eq[nv:, :nv] = True  # stance feet: J
-        a_pattern = np.vstack([a_eq, friction != 0.0, np.eye(n, dtype=bool)])
-        self._qp = QpWorkspace(p_pattern, a_pattern)
-        self._A = np.vstack([np.zeros((n_eq, n)), friction, np.eye(n)])
-        self._lower = np.concatenate([np.zeros(n_eq), np.full(4 * nl, -np.inf), np.zeros(n)])
-        self._upper = np.concatenate([np.zeros(n_eq), np.zeros(4 * nl), np.zeros(n)])
-
-    # -- cached plant contexts -------------------------------------------------------------
-    def _positions_velocities(self, context):
-        body = BodyState.from_vector(np.nan_to_num(self._body_state.Eval(context)))
-        q = np.zeros(self._plant.num_positions())
-        q[self._q_base : self._q_base + 4] = body.rotation.ToQuaternion().wxyz()
-        q[self._q_base + 4 : self._q_base + 7] = body.position
-        q[self._q_joint] = np.nan_to_num(self._q.Eval(context))
-        v = np.zeros(self._nv)
-        v[self._v_base : self._v_base + 3] = body.angular_velocity
-        v[self._v_base + 3 : self._v_base + 6] = body.linear_velocity
-        v[self._v_joint] = np.nan_to_num(self._v.Eval(context))
-        return q, v
-
-    def _calc_plant_context(self, context, value) -> None:
-        q, v = self._positions_velocities(context)
-        plant_context = value.get_mutable_value()
-        self._plant.SetPositions(plant_context, q)
-        self._plant.SetVelocities(plant_context, v)
 
     # -- the control law -----------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
@@ -183,25 +191,14 @@ class WholeBodyController(TimedLeafSystem):
             status.solve_time_s = 0.0
             discrete_state.set_value(self._status, status[:])
             return
-        inputs_ok = all(
-            np.all(np.isfinite(port.Eval(context)))
-            for port in (
-                self._body_state,
-                self._body_reference,
-                self._q,
-                self._v,
-                self._foot_reference,
-            )
-        )
         try:
-            solution = self._solve(context) if inputs_ok else None
+            torques = self._solve(context)
         except (RuntimeError, ValueError, np.linalg.LinAlgError):
             # A solver or dynamics error is a failed solve like any other: never let it
             # escape into the simulator and leave the robot without a command.
-            solution = None
-        if solution is not None:
-            discrete_state.set_value(self._torque, solution[-self._nj :])
-            discrete_state.set_value(self._warm_start, solution)
+            torques = None
+        if torques is not None:
+            discrete_state.set_value(self._torque, torques)
             status.solved, status.consecutive_failures = 1.0, 0.0
         else:  # the torque output holds the last good torques
             status.solved = 0.0
@@ -211,93 +208,101 @@ class WholeBodyController(TimedLeafSystem):
         discrete_state.set_value(self._status, status[:])
 
     def _solve(self, context) -> np.ndarray | None:
-        plant, cfg = self._plant, self.config
-        nv, nl, n = self._nv, self._nl, self._n
-        plant_context = self._plant_context_cache.Eval(context)
-        v = plant.GetVelocities(plant_context)  # the estimate, as the cache set it
-        body = BodyState.from_vector(self._body_state.Eval(context))
+        """This tick's torques, or None if an input is not finite or the QP failed."""
+        body = self._body_state.Eval(context)
         reference = self._body_reference.Eval(context)
-        foot_reference = self._foot_reference.Eval(context).reshape(nl, FOOT_REFERENCE_SIZE)
-        rhythm: GaitRhythm = self._rhythm.Eval(context)
-        t = context.get_time()
+        q_joint = self._q.Eval(context)
+        v_joint = self._v.Eval(context)
+        foot_reference = self._foot_reference.Eval(context)
+        # One finite sum is all entries finite (a NaN or an infinity stays in the sum;
+        # finite entries large enough to overflow it are no state to control from either).
+        total = body.sum() + reference.sum() + q_joint.sum() + v_joint.sum()
+        if not math.isfinite(total + foot_reference.sum()):
+            return None
+        self._set_plant_state(body, q_joint, v_joint)
+        problem = self._problem
+        self._set_dynamics_and_feet(problem, self._rhythm.Eval(context), context.get_time())
+        self._set_foot_targets(problem, foot_reference)
+        self._set_body_target(problem, body, reference)
+        if self.problem_log is not None:
+            self.problem_log.append(problem.copy())
+        x = self._solvers[self.qp.build(problem).k].solve()
+        return None if x is None else self.qp.torques(x)
 
-        M = plant.CalcMassMatrix(plant_context)
-        Cv = plant.CalcBiasTerm(plant_context)
-        tau_g = plant.CalcGravityGeneralizedForces(plant_context)
-        world = plant.world_frame()
-        A_eq = np.zeros((nv + 3 * nl, n))
-        b_eq = np.zeros(nv + 3 * nl)
-        A_eq[:nv, :nv] = M
-        A_eq[:nv, nv + 3 * nl :] = -self._B
-        b_eq[:nv] = tau_g - Cv
-        lower = np.full(n, -np.inf)
-        upper = np.full(n, np.inf)
-        lower[nv + 3 * nl :] = -self.robot.effort_limits
-        upper[nv + 3 * nl :] = self.robot.effort_limits
-        Q = np.zeros((n, n))
-        b = np.zeros(n)
+    def _set_plant_state(self, body, q_joint, v_joint) -> None:
+        """The control plant at the estimate: body pose and twist, joints."""
+        nq, nj, x = self._nq, self._nj, self._state
+        w, qx, qy, qz = body[3:7].tolist()
+        norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+        if norm > 0.0:
+            np.divide(body[3:7], norm, out=x[0:4])
+        else:
+            x[0:4] = (1.0, 0.0, 0.0, 0.0)
+        x[4:7] = body[0:3]
+        x[7:nq] = q_joint
+        x[nq : nq + 3] = body[10:13]  # angular velocity (WCS)
+        x[nq + 3 : nq + 6] = body[7:10]  # linear velocity (WCS)
+        x[nq + 6 : nq + 6 + nj] = v_joint
+        self._plant.SetPositionsAndVelocities(self._plant_context, x)
 
-        def add_task(A, target, weight):  # weight * |A x - target|^2 (x 2 for 1/2 x'Qx)
-            Q[: A.shape[1], : A.shape[1]] += 2.0 * weight * A.T @ A
-            b[: A.shape[1]] -= 2.0 * weight * A.T @ target
-
-        down = np.array([0.0, 0.0, -self.robot.params.foot_radius])
+    def _set_dynamics_and_feet(self, problem: WbcProblem, rhythm: GaitRhythm, t: float) -> None:
+        """Mass matrix, bias, and each foot's contact Jacobian, bias acceleration, stance
+        and force bound."""
+        plant, pc, world, kv = self._plant, self._plant_context, self._world, JacobianWrtVariable.kV
+        problem.mass_matrix[:] = plant.CalcMassMatrix(pc)
+        np.subtract(
+            plant.CalcBiasTerm(pc), plant.CalcGravityGeneralizedForces(pc), out=problem.bias
+        )
+        f_min, radius = self.config.min_normal_force, self._foot_radius
         for i, (leg, foot) in enumerate(zip(self.robot.leg_names, self._feet, strict=True)):
+            rows = slice(3 * i, 3 * i + 3)
             leg_rhythm = rhythm.legs.get(leg)
             swinging = leg_rhythm is not None and leg_rhythm.swinging
-            # Stance: the shank's material point at the ground contact (the sphere rolls,
-            # its centre moves); swing: the foot centre.
-            R_WF = foot.CalcPoseInWorld(plant_context).rotation()
-            point = np.zeros(3) if swinging else R_WF.inverse() @ down
-            J = plant.CalcJacobianTranslationalVelocity(
-                plant_context, JacobianWrtVariable.kV, foot, point, world, world
-            )
-            Jdv = plant.CalcBiasTranslationalAcceleration(
-                plant_context, JacobianWrtVariable.kV, foot, point, world, world
-            ).ravel()
-            force = slice(nv + 3 * i, nv + 3 * i + 3)
-            A_eq[:nv, force] = -J.T
-            if swinging:
-                lower[force] = upper[force] = 0.0
-                p = foot.CalcPoseInWorld(plant_context).translation()
-                foot_v = J @ v
-                ref = foot_reference[i]
-                a_des = (
-                    ref[6:9] + cfg.swing_kp * (ref[0:3] - p) + cfg.swing_kd * (ref[3:6] - foot_v)
-                )
-                add_task(J, a_des - Jdv, cfg.swing_weight)
+            X_WF = foot.CalcPoseInWorld(pc)
+            if swinging:  # the foot centre
+                point = self._swing_point
+                problem.normal_force_max[i] = 0.0
             else:
-                rows = slice(nv + 3 * i, nv + 3 * i + 3)
-                A_eq[rows, :nv] = J
-                b_eq[rows] = -Jdv - CONTACT_DAMPING * (J @ v)
-                since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else np.inf
+                # The shank's material point at the ground contact (the sphere rolls, its
+                # centre moves): R_WF^T [0, 0, -radius], the bottom row of R_WF scaled.
+                point = np.multiply(X_WF.rotation().matrix()[2], -radius, out=self._stance_point)
+                since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else math.inf
                 ramp = min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0)
-                f_max = cfg.min_normal_force + ramp * (self._max_force - cfg.min_normal_force)
-                lower[force] = [-self._mu * f_max, -self._mu * f_max, cfg.min_normal_force]
-                upper[force] = [self._mu * f_max, self._mu * f_max, f_max]
+                problem.normal_force_max[i] = f_min + ramp * (self._max_force - f_min)
+            problem.stance[i] = not swinging
+            problem.foot_jacobian[rows] = plant.CalcJacobianTranslationalVelocity(
+                pc, kv, foot, point, world, world
+            )
+            self._jdv[rows] = plant.CalcBiasTranslationalAcceleration(
+                pc, kv, foot, point, world, world
+            )[:, 0]
+            self._foot_position[rows] = X_WF.translation()
 
-        # Body task: PD on pose and twist, in the floating base's own coordinates
-        # (angular velocity then linear velocity, WCS).
-        p_des, rpy_des = reference[0:3], reference[3:6]
-        v_des, w_des = reference[6:9], reference[9:12]
-        R_des = RollPitchYaw(rpy_des).ToRotationMatrix()
-        angular = cfg.orientation_kp * rotation_log(R_des @ body.rotation.inverse())
-        angular += cfg.orientation_kd * (w_des - body.angular_velocity)
-        linear = np.asarray(cfg.body_kp) * (p_des - body.position)
-        linear += np.asarray(cfg.body_kd) * (v_des - body.linear_velocity)
-        selector = np.zeros((6, nv))
-        selector[:, self._v_base : self._v_base + 6] = np.eye(6)
-        add_task(selector, np.concatenate([angular, linear]), cfg.body_weight)
-        Q[np.diag_indices(n)] += 2.0 * cfg.regularization
-        # Torques cost energy: weigh them apart, so that among the force distributions
-        # that track equally well the controller picks the one needing least torque.
-        torques = np.arange(nv + 3 * nl, n)
-        Q[torques, torques] += 2.0 * cfg.torque_weight
+    def _set_foot_targets(self, problem: WbcProblem, foot_reference: np.ndarray) -> None:
+        """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
+        swinging foot, the velocity damping for a stance foot (both less Jdot_i v)."""
+        cfg = self.config
+        v = self._state[self._nq :]
+        np.dot(problem.foot_jacobian, v, out=self._foot_velocity)
+        position, velocity, acceleration = (foot_reference[rows] for rows in self._reference_rows)
+        swing = self._swing
+        np.subtract(position, self._foot_position, out=swing)
+        swing *= cfg.swing_kp
+        swing += acceleration
+        swing += cfg.swing_kd * (velocity - self._foot_velocity)
+        stance = np.repeat(problem.stance, 3)
+        target = problem.foot_target
+        np.multiply(self._foot_velocity, -CONTACT_DAMPING, out=target)
+        np.copyto(target, swing, where=~stance)
+        target -= self._jdv
 
-        n_eq = self._n_eq
-        self._A[:n_eq] = A_eq
-        self._lower[:n_eq] = self._upper[:n_eq] = b_eq
-        self._lower[-n:] = lower
-        self._upper[-n:] = upper
-        guess = context.get_discrete_state(self._warm_start).get_value()
-        return self._qp.solve(Q, b, self._A, self._lower, self._upper, guess)
+    def _set_body_target(self, problem: WbcProblem, body, reference) -> None:
+        """PD on pose and twist in the floating base's coordinates (angular then linear
+        velocity, WCS)."""
+        pose, twist = self._pose_error, self._twist_error
+        pose[0:3] = orientation_error(reference[3:6].tolist(), self._state[0:4].tolist())
+        np.subtract(reference[0:3], body[0:3], out=pose[3:6])
+        np.subtract(reference[self._twist_reference], body[self._twist_state], out=twist)
+        np.multiply(self._body_kp, pose, out=problem.body_target)
+        twist *= self._body_kd
+        problem.body_target += twist

@@ -1,0 +1,168 @@
+"""The WBC's QP: the reduced formulation (accelerations and stance forces, DAQP) has the
+optimum of the formulation it replaced (torques as variables, OSQP), active constraints
+included; its pieces (workspace failure, orientation error, the problem log)."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RollPitchYaw, RotationMatrix
+
+from smartgait.control.qp_workspace import DaqpWorkspace, QpWorkspace
+from smartgait.control.wbc import WholeBodyController
+from smartgait.control.wbc_qp import FullWbcQp, WbcQp, WbcWeights
+from smartgait.geometry import orientation_error
+from smartgait.messages import BodyState, GaitRhythm, LegRhythm, WbcStatus
+from smartgait.scenario import ControllerConfig
+
+CONVERGED = {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000}
+
+
+def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_offset=0.0):
+    """The WbcProblem the WBC builds for a robot at its standing pose, moving at
+    ``body_velocity``, with ``swinging`` legs lifting at 0.2 m/s, and a body reference
+    ``reference_offset`` [m] ahead of it."""
+    wbc = WholeBodyController(robot, ControllerConfig(), friction=0.8)
+    context = wbc.CreateDefaultContext()
+    context.SetTime(1.0)
+    body = BodyState(
+        np.array([0, 0, 0.33]), RotationMatrix(), np.asarray(body_velocity, float), np.zeros(3)
+    )
+    q = robot.standing_joint_positions()
+    wbc.GetInputPort("body_state").FixValue(context, body.to_vector())
+    reference = np.r_[reference_offset, 0, 0.33, np.zeros(3), body_velocity, np.zeros(3)]
+    wbc.GetInputPort("body_reference").FixValue(context, reference)
+    wbc.GetInputPort("joint_position").FixValue(context, q)
+    wbc.GetInputPort("joint_velocity").FixValue(context, np.zeros(robot.num_joints))
+    feet = np.zeros((len(robot.leg_names), 9))
+    wbc._set_plant_state(body.to_vector(), q, np.zeros(robot.num_joints))
+    for i, foot in enumerate(wbc._feet):
+        feet[i, 0:3] = foot.CalcPoseInWorld(wbc._plant_context).translation() + [0, 0, 0.01]
+        feet[i, 3:6] = [0.0, 0.0, 0.2]
+    wbc.GetInputPort("foot_reference").FixValue(context, feet.ravel())
+    legs = {leg: LegRhythm(swinging=leg in swinging) for leg in robot.leg_names}
+    wbc.GetInputPort("rhythm").FixValue(context, AbstractValue.Make(GaitRhythm(legs=legs)))
+    wbc.problem_log = []
+    update = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    assert len(wbc.problem_log) == 1
+    return wbc, wbc.problem_log[0], update
+
+
+def weights(robot, **overrides):
+    values = dict(
+        mu=0.64,
+        min_normal_force=2.0,
+        effort_limits=robot.effort_limits,
+        body_weight=10.0,
+        swing_weight=3.0,
+        regularization=1e-4,
+        torque_weight=0.0,
+    )
+    values.update(overrides)
+    return WbcWeights(**values)
+
+
+def solve_both(problem, w, nv, n_legs):
+    """(torques, forces) of the reduced QP by DAQP and of the full QP by OSQP, converged."""
+    reduced = WbcQp(nv, n_legs, w)
+    qp = reduced.build(problem)
+    x = DaqpWorkspace(qp.H, qp.g, qp.A, qp.all_lower, qp.all_upper, qp.n_eq).solve()
+    assert x is not None
+    full = FullWbcQp(nv, n_legs, w)
+    full.build(problem)
+    y = QpWorkspace(full.p_pattern, full.a_pattern, CONVERGED).solve(
+        full.P, full.q, full.A, full.lower, full.upper
+    )
+    assert y is not None
+    return (reduced.torques(x), reduced.forces(x)), (full.torques(y), full.forces(y))
+
+
+TRIPOD = ("FL", "MR", "BL")
+
+
+@pytest.mark.parametrize("swinging", [(), TRIPOD, ("FL",)], ids=["six", "tripod", "five"])
+def test_reduced_qp_has_the_full_qps_optimum(robot, swinging):
+    wbc, problem, _ = logged_problem(robot, swinging, body_velocity=(0.3, 0.0, 0.0))
+    (tau, f), (tau_full, f_full) = solve_both(problem, wbc.qp.weights, wbc.qp.nv, wbc.qp.n_legs)
+    np.testing.assert_allclose(tau, tau_full, atol=1e-3)
+    np.testing.assert_allclose(f, f_full, atol=1e-3)
+    # A swinging foot carries nothing, exactly; a stance foot at least the minimum.
+    for i, leg in enumerate(robot.leg_names):
+        if leg in swinging:
+            assert np.all(f[3 * i : 3 * i + 3] == 0.0)
+        else:
+            assert f[3 * i + 2] >= 2.0 - 1e-9
+
+
+def test_active_torque_limits_and_friction_are_the_full_qps_too(robot):
+    """Limits low enough to bind (torques 4 N m, friction 0.15, normal force at most
+    40 N) under a body reference 5 cm ahead: the optimum sits on them, and is still the
+    full QP's."""
+    wbc, problem, _ = logged_problem(robot, TRIPOD, reference_offset=0.05)
+    problem.normal_force_max[:] = 40.0
+    w = weights(robot, mu=0.15, effort_limits=np.full(robot.num_joints, 4.0))
+    (tau, f), (tau_full, f_full) = solve_both(problem, w, wbc.qp.nv, wbc.qp.n_legs)
+    np.testing.assert_allclose(tau, tau_full, atol=1e-3)
+    np.testing.assert_allclose(f, f_full, atol=1e-3)
+    assert np.abs(tau).max() == pytest.approx(4.0, abs=1e-6)  # a torque limit is active
+    f = f.reshape(-1, 3)
+    stance = f[:, 2] > 0
+    tangential = np.abs(f[stance, :2]).max(axis=1) / f[stance, 2]
+    assert np.all(tangential <= 0.15 + 1e-6)
+    assert tangential.max() == pytest.approx(0.15, abs=1e-6)  # a friction face is active
+    assert np.all(f[:, 2] <= 40.0 + 1e-6)
+
+
+def test_torques_satisfy_the_dynamics(robot):
+    """M vdot + h = [0; tau] + J^T f with vdot from the solution: the torques recovered
+    from the joint rows are the ones that drive it."""
+    wbc, problem, _ = logged_problem(robot, TRIPOD, body_velocity=(0.3, 0.0, 0.0))
+    qp = wbc.qp.build(problem)
+    x = DaqpWorkspace(qp.H, qp.g, qp.A, qp.all_lower, qp.all_upper, qp.n_eq).solve()
+    vdot, tau, f = x[: wbc.qp.nv], wbc.qp.torques(x), wbc.qp.forces(x)
+    residual = problem.mass_matrix @ vdot + problem.bias - problem.foot_jacobian.T @ f
+    np.testing.assert_allclose(residual, np.r_[np.zeros(6), tau], atol=1e-8)
+
+
+def test_the_wbc_outputs_the_qps_torques(robot):
+    wbc, problem, update = logged_problem(robot, TRIPOD)
+    (tau, _), _ = solve_both(problem, wbc.qp.weights, wbc.qp.nv, wbc.qp.n_legs)
+    np.testing.assert_allclose(update.get_vector(0).get_value(), tau, atol=1e-9)
+    assert WbcStatus(update.get_vector(1).get_value()).solved == 1.0
+
+
+def test_an_infeasible_qp_is_a_failed_solve_and_the_next_one_solves(robot):
+    wbc, problem, _ = logged_problem(robot)
+    qp = wbc.qp.build(problem)
+    workspace = DaqpWorkspace(
+        qp.H, qp.g, qp.A, qp.all_lower, qp.all_upper, qp.n_eq, warm_start=True
+    )
+    good = workspace.solve()
+    assert good is not None
+    qp.normal_force_max[:] = 1.0  # below the 2 N minimum: no force is feasible
+    assert workspace.solve() is None
+    wbc.qp.build(problem)
+    np.testing.assert_allclose(workspace.solve(), good, atol=1e-9)
+
+
+def test_regularization_must_be_positive(robot):
+    with pytest.raises(ValueError, match="regularization = 0.0: must be > 0"):
+        WholeBodyController(robot, ControllerConfig(regularization=0.0), friction=0.8)
+
+
+def test_orientation_error_is_the_rotation_vector_of_the_difference():
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        rpy = rng.uniform(-np.pi, np.pi, 3) * [1.0, 0.45, 1.0]
+        q = rng.normal(size=4)
+        q /= np.linalg.norm(q)
+        R = RotationMatrix(RollPitchYaw(rng.uniform(-1, 1, 3)).ToQuaternion())
+        R = RotationMatrix.MakeFromOneVector(q[1:], 0) if rng.random() < 0.2 else R
+        wxyz = R.ToQuaternion().wxyz()
+        expected = (RollPitchYaw(rpy).ToRotationMatrix() @ R.inverse()).ToAngleAxis()
+        np.testing.assert_allclose(
+            orientation_error(rpy.tolist(), wxyz.tolist()),
+            expected.axis() * expected.angle(),
+            atol=1e-9,
+        )
+    np.testing.assert_allclose(orientation_error([0.1, 0, 0], [1.0, 0, 0, 0]), [0.1, 0, 0])
+    np.testing.assert_allclose(orientation_error([0, 0, 0], [1.0, 0, 0, 0]), [0, 0, 0])
