@@ -150,10 +150,10 @@ class WholeBodyController(TimedLeafSystem):
         self._plant_context = plant.CreateDefaultContext()
         self._state = np.zeros(nq + nv)
         self._jdv = np.zeros(3 * nl)
+        self._jdv_column = self._jdv.reshape(-1, 1)  # a view, for the (3, 1) biases
         self._foot_position = np.zeros(3 * nl)
         self._foot_velocity = np.zeros(3 * nl)
-        self._swing = np.zeros(3 * nl)
-        self._stance_point = np.zeros(3)
+        self._swing = np.zeros((nl, 3))
         self._swing_point = np.zeros(3)
         self._foot_radius = robot.params.foot_radius
         # Body task, as 6-vectors in the floating base's velocity order (angular, linear):
@@ -164,9 +164,8 @@ class WholeBodyController(TimedLeafSystem):
         self._twist_state = np.r_[10:13, 7:10]
         self._pose_error = np.zeros(6)
         self._twist_error = np.zeros(6)
-        # The foot reference's position, velocity and acceleration rows, per leg.
-        per_leg = np.arange(nl)[:, None] * FOOT_REFERENCE_SIZE + np.arange(3)
-        self._reference_rows = [(per_leg + offset).ravel() for offset in (0, 3, 6)]
+        if FOOT_REFERENCE_SIZE != 9:
+            raise ValueError("WholeBodyController reads a foot reference as 3 x 3 per leg")
 
         self._body_state = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._body_reference = self.DeclareVectorInputPort("body_reference", BODY_REFERENCE_SIZE)
@@ -253,47 +252,54 @@ class WholeBodyController(TimedLeafSystem):
         np.subtract(
             plant.CalcBiasTerm(pc), plant.CalcGravityGeneralizedForces(pc), out=problem.bias
         )
-        f_min, radius = self.config.min_normal_force, self._foot_radius
-        for i, (leg, foot) in enumerate(zip(self.robot.leg_names, self._feet, strict=True)):
-            rows = slice(3 * i, 3 * i + 3)
-            leg_rhythm = rhythm.legs.get(leg)
+        f_min, f_max, radius = self.config.min_normal_force, self._max_force, self._foot_radius
+        jacobians, biases, positions, stance, bounds = [], [], [], [], []
+        legs = rhythm.legs
+        jacobian, bias = (
+            plant.CalcJacobianTranslationalVelocity,
+            plant.CalcBiasTranslationalAcceleration,
+        )
+        for leg, foot in zip(self.robot.leg_names, self._feet, strict=True):
+            leg_rhythm = legs.get(leg)
             swinging = leg_rhythm is not None and leg_rhythm.swinging
-            X_WF = foot.CalcPoseInWorld(pc)
+            X_WF = foot.CalcPoseInWorld(pc).GetAsMatrix34()  # [R_WF | p_WF], one call
             if swinging:  # the foot centre
                 point = self._swing_point
-                problem.normal_force_max[i] = 0.0
+                bounds.append(0.0)
             else:
                 # The shank's material point at the ground contact (the sphere rolls, its
                 # centre moves): R_WF^T [0, 0, -radius], the bottom row of R_WF scaled.
-                point = np.multiply(X_WF.rotation().matrix()[2], -radius, out=self._stance_point)
+                point = X_WF[2, :3] * -radius
                 since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else math.inf
                 ramp = min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0)
-                problem.normal_force_max[i] = f_min + ramp * (self._max_force - f_min)
-            problem.stance[i] = not swinging
-            problem.foot_jacobian[rows] = plant.CalcJacobianTranslationalVelocity(
-                pc, kv, foot, point, world, world
-            )
-            self._jdv[rows] = plant.CalcBiasTranslationalAcceleration(
-                pc, kv, foot, point, world, world
-            )[:, 0]
-            self._foot_position[rows] = X_WF.translation()
+                bounds.append(f_min + ramp * (f_max - f_min))
+            stance.append(not swinging)
+            jacobians.append(jacobian(pc, kv, foot, point, world, world))
+            biases.append(bias(pc, kv, foot, point, world, world))
+            positions.append(X_WF[:, 3])
+        # One copy each into the preallocated arrays (not one per leg).
+        np.concatenate(jacobians, out=problem.foot_jacobian)
+        np.concatenate(biases, out=self._jdv_column)
+        np.concatenate(positions, out=self._foot_position)
+        problem.stance[:] = stance
+        problem.normal_force_max[:] = bounds
 
     def _set_foot_targets(self, problem: WbcProblem, foot_reference: np.ndarray) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
         swinging foot, the velocity damping for a stance foot (both less Jdot_i v)."""
         cfg = self.config
-        v = self._state[self._nq :]
-        np.dot(problem.foot_jacobian, v, out=self._foot_velocity)
-        position, velocity, acceleration = (foot_reference[rows] for rows in self._reference_rows)
-        swing = self._swing
-        np.subtract(position, self._foot_position, out=swing)
+        velocity = np.dot(problem.foot_jacobian, self._state[self._nq :], out=self._foot_velocity)
+        # Per leg (rows): reference position, velocity, acceleration; all 3-vectors, WCS.
+        reference = foot_reference.reshape(self._nl, 3, 3)
+        swing, swinging = self._swing, ~problem.stance[:, None]
+        np.subtract(reference[:, 0], self._foot_position.reshape(self._nl, 3), out=swing)
         swing *= cfg.swing_kp
-        swing += acceleration
-        swing += cfg.swing_kd * (velocity - self._foot_velocity)
-        stance = np.repeat(problem.stance, 3)
+        swing += reference[:, 2]
+        swing -= cfg.swing_kd * velocity.reshape(self._nl, 3)
+        swing += cfg.swing_kd * reference[:, 1]
         target = problem.foot_target
-        np.multiply(self._foot_velocity, -CONTACT_DAMPING, out=target)
-        np.copyto(target, swing, where=~stance)
+        np.multiply(velocity, -CONTACT_DAMPING, out=target)
+        np.copyto(target.reshape(self._nl, 3), swing, where=swinging)
         target -= self._jdv
 
     def _set_body_target(self, problem: WbcProblem, body, reference) -> None:

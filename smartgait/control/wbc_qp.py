@@ -124,14 +124,18 @@ class StanceQp:
         self.all_upper = np.full(n + m, np.inf)
         self.x_lower, self.lower = self.all_lower[:n], self.all_lower[n:]
         self.x_upper, self.upper = self.all_upper[:n], self.all_upper[n:]
-        # tau = T x + h_j: the joint rows of the dynamics, solved for the torques.
-        self.T = np.zeros((nj, n))
+        self.torque_rows = slice(self.n_eq + 4 * k, m)
+        # tau = T x + h_j: the joint rows of the dynamics, solved for the torques; T is
+        # the torque rows of A (a view).
+        self.T = self.A[self.torque_rows]
         self.h_joint = np.zeros(nj)
         self.diagonal = self.H.reshape(-1)[:: n + 1]  # a view: H's diagonal
+        # What the body task and the regularization add to it.
+        self.diagonal_constant = np.full(n, 2.0 * weights.regularization)
+        self.diagonal_constant[:6] += 2.0 * weights.body_weight
         self.stance_jacobian = self.A[6 : self.n_eq, :nv]  # a view: the stance rows
         self.normal_force_max = self.x_upper[nv + 2 :: 3]  # a view
         self.x_lower[nv + 2 :: 3] = weights.min_normal_force
-        self.torque_rows = slice(self.n_eq + 4 * k, m)
         for j in range(k):
             for face, (axis, sign) in enumerate(FRICTION_SIGNS):
                 row = self.n_eq + 4 * j + face
@@ -194,9 +198,8 @@ class WbcQp:
         H[:nv, :nv] += np.dot(Jw.T, J, out=self._swing_hessian)
         g[:nv] -= Jw.T @ p.foot_target
         # Body task on the floating base's accelerations, and the regularization.
-        qp.diagonal[:6] += 2.0 * w.body_weight
+        qp.diagonal += qp.diagonal_constant
         g[:6] -= (2.0 * w.body_weight) * p.body_target
-        qp.diagonal += 2.0 * w.regularization
 
         # Equalities: floating-base dynamics M_b vdot - J_b^T f = -h_b, stance feet.
         A[:6, :nv] = p.mass_matrix[:6]
@@ -205,8 +208,7 @@ class WbcQp:
         np.take(p.foot_target, rows, out=qp.lower[6:n_eq])
         qp.upper[:n_eq] = qp.lower[:n_eq]
         np.take(p.normal_force_max, legs, out=qp.normal_force_max)
-        # Torque limits: -limit <= T x + h_j <= limit.
-        A[qp.torque_rows] = T
+        # Torque limits: -limit <= T x + h_j <= limit (T is A's torque rows already).
         np.subtract(-w.effort_limits, h_joint, out=qp.lower[qp.torque_rows])
         np.subtract(w.effort_limits, h_joint, out=qp.upper[qp.torque_rows])
         return qp
