@@ -210,15 +210,13 @@ class WholeBodyController(TimedLeafSystem):
         """This tick's torques, or None if an input is not finite or the QP failed."""
         body = self._body_state.Eval(context)
         reference = self._body_reference.Eval(context)
-        q_joint = self._q.Eval(context)
-        v_joint = self._v.Eval(context)
         foot_reference = self._foot_reference.Eval(context)
-        # One finite sum is all entries finite (a NaN or an infinity stays in the sum;
+        # A finite sum means all entries finite (a NaN or an infinity stays in the sum;
         # finite entries large enough to overflow it are no state to control from either).
-        total = body.sum() + reference.sum() + q_joint.sum() + v_joint.sum()
-        if not math.isfinite(total + foot_reference.sum()):
+        if not math.isfinite(reference.sum() + foot_reference.sum()):
             return None
-        self._set_plant_state(body, q_joint, v_joint)
+        if not self._set_plant_state(body, self._q.Eval(context), self._v.Eval(context)):
+            return None
         problem = self._problem
         self._set_dynamics_and_feet(problem, self._rhythm.Eval(context), context.get_time())
         self._set_foot_targets(problem, foot_reference)
@@ -228,21 +226,22 @@ class WholeBodyController(TimedLeafSystem):
         x = self._solvers[self.qp.build(problem).k].solve()
         return None if x is None else self.qp.torques(x)
 
-    def _set_plant_state(self, body, q_joint, v_joint) -> None:
-        """The control plant at the estimate: body pose and twist, joints."""
-        nq, nj, x = self._nq, self._nj, self._state
-        w, qx, qy, qz = body[3:7].tolist()
+    def _set_plant_state(self, body, q_joint, v_joint) -> bool:
+        """Sets the control plant at the estimate (body pose and twist, joints); False,
+        and the plant left as it was, if an entry is not finite."""
+        x = self._state
+        # [quaternion wxyz, position, joints; angular velocity, linear velocity, joints]
+        np.concatenate((body[3:7], body[0:3], q_joint, body[10:13], body[7:10], v_joint), out=x)
+        if not math.isfinite(x.sum()):  # as in _solve
+            return False
+        w, qx, qy, qz = x[0:4].tolist()
         norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
         if norm > 0.0:
-            np.divide(body[3:7], norm, out=x[0:4])
+            x[0:4] /= norm
         else:
             x[0:4] = (1.0, 0.0, 0.0, 0.0)
-        x[4:7] = body[0:3]
-        x[7:nq] = q_joint
-        x[nq : nq + 3] = body[10:13]  # angular velocity (WCS)
-        x[nq + 3 : nq + 6] = body[7:10]  # linear velocity (WCS)
-        x[nq + 6 : nq + 6 + nj] = v_joint
         self._plant.SetPositionsAndVelocities(self._plant_context, x)
+        return True
 
     def _set_dynamics_and_feet(self, problem: WbcProblem, rhythm: GaitRhythm, t: float) -> None:
         """Mass matrix, bias, and each foot's contact Jacobian, bias acceleration, stance

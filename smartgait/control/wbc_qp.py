@@ -108,7 +108,7 @@ class StanceQp:
     the lower normal-force bound never change.
     """
 
-    def __init__(self, nv: int, k: int, weights: WbcWeights):
+    def __init__(self, nv: int, k: int, n_legs: int, weights: WbcWeights):
         nj = len(weights.effort_limits)
         self.k = k
         self.n = n = nv + 3 * k
@@ -133,6 +133,10 @@ class StanceQp:
         # What the body task and the regularization add to it.
         self.diagonal_constant = np.full(n, 2.0 * weights.regularization)
         self.diagonal_constant[:6] += 2.0 * weights.body_weight
+        # The costs as one least-squares stack |K x + r|^2 / 2 (H = K'K, g = K'r): the
+        # torque rows (scaled T), then the swing-task rows (scaled foot Jacobian rows).
+        self.K = np.zeros((nj + 3 * n_legs, n))
+        self.r = np.zeros(nj + 3 * n_legs)
         self.stance_jacobian = self.A[6 : self.n_eq, :nv]  # a view: the stance rows
         self.normal_force_max = self.x_upper[nv + 2 :: 3]  # a view
         self.x_lower[nv + 2 :: 3] = weights.min_normal_force
@@ -153,30 +157,31 @@ class WbcQp:
         self.n_joints = nj = len(weights.effort_limits)
         if nv != 6 + nj:
             raise ValueError(f"WbcQp: nv = {nv}, expected the base's 6 + {nj} joints")
-        self.by_count = [StanceQp(nv, k, weights) for k in range(n_legs + 1)]
+        self.by_count = [StanceQp(nv, k, n_legs, weights) for k in range(n_legs + 1)]
         self.current = self.by_count[n_legs]
         """The StanceQp of the last build."""
         # Per set of stance legs (keyed by the stance mask's bytes): the QP, the stance
-        # feet's rows of the stacked Jacobian, and each row's swing-task weight (x 2).
+        # feet's rows of the stacked Jacobian, the stance legs, and each Jacobian row's
+        # factor in K: sqrt(2 swing_weight) for a swinging foot's, 0 for a stance foot's.
         self._subsets = {}
         for bits in range(2**n_legs):
             stance = np.array([(bits >> i) & 1 for i in range(n_legs)], bool)
             rows = (3 * np.flatnonzero(stance)[:, None] + np.arange(3)).ravel()
-            row_weight = np.repeat(2.0 * weights.swing_weight * ~stance, 3)
+            row_factor = np.repeat(np.sqrt(2.0 * weights.swing_weight) * ~stance, 3)
             self._subsets[stance.tobytes()] = (
                 self.by_count[int(stance.sum())],
                 rows,
                 np.flatnonzero(stance),
-                row_weight,
+                row_factor[:, None],
+                -row_factor,
             )
-        self._weighted_jacobian = np.zeros((3 * n_legs, nv))
-        self._swing_hessian = np.zeros((nv, nv))
+        self._torque_factor = np.sqrt(2.0 * (weights.regularization + weights.torque_weight))
         self._rows = self._subsets[np.ones(n_legs, bool).tobytes()][1]
 
     def build(self, p: WbcProblem) -> StanceQp:
         """Fills in the QP of ``p``'s stance legs and returns it."""
         w, nv = self.weights, self.nv
-        qp, rows, legs, row_weight = self._subsets[p.stance.tobytes()]
+        qp, rows, legs, row_factor, target_factor = self._subsets[p.stance.tobytes()]
         self.current, self._rows = qp, rows
         H, g, A, T, n_eq = qp.H, qp.g, qp.A, qp.T, qp.n_eq
         J = p.foot_jacobian
@@ -188,16 +193,17 @@ class WbcQp:
         np.negative(J_stance[:, 6:].T, out=T[:, nv:])
         h_joint = qp.h_joint
         h_joint[:] = p.bias[6:]
-        c = 2.0 * (w.regularization + w.torque_weight)
-        np.dot(T.T, T, out=H)
-        H *= c
-        np.dot(T.T, h_joint, out=g)
-        g *= c
-        # Swing-foot tasks: swing_weight |J_i vdot - target_i|^2 over the swinging legs.
-        Jw = np.multiply(J, row_weight[:, None], out=self._weighted_jacobian)
-        H[:nv, :nv] += np.dot(Jw.T, J, out=self._swing_hessian)
-        g[:nv] -= Jw.T @ p.foot_target
-        # Body task on the floating base's accelerations, and the regularization.
+        # Costs (x 2 for the 1/2 x'Hx form): (regularization + torque_weight) |T x + h_j|^2
+        # and swing_weight |J_i vdot - target_i|^2 over the swinging legs, as K and r ...
+        K, r, nj = qp.K, qp.r, self.n_joints
+        np.multiply(T, self._torque_factor, out=K[:nj])
+        np.multiply(J, row_factor, out=K[nj:, :nv])
+        np.multiply(h_joint, self._torque_factor, out=r[:nj])
+        np.multiply(p.foot_target, target_factor, out=r[nj:])
+        np.dot(K.T, K, out=H)
+        np.dot(K.T, r, out=g)
+        # ... then the body task on the floating base's accelerations and the
+        # regularization.
         qp.diagonal += qp.diagonal_constant
         g[:6] -= (2.0 * w.body_weight) * p.body_target
 
