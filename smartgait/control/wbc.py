@@ -154,6 +154,7 @@ class WholeBodyController(TimedLeafSystem):
         self._foot_position = np.zeros(3 * nl)
         self._foot_velocity = np.zeros(3 * nl)
         self._swing = np.zeros((nl, 3))
+        self._swing_damping = np.zeros((nl, 3))
         self._swing_point = np.zeros(3)
         self._foot_radius = robot.params.foot_radius
         # Body task, as 6-vectors in the floating base's velocity order (angular, linear):
@@ -290,15 +291,16 @@ class WholeBodyController(TimedLeafSystem):
         velocity = np.dot(problem.foot_jacobian, self._state[self._nq :], out=self._foot_velocity)
         # Per leg (rows): reference position, velocity, acceleration; all 3-vectors, WCS.
         reference = foot_reference.reshape(self._nl, 3, 3)
-        swing, swinging = self._swing, ~problem.stance[:, None]
+        swing, damping = self._swing, self._swing_damping
+        np.subtract(reference[:, 1], velocity.reshape(self._nl, 3), out=damping)
+        damping *= cfg.swing_kd
         np.subtract(reference[:, 0], self._foot_position.reshape(self._nl, 3), out=swing)
         swing *= cfg.swing_kp
+        swing += damping
         swing += reference[:, 2]
-        swing -= cfg.swing_kd * velocity.reshape(self._nl, 3)
-        swing += cfg.swing_kd * reference[:, 1]
         target = problem.foot_target
         np.multiply(velocity, -CONTACT_DAMPING, out=target)
-        np.copyto(target.reshape(self._nl, 3), swing, where=swinging)
+        np.copyto(target.reshape(self._nl, 3), swing, where=~problem.stance[:, None])
         target -= self._jdv
 
     def _set_body_target(self, problem: WbcProblem, body, reference) -> None:
