@@ -30,9 +30,9 @@ class DaqpWorkspace:
 
     DAQP eliminates the equalities before its active-set iterations (``eq_reduction``
     forced on: left to itself it does so only when set up, not after an update, and
-    forming the full problem costs half again as much). Each solve starts from the
-    equalities alone (``warm_start=False``: the solution is a function of this solve's
-    data only) or from the previous solve's active set.
+    forming the full problem first took 40% longer on the WBC's QPs). Each solve starts
+    from the equalities alone (``warm_start=False``: the solution is a function of this
+    solve's data only) or from the previous solve's active set.
     """
 
     SETTINGS = {"eq_reduction": 1, "eps_prox": 0.0}
