@@ -4,6 +4,7 @@ included; its pieces (workspace failure, orientation error, the problem log)."""
 
 import numpy as np
 import pytest
+from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 
@@ -154,13 +155,12 @@ def test_orientation_error_is_the_rotation_vector_of_the_difference():
     for _ in range(50):
         rpy = rng.uniform(-np.pi, np.pi, 3) * [1.0, 0.45, 1.0]
         q = rng.normal(size=4)
-        q /= np.linalg.norm(q)
-        R = RotationMatrix(RollPitchYaw(rng.uniform(-1, 1, 3)).ToQuaternion())
-        R = RotationMatrix.MakeFromOneVector(q[1:], 0) if rng.random() < 0.2 else R
-        wxyz = R.ToQuaternion().wxyz()
+        q *= np.sign(q[0]) / np.linalg.norm(q)  # either sign of a quaternion: same rotation
+        q = -q if rng.random() < 0.5 else q
+        R = RotationMatrix(Quaternion(q))
         expected = (RollPitchYaw(rpy).ToRotationMatrix() @ R.inverse()).ToAngleAxis()
         np.testing.assert_allclose(
-            orientation_error(rpy.tolist(), wxyz.tolist()),
+            orientation_error(rpy.tolist(), q.tolist()),
             expected.axis() * expected.angle(),
             atol=1e-9,
         )
