@@ -201,11 +201,34 @@ class Supervisor(TimedLeafSystem):
             value_producer=ValueProducer(
                 allocate=lambda: AbstractValue.Make((None,)), calc=self._calc_command
             ),
-            prerequisites_of_calc={self.all_input_ports_ticket(), self.xd_ticket()},
+            # Only what it reads: the owners' outputs (all state: they change at control
+            # ticks) and the mode. Not the live station inputs, which change at every
+            # plant step in between and would make it choose again for nothing.
+            prerequisites_of_calc={
+                self.xd_ticket(),
+                *(
+                    port.ticket()
+                    for port in (
+                        self._wbc_torque,
+                        self._standup_torque,
+                        self._standup_pd,
+                        self._standup_status,
+                    )
+                ),
+            },
         )
-        self.DeclareVectorOutputPort("joint_torque_commanded", BasicVector(n), self._calc_torque)
+        command_ticket = {self._command.ticket()}
         self.DeclareVectorOutputPort(
-            "joint_pd_commanded", BasicVector(PD_BLOCKS * n), self._calc_pd
+            "joint_torque_commanded",
+            BasicVector(n),
+            self._calc_torque,
+            prerequisites_of_calc=command_ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "joint_pd_commanded",
+            BasicVector(PD_BLOCKS * n),
+            self._calc_pd,
+            prerequisites_of_calc=command_ticket,
         )
         # The flags for the other systems live in state of their own, written by each
         # update from the mode: outputs Drake copies without calling back into Python.
