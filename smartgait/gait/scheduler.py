@@ -189,8 +189,9 @@ class GaitScheduler(TimedLeafSystem):
             feet = self._feet_world(context)
             for leg in self._legs:
                 if not rhythm.legs[leg].swinging:
-                    rhythm.legs[leg].lift_off_position = feet[leg].copy()
-                    rhythm.legs[leg].touch_down_position = feet[leg].copy()
+                    leg_rhythm = rhythm.edit_leg(leg)
+                    leg_rhythm.lift_off_position = feet[leg].copy()
+                    leg_rhythm.touch_down_position = feet[leg].copy()
 
         lifts = set()
         if walking and self._offsets is not None:
@@ -209,8 +210,8 @@ class GaitScheduler(TimedLeafSystem):
                     lifts.add((leg, float(swing_times[i])))
 
         for leg in self._legs:
-            leg_rhythm = rhythm.legs[leg]
-            if leg_rhythm.swinging:
+            if rhythm.legs[leg].swinging:
+                leg_rhythm = rhythm.edit_leg(leg)
                 if self._offsets is not None:
                     # Periodic swings run on the gait phase: a new period or duty changes
                     # the rate of progress, never the progress itself.
@@ -238,6 +239,7 @@ class GaitScheduler(TimedLeafSystem):
                 continue
             if feet is None:
                 feet = self._feet_world(context)
+            leg_rhythm = rhythm.edit_leg(leg)
             leg_rhythm.swinging = True
             leg_rhythm.progress = 0.0
             leg_rhythm.swing_duration = swing_time

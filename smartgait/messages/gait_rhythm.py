@@ -72,12 +72,24 @@ class GaitRhythm:
     refused_lifts: int = 0
     resets: float = 0.0
     """The estimator resets the footholds were last taken again at."""
+    _shared: set = dataclasses.field(default_factory=set, repr=False, compare=False)
+    """Legs whose LegRhythm is still the one of the rhythm this was copied from."""
 
     def copy(self) -> GaitRhythm:
-        """A copy to edit (the scheduler's, once per tick)."""
+        """A copy to edit (the scheduler's, once per tick). Its legs stay those of this
+        rhythm until :meth:`edit_leg` gives one a copy of its own: most legs do not
+        change in a tick, and copying all six every tick cost more than the rest."""
         copied = copy.copy(self)
-        copied.legs = {leg: rhythm.copy() for leg, rhythm in self.legs.items()}
+        copied.legs = dict(self.legs)
+        copied._shared = set(self.legs)
         return copied
+
+    def edit_leg(self, leg: str) -> LegRhythm:
+        """``leg``'s LegRhythm, made this rhythm's own to change."""
+        if leg in self._shared:
+            self.legs[leg] = self.legs[leg].copy()
+            self._shared.discard(leg)
+        return self.legs[leg]
 
     def __deepcopy__(self, memo) -> GaitRhythm:
         # A rhythm is never changed once the scheduler has stored it (it edits a copy),
