@@ -28,13 +28,13 @@ README, "The whole-body controller's QP", has the whole table and its reading):
 
 | solver | build+solve median | build+solve p99 | failed (where OSQP solved) | from the optimum |
 | --- | --- | --- | --- | --- |
-| OSQP, full QP (before) | 0.592 | 1.009 | 0 (0) | 6.0e-01 |
-| OSQP, reduced QP | 0.466 | 1.156 | 0 (0) | 1.1e-02 |
-| DAQP, reduced QP, cold start | 0.125 | 0.248 | 0 (0) | 9.8e-05 |
-| DAQP, reduced QP, warm start (the WBC's) | 0.090 | 0.199 | 0 (0) | 9.8e-05 |
-| ProxQP dense, reduced QP | 0.184 | 0.334 | 0 (0) | 6.9e-04 |
-| PIQP dense, reduced QP | 0.328 | 0.641 | 0 (0) | 1.6e-03 |
-| quadprog, reduced QP (cold) | 0.211 | 0.519 | 0 (0) | 9.8e-05 |
+| OSQP, full QP (before) | 0.546 | 1.029 | 0 (0) | 6.0e-01 |
+| OSQP, reduced QP | 0.438 | 1.155 | 0 (0) | 1.1e-02 |
+| DAQP, reduced QP, cold start | 0.124 | 0.233 | 0 (0) | 7.7e-05 |
+| DAQP, reduced QP, warm start (the WBC's) | 0.091 | 0.190 | 0 (0) | 7.7e-05 |
+| ProxQP dense, reduced QP | 0.184 | 0.339 | 0 (0) | 7.0e-04 |
+| PIQP dense, reduced QP | 0.322 | 0.610 | 0 (0) | 2.0e-03 |
+| quadprog, reduced QP (cold) | 0.209 | 0.494 | 0 (0) | 7.7e-05 |
 """
 
 from __future__ import annotations
