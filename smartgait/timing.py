@@ -31,15 +31,17 @@ class SystemTimers:
 
     def __enter__(self) -> SystemTimers:
         global _active
+        if getattr(self, "_restore", None) is not None:
+            raise RuntimeError("a SystemTimers is active already; use a new one")
+        self._restore = (_active, InputPort.Eval)
         _active = self
-        self._input_eval = InputPort.Eval
-        InputPort.Eval = self._timed_eval(self._input_eval)
+        InputPort.Eval = self._timed_eval(self._restore[1])
         return self
 
     def __exit__(self, *exc) -> None:
         global _active
-        _active = None
-        InputPort.Eval = self._input_eval
+        _active, InputPort.Eval = self._restore
+        self._restore = None
 
     def _timed_eval(self, evaluate):
         """InputPort.Eval, its time taken out of the timed calculation it runs in."""

@@ -127,3 +127,17 @@ def test_failed_solves_hold_the_last_good_torques_and_are_counted(robot):
     wbc.GetInputPort("joint_velocity").FixValue(context, np.full(18, np.nan))
     third = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     assert np.all(np.isfinite(third.get_vector(0).get_value()))
+
+
+def test_rhythm_copies_share_no_leg_either_may_edit():
+    """GaitRhythm.copy is copy-on-write: an edit through edit_leg never reaches another
+    rhythm, whichever of the two is edited."""
+    legs = ("FR", "BL")
+    a = GaitRhythm(legs={leg: LegRhythm() for leg in legs})
+    b = a.copy()
+    b.edit_leg("FR").progress = 0.1
+    assert a.legs["FR"].progress == 0.0
+    c = b.copy()
+    b.edit_leg("FR").progress = 0.9
+    assert c.legs["FR"].progress == 0.1 and a.legs["FR"].progress == 0.0
+    assert b.legs["BL"] is a.legs["BL"]  # unedited legs stay shared

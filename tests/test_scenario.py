@@ -92,6 +92,14 @@ def test_unknown_leg_is_rejected_at_load():
         ("command: !Stroll {segment_time: 0}", r"command.segment_time = 0.0: must be > 0"),
         ("gait: {period_duty: !Fixed {duty: 1.2}}", r"gait.period_duty.duty = 1.2: must be in"),
         ("terrain: !Fixed {}", r"terrain: takes no tag \(!Fixed\)"),
+        ("command: null", r"command: needs a variant, e.g. `!Constant \{\}`"),
+        ("gait: {period_duty: null}", r"gait.period_duty: needs a variant"),
+        ("command: {_tag: '!Stroll'}", r"command: unknown field '_tag'"),
+        ("command: !Stroll {velocity: [0.2, 0, 0]}", r"command.velocity: a field of !Constant"),
+        ("controller: {body_weight: .nan}", r"controller.body_weight = nan: must be a finite"),
+        ("controller: {swing_kp: -5}", r"controller.swing_kp = -5.0: must be >= 0"),
+        ("controller: {regularization: -1.0}", r"controller.regularization = -1.0: must be > 0"),
+        ("terrain: {trench: {extent: .nan}}", r"terrain.trench.extent = nan: must be a finite"),
     ],
 )
 def test_old_spellings_and_bad_variants_name_the_new_spelling(text, message):
@@ -114,7 +122,12 @@ def test_variants_are_tags_and_an_untagged_layer_edits_the_variant_in_force(tmp_
     assert scenario.gait.period_duty == Fixed(period=0.5, duty=0.55)
     assert isinstance(scenario.gait.swing_trajectory, Cycloid)
     switched = load_scenario(filename=path, text="command: !Constant {velocity: [0.2, 0, 0]}")
-    assert switched.command == Constant(velocity=[0.2, 0.0, 0.0])
+    # A switch of variant keeps what the variants share: the file's limits.
+    assert switched.command == Constant(max_velocity=[0.5, 0.3, 0.6], velocity=[0.2, 0.0, 0.0])
+    # Floats written without a dot are numbers (YAML 1.1 would read a string).
+    assert (
+        load_scenario(text="controller: {regularization: 1e-4}").controller.regularization == 1e-4
+    )
 
 
 def test_missing_file_is_a_clear_error(tmp_path):

@@ -82,6 +82,7 @@ class GaitRhythm:
         copied = copy.copy(self)
         copied.legs = dict(self.legs)
         copied._shared = set(self.legs)
+        self._shared = set(self.legs)  # this one must not edit them in place either
         return copied
 
     def edit_leg(self, leg: str) -> LegRhythm:

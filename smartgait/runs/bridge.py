@@ -58,14 +58,15 @@ def run_bridge(
     ports = StationPorts(robot.name)
     context = zmq.Context()
     state_socket = context.socket(zmq.PUB)
-    state_socket.setsockopt(zmq.SNDHWM, 100)
-    state_socket.setsockopt(zmq.LINGER, 0)
-    state_socket.bind(config.state_endpoint)
     command_socket = context.socket(zmq.SUB)
-    command_socket.setsockopt(zmq.SUBSCRIBE, b"")
-    command_socket.setsockopt(zmq.LINGER, 0)
-    command_socket.bind(config.command_endpoint)
     try:
+        # Bound inside the try: a bad second endpoint must not leave the first bound.
+        state_socket.setsockopt(zmq.SNDHWM, 100)
+        state_socket.setsockopt(zmq.LINGER, 0)
+        state_socket.bind(config.state_endpoint)
+        command_socket.setsockopt(zmq.SUBSCRIBE, b"")
+        command_socket.setsockopt(zmq.LINGER, 0)
+        command_socket.bind(config.command_endpoint)
         builder = DiagramBuilder()
         replay = MeshcatReplay() if replay_path else None
         station = builder.AddNamedSystem(

@@ -16,6 +16,7 @@ Example::
 
 # No "from __future__ import annotations": the schema's types are read as objects.
 import dataclasses
+import re
 import types
 import typing
 from pathlib import Path
@@ -28,9 +29,6 @@ from smartgait.robot.parameters import ParameterError, load_robot_parameters
 from smartgait.scenario.checks import ScenarioError
 from smartgait.scenario.schema import Scenario
 from smartgait.scenario.validation import validate_scenario
-
-TAG = "_tag"
-"""Where a parsed mapping keeps its YAML tag (Drake's convention)."""
 
 RENAMED = {
     ("command", "kind"): "the command's variant is a YAML tag now: write e.g. "
@@ -48,11 +46,24 @@ RENAMED = {
 
 
 class _TaggedMapping(dict):
-    """A parsed YAML mapping and its tag, for writing the tag back out."""
+    """A parsed YAML mapping and its tag (``tag``, e.g. ``!Stroll``), for writing the tag
+    back out. The tag is no key, so no field of the user's can pass for one."""
+
+    def __init__(self, items=(), tag: str | None = None):
+        super().__init__(items)
+        self.tag = tag
 
 
 class _Loader(yaml.SafeLoader):
-    """PyYAML's safe loader, plus ``!Tag`` on a mapping (kept under TAG)."""
+    """PyYAML's safe loader, plus ``!Tag`` on a mapping, plus floats written without a
+    dot (``1e-4``: YAML 1.1 reads it as a string, Drake's own loader as a number)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
 
 
 def _construct_tagged(loader, suffix, node):
@@ -61,9 +72,7 @@ def _construct_tagged(loader, suffix, node):
             f"line {node.start_mark.line + 1}: the tag !{suffix} must be on a mapping, "
             f"e.g. !{suffix} {{}}"
         )
-    mapping = _TaggedMapping(loader.construct_mapping(node, deep=True))
-    mapping[TAG] = "!" + suffix
-    return mapping
+    return _TaggedMapping(loader.construct_mapping(node, deep=True), tag="!" + suffix)
 
 
 _Loader.add_multi_constructor("!", _construct_tagged)
@@ -74,10 +83,9 @@ class _Dumper(yaml.SafeDumper):
 
 
 def _represent_tagged(dumper, mapping):
-    data = {k: v for k, v in mapping.items() if k != TAG}
-    if TAG in mapping:
-        return dumper.represent_mapping(mapping[TAG], data)
-    return dumper.represent_dict(data)
+    if mapping.tag is not None:
+        return dumper.represent_mapping(mapping.tag, dict(mapping))
+    return dumper.represent_dict(dict(mapping))
 
 
 _Dumper.add_representer(_TaggedMapping, _represent_tagged)
@@ -120,9 +128,14 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
     name = path or "scenario"
     options = _union_options(schema)
     if options is not None:
-        if data is None:
-            return data
         variants = [o for o in options if dataclasses.is_dataclass(o)]
+        if data is None:
+            if type(None) in typing.get_args(schema):
+                return data
+            raise ScenarioError(
+                f"{name}: needs a variant, e.g. `!{variants[0].__name__} {{}}` "
+                f"(one of {_tags(variants)})"
+            )
         if len(options) == 1:  # Optional[X]
             return check_yaml_against_schema(data, options[0], path, current)
         if not isinstance(data, dict):
@@ -132,21 +145,31 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
                 f"{name} = {data!r}: a variant is a YAML tag on a mapping now, e.g. "
                 f"`{path.rsplit('.', 1)[-1]}: !{example} {{}}` (one of {_tags(variants)})"
             )
-        tag = data.get(TAG)
+        tag = getattr(data, "tag", None)
         if tag is not None:
             chosen = next((o for o in variants if "!" + o.__name__ == tag), None)
             if chosen is None:
                 raise ScenarioError(f"{name}: unknown variant {tag} (one of {_tags(variants)})")
         else:
             chosen = type(current) if isinstance(current, tuple(variants)) else variants[0]
-        if not isinstance(current, chosen):
+        chosen_fields = _schema_fields(chosen)
+        for key in data:
+            owner = next((o for o in variants if key in _schema_fields(o)), None)
+            if key not in chosen_fields and owner is not None:
+                raise ScenarioError(
+                    f"{name}.{key}: a field of !{owner.__name__}, not of the "
+                    f"!{chosen.__name__} in force: write `{path.rsplit('.', 1)[-1]}: "
+                    f"!{owner.__name__} {{{key}: ...}}`"
+                )
+        data = dict(data)
+        if current is not None and not isinstance(current, chosen):
+            # A switch of variant keeps what the two share (a command's limits, say): a
+            # later layer that names the variant does not undo an earlier one's limits.
+            for key in _schema_fields(type(current)).keys() & chosen_fields.keys():
+                data.setdefault(key, _as_yaml(getattr(current, key)))
             current = None
-        checked = check_yaml_against_schema(
-            {k: v for k, v in data.items() if k != TAG}, chosen, path, current
-        )
-        tagged = _TaggedMapping(checked)
-        tagged[TAG] = "!" + chosen.__name__
-        return tagged
+        checked = check_yaml_against_schema(data, chosen, path, current)
+        return _TaggedMapping(checked, tag="!" + chosen.__name__)
     origin = typing.get_origin(schema)
     if origin is dict:
         if not isinstance(data, dict):
@@ -165,8 +188,8 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
     if fields is not None:
         if not isinstance(data, dict):
             raise ScenarioError(f"{name}: expected a mapping of fields, got {data!r}")
-        if TAG in data:
-            raise ScenarioError(f"{name}: takes no tag ({data[TAG]})")
+        if getattr(data, "tag", None) is not None:
+            raise ScenarioError(f"{name}: takes no tag ({data.tag})")
         checked = {}
         for key, value in data.items():
             if key not in fields:
@@ -191,6 +214,17 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
     if not ok:
         raise ScenarioError(f"{name}: expected {_type_name(schema)}, got {data!r}")
     return data
+
+
+def _as_yaml(value):
+    """A field's value as plain YAML data (lists, mappings, scalars)."""
+    if dataclasses.is_dataclass(value):
+        return {f.name: _as_yaml(getattr(value, f.name)) for f in dataclasses.fields(value)}
+    if isinstance(value, (list, tuple)):
+        return [_as_yaml(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _as_yaml(v) for k, v in value.items()}
+    return value
 
 
 def _overlay(scenario: Scenario, text: str, source: str) -> Scenario:

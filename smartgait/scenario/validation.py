@@ -46,7 +46,7 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         positive(trench.width, "terrain.trench.width")
         positive(trench.depth, "terrain.trench.depth")
         finite(trench.heading, "terrain.trench.heading")
-        if trench.extent <= trench.width:
+        if finite(trench.extent, "terrain.trench.extent") <= trench.width:
             raise ScenarioError(
                 f"terrain.trench.extent = {trench.extent}: must exceed the width {trench.width}"
             )
@@ -120,6 +120,13 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
     positive(control.rate, "controller.rate")
     for name in ("body_kp", "body_kd"):
         vector(getattr(control, name), 3, f"controller.{name}")
+        for i, gain in enumerate(getattr(control, name)):
+            non_negative(gain, f"controller.{name}[{i}]")
+    for name in ("orientation_kp", "orientation_kd", "swing_kp", "swing_kd", "torque_weight"):
+        non_negative(getattr(control, name), f"controller.{name}")
+    for name in ("body_weight", "swing_weight", "regularization", "max_position_error"):
+        positive(getattr(control, name), f"controller.{name}")
+    non_negative(control.min_normal_force, "controller.min_normal_force")
     hardware = scenario.hardware
     for name in ("state_endpoint", "command_endpoint", "remote_command_endpoint"):
         endpoint = getattr(hardware, name)
