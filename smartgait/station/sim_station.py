@@ -105,22 +105,35 @@ def MakeStation(
     # Commands -> the link's scripted faults (none by default: reported, and damping
     # where the link's watchdog would send it) -> the drives (torque plus their own PD
     # law, saturated) -> plant actuation (in actuator order).
-    link_faults = builder.AddSystem(
-        SimulatedLinkFaults(
-            scenario.disturbances.link_faults, robot.num_joints, robot.params.safe_damping
-        )
-    )
-    builder.ExportInput(
-        link_faults.GetInputPort("joint_torque_commanded"), ports.joint_torque_commanded
-    )
-    builder.ExportInput(link_faults.GetInputPort("joint_pd_commanded"), ports.joint_pd_commanded)
     drives = builder.AddSystem(JointDrives(robot.effort_limits))
-    builder.Connect(
-        link_faults.GetOutputPort("joint_torque"), drives.GetInputPort("joint_torque_commanded")
-    )
-    builder.Connect(
-        link_faults.GetOutputPort("joint_pd"), drives.GetInputPort("joint_pd_commanded")
-    )
+    if scenario.disturbances.link_faults:
+        link_faults = builder.AddSystem(
+            SimulatedLinkFaults(
+                scenario.disturbances.link_faults, robot.num_joints, robot.params.safe_damping
+            )
+        )
+        builder.ExportInput(
+            link_faults.GetInputPort("joint_torque_commanded"), ports.joint_torque_commanded
+        )
+        builder.ExportInput(
+            link_faults.GetInputPort("joint_pd_commanded"), ports.joint_pd_commanded
+        )
+        builder.Connect(
+            link_faults.GetOutputPort("joint_torque"), drives.GetInputPort("joint_torque_commanded")
+        )
+        builder.Connect(
+            link_faults.GetOutputPort("joint_pd"), drives.GetInputPort("joint_pd_commanded")
+        )
+        fault_port = link_faults.GetOutputPort("station_fault")
+    else:
+        # No scripted fault: the commands go straight to the drives (a pass-through
+        # system here cost two Python calls per plant step for nothing).
+        builder.ExportInput(
+            drives.GetInputPort("joint_torque_commanded"), ports.joint_torque_commanded
+        )
+        builder.ExportInput(drives.GetInputPort("joint_pd_commanded"), ports.joint_pd_commanded)
+        healthy = builder.AddNamedSystem("station_fault", ConstantVectorSource(np.zeros(1)))
+        fault_port = healthy.get_output_port()
     to_actuators = builder.AddNamedSystem(
         "joint_to_actuator_order", MatrixGain(plant.MakeActuatorSelectorMatrix(joint_indices))
     )
@@ -174,7 +187,7 @@ def MakeStation(
     builder.Connect(injector.get_output_port(), plant.get_applied_spatial_force_input_port())
 
     # The link's fault (the scripted ones) and figures (none: there is no link).
-    builder.ExportOutput(link_faults.GetOutputPort("station_fault"), ports.station_fault)
+    builder.ExportOutput(fault_port, ports.station_fault)
     status = builder.AddNamedSystem(
         "station_status", ConstantVectorSource(np.zeros(len(STATION_STATUS_FIELDS)))
     )
