@@ -23,12 +23,6 @@ def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def heading_rotation(yaw: float) -> np.ndarray:
-    """The rotation about the world z axis by ``yaw`` [rad] (the heading frame), 3x3."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def heading_to_world(yaw: float, x: float, y: float) -> tuple[float, float]:
     """A horizontal vector (x, y) in the heading frame, in WCS axes."""
     c, s = math.cos(yaw), math.sin(yaw)

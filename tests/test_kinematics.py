@@ -134,10 +134,8 @@ def test_all_legs_in_one_pass_match_each_leg(robot):
         offset = rng.uniform(-0.03, 0.03, 3)
         feet = kinematics.feet_bcs(q)
         jacobians = kinematics.jacobians(q)
-        velocities = kinematics.rolling_point_velocities(q, qd, offset)
-        both = kinematics.feet_and_rolling_velocities(q, qd, offset)
-        np.testing.assert_allclose(both[0], feet, atol=1e-12)
-        np.testing.assert_allclose(both[1], velocities, atol=1e-12)
+        both_feet, velocities = kinematics.feet_and_rolling_velocities(q, qd, offset)
+        np.testing.assert_allclose(both_feet, feet, atol=1e-12)
         for i, leg in enumerate(robot.leg_names):
             one, sl = robot.legs[leg], robot.leg_slice(leg)
             np.testing.assert_allclose(feet[i], robot.feet_bcs(q)[leg], atol=1e-12)

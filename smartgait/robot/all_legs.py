@@ -1,6 +1,6 @@
 """Every leg's kinematics in one vectorized pass: the controller's per-tick hot path.
 
-LegKinematics works on one leg; the estimator and scheduler need all six every 2 ms, and
+LegKinematics works on one leg; the estimator needs all six every 2 ms, and
 six passes of small NumPy expressions cost more than the arithmetic itself (each NumPy
 call on a scalar is about a microsecond). Here the same formulas act on (legs,) arrays;
 tests check them against LegKinematics.
@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from smartgait.geometry import cross_rows
 from smartgait.robot.description import RobotDescription
 
 
@@ -60,9 +59,10 @@ class AllLegsKinematics:
     def feet_and_rolling_velocities(
         self, q: np.ndarray, qdot: np.ndarray, offset_bcs: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """(feet_bcs(q), rolling_point_velocities(q, qdot, offset_bcs)) with one set of
-        sines and cosines and the Jacobian-velocity products written out (the
-        estimator's pass, every tick)."""
+        """(feet_bcs(q), the velocity relative to the body (BCS axes) of each shank's
+        material point at ``offset_bcs`` (3,) from its foot centre: LegKinematics'
+        rolling_point_velocity for every leg), with one set of sines and cosines and the
+        Jacobian-velocity products written out (the estimator's pass, every tick)."""
         q = np.asarray(q, float)
         qd = np.asarray(qdot, float)
         s1, c1, s2, c2, s23, c23 = self._angles(q)
@@ -91,17 +91,3 @@ class AllLegsKinematics:
         velocity[:, 1] += wz * ox - wx * oz
         velocity[:, 2] += wx * oy - wy * ox
         return feet, velocity
-
-    def rolling_point_velocities(
-        self, q: np.ndarray, qdot: np.ndarray, offset_bcs: np.ndarray
-    ) -> np.ndarray:
-        """Velocity relative to the body (BCS axes) of each shank's material point at
-        ``offset_bcs`` (3,) from its foot centre, (legs, 3): LegKinematics'
-        rolling_point_velocity for every leg."""
-        q = np.asarray(q, float)
-        qdot = np.asarray(qdot, float).reshape(-1, 3)
-        s1, c1 = np.sin(q[0::3]), np.cos(q[0::3])
-        linear = np.einsum("lij,lj->li", self.jacobians(q), qdot)
-        pitch = qdot[:, 1] + qdot[:, 2]
-        w = np.stack([qdot[:, 0], c1 * pitch, s1 * pitch], axis=1)  # shank, relative
-        return linear + cross_rows(w, offset_bcs)
