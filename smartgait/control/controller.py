@@ -40,7 +40,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
       joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+   |
       imu_*   -->|        ^                  |  rhythm     (swing library)        |   |
                  |        +------------------+                                    v   |
-                 | standup_controller ----------------------------------> supervisor  |--> torque
+                 | joints, IMU --> standup_controller ------------------> supervisor  |--> tau, PD
       fault  --->|   (the one mode machine: stand-up, WBC or damping; gates walking)  |
                  +--------------------------------------------------------------------+
 
