@@ -8,7 +8,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RotationMatrix
 
-from smartgait.geometry import GRAVITY, cross_rows, finite_or_zero
+from smartgait.geometry import GRAVITY, finite_or_zero
 from smartgait.messages import BODY_STATE_SIZE, GaitRhythm
 from smartgait.robot.all_legs import AllLegsKinematics
 from smartgait.robot.description import RobotDescription
@@ -92,7 +92,7 @@ class StateEstimator(TimedLeafSystem):
     def _attitude(self, context) -> tuple[np.ndarray, list]:
         """(R 3x3, unit quaternion [w, x, y, z] with w >= 0) of the IMU's orientation,
         the identity if it is not a usable quaternion; on scalars (every tick)."""
-        w, x, y, z = (float(v) for v in self._orientation.Eval(context))
+        w, x, y, z = self._orientation.Eval(context).tolist()
         norm = math.sqrt(w * w + x * x + y * y + z * z)
         if not math.isfinite(norm) or norm < 1e-6:
             return np.eye(3), [1.0, 0.0, 0.0, 0.0]
@@ -100,30 +100,30 @@ class StateEstimator(TimedLeafSystem):
             norm = -norm
         w, x, y, z = w / norm, x / norm, y / norm, z / norm
         R = np.array(
-            [
-                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-            ]
-        )
+            (
+                1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            )
+        ).reshape(3, 3)  # fmt: skip
         return R, [w, x, y, z]
 
     @staticmethod
-    def _correct(x: list, P: np.ndarray, axis: int, of_position: bool, z: float, r: float):
+    def _correct(x: list, P: list, axis: int, of_position: bool, z: float, r: float):
         """Kalman update, in place, of axis ``axis``'s [p, v] (``x[axis]``,
         ``x[3 + axis]``; covariance row ``P[axis]`` = [P_pp, P_pv, P_vv]) by a measurement
         ``z`` of its position (``of_position``) or its velocity, noise variance ``r``."""
-        pp, pv, vv = (float(v) for v in P[axis])
+        pp, pv, vv = P[axis]
         if of_position:  # H = [1, 0]
             s = pp + r
             k_p, k_v = pp / s, pv / s
             innovation = z - x[axis]
-            P[axis] = (pp - k_p * pp, pv - k_p * pv, vv - k_v * pv)
+            P[axis] = [pp - k_p * pp, pv - k_p * pv, vv - k_v * pv]
         else:  # H = [0, 1]
             s = vv + r
             k_p, k_v = pv / s, vv / s
             innovation = z - x[3 + axis]
-            P[axis] = (pp - k_p * pv, pv - k_p * vv, vv - k_v * vv)
+            P[axis] = [pp - k_p * pv, pv - k_p * vv, vv - k_v * vv]
         x[axis] += k_p * innovation
         x[3 + axis] += k_v * innovation
 
@@ -159,56 +159,67 @@ class StateEstimator(TimedLeafSystem):
             self._initialize(context, discrete_state, xy=x_prev[:2])
             discrete_state.set_value(self._resets, [resets + 1.0])
             return
-        P = context.get_discrete_state(self._covariance).get_value().reshape(3, 3).copy()
+        # Per axis [P_pp, P_pv, P_vv], as lists: the filter runs on Python floats.
+        covariance = context.get_discrete_state(self._covariance).get_value().reshape(3, 3).tolist()
         holds = context.get_discrete_state(self._footholds).get_value().reshape(-1, 4).copy()
         Rm, wxyz = self._attitude(context)
-        omega = Rm @ finite_or_zero(self._gyro.Eval(context))
-        accel = finite_or_zero(self._accel.Eval(context))
+        gyro, accel = self._gyro.Eval(context), self._accel.Eval(context)
         q = self._q.Eval(context)
         qd = self._v.Eval(context)
+        # One finiteness check of everything read (a NaN or an infinity stays in a sum).
+        imu_finite = math.isfinite(gyro.sum() + accel.sum())
+        legs_finite = math.isfinite(q.sum() + qd.sum())
+        if not imu_finite:
+            gyro, accel = finite_or_zero(gyro), finite_or_zero(accel)
+        omega = Rm @ gyro
         rhythm: GaitRhythm = self._rhythm.Eval(context)
         dt = self._dt
 
         # Predict, axis by axis: x = [p_x, p_y, p_z, v_x, v_y, v_z].
-        a_world = Rm @ accel + GRAVITY
-        x = [float(v) for v in x_prev[[0, 1, 2, 7, 8, 9]]]
+        a_world = (Rm @ accel + GRAVITY).tolist()
+        x = x_prev[[0, 1, 2, 7, 8, 9]].tolist()
         for axis in range(3):
-            a = float(a_world[axis])
+            a = a_world[axis]
             x[axis] += x[3 + axis] * dt + 0.5 * a * dt * dt
             x[3 + axis] += a * dt
-            pp, pv, vv = (float(v) for v in P[axis])
-            P[axis] = (
+            pp, pv, vv = covariance[axis]
+            covariance[axis] = [
                 pp + 2 * dt * pv + dt * dt * vv + self._q_pp,
                 pv + dt * vv + self._q_pv,
                 vv + self._q_vv,
-            )
+            ]
 
         # Correct with the stance legs, if every reading is finite. Each stance leg
         # measures the body velocity (3) and height (1) with the same model and noise, so
         # their mean with the noise divided by their number is the same update as all of
         # them one by one (the information adds up).
-        if np.all(np.isfinite(q)) and np.all(np.isfinite(qd)):
+        if legs_finite:
             stance = rhythm.stance_mask(robot.leg_names) if rhythm.legs else self._all_legs
             feet, v_rel = self._kinematics.feet_and_rolling_velocities(q, qd, Rm.T @ self._down)
             r_world = feet @ Rm.T
             touched = stance & (holds[:, 3] < 0.5)  # touched down: record the foothold
-            holds[touched, 0] = x[0] + r_world[touched, 0]
-            holds[touched, 1] = x[1] + r_world[touched, 1]
-            holds[touched, 2] = robot.params.foot_radius  # flat ground: see the docstring
+            if touched.any():
+                holds[touched, 0] = x[0] + r_world[touched, 0]
+                holds[touched, 1] = x[1] + r_world[touched, 1]
+                holds[touched, 2] = robot.params.foot_radius  # flat ground: see the docstring
             holds[:, 3] = stance
-            count = int(np.count_nonzero(stance))
+            count = int(stance.sum())
             if count:
                 # The foot sphere rolls: the shank's point at the ground contact is the
-                # one at rest, not the sphere's centre.
-                v_legs = -cross_rows(omega, r_world + self._down) - v_rel @ Rm.T
-                velocity = v_legs[stance].mean(axis=0)
-                height = float(np.mean(holds[stance, 2] - r_world[stance, 2]))
+                # one at rest, not the sphere's centre: v = -w x (R r_c) - R v_c. The
+                # stance legs' mean as one weighted sum: w x r for every row is r @ W^T
+                # with W the cross-product matrix of w.
+                wx, wy, wz = omega.tolist()
+                W_T = np.array((0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0)).reshape(3, 3)
+                mean = stance / count
+                velocity = (-(mean @ (r_world + self._down)) @ W_T - (mean @ v_rel) @ Rm.T).tolist()
+                height = float(mean @ (holds[:, 2] - r_world[:, 2]))
                 for axis in range(3):
                     self._correct(
-                        x, P, axis, False, float(velocity[axis]), VELOCITY_NOISE**2 / count
+                        x, covariance, axis, False, velocity[axis], VELOCITY_NOISE**2 / count
                     )
-                self._correct(x, P, 2, True, height, HEIGHT_NOISE**2 / count)
+                self._correct(x, covariance, 2, True, height, HEIGHT_NOISE**2 / count)
         estimate = np.array([*x[:3], *wxyz, *x[3:], *omega])
         discrete_state.set_value(self._estimate, estimate)
-        discrete_state.set_value(self._covariance, P.ravel())
+        discrete_state.set_value(self._covariance, [*covariance[0], *covariance[1], *covariance[2]])
         discrete_state.set_value(self._footholds, holds.ravel())
