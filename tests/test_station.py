@@ -193,3 +193,31 @@ def test_hanging_over_a_slope_starts_level_its_lowest_foot_clear_of_the_ground(r
         gaps.append(foot[2] - robot.params.foot_radius - terrain_height(terrain, *foot[:2]))
     # The uphill feet are the nearest to the ground, the hanging clearance above it.
     assert min(gaps) == pytest.approx(robot.params.hanging.clearance, abs=1e-9)
+
+
+def test_imu_orientation_is_the_imu_frames_attitude_on_a_tilted_start():
+    """The station's IMU quaternion is R_WS of the IMU frame (the plant's body pose times
+    the mounting), on a start tilted by a slope and yawed."""
+    from pydrake.common.eigen_geometry import Quaternion
+    from pydrake.math import RotationMatrix
+
+    station, context = simulate("initial_pose: {kind: lying, yaw: 0.7}\n" + SIDE_SLOPE, 0.05)
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyContextFromRoot(context)
+    expected = plant.GetFrameByName("imu").CalcPoseInWorld(plant_context).rotation()
+    wxyz = station.GetOutputPort(PORTS.imu_orientation_measured).Eval(context)
+    measured = RotationMatrix(Quaternion(wxyz / np.linalg.norm(wxyz)))
+    assert abs(np.linalg.norm(wxyz) - 1.0) < 1e-9
+    np.testing.assert_allclose(measured.matrix(), expected.matrix(), atol=1e-9)
+
+
+def test_right_product_matrix_is_the_quaternion_product():
+    from pydrake.common.eigen_geometry import Quaternion
+
+    from smartgait.station.imu import right_product_matrix
+
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        q, p = (v / np.linalg.norm(v) for v in rng.normal(size=(2, 4)))
+        product = Quaternion(q).multiply(Quaternion(p)).wxyz()
+        np.testing.assert_allclose(right_product_matrix(p) @ q, product, atol=1e-12)

@@ -34,7 +34,7 @@ from smartgait.scenario import Scenario
 from smartgait.station.contact_forces import FootContactForces
 from smartgait.station.disturbances import DisturbanceInjector
 from smartgait.station.drives import JointDrives
-from smartgait.station.imu import ImuOrientation
+from smartgait.station.imu import add_imu_orientation
 from smartgait.station.link_faults import SimulatedLinkFaults
 from smartgait.station.settle import settle_on_boxes
 from smartgait.station.terrain import add_terrain, ground_plane, slope_rotation, terrain_height
@@ -160,7 +160,6 @@ def MakeStation(
         "accelerometer", Accelerometer(imu_frame.body(), X_BS, gravity)
     )
     gyroscope = builder.AddNamedSystem("gyroscope", Gyroscope(imu_frame.body(), X_BS))
-    orientation = builder.AddNamedSystem("imu_orientation", ImuOrientation(imu_frame))
     for sensor in (accelerometer, gyroscope):
         builder.Connect(plant.get_body_poses_output_port(), sensor.get_body_poses_input_port())
         builder.Connect(
@@ -171,8 +170,9 @@ def MakeStation(
         plant.get_body_spatial_accelerations_output_port(),
         accelerometer.get_body_accelerations_input_port(),
     )
-    builder.Connect(plant.get_body_poses_output_port(), orientation.get_input_port())
-    builder.ExportOutput(orientation.get_output_port(), ports.imu_orientation_measured)
+    builder.ExportOutput(
+        add_imu_orientation(builder, plant, imu_frame), ports.imu_orientation_measured
+    )
     builder.ExportOutput(
         gyroscope.get_measurement_output_port(), ports.imu_angular_velocity_measured
     )
