@@ -24,6 +24,7 @@ class FootContactForces(TimedLeafSystem):
         super().__init__()
         self.set_name("foot_contact_forces")
         self._bodies = [int(i) for i in foot_body_indices]
+        self._leg_of_body = {body: k for k, body in enumerate(self._bodies)}
         self._results = self.DeclareAbstractInputPort(
             "contact_results", AbstractValue.Make(ContactResults())
         )
@@ -32,12 +33,19 @@ class FootContactForces(TimedLeafSystem):
     def _calc(self, context, output) -> None:
         results: ContactResults = self._results.Eval(context)
         forces = np.zeros((len(self._bodies), 3))
+        leg_of_body = self._leg_of_body
+        # Each binding call costs microseconds: read every pair's bodies and force once.
         for i in range(results.num_point_pair_contacts()):
             info = results.point_pair_contact_info(i)
+            a, b = (
+                leg_of_body.get(int(info.bodyA_index())),
+                leg_of_body.get(int(info.bodyB_index())),
+            )
+            if a is None and b is None:
+                continue
             f_on_b = info.contact_force()  # on body B, WCS
-            for k, body in enumerate(self._bodies):
-                if int(info.bodyB_index()) == body:
-                    forces[k] += f_on_b
-                elif int(info.bodyA_index()) == body:
-                    forces[k] -= f_on_b
+            if b is not None:
+                forces[b] += f_on_b
+            if a is not None:
+                forces[a] -= f_on_b
         output.SetFromVector(forces.ravel())
