@@ -117,34 +117,51 @@ class LegKinematics:
             WorkspaceError: p is out of reach, or (with check_limits) the angles leave the
                 joint limits. The message names the point, the distance and the limit.
         """
-        # math, not numpy: this runs for every foothold the scheduler checks, every tick,
-        # and numpy's functions on scalars cost a microsecond each.
         px, py, pz = (float(v) for v in p)
+        solution = self._inverse_scalars(px, py, pz)
+        d, l1, l2 = self.lateral_offset, self.thigh_length, self.shank_length
+        if solution is None:
+            r_yz = math.sqrt(py * py + pz * pz)
+            if r_yz < abs(d):
+                raise WorkspaceError(
+                    f"leg {self.name}: foot {np.round(p, 4).tolist()} is {r_yz:.4f} m "
+                    f"from the hip axis, inside the lateral offset {abs(d):.4f} m"
+                )
+            reach = math.hypot(px, math.sqrt(r_yz * r_yz - d * d))
+            raise WorkspaceError(
+                f"leg {self.name}: foot {np.round(p, 4).tolist()} is {reach:.4f} m from the "
+                f"thigh joint; the leg reaches [{abs(l1 - l2):.4f}, {self.reach_max:.4f}] m"
+            )
+        q = np.array(solution[:3])
+        if check_limits:
+            self.check_joint_limits(q, p)
+        return q
+
+    def _inverse_scalars(self, px: float, py: float, pz: float):
+        """(q1, q2, q3, reach) for the LCS point, or None out of reach: on Python floats
+        (math, not numpy: the scheduler checks footholds with it for every swinging leg
+        every tick, and a numpy function on a scalar costs a microsecond)."""
         d = self.lateral_offset
         l1, l2 = self.thigh_length, self.shank_length
         r_yz_sq = py * py + pz * pz
         if r_yz_sq < d * d:
-            raise WorkspaceError(
-                f"leg {self.name}: foot {np.round(p, 4).tolist()} is {math.sqrt(r_yz_sq):.4f} m "
-                f"from the hip axis, inside the lateral offset {abs(d):.4f} m"
-            )
+            return None
         zs = -math.sqrt(r_yz_sq - d * d)
         q1 = math.atan2(pz, py) - math.atan2(zs, d)
         q1 = (q1 + math.pi) % (2 * math.pi) - math.pi
         reach = math.hypot(px, zs)
         if reach > self.reach_max + 1e-12 or reach < abs(l1 - l2) - 1e-12:
-            raise WorkspaceError(
-                f"leg {self.name}: foot {np.round(p, 4).tolist()} is {reach:.4f} m from the "
-                f"thigh joint; the leg reaches [{abs(l1 - l2):.4f}, {self.reach_max:.4f}] m"
-            )
+            return None
         c3 = min(max((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0), 1.0)
         q3 = math.acos(c3)
         alpha = math.atan2(-px, -zs)
         q2 = alpha - math.atan2(l2 * math.sin(q3), l1 + l2 * math.cos(q3))
-        q = np.array([q1, q2, q3])
-        if check_limits:
-            self.check_joint_limits(q, p)
-        return q
+        return q1, q2, q3, reach
+
+    @functools.cached_property
+    def _limits(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(lower, upper) joint limits as Python floats, for the scalar checks."""
+        return tuple(float(v) for v in self.lower), tuple(float(v) for v in self.upper)
 
     def inverse_any(self, p):
         """The knee-forward inverse kinematics for any scalar type (float or AutoDiffXd),
@@ -174,18 +191,16 @@ class LegKinematics:
                 )
 
     def in_workspace(self, p, margin: float = 0.0) -> bool:
-        """True if p is reachable within the joint limits, with ``margin`` [m] to spare."""
-        try:
-            q = self.inverse(p)
-        except WorkspaceError:
-            return False
-        if margin <= 0:
-            return True
+        """True if p is reachable within the joint limits, with ``margin`` [m] to spare
+        (margin 0: the limits with inverse's tolerance of 1e-9 rad)."""
         px, py, pz = (float(v) for v in p)
-        zs = -math.sqrt(max(py * py + pz * pz - self.lateral_offset**2, 0.0))
-        reach = math.hypot(px, zs)
-        lower, upper = self.lower, self.upper
-        return bool(
-            self.reach_min + margin <= reach <= self.reach_max - margin
-            and all(lower[i] <= q[i] <= upper[i] for i in range(3))
+        solution = self._inverse_scalars(px, py, pz)
+        if solution is None:
+            return False
+        *q, reach = solution
+        lower, upper = self._limits
+        if margin <= 0:
+            return all(lower[i] - 1e-9 <= q[i] <= upper[i] + 1e-9 for i in range(3))
+        return self.reach_min + margin <= reach <= self.reach_max - margin and all(
+            lower[i] <= q[i] <= upper[i] for i in range(3)
         )
