@@ -34,18 +34,36 @@ def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: fl
     if not isinstance(curve, TwoSegmentBezier):
         curve = TwoSegmentBezier(curve, duration)
     t = s * duration
-    p_l, v_l, a_l = curve.evaluate(t)
-    p_l0, p_lT = curve.start, curve.end
+    # On Python floats: R is a rotation about z by the lift-off yaw, so only x and y mix;
+    # a dozen numpy calls on 3-vectors cost more than this arithmetic (every swinging
+    # leg, every tick).
+    (plx, ply, plz), (vlx, vly, vlz), (alx, aly, alz) = (v.tolist() for v in curve.evaluate(t))
+    (sx, sy, sz), (ex, ey, ez) = curve.start.tolist(), curve.end.tolist()
     c, sn = math.cos(leg_rhythm.lift_off_yaw), math.sin(leg_rhythm.lift_off_yaw)
-    R = np.array([[c, -sn, 0.0], [sn, c, 0.0], [0.0, 0.0, 1.0]])
-    v_b = np.array([*leg_rhythm.lift_off_velocity, 0.0])
-    p0 = leg_rhythm.lift_off_position
-    raw_end = p0 + R @ (p_lT - p_l0 + v_b * duration)
-    delta = leg_rhythm.touch_down_position - raw_end
+    vbx, vby = (float(v) for v in leg_rhythm.lift_off_velocity)
+    p0x, p0y, p0z = leg_rhythm.lift_off_position.tolist()
+    tdx, tdy, tdz = leg_rhythm.touch_down_position.tolist()
+    # The planned touch-down less where the body-carried curve would end.
+    dx0, dy0 = ex - sx + vbx * duration, ey - sy + vby * duration
+    dx = tdx - (p0x + c * dx0 - sn * dy0)
+    dy = tdy - (p0y + sn * dx0 + c * dy0)
+    dz = tdz - (p0z + ez - sz)
     blend, dblend, ddblend = 3 * s**2 - 2 * s**3, 6 * s - 6 * s**2, 6 - 12 * s
-    position = p0 + R @ (p_l - p_l0 + v_b * t) + blend * delta
-    velocity = R @ (v_l + v_b) + dblend / duration * delta
-    acceleration = R @ a_l + ddblend / duration**2 * delta
+    rx, ry = plx - sx + vbx * t, ply - sy + vby * t
+    position = np.array(
+        (
+            p0x + c * rx - sn * ry + blend * dx,
+            p0y + sn * rx + c * ry + blend * dy,
+            p0z + plz - sz + blend * dz,
+        )
+    )
+    k = dblend / duration
+    ux, uy = vlx + vbx, vly + vby
+    velocity = np.array((c * ux - sn * uy + k * dx, sn * ux + c * uy + k * dy, vlz + k * dz))
+    k = ddblend / duration**2
+    acceleration = np.array(
+        (c * alx - sn * aly + k * dx, sn * alx + c * aly + k * dy, alz + k * dz)
+    )
     return position, velocity, acceleration
 
 
@@ -143,10 +161,11 @@ class SwingPlanner(TimedLeafSystem):
             block = slice(FOOT_REFERENCE_SIZE * i, FOOT_REFERENCE_SIZE * (i + 1))
             if leg_rhythm.swinging:
                 p, v, a, fell_back = self._swing(leg, leg_rhythm, rhythm.duty)
-                out[block] = np.concatenate([p, v, a])
+                out[block] = (*p, *v, *a)
                 fallback[i] = float(fell_back)
             else:
-                out[block] = np.concatenate([leg_rhythm.touch_down_position, np.zeros(6)])
+                # At rest on its foothold: the velocity and acceleration stay 0.
+                out[block.start : block.start + 3] = leg_rhythm.touch_down_position
         value.set_value((out, fallback))
 
     def _calc(self, context, output) -> None:
