@@ -300,10 +300,14 @@ class Supervisor(TimedLeafSystem):
 
     @staticmethod
     def _nonfinite(values) -> bool:
-        # Both vectors spelled out: a generator over them cost more than the checks.
-        return values is not None and not (
-            np.isfinite(values[0]).all() and np.isfinite(values[1]).all()
-        )
+        if values is None:
+            return False
+        # A finite sum means every entry finite (the usual case, one reduction per
+        # vector); a sum that is not finite may still come from huge finite entries.
+        torque, pd = values
+        if math.isfinite(torque.sum()) and math.isfinite(pd.sum()):
+            return False
+        return not (np.isfinite(torque).all() and np.isfinite(pd).all())
 
     def _calc_command(self, context, value) -> None:
         value.set_value((self._owner_command(context, self._mode(context)),))
@@ -337,6 +341,7 @@ class Supervisor(TimedLeafSystem):
         # A list of floats: the mode machine's arithmetic is on scalars, where numpy's
         # scalar types cost more than the logic.
         x = context.get_discrete_state(self._state).get_value().tolist()
+        x_before = list(x)
         mode = ControllerMode(int(x[_I["mode"]]))
         cfg = self._config
         fault = float(self._fault.Eval(context)[0])
@@ -437,8 +442,11 @@ class Supervisor(TimedLeafSystem):
             x[_I["healthy_since"]] = t if station_ok and fresh else math.nan
             x[_I["station_ok_since"]] = t if station_ok else math.nan
         discrete_state.set_value(self._state, np.array(x))
+        # The update starts from the current state: write only the flags that change.
         for name, read in self._flag_reads.items():
-            discrete_state.set_value(self._flags[name], [read(x)])
+            flag = read(x)
+            if flag != read(x_before):
+                discrete_state.set_value(self._flags[name], [flag])
 
     def _still(self, context) -> bool:
         wx, wy, wz = (float(v) for v in self._gyro.Eval(context))
