@@ -179,6 +179,10 @@ class RobotLink:
         self._limits = np.asarray(effort_limits, float)
         if self._limits.shape != (num_joints,):
             raise ValueError(f"effort_limits: {self._limits.size} values for {num_joints} joints")
+        # For the bulk check of every command (_command_ok): the torques' tolerated
+        # bounds, and the gains' upper bounds in the PD vector's kp, kd order.
+        self._tolerated = self._limits * (1.0 + LIMIT_TOLERANCE)
+        self._gain_max = np.r_[np.full(num_joints, MAX_KP), np.full(num_joints, MAX_KD)]
         self._rate = config.real_time_rate
         self._damping_period = control_period / self._rate  # wall seconds
         # _lock guards the link's figures; _send_lock serializes the command socket (the
@@ -308,7 +312,8 @@ class RobotLink:
         MAX_KD, or the link is at fault. True if the command went out."""
         tau = np.asarray(tau, float)
         pd = np.zeros(PD_BLOCKS * self._n) if pd is None else np.asarray(pd, float)
-        error = _command_error(tau, pd, self._limits, self._joint_names)
+        ok = self._command_ok(tau, pd)
+        error = "" if ok else _command_error(tau, pd, self._limits, self._joint_names)
         bad = bool(error)
         if not bad:  # within the tolerance (a QP solver's): clipped, not refused
             tau = np.clip(tau, -self._limits, self._limits)
@@ -328,6 +333,24 @@ class RobotLink:
             with self._lock:
                 self._counters.commands_sent += 1
         return True
+
+    def _command_ok(self, tau: np.ndarray, pd: np.ndarray) -> bool:
+        """The usual case in a few bulk checks (every command, every tick): the sizes
+        right, every value finite (a finite sum), no torque beyond its tolerated bound,
+        the gains in [0, MAX_KP] and [0, MAX_KD]. False sends the command to
+        _command_error, which finds what is wrong (or, after a sum that overflowed,
+        that nothing is)."""
+        n = self._n
+        if tau.shape != (n,) or pd.shape != (PD_BLOCKS * n,):
+            return False
+        if not math.isfinite(tau.sum() + pd.sum()):
+            return False
+        gains = pd[2 * n :]
+        return bool(
+            (np.abs(tau) <= self._tolerated).all()
+            and gains.min() >= 0.0
+            and (gains <= self._gain_max).all()
+        )
 
     # -- internals (the _lock holder calls these) -------------------------------------------
     def _age(self) -> float:

@@ -75,8 +75,20 @@ class JointCommand:
 
 def _vector(value, size: int, name: str) -> list[float]:
     """The ``size`` finite numbers of ``value`` as floats, or ProtocolError (never any other
-    error: a receiver catches ProtocolError only)."""
+    error: a receiver catches ProtocolError only).
+
+    Both sides run this on every message (500 a second each way, on the controller's
+    interpreter), so the usual case is checked in bulk: a float array or a list of floats
+    whose sum is finite. Anything else (ints, other types, a sum that is not finite)
+    takes the element-by-element checks."""
     if isinstance(value, np.ndarray):
+        if value.dtype.kind == "f":
+            array = value.ravel().tolist()
+            if len(array) != size:
+                raise ProtocolError(f"{name}: {len(array)} values, expected {size}")
+            if math.isfinite(sum(array)):
+                return array
+            return _checked(array, name)
         value = value.ravel().tolist()
     if not isinstance(value, (list, tuple)):
         raise ProtocolError(
@@ -84,6 +96,13 @@ def _vector(value, size: int, name: str) -> list[float]:
         )
     if len(value) != size:
         raise ProtocolError(f"{name}: {len(value)} values, expected {size}")
+    if all(type(v) is float for v in value) and math.isfinite(sum(value)):
+        return list(value)
+    return _checked(value, name)
+
+
+def _checked(value, name: str) -> list[float]:
+    """``value``'s entries as floats, each checked to be a finite real number."""
     for v in value:
         if isinstance(v, bool) or not isinstance(v, numbers.Real):
             raise ProtocolError(f"{name}: {v!r} is not a number")

@@ -16,7 +16,7 @@ import time
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
 from smartgait.joint_command import PD_BLOCKS
@@ -35,11 +35,16 @@ class RobotStateReceiver(TimedLeafSystem):
     Every ``period``, READ_AHEAD of a period before each control tick (after the
     simulator's wait for the wall clock), an unrestricted update takes the link's newest
     state into the context, so every controller update at the tick uses a state a tenth
-    of a millisecond old. Before the first read (at initialization and the first tick)
-    the outputs read the link directly, waiting for the first state up to
-    ``connect_timeout`` (ConnectionError after). The same update compares the robot's
-    clock with the diagram's: a controller more than ``max_clock_lag`` behind (measured
-    from the closest the two clocks have been) is a fault (CLOCK_LAG).
+    of a millisecond old. ``prime`` (before the run) and initialization read the link the
+    same way, waiting for the first state up to ``connect_timeout`` (ConnectionError
+    after). The same update
+    compares the robot's clock with the diagram's: a controller more than
+    ``max_clock_lag`` behind (measured from the closest the two clocks have been) is a
+    fault (CLOCK_LAG).
+
+    Each output is a discrete state group the update writes: Drake copies it out without
+    calling back into Python (an output computed in Python per read cost about as much
+    per tick as the update itself).
 
     ::
 
@@ -58,41 +63,31 @@ class RobotStateReceiver(TimedLeafSystem):
         super().__init__()
         self.set_name("state_receiver")
         self._link = link
-        # (the link's snapshot or None before the first update, the least robot clock -
-        #  diagram clock seen while the robot's clock ran, the lag behind that now).
-        self._reading = self.DeclareAbstractState(AbstractValue.Make((None, np.inf, 0.0)))
+        # (the least robot clock - diagram clock seen while the robot's clock ran, the
+        #  newest state's stamp).
+        self._clock = self.DeclareAbstractState(AbstractValue.Make((np.inf, -np.inf)))
         # Read just before each control tick, not at it: updates at the same time all see
         # the state from before any of them, so a read at the tick would reach the
         # controller's own updates a tick late.
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period, (1.0 - READ_AHEAD) * period, self._update
         )
-        state_only = {self.all_state_ticket()}
-
-        def vector_output(name, size, read):
-            self.DeclareVectorOutputPort(
-                name,
-                BasicVector(size),
-                lambda context, output: output.SetFromVector(read(self._snapshot(context))),
-                prerequisites_of_calc=state_only,
-            )
-
-        vector_output("joint_position_measured", num_joints, lambda s: s.state.q)
-        vector_output("joint_velocity_measured", num_joints, lambda s: s.state.v)
-        vector_output("joint_torque_measured", num_joints, lambda s: s.state.tau)
-        vector_output("imu_orientation_measured", 4, lambda s: s.state.imu_orientation)
-        vector_output("imu_angular_velocity_measured", 3, lambda s: s.state.imu_angular_velocity)
-        vector_output(
-            "imu_linear_acceleration_measured", 3, lambda s: s.state.imu_linear_acceleration
-        )
-        vector_output("station_fault", 1, lambda s: [float(s.fault)])
-        vector_output("state_seq", 1, lambda s: [float(s.state.seq)])
-        self.DeclareVectorOutputPort(
-            "station_status",
-            BasicVector(len(STATION_STATUS_FIELDS)),
-            self._calc_status,
-            prerequisites_of_calc=state_only,
-        )
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        n = num_joints
+        self._outputs = {}
+        for name, size in (
+            ("joint_position_measured", n),
+            ("joint_velocity_measured", n),
+            ("joint_torque_measured", n),
+            ("imu_orientation_measured", 4),
+            ("imu_angular_velocity_measured", 3),
+            ("imu_linear_acceleration_measured", 3),
+            ("station_fault", 1),
+            ("state_seq", 1),
+            ("station_status", len(STATION_STATUS_FIELDS)),
+        ):
+            self._outputs[name] = self.DeclareDiscreteState(size)
+            self.DeclareStateOutputPort(name, self._outputs[name])
 
     def _read_link(self) -> LinkSnapshot:
         snapshot = self._link.snapshot()
@@ -101,27 +96,46 @@ class RobotStateReceiver(TimedLeafSystem):
             snapshot = self._link.snapshot()
         return snapshot
 
-    def _snapshot(self, context) -> LinkSnapshot:
-        snapshot = context.get_abstract_state(self._reading).get_value()[0]
-        return snapshot if snapshot is not None else self._read_link()
-
-    def _update(self, context, state) -> None:
-        previous, least_offset, _ = context.get_abstract_state(self._reading).get_value()
+    def _read(self, context):
+        """(the clock record, each output's value) from the link's newest state."""
+        least_offset, previous_stamp = context.get_abstract_state(self._clock).get_value()
         snapshot = self._read_link()
-        if previous is not None and snapshot.state.stamp > previous.state.stamp:
+        robot = snapshot.state
+        if robot.stamp > previous_stamp and np.isfinite(previous_stamp):
             # The robot's clock runs (a robot may wait for the first command with it
             # stopped, which says nothing about the controller's pace).
-            offset = snapshot.robot_time - context.get_time()
-            least_offset = min(least_offset, offset)
+            least_offset = min(least_offset, snapshot.robot_time - context.get_time())
         lag = snapshot.robot_time - context.get_time() - least_offset
         lag = lag if np.isfinite(lag) else 0.0
         self._link.set_clock_lag(lag)
-        state.get_mutable_abstract_state(self._reading).set_value((snapshot, least_offset, lag))
+        values = (
+            robot.q,
+            robot.v,
+            robot.tau,
+            robot.imu_orientation,
+            robot.imu_angular_velocity,
+            robot.imu_linear_acceleration,
+            (float(snapshot.fault),),
+            (float(robot.seq),),
+            (snapshot.age, *snapshot.counters.as_list(), lag),
+        )
+        return (least_offset, robot.stamp), zip(self._outputs.values(), values, strict=True)
 
-    def _calc_status(self, context, output) -> None:
-        lag = context.get_abstract_state(self._reading).get_value()[2]
-        snapshot = self._snapshot(context)
-        output.SetFromVector([snapshot.age, *snapshot.counters.as_list(), lag])
+    def _update(self, context, state) -> None:
+        clock, outputs = self._read(context)
+        state.get_mutable_abstract_state(self._clock).set_value(clock)
+        for index, value in outputs:
+            state.get_mutable_discrete_state(index).set_value(value)
+
+    def prime(self, context) -> None:
+        """Writes the link's newest state (waiting for the first) into this system's
+        ``context``, so that whatever reads the outputs as the run initializes (the
+        stand-up's and the scheduler's initialization events, which run in the same
+        batch as this system's own) sees the robot, not zeros. run_realtime calls it."""
+        clock, outputs = self._read(context)
+        context.SetAbstractState(self._clock, clock)
+        for index, value in outputs:
+            context.SetDiscreteState(index, value)
 
 
 class JointCommandSender(TimedLeafSystem):
@@ -246,6 +260,8 @@ def run_realtime(simulator: Simulator, station: HardwareStation, duration: float
         if not station.link.running:
             stack.enter_context(station)
         station.link.wait_for_first_state()
+        receiver = station.GetSubsystemByName("state_receiver")
+        receiver.prime(receiver.GetMyMutableContextFromRoot(simulator.get_mutable_context()))
         simulator.set_target_realtime_rate(station.config.real_time_rate)
         start = time.perf_counter()
         simulator.Initialize()
