@@ -46,6 +46,8 @@ CLOSE_LINGER_MS = 100
 """How long closing waits for the last damping command to leave [ms]."""
 POLL_PERIOD_MS = 1
 """The thread wakes at least this often to check the state's age."""
+RESPONSE_HISTORY = 100_000
+"""The link keeps the newest this many response times (read to command, response_times)."""
 FAULT_LOG_SIZE = 1000
 """The link keeps this many fault records (the newest); the count of faults is kept in full."""
 THREAD_OVERDUE_MS = 3
@@ -91,6 +93,9 @@ class LinkCounters:
     fault_onsets: int = 0
     robot_restarts: int = 0
     """The robot's sequence started again from below the last one seen."""
+    deadline_misses: int = 0
+    """Commands sent more than a control period (robot clock) after the diagram read the
+    state they answer: ticks the controller did not finish in time."""
 
     def as_list(self) -> list[float]:
         return [float(v) for v in dataclasses.astuple(self)]
@@ -184,7 +189,12 @@ class RobotLink:
         self._tolerated = self._limits * (1.0 + LIMIT_TOLERANCE)
         self._gain_max = np.r_[np.full(num_joints, MAX_KP), np.full(num_joints, MAX_KD)]
         self._rate = config.real_time_rate
+        self._control_period = control_period
         self._damping_period = control_period / self._rate  # wall seconds
+        # Wall time of the diagram's last read of the link, and the robot-clock seconds
+        # from each read to the command that followed it.
+        self._read_wall: float | None = None
+        self._responses: collections.deque[float] = collections.deque(maxlen=RESPONSE_HISTORY)
         # _lock guards the link's figures; _send_lock serializes the command socket (the
         # diagram's thread and the watchdog both send) and every send decision, so a
         # torque can never overtake a damping command decided at the same moment.
@@ -225,6 +235,7 @@ class RobotLink:
         sys.setswitchinterval(min(sys.getswitchinterval(), GIL_SWITCH_INTERVAL))
         self._stop.clear()
         self._last_diagram_wall = None
+        self._read_wall = None
         self._thread_ran_wall = time.monotonic()
         self._open_fault = None
         self._zmq = zmq.Context()
@@ -280,6 +291,7 @@ class RobotLink:
     def snapshot(self) -> LinkSnapshot:
         self._wait_for_overdue_thread()
         with self._lock:
+            self._read_wall = time.monotonic()
             age = self._age()
             return LinkSnapshot(
                 state=self._state,
@@ -296,6 +308,13 @@ class RobotLink:
         with self._lock:
             self._clock_lag = lag
             self._clock_lag_fault = lag > self.config.max_clock_lag
+
+    def response_times(self) -> np.ndarray:
+        """Robot-clock seconds from each read of the state by the diagram (snapshot) to
+        the command it sent next (the newest RESPONSE_HISTORY); a tick whose response
+        took longer than the control period counts in ``counters.deadline_misses``."""
+        with self._lock:
+            return np.array(self._responses)
 
     def fault_log(self) -> list[FaultRecord]:
         """Every fault's onset and every change of its code, oldest first (the newest
@@ -321,6 +340,7 @@ class RobotLink:
         with self._send_lock:
             with self._lock:
                 self._last_diagram_wall = time.monotonic()
+                self._log_response()
                 if bad:
                     self._counters.commands_rejected += 1
                     self._last_error = error
@@ -353,6 +373,16 @@ class RobotLink:
         )
 
     # -- internals (the _lock holder calls these) -------------------------------------------
+    def _log_response(self) -> None:
+        """The time from the diagram's last read to the command it sends now."""
+        if self._read_wall is None:
+            return
+        response = (self._last_diagram_wall - self._read_wall) * self._rate
+        self._read_wall = None  # one response per read
+        self._responses.append(response)
+        if response > self._control_period:
+            self._counters.deadline_misses += 1
+
     def _age(self) -> float:
         return (time.monotonic() - self._received_wall) * self._rate
 

@@ -20,13 +20,15 @@ STATION_STATUS_FIELDS = (
     "damping_sent",
     "fault_onsets",
     "robot_restarts",
+    "deadline_misses",
     "clock_lag",
 )
 """The entries of the ``station_status`` output, in order (all zero in simulation):
 the newest state's age [s], counts of states received, rejected as malformed and missed
 (sequence gaps), of commands sent and rejected (NaN, beyond a limit), of damping commands
-sent, of faults begun and of robot restarts (its sequence began again), and how far the
-controller's clock is behind the robot's [s]."""
+sent, of faults begun, of robot restarts (its sequence began again) and of deadline misses
+(commands sent more than a control period after the state they answer was read), and
+how far the controller's clock is behind the robot's [s]."""
 
 StationStatus = namedview("StationStatus", STATION_STATUS_FIELDS)
 """The ``station_status`` vector by name: ``StationStatus(x).clock_lag``."""

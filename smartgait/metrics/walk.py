@@ -139,11 +139,18 @@ def simulated_walk_metrics(
 
 
 def controller_side_metrics(
-    logs: dict, scenario: Scenario, leg_names, wall_time_s: float, fault_log: list
+    logs: dict,
+    scenario: Scenario,
+    leg_names,
+    wall_time_s: float,
+    fault_log: list,
+    response_times: np.ndarray | None = None,
 ) -> tuple[dict, Phases]:
     """A walk's figures from what the controller side knows (a hardware run: no ground
     truth): phases, the estimated velocity over the window, safety, the station's link
-    status and ``fault_log`` (FaultRecord.as_dict of each), WBC solves."""
+    status and ``fault_log`` (FaultRecord.as_dict of each), WBC solves, and the
+    controller's ``response_ms`` (median, p99, max of ``response_times``: robot-clock
+    seconds from reading each state to sending its command, RobotLink.response_times)."""
     phases = Phases.from_logs(logs)
     times, estimate = logs["body_state_estimate"]
     settle_time = default_settle_time(scenario, leg_names, logs, phases)
@@ -170,10 +177,24 @@ def controller_side_metrics(
             "max_clock_lag_s": float(np.max(lag)),
             "fault_codes_seen": sorted({int(v) for v in logs["station_fault"][1][:, 0]}),
             "fault_log": list(fault_log),
+            "response_ms": response_statistics(response_times),
         },
         "wbc": wbc_metrics(logs, phases),
     }
     return metrics, phases
+
+
+def response_statistics(response_times: np.ndarray | None) -> dict:
+    """Median, 99th percentile and largest response time [ms] and their count."""
+    ms = np.asarray(response_times if response_times is not None else [], float) * 1e3
+    if not ms.size:
+        return {"count": 0, "median": None, "p99": None, "max": None}
+    return {
+        "count": int(ms.size),
+        "median": float(np.median(ms)),
+        "p99": float(np.percentile(ms, 99)),
+        "max": float(ms.max()),
+    }
 
 
 def phases_metrics(phases: Phases) -> dict:

@@ -70,8 +70,9 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
     built = build_run_diagram(scenario, "walking", hardware=True)
     simulator, wall = run(built, scenario)
     logs = read_logs(built.loggers, simulator.get_context())
-    fault_log = [record.as_dict() for record in built.station.link.fault_log()]
+    link = built.station.link
+    fault_log = [record.as_dict() for record in link.fault_log()]
     metrics, phases = controller_side_metrics(
-        logs, scenario, built.robot.leg_names, wall, fault_log
+        logs, scenario, built.robot.leg_names, wall, fault_log, link.response_times()
     )
     return HardwareWalkRun(metrics, logs, phases)
