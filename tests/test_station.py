@@ -40,8 +40,12 @@ def test_ports_are_the_documented_set():
             "station_status": len(STATION_STATUS_FIELDS),
         }
         assert size == sizes.get(name.split(".")[1], 3 if "imu" in name else 18)
-    for name in ("plant", "scene_graph", "accelerometer", "gyroscope", "disturbances"):
+    for name in ("plant", "scene_graph", "accelerometer", "gyroscope", "imu_orientation"):
         assert station.HasSubsystemNamed(name)
+    # The disturbance injector only where there is something to inject.
+    assert not station.HasSubsystemNamed("disturbances")
+    kicked = MakeStation(load_scenario(text="disturbances: {body_kicks: [{time: 1.0}]}"))
+    assert kicked.HasSubsystemNamed("disturbances")
 
 
 def test_joint_outputs_follow_the_leg_order(robot):

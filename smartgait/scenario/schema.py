@@ -393,7 +393,8 @@ class HardwareConfig:
     real_time_rate: float = 1.0
     """Robot clock / wall clock (1 on the real robot)."""
     max_clock_lag: float = 0.1
-    """The controller is at fault when its clock falls this far behind the robot's [s]."""
+    """The controller is at fault when its clock falls this far behind its real-time
+    schedule (the wall clock times real_time_rate, from the best it has kept) [s]."""
 
 
 @dataclasses.dataclass

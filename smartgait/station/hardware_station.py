@@ -37,10 +37,9 @@ class RobotStateReceiver(TimedLeafSystem):
     state into the context, so every controller update at the tick uses a state a tenth
     of a millisecond old. ``prime`` (before the run) and initialization read the link the
     same way, waiting for the first state up to ``connect_timeout`` (ConnectionError
-    after). The same update
-    compares the robot's clock with the diagram's: a controller more than
-    ``max_clock_lag`` behind (measured from the closest the two clocks have been) is a
-    fault (CLOCK_LAG).
+    after). The same update measures how far the diagram's clock is behind its
+    real-time schedule (the wall clock times ``real_time_rate``, from the best it has
+    been): a controller more than ``max_clock_lag`` behind is a fault (CLOCK_LAG).
 
     Each output is a discrete state group the update writes: Drake copies it out without
     calling back into Python (an output computed in Python per read cost about as much
@@ -63,9 +62,9 @@ class RobotStateReceiver(TimedLeafSystem):
         super().__init__()
         self.set_name("state_receiver")
         self._link = link
-        # (the least robot clock - diagram clock seen while the robot's clock ran, the
-        #  newest state's stamp).
-        self._clock = self.DeclareAbstractState(AbstractValue.Make((np.inf, -np.inf)))
+        # (the least lag of the diagram's clock behind its real-time schedule seen,).
+        self._clock = self.DeclareAbstractState(AbstractValue.Make((np.inf,)))
+        self._rate = link.config.real_time_rate
         # Read just before each control tick, not at it: updates at the same time all see
         # the state from before any of them, so a read at the tick would reach the
         # controller's own updates a tick late.
@@ -97,16 +96,17 @@ class RobotStateReceiver(TimedLeafSystem):
         return snapshot
 
     def _read(self, context):
-        """(the clock record, each output's value) from the link's newest state."""
-        least_offset, previous_stamp = context.get_abstract_state(self._clock).get_value()
+        """(the least schedule lag, each output's value) from the link's newest state."""
+        (least_behind,) = context.get_abstract_state(self._clock).get_value()
         snapshot = self._read_link()
         robot = snapshot.state
-        if robot.stamp > previous_stamp and np.isfinite(previous_stamp):
-            # The robot's clock runs (a robot may wait for the first command with it
-            # stopped, which says nothing about the controller's pace).
-            least_offset = min(least_offset, snapshot.robot_time - context.get_time())
-        lag = snapshot.robot_time - context.get_time() - least_offset
-        lag = lag if np.isfinite(lag) else 0.0
+        # How far the diagram is behind its real-time schedule (wall clock x rate), from
+        # the best it has been. Not against the robot's stamps: a state that arrives late
+        # (a network hiccup, a simulated robot catching up after a stall) would lower the
+        # best forever, and every tick after would read the delay as the controller's lag.
+        behind = time.monotonic() * self._rate - context.get_time()
+        least_behind = min(least_behind, behind)
+        lag = behind - least_behind
         self._link.set_clock_lag(lag)
         values = (
             robot.q,
@@ -119,7 +119,7 @@ class RobotStateReceiver(TimedLeafSystem):
             (float(robot.seq),),
             (snapshot.age, *snapshot.counters.as_list(), lag),
         )
-        return (least_offset, robot.stamp), zip(self._outputs.values(), values, strict=True)
+        return (least_behind,), zip(self._outputs.values(), values, strict=True)
 
     def _update(self, context, state) -> None:
         clock, outputs = self._read(context)

@@ -78,7 +78,8 @@ def MakeStation(
     Inside: a discrete MultibodyPlant (``plant``) with SceneGraph, the terrain, Drake's
     accelerometer and gyroscope on the ``imu`` frame, the joint drives (the torque plus
     the PD law of ``joint_pd_commanded``, saturated at the peak torque: JointDrives), and
-    the scenario's disturbances, link faults among them (SimulatedLinkFaults). The robot
+    the scenario's disturbances (kicks and drags: DisturbanceInjector, only when there are
+    any), link faults among them (SimulatedLinkFaults). The robot
     starts in the scenario's initial pose, on the terrain (``initial_body_pose``; settled
     onto any box it would cut into: smartgait.station.settle); ``initial_pose.joint_noise``
     is drawn when the context is randomized
@@ -180,11 +181,14 @@ def MakeStation(
         accelerometer.get_measurement_output_port(), ports.imu_linear_acceleration_measured
     )
 
-    # Disturbances.
-    injector = builder.AddSystem(
-        DisturbanceInjector(plant, instance, scenario.disturbances, scenario.plant_config.time_step)
-    )
-    builder.Connect(injector.get_output_port(), plant.get_applied_spatial_force_input_port())
+    # Disturbances (none: no system, so no Python call at every plant step for nothing).
+    if scenario.disturbances.body_kicks or scenario.disturbances.foot_drags:
+        injector = builder.AddSystem(
+            DisturbanceInjector(
+                plant, instance, scenario.disturbances, scenario.plant_config.time_step
+            )
+        )
+        builder.Connect(injector.get_output_port(), plant.get_applied_spatial_force_input_port())
 
     # The link's fault (the scripted ones) and figures (none: there is no link).
     builder.ExportOutput(fault_port, ports.station_fault)
