@@ -3,11 +3,18 @@ the estimator, the swing planner and the WBC), and its plain-vector form for log
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 
 import numpy as np
 from pydrake.common.containers import namedview
+
+
+def _shallow_copy(obj):
+    """A new instance of ``obj``'s class with the same attributes (copy.copy goes through
+    the pickling protocol, about ten times slower; the scheduler copies every tick)."""
+    copied = object.__new__(type(obj))
+    copied.__dict__.update(obj.__dict__)
+    return copied
 
 
 @dataclasses.dataclass
@@ -38,7 +45,7 @@ class LegRhythm:
     lift_off_yaw: float = 0.0
 
     def copy(self) -> LegRhythm:
-        copied = copy.copy(self)
+        copied = _shallow_copy(self)
         copied.lift_off_position = self.lift_off_position.copy()
         copied.touch_down_position = self.touch_down_position.copy()
         copied.lift_off_velocity = self.lift_off_velocity.copy()
@@ -79,7 +86,7 @@ class GaitRhythm:
         """A copy to edit (the scheduler's, once per tick). Its legs stay those of this
         rhythm until :meth:`edit_leg` gives one a copy of its own: most legs do not
         change in a tick, and copying all six every tick cost more than the rest."""
-        copied = copy.copy(self)
+        copied = _shallow_copy(self)
         copied.legs = dict(self.legs)
         copied._shared = set(self.legs)
         self._shared = set(self.legs)  # this one must not edit them in place either
