@@ -36,10 +36,11 @@ class JointDrives(TimedLeafSystem):
         self.DeclareVectorOutputPort("joint_torque", BasicVector(n), self._calc)
 
     def _calc(self, context, output) -> None:
-        tau = np.array(self._torque.Eval(context), float)
+        tau = self._torque.Eval(context)
         if self._pd.HasValue(context):
-            q_d, qd_d, kp, kd = split_pd(self._pd.Eval(context), self._n)
-            if np.any(kp) or np.any(kd):
+            pd = self._pd.Eval(context)
+            if pd[2 * self._n :].any():  # a gain: the PD law (else the torque alone)
+                q_d, qd_d, kp, kd = split_pd(pd, self._n)
                 tau = drive_torque(
                     tau, q_d, qd_d, kp, kd, self._q.Eval(context), self._v.Eval(context)
                 )
