@@ -285,3 +285,35 @@ def test_ground_steeper_than_the_legs_level_is_a_clear_error(robot):
         stance_height(robot, GroundPlane(0.0, 0.0, above, 0.0))
     assert "0.25 m (standup.level_min_height)" in str(error.value)
     assert "leg MR" in str(error.value)  # the downhill middle leg: the longest reach
+
+
+@pytest.mark.parametrize("case", ["tripod", "all six", "collinear", "one foot", "none"])
+def test_static_support_forces_balance_the_weight_with_no_moment(case):
+    """The stance's feed-forward forces: they carry the weight and no moment about the
+    CoM wherever the support allows it, legs of weight 0 carry nothing, none pull."""
+    from smartgait.control.static_support import vertical_support_forces
+
+    rng = np.random.default_rng(7)
+    feet = np.c_[rng.uniform(-0.3, 0.3, (6, 2)), np.full(6, -0.3)]
+    com = np.array([0.01, -0.02, 0.0])
+    weights = {
+        "tripod": [1, 0, 1, 0, 1, 0],
+        "all six": [1, 2, 1, 2, 1, 2],
+        "collinear": [1, 1, 1, 1, 1, 1],
+        "one foot": [0, 0, 1, 0, 0, 0],
+        "none": [0] * 6,
+    }[case]
+    weights = np.array(weights, float)
+    if case == "tripod":
+        feet[[0, 2, 4], :2] = [[0.3, 0.2], [-0.3, 0.2], [0.0, -0.3]]  # around the CoM
+    if case == "collinear":
+        feet[:, 1] = com[1]  # a line through the CoM: no moment about x to carry
+    if case == "one foot":
+        feet[2, :2] = com[:2]  # under the CoM
+    forces = vertical_support_forces(feet, com, weights, 200.0)
+    assert np.all(forces >= 0) and np.all(forces[weights == 0] == 0)
+    if case == "none":
+        assert not forces.any()
+        return
+    assert forces.sum() == pytest.approx(200.0, rel=1e-9)
+    np.testing.assert_allclose(forces @ (feet[:, :2] - com[:2]), 0.0, atol=1e-9)

@@ -24,6 +24,8 @@ from smartgait.timing import TimedLeafSystem
 
 PLAN_KINDS = ("full", "direct")
 """``StandUpStatus.plan`` is an index into this."""
+_STATUS = {name: i for i, name in enumerate(StandUpStatus.get_fields())}
+"""StandUpStatus's field -> index in the status vector."""
 
 HOLD_STILL_RATE = 0.05
 """[rad/s] The stance holds with the body still only while the gyroscope reads less than
@@ -345,18 +347,22 @@ class StandUpController(TimedLeafSystem):
         clipped = int(np.count_nonzero(np.abs(total) > limits))
         tau = np.clip(tau, -limits, limits)
         pd = np.concatenate([ref.q, qdot_desired, kp, kd])
-        status = StandUpStatus.Zero()
+        # By index into a plain array: a namedview's attribute writes cost microseconds
+        # each, a dozen of them every tick.
+        status, at = np.zeros(len(_STATUS)), _STATUS
         bad = bool(np.any(bad_q | bad_v)) or tilt is None
-        status.segment = -1.0 if bad else float(ref.segment)
-        status.progress = ref.progress
+        status[at["segment"]] = -1.0 if bad else float(ref.segment)
+        status[at["progress"]] = ref.progress
         level = tilt is not None and is_level(tilt)
-        status.holding = float(run.done and not bad and level and self._still(context))
-        status.clipped_joints = clipped
-        status.restarts_answered = run.answered
-        status.plan = PLAN_KINDS.index(plan.kind)
-        status.stage = run.stage
-        status.levelling_stages = plan.levelling_stages
-        status.roll, status.pitch = roll_pitch(tilt) if tilt is not None else (np.nan, np.nan)
-        status.stance_height = plan.stance_height
-        status.failed = float(run.failure is not None)
-        return tau, pd, status[:]
+        status[at["holding"]] = float(run.done and not bad and level and self._still(context))
+        status[at["clipped_joints"]] = clipped
+        status[at["restarts_answered"]] = run.answered
+        status[at["plan"]] = PLAN_KINDS.index(plan.kind)
+        status[at["stage"]] = run.stage
+        status[at["levelling_stages"]] = plan.levelling_stages
+        status[at["roll"]], status[at["pitch"]] = (
+            roll_pitch(tilt) if tilt is not None else (np.nan, np.nan)
+        )
+        status[at["stance_height"]] = plan.stance_height
+        status[at["failed"]] = float(run.failure is not None)
+        return tau, pd, status

@@ -12,6 +12,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Context
 
+from smartgait.robot.all_legs import AllLegsKinematics
 from smartgait.robot.description import RobotDescription, add_robot_to_plant
 
 
@@ -25,37 +26,38 @@ def make_control_plant(robot: RobotDescription) -> MultibodyPlant:
 
 
 def vertical_support_forces(
-    feet: dict[str, np.ndarray],
-    com: np.ndarray,
-    weights: dict[str, float],
-    weight: float,
-) -> dict[str, float]:
+    feet: np.ndarray, com: np.ndarray, weights: np.ndarray, weight: float
+) -> np.ndarray:
     """Vertical foot forces that carry ``weight`` [N] with no moment about the CoM.
 
-    ``feet`` and ``com`` are positions in a frame whose z axis points up (against
-    gravity); only their horizontal coordinates matter. Minimizes sum(f_i^2 / w_i)
-    subject to force and moment balance, so a leg with weight w_i = 0 carries nothing
-    and legs share in proportion to w_i otherwise. Forces that would pull (the CoM
-    outside the support) are clipped to zero.
+    ``feet`` (legs, 3) and ``com`` (3,) are positions in a frame whose z axis points up
+    (against gravity); only their horizontal coordinates matter. Minimizes
+    sum(f_i^2 / w_i) subject to force and moment balance, so a leg with weight w_i = 0
+    carries nothing and legs share in proportion to w_i otherwise. Forces that would pull
+    (the CoM outside the support) are clipped to zero. Returns (legs,).
     """
-    legs = [leg for leg, w in weights.items() if w > 1e-9]
-    if weight <= 0 or not legs:
-        return {leg: 0.0 for leg in feet}
-    A = np.array(
-        [
-            np.ones(len(legs)),
-            [feet[leg][0] - com[0] for leg in legs],
-            [feet[leg][1] - com[1] for leg in legs],
-        ]
-    )
-    W = np.diag([weights[leg] for leg in legs])
-    b = np.array([weight, 0.0, 0.0])
-    # Least squares in the weighted metric; lstsq copes with collinear supports.
-    multipliers = np.linalg.lstsq(A @ W @ A.T, b, rcond=1e-9)[0]
-    f = np.maximum(W @ A.T @ multipliers, 0.0)
-    forces = {leg: 0.0 for leg in feet}
-    forces.update(dict(zip(legs, f, strict=True)))
-    return forces
+    weights = np.asarray(weights, float)
+    forces = np.zeros(len(weights))
+    if weight <= 0 or not np.any(weights > 1e-9):
+        return forces
+    # f_i = w_i (m0 + m1 x_i + m2 y_i), (x_i, y_i) the lever arms about the CoM, with
+    # M m = [weight, 0, 0] for the force and the two moments: M = A W A^T, its entries
+    # the weighted sums below. Its inverse's first column by cofactors, on floats (a
+    # numpy solve of a 3x3 costs ten times as much); a support on a line (or one foot)
+    # makes M singular: least squares then.
+    x, y = feet[:, 0] - com[0], feet[:, 1] - com[1]
+    wx, wy = weights * x, weights * y
+    s0, sx, sy = float(weights.sum()), float(wx.sum()), float(wy.sum())
+    sxx, sxy, syy = float(wx @ x), float(wx @ y), float(wy @ y)
+    c0, c1, c2 = sxx * syy - sxy * sxy, sxy * sy - sx * syy, sx * sxy - sxx * sy
+    det = s0 * c0 + sx * c1 + sy * c2
+    scale = max(abs(s0), abs(sx), abs(sy), abs(sxx), abs(sxy), abs(syy))
+    if abs(det) > 1e-12 * scale**3:
+        m0, m1, m2 = (weight * c / det for c in (c0, c1, c2))
+    else:
+        M = np.array([[s0, sx, sy], [sx, sxx, sxy], [sy, sxy, syy]])
+        m0, m1, m2 = np.linalg.lstsq(M, [weight, 0.0, 0.0], rcond=1e-9)[0]
+    return np.maximum(weights * (m0 + m1 * x + m2 * y), 0.0)
 
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
@@ -79,6 +81,12 @@ class StaticSupport:
         )
         g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
         self._weight = robot.total_mass * g
+        self._kinematics = AllLegsKinematics(robot)
+        # The einsum in torques writes leg after leg, hip/thigh/shank: the joint order.
+        if [robot.leg_slice(leg) for leg in robot.leg_names] != [
+            slice(3 * i, 3 * i + 3) for i in range(len(robot.leg_names))
+        ]:
+            raise ValueError("StaticSupport: the joints are not leg by leg in leg order")
 
     def set_joint_positions(
         self, plant_context: Context, q: np.ndarray, orientation: np.ndarray = LEVEL
@@ -105,17 +113,15 @@ class StaticSupport:
         tau = -gravity
         if load > 0:
             R = self._rotation(plant_context)
-            feet_bcs = self.robot.feet_bcs(q)
-            feet = {leg: R @ p for leg, p in feet_bcs.items()}
+            feet = self._kinematics.feet_bcs(q) @ R.T  # world axes about the body
             com = self.plant.CalcCenterOfMassPositionInWorld(plant_context)
-            forces = vertical_support_forces(feet, com, weights, load * self._weight)
-            up_bcs = R.T @ np.array([0.0, 0.0, 1.0])
-            for leg in self.robot.leg_names:
-                if forces[leg] > 0:
-                    i = self.robot.leg_slice(leg)
-                    J = self.robot.legs[leg].jacobian(q[i])
-                    # The ground pushes the foot up with f; the joints hold it: tau = -J^T f.
-                    tau[i] -= J.T @ (forces[leg] * up_bcs)
+            shares = np.array([weights.get(leg, 0.0) for leg in self.robot.leg_names])
+            forces = vertical_support_forces(feet, com, shares, load * self._weight)
+            # The ground pushes each foot up (world z, R^T e_z in the BCS) with f; the
+            # joints hold it: tau = -J^T f, every leg at once.
+            up_bcs = R[2, :]
+            pushes = forces[:, None] * up_bcs  # (legs, 3)
+            tau -= np.einsum("lij,li->lj", self._kinematics.jacobians(q), pushes).ravel()
         return tau
 
     def foot_forces(
