@@ -71,7 +71,7 @@ class RobotStateReceiver(TimedLeafSystem):
         self.DeclarePeriodicUnrestrictedUpdateEvent(
             period, (1.0 - READ_AHEAD) * period, self._update
         )
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._update)
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         n = num_joints
         self._outputs = {}
         for name, size in (
@@ -95,19 +95,25 @@ class RobotStateReceiver(TimedLeafSystem):
             snapshot = self._link.snapshot()
         return snapshot
 
-    def _read(self, context):
-        """(the least schedule lag, each output's value) from the link's newest state."""
+    def _read(self, context, pacing: bool):
+        """(the least schedule lag, each output's value) from the link's newest state;
+        ``pacing``: the simulator is pacing the diagram (the periodic reads), so the lag
+        is measured."""
         (least_behind,) = context.get_abstract_state(self._clock).get_value()
         snapshot = self._read_link()
         robot = snapshot.state
-        # How far the diagram is behind its real-time schedule (wall clock x rate), from
-        # the best it has been. Not against the robot's stamps: a state that arrives late
-        # (a network hiccup, a simulated robot catching up after a stall) would lower the
-        # best forever, and every tick after would read the delay as the controller's lag.
-        behind = time.monotonic() * self._rate - context.get_time()
-        least_behind = min(least_behind, behind)
-        lag = behind - least_behind
-        self._link.set_clock_lag(lag)
+        lag = 0.0
+        if pacing:
+            # How far the diagram is behind its real-time schedule (wall clock x rate),
+            # from the best it has been. Not against the robot's stamps: a state that
+            # arrives late (a network hiccup, a simulated robot catching up after a
+            # stall) would lower the best forever, and every tick after would read the
+            # delay as the controller's lag. Not from before the pacing starts either:
+            # the initialization's own time is no lag.
+            behind = time.monotonic() * self._rate - context.get_time()
+            least_behind = min(least_behind, behind)
+            lag = behind - least_behind
+            self._link.set_clock_lag(lag)
         values = (
             robot.q,
             robot.v,
@@ -122,7 +128,13 @@ class RobotStateReceiver(TimedLeafSystem):
         return (least_behind,), zip(self._outputs.values(), values, strict=True)
 
     def _update(self, context, state) -> None:
-        clock, outputs = self._read(context)
+        self._write(context, state, pacing=True)
+
+    def _initialize(self, context, state) -> None:
+        self._write(context, state, pacing=False)
+
+    def _write(self, context, state, pacing: bool) -> None:
+        clock, outputs = self._read(context, pacing)
         state.get_mutable_abstract_state(self._clock).set_value(clock)
         for index, value in outputs:
             state.get_mutable_discrete_state(index).set_value(value)
@@ -132,7 +144,7 @@ class RobotStateReceiver(TimedLeafSystem):
         ``context``, so that whatever reads the outputs as the run initializes (the
         stand-up's and the scheduler's initialization events, which run in the same
         batch as this system's own) sees the robot, not zeros. run_realtime calls it."""
-        clock, outputs = self._read(context)
+        clock, outputs = self._read(context, pacing=False)
         context.SetAbstractState(self._clock, clock)
         for index, value in outputs:
             context.SetDiscreteState(index, value)
