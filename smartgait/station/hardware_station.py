@@ -27,6 +27,12 @@ from smartgait.timing import TimedLeafSystem
 
 READ_AHEAD = 0.05
 """The receiver reads the link this share of a control period before each tick."""
+SEND_AFTER = 0.01
+"""The sender sends this share of a control period after each tick: a publish event at
+the tick itself runs before the tick's updates (Drake publishes at the end of the step
+that reaches a time, before the updates at it) and would send the previous tick's
+command, a whole period late; this soon after it, the simulator is still catching up
+with the tick's own compute time and sends at once."""
 
 
 class RobotStateReceiver(TimedLeafSystem):
@@ -152,8 +158,9 @@ class RobotStateReceiver(TimedLeafSystem):
 
 class JointCommandSender(TimedLeafSystem):
     """Sends the commanded torques, and the PD law for the drives when one is commanded
-    (the protocol's ``pd`` mode), to the robot every ``period`` (a publish event), with
-    the sequence number of the state they were computed from.
+    (the protocol's ``pd`` mode), to the robot every ``period`` (a publish event
+    SEND_AFTER of a period after each tick, once the tick's updates have made them),
+    with the sequence number of the state they were computed from.
 
     The link refuses a NaN or out-of-limit command, and any command while it is at
     fault, and sends the damping command instead.
@@ -176,7 +183,7 @@ class JointCommandSender(TimedLeafSystem):
         self._torque = self.DeclareVectorInputPort("joint_torque_commanded", num_joints)
         self._pd = self.DeclareVectorInputPort("joint_pd_commanded", PD_BLOCKS * num_joints)
         self._state_seq = self.DeclareVectorInputPort("state_seq", 1)
-        self.DeclarePeriodicPublishEvent(period, 0.0, self._send)
+        self.DeclarePeriodicPublishEvent(period, SEND_AFTER * period, self._send)
 
     def _send(self, context) -> None:
         pd = self._pd.Eval(context) if self._pd.HasValue(context) else None
