@@ -15,7 +15,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
 from smartgait.geometry import STANDARD_GRAVITY, world_to_heading
@@ -39,18 +39,31 @@ class RunLoggers:
     period: float
 
     @staticmethod
-    def add(builder: DiagramBuilder, station, ports, period: float) -> RunLoggers:
-        """Loggers on a station's ground-truth state and foot forces and its torques."""
+    def add(
+        builder: DiagramBuilder, station, ports, period: float, forced: bool = False
+    ) -> RunLoggers:
+        """Loggers on a station's ground-truth state and foot forces and its torques,
+        sampling every ``period``; with ``forced``, only at each ``record`` instead (for
+        a run that steps the station tick by tick and samples once the tick's command is
+        in: smartgait.runs.cosimulation)."""
+
+        def log(name):
+            port = station.GetOutputPort(name)
+            if forced:
+                return LogVectorOutput(port, builder, {TriggerType.kForced})
+            return LogVectorOutput(port, builder, period)
+
         return RunLoggers(
-            state=LogVectorOutput(station.GetOutputPort(ports.state_ground_truth), builder, period),
-            torque=LogVectorOutput(
-                station.GetOutputPort(ports.joint_torque_measured), builder, period
-            ),
-            foot_forces=LogVectorOutput(
-                station.GetOutputPort(ports.foot_forces_ground_truth), builder, period
-            ),
+            state=log(ports.state_ground_truth),
+            torque=log(ports.joint_torque_measured),
+            foot_forces=log(ports.foot_forces_ground_truth),
             period=period,
         )
+
+    def record(self, root_context) -> None:
+        """One sample of each logger now (loggers added with ``forced``)."""
+        for sink in (self.state, self.torque, self.foot_forces):
+            sink.ForcedPublish(sink.GetMyContextFromRoot(root_context))
 
 
 @dataclasses.dataclass
