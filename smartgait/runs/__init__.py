@@ -6,6 +6,8 @@ and the benchmarks.
 * :mod:`.execution`: the simulator, a run on either clock, the logs read out.
 * :mod:`.walk`, :mod:`.stand`: the walking and standing jobs (their metrics come from
   :mod:`smartgait.metrics`).
+* :mod:`.cosimulation`: a walk co-simulated, the robot in a child process and the
+  controller in this one, in parallel and in lockstep; :mod:`.lockstep`, its transport.
 * :mod:`.bridge`: smartgait-bridge, the simulated robot behind the link.
 * :mod:`.cli`: the command-line plumbing of the diagram scripts.
 """

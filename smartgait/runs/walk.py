@@ -11,6 +11,7 @@ from pathlib import Path
 from smartgait.metrics import RunRecord
 from smartgait.metrics.walk import Phases, controller_side_metrics, simulated_walk_metrics
 from smartgait.runs.assembly import build_run_diagram
+from smartgait.runs.cosimulation import CosimulationTiming, cosimulate_walk
 from smartgait.runs.execution import read_logs, run
 from smartgait.scenario import Scenario
 from smartgait.visualization.replay import MeshcatReplay
@@ -26,6 +27,8 @@ class WalkRun:
     phases: Phases
     logs: dict
     """name -> (times, samples) of the controller's logged outputs (CONTROLLER_LOGS)."""
+    cosimulation: CosimulationTiming | None = None
+    """A co-simulated walk's wall time per tick in each process (None in one process)."""
 
     @property
     def walk_start(self) -> float:
@@ -47,21 +50,38 @@ class HardwareWalkRun:
 
 
 def run_walk(
-    scenario: Scenario, replay_path: Path | None = None, settle_time: float | None = None
+    scenario: Scenario,
+    replay_path: Path | None = None,
+    settle_time: float | None = None,
+    parallel: bool = False,
 ) -> WalkRun:
     """Simulates the walk; metrics cover the time from ``settle_time`` after walking
-    starts (default: once the command has had time to reach its first target)."""
-    replay = MeshcatReplay() if replay_path else None
-    built = build_run_diagram(scenario, "walking", meshcat=replay.meshcat if replay else None)
-    simulator, wall = run(built, scenario, replay, replay_path)
-    context = simulator.get_context()
-    record = RunRecord.from_loggers(built.ground_truth, built.diagram, context)
-    logs = read_logs(built.loggers, context)
-    plant = built.station.GetSubsystemByName("plant")
+    starts (default: once the command has had time to reach its first target).
+
+    ``parallel``: co-simulated, the robot in a child process and the controller in this
+    one, in parallel, each command applied a control tick after the state it answers
+    (smartgait.runs.cosimulation); the duration must be a whole number of control
+    periods; the metrics get ``cosimulation`` (CosimulationTiming.summary). Default: one
+    diagram in this process. Both are deterministic."""
+    timing = None
+    if parallel:
+        cosimulation = cosimulate_walk(scenario, replay_path)
+        built, record, logs = cosimulation.built, cosimulation.record, cosimulation.logs
+        wall, plant, timing = cosimulation.wall_time_s, cosimulation.plant, cosimulation.timing
+    else:
+        replay = MeshcatReplay() if replay_path else None
+        built = build_run_diagram(scenario, "walking", meshcat=replay.meshcat if replay else None)
+        simulator, wall = run(built, scenario, replay, replay_path)
+        context = simulator.get_context()
+        record = RunRecord.from_loggers(built.ground_truth, built.diagram, context)
+        logs = read_logs(built.loggers, context)
+        plant = built.station.GetSubsystemByName("plant")
     metrics, phases = simulated_walk_metrics(
         built.robot, plant, record, logs, scenario, wall, settle_time
     )
-    return WalkRun(metrics, record, phases, logs)
+    if timing is not None:
+        metrics["cosimulation"] = timing.summary()
+    return WalkRun(metrics, record, phases, logs, timing)
 
 
 def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
