@@ -5,8 +5,12 @@
         --replay out/walk.html --metrics out/walk.json --gait-plot out/gait.png
     python diagrams/walk.py --scenario diagrams/scenarios/stroll.yaml --replay out/stroll.html
     python diagrams/walk.py --hardware --scenario diagrams/scenarios/hardware_walk.yaml
+    python diagrams/walk.py --parallel --replay out/walk.html
 
 Prints the headline figures; --metrics writes all of them (README, "Metrics"). With
+--parallel the robot is simulated in a child process while this one runs the controller,
+on two cores, each command applied a control tick after the state it answers
+(smartgait.runs.cosimulation); the replay is then the child's. With
 --hardware the controller drives the robot at ``hardware.*`` (the real one, or
 smartgait-bridge started first) and reports what the controller side knows; the robot's
 ground truth and replay are then the bridge's (its own --metrics and --replay).
@@ -21,6 +25,8 @@ from smartgait.metrics.walk import swing_mask
 from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_walk, run_walk_on_hardware
 from smartgait.runs.cli import make_argument_parser, scenario_from_args, write_outputs
+from smartgait.runs.lockstep import CosimulationError
+from smartgait.scenario import ScenarioError
 from smartgait.visualization.gait_plot import plot_gait
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
@@ -39,11 +45,27 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="drive the robot over the link (MakeStation(hardware=True)) instead of the sim",
     )
+    parser.add_argument(
+        "--parallel",
+        action="store_true",
+        help="co-simulate: the robot in a child process, the controller in this one, in "
+        "parallel, each command a control tick after its state",
+    )
     args = parser.parse_args(argv)
     scenario = scenario_from_args(args)
     if args.hardware:
+        if args.parallel:
+            print("error: --parallel is a way to simulate; --hardware drives the robot")
+            return 2
         return walk_on_hardware(args, scenario)
-    run = run_walk(scenario, replay_path=args.replay)
+    try:
+        run = run_walk(scenario, replay_path=args.replay, parallel=args.parallel)
+    except ScenarioError as e:
+        print(f"error: bad scenario: {e}", file=sys.stderr)
+        return 2
+    except CosimulationError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 3
     m = run.metrics
     v, c = m["mean_velocity_mps"], m["command"]
     print(
@@ -57,6 +79,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{m['energy']['mean_sq_torque']:.0f} N^2m^2; "
         f"failed QP solves {m['wbc']['failed_solves']}; "
         f"real-time factor {m['realtime_factor']:.2f}"
+        + (" (co-simulated)" if args.parallel else "")
     )
     if args.gait_plot:
         robot = RobotDescription.load(scenario.robot)
