@@ -187,6 +187,9 @@ class CosimulationTiming:
 
     controller_wait: np.ndarray
     """This process's wait for each state (its controller ticks in between)."""
+    robot_tick: np.ndarray
+    """The robot process's whole tick: advance, measure, exchange, log (its wall time
+    per tick, as the controller side's is its wait plus its own work)."""
     robot_step: np.ndarray
     """The robot process's advance of the station over each tick."""
     robot_wait: np.ndarray
@@ -206,6 +209,7 @@ class CosimulationTiming:
         return {
             "ticks": len(self.robot_step),
             "controller_wait": figures(self.controller_wait),
+            "robot_tick": figures(self.robot_tick),
             "robot_step": figures(self.robot_step),
             "robot_wait": figures(self.robot_wait),
         }
@@ -232,6 +236,7 @@ class Cosimulation:
 @dataclasses.dataclass
 class _RobotResult:
     record: RunRecord
+    tick_times: np.ndarray
     step_times: np.ndarray
     wait_times: np.ndarray
 
@@ -288,7 +293,9 @@ def cosimulate_walk(scenario: Scenario, replay_path: Path | None = None) -> Cosi
         result: _RobotResult = channel.receive_result()
         controller_wait = np.asarray(channel.wait_times[1:])
     logs = read_logs(loggers, simulator.get_context())
-    timing = CosimulationTiming(controller_wait, result.step_times, result.wait_times)
+    timing = CosimulationTiming(
+        controller_wait, result.tick_times, result.step_times, result.wait_times
+    )
     return Cosimulation(built, result.record, logs, wall, make_control_plant(robot), timing)
 
 
@@ -322,13 +329,13 @@ def _simulate_robot(
     period = 1.0 / scenario.controller.rate
     samples = list(log_times(scenario.duration))
     sample = 0  # the next of them
-    step_times = np.zeros(ticks)
+    starts, step_times = np.zeros(ticks + 2), np.zeros(ticks)
     if replay:
         replay.start()
     simulator.Initialize()
     for tick in range(ticks + 1):
         t = min(tick * period, scenario.duration)
-        start = time.perf_counter()
+        start = starts[tick] = time.perf_counter()
         # Samples between the last tick and this one: under the last tick's command.
         while sample < len(samples) and samples[sample] < t - TIME_TOLERANCE:
             simulator.AdvanceTo(samples[sample])
@@ -348,7 +355,10 @@ def _simulate_robot(
         if sample < len(samples) and abs(samples[sample] - t) <= TIME_TOLERANCE:
             ground_truth.record(root)  # with the torque the drives apply from this tick on
             sample += 1
+    starts[-1] = time.perf_counter()
     if replay:
         replay.write(replay_path)
     record = RunRecord.from_loggers(ground_truth, diagram, root)
-    channel.send_result(_RobotResult(record, step_times, np.asarray(channel.wait_times[1:])))
+    # Tick 0 (the loop's first pass: s_0 out, c_-1 in) waited for this process's build.
+    tick_times, wait_times = np.diff(starts[1:]), np.asarray(channel.wait_times[1:])
+    channel.send_result(_RobotResult(record, tick_times, step_times, wait_times))
