@@ -12,9 +12,15 @@ ratios inside a run, not the absolute numbers across machines).
   station's own timed systems (drives, link faults, the sim-only contact forces), not
   part of the controller.
 - ``realtime_factor.closed_loop``: the same walk without timers;
+  ``realtime_factor.closed_loop_parallel``: the same walk co-simulated (the robot in a
+  child process, the controller in this one, in parallel: smartgait.runs.cosimulation);
   ``realtime_factor.plant_only``: the station with only the stand-up controller
   holding the stance; ``realtime_factor.physics_only``: the station with constant joint
   torques and nothing else (the physics' own cost). All over the same duration.
+- ``cosimulation``: where the co-simulated walk's wall time went, per tick
+  (CosimulationTiming.summary: the controller side's wait for each state, the robot
+  side's advance and its wait for each command), ``wall_ms_per_tick``, and
+  ``round_trip_us``: one exchange with an idle child (the transport's own cost).
 """
 
 from __future__ import annotations
@@ -34,6 +40,7 @@ from smartgait.metrics import write_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_stand, run_walk
 from smartgait.runs.execution import make_simulator
+from smartgait.runs.lockstep import round_trip_time
 from smartgait.scenario import Scenario, load_scenario
 from smartgait.station import MakeStation, StationPorts
 from smartgait.timing import SystemTimers
@@ -93,17 +100,27 @@ def main(argv: list[str] | None = None) -> int:
     per_tick.pop("controller")
     per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
     walk = run_walk(walk_scenario)
+    parallel = run_walk(walk_scenario, parallel=True)
     standing = load_scenario(text=f"initial_pose: {{kind: standing}}\n{text}")
     figures = {
         "tick_ms": {name: percentiles_ms(times) for name, times in per_tick.items()},
         "realtime_factor": {
             "closed_loop": walk.metrics["realtime_factor"],
+            "closed_loop_parallel": parallel.metrics["realtime_factor"],
             "plant_only": run_stand(standing).metrics["realtime_factor"],
             "physics_only": physics_only_realtime_factor(standing),
+        },
+        "cosimulation": {
+            **parallel.metrics["cosimulation"],
+            "wall_ms_per_tick": 1e3
+            * parallel.metrics["wall_time_s"]
+            / parallel.metrics["cosimulation"]["ticks"],
+            "round_trip_us": 1e6 * round_trip_time(),
         },
         "ticks": int(len(per_tick["controller"])),
         "sim_time_s": args.duration,
         "walk_failed_solves": walk.metrics["wbc"]["failed_solves"],
+        "parallel_walk_failed_solves": parallel.metrics["wbc"]["failed_solves"],
     }
     figures["tick_ms"].update(
         {f"station.{name}": percentiles_ms(times) for name, times in station.items()}
@@ -112,10 +129,21 @@ def main(argv: list[str] | None = None) -> int:
     for name, value in sorted(figures["tick_ms"].items(), key=lambda kv: -kv[1]["median"]):
         print(f"| {name} | {value['median']:.3f} | {value['p99']:.3f} |")
     rtf = figures["realtime_factor"]
+    physics = rtf["physics_only"]
     print(
         f"\nreal-time factor ({args.duration:.0f} s): closed loop {rtf['closed_loop']:.2f}, "
-        f"plant only {rtf['plant_only']:.2f}, physics only {rtf['physics_only']:.2f} "
-        f"(closed loop / physics only {rtf['closed_loop'] / rtf['physics_only']:.2f})"
+        f"co-simulated {rtf['closed_loop_parallel']:.2f}, plant only {rtf['plant_only']:.2f}, "
+        f"physics only {physics:.2f} (/ physics only: closed loop "
+        f"{rtf['closed_loop'] / physics:.2f}, co-simulated "
+        f"{rtf['closed_loop_parallel'] / physics:.2f})"
+    )
+    cosim = figures["cosimulation"]
+    print(
+        f"co-simulated, per tick (median): {cosim['wall_ms_per_tick']:.3f} ms of wall; the "
+        f"robot process advanced {cosim['robot_step']['median_ms']:.3f} ms and waited "
+        f"{cosim['robot_wait']['median_ms']:.3f} ms for the command, the controller side "
+        f"waited {cosim['controller_wait']['median_ms']:.3f} ms for the state; round trip "
+        f"{cosim['round_trip_us']:.0f} us"
     )
     if args.metrics:
         write_metrics(figures, args.metrics)
