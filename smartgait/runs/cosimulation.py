@@ -163,7 +163,7 @@ class CosimulatedStation(LeafSystem):
 
     def _hold(self, discrete_state, state: np.ndarray) -> None:
         for group, part in zip(self._groups, self._slices, strict=True):
-            discrete_state.get_mutable_vector(group).SetFromVector(state[part])
+            discrete_state.set_value(group, state[part])
 
     def _send(self, context, tick: int) -> None:
         n = self._n

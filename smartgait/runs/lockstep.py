@@ -104,12 +104,12 @@ class LockstepChannel:
     def send(self, tick: int, values) -> None:
         """Writes this side's vector of ``tick`` and tells the peer."""
         self._outgoing[tick % 2] = values
-        self._post(_TICK + _TICK_FORMAT.pack(tick), f"its vector of {self._at(tick)}")
+        self._post(_TICK + _TICK_FORMAT.pack(tick), lambda: f"its vector of {self._at(tick)}")
 
     def receive(self, tick: int, timeout: float = TICK_TIMEOUT) -> np.ndarray:
         """The peer's vector of ``tick`` (a copy), waiting up to ``timeout`` seconds."""
         start = time.perf_counter()
-        kind, body = self._next_message(timeout, f"its vector of {self._at(tick)}")
+        kind, body = self._next_message(timeout, lambda: f"its vector of {self._at(tick)}")
         if kind != _TICK:
             raise CosimulationError(
                 f"the {self._peer} process sent a result instead of its vector of "
@@ -127,11 +127,11 @@ class LockstepChannel:
 
     def send_result(self, result) -> None:
         """The child's last message: its result, pickled (logs, figures)."""
-        self._post(_RESULT + pickle.dumps(result, pickle.HIGHEST_PROTOCOL), "its result")
+        self._post(_RESULT + pickle.dumps(result, pickle.HIGHEST_PROTOCOL), lambda: "its result")
 
     def receive_result(self, timeout: float = STARTUP_TIMEOUT):
         """The child's result, once its ticks are done."""
-        kind, body = self._next_message(timeout, "its result after the last tick")
+        kind, body = self._next_message(timeout, lambda: "its result after the last tick")
         if kind != _RESULT:
             raise CosimulationError(
                 f"the {self._peer} process sent {self._at(_TICK_FORMAT.unpack(body)[0])} "
@@ -141,41 +141,44 @@ class LockstepChannel:
 
     def send_error(self, text: str) -> None:
         """Tells the peer this side failed, with ``text`` (a traceback)."""
-        self._post(_ERROR + text.encode(), "its failure")
+        self._post(_ERROR + text.encode(), lambda: "its failure")
 
-    def _post(self, message: bytes, what: str) -> None:
+    # The messages' descriptions (``what``, ``awaited``, ``doing``) are callables, formatted
+    # only for an error: formatting one costs about as much as sending the message.
+    def _post(self, message: bytes, what) -> None:
         try:
             self._connection.send_bytes(message)
         except (BrokenPipeError, ConnectionResetError):
             # The peer is gone: its last message, if it left one, says why.
             if self._connection.poll(0):
-                self._read(f"tried to send {what}")
+                self._read(lambda: f"tried to send {what()}")
             raise PeerClosed(
                 f"the {self._peer} process ended{self._describe_peer()} before this one "
-                f"could send {what}"
+                f"could send {what()}"
             ) from None
 
-    def _next_message(self, timeout: float, awaited: str) -> tuple[bytes, bytes]:
+    def _next_message(self, timeout: float, awaited) -> tuple[bytes, bytes]:
         # poll() returns at a message or at the peer's end closing (its process ended).
         if not self._connection.poll(timeout):
             raise CosimulationError(
                 f"the {self._peer} process sent nothing for {timeout:.0f} s (waiting for "
-                f"{awaited}): it is stuck"
+                f"{awaited()}): it is stuck"
             )
-        return self._read(f"waited for {awaited}")
+        return self._read(lambda: f"waited for {awaited()}")
 
-    def _read(self, doing: str) -> tuple[bytes, bytes]:
-        """The next message as (kind, body); raises at the peer's failure or end."""
+    def _read(self, doing) -> tuple[bytes, bytes]:
+        """The next message as (kind, body); raises at the peer's failure or end, saying
+        what this side was ``doing()``."""
         try:
             message = self._connection.recv_bytes()
         except (EOFError, ConnectionResetError):
             raise PeerClosed(
-                f"the {self._peer} process ended{self._describe_peer()} while this one {doing}"
+                f"the {self._peer} process ended{self._describe_peer()} while this one {doing()}"
             ) from None
         kind, body = message[:1], message[1:]
         if kind == _ERROR:
             raise CosimulationError(
-                f"the {self._peer} process failed (this one {doing}):\n" + body.decode()
+                f"the {self._peer} process failed (this one {doing()}):\n" + body.decode()
             )
         return kind, body
 
