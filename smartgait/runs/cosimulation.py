@@ -94,6 +94,7 @@ def _slices(num_joints: int) -> list[slice]:
 
 
 def state_size(num_joints: int) -> int:
+    """A state: MEASUREMENTS, one after the other."""
     return sum(measurement_sizes(num_joints).values())
 
 
