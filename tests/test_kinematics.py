@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from pydrake.autodiffutils import ExtractGradient, InitializeAutoDiff
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import MultibodyForces
+from pydrake.multibody.tree import JacobianWrtVariable, MultibodyForces
 
 from smartgait.robot.description import add_robot_to_plant
 from smartgait.robot.leg_kinematics import WorkspaceError
@@ -142,3 +142,58 @@ def test_all_legs_in_one_pass_match_each_leg(robot):
             np.testing.assert_allclose(jacobians[i], one.jacobian(q[sl]), atol=1e-12)
             expected = one.rolling_point_velocity(q[sl], qd[sl], offset)
             np.testing.assert_allclose(velocities[i], expected, atol=1e-12)
+
+
+def test_floating_base_feet_match_drake(robot):
+    """FloatingBaseFeet against Drake's on the control plant, at random states (any
+    orientation, joints near the stance and anywhere in their limits, fast motion): each
+    point's translational Jacobian, bias acceleration and velocity, each foot centre. The
+    point is fixed in the foot frame at the offset's place this instant, the way the
+    whole-body controller asked Drake for its contact points."""
+    from smartgait.control.static_support import make_control_plant
+    from smartgait.robot.all_legs import FloatingBaseFeet
+
+    plant = make_control_plant(robot)
+    context = plant.CreateDefaultContext()
+    instance = plant.GetModelInstanceByName(robot.name)
+    body = plant.GetBodyByName("body", instance)
+    joints = [plant.GetJointByName(name, instance) for name in robot.joint_names]
+    # The layout FloatingBaseFeet's velocities assume: [w_WB, v_WB, joint rates].
+    assert body.floating_positions_start() == 0 and body.floating_velocities_start_in_v() == 0
+    assert [j.position_start() for j in joints] == list(range(7, 7 + robot.num_joints))
+    assert [j.velocity_start() for j in joints] == list(range(6, 6 + robot.num_joints))
+    frames = [plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names]
+    world, wrt = plant.world_frame(), JacobianWrtVariable.kV
+    offset = np.array([0.012, -0.007, -0.02])  # any offset, not only straight down
+    feet = FloatingBaseFeet(robot, offset)
+    rng = np.random.default_rng(7)
+    worst = dict.fromkeys(("jacobian", "bias", "velocity", "centre"), 0.0)
+    for trial in range(12):
+        quaternion = rng.normal(size=4)
+        quaternion /= np.linalg.norm(quaternion)
+        if trial % 2:
+            q = random_joint_angles(robot, rng)
+        else:
+            q = rng.uniform(robot.position_lower, robot.position_upper)
+        v = rng.normal(0.0, 3.0, plant.num_velocities())
+        scale = rng.choice([0.0, 1.0, 0.6], len(frames))
+        plant.SetPositionsAndVelocities(context, np.r_[quaternion, rng.normal(size=3), q, v])
+        feet.update(quaternion, q, v, scale)
+        p_WB = body.EvalPoseInWorld(context).translation()
+        for i, frame in enumerate(frames):
+            X_WF = frame.CalcPoseInWorld(context)
+            point = X_WF.rotation().inverse() @ (scale[i] * offset)  # in the foot frame
+            jacobian = plant.CalcJacobianTranslationalVelocity(
+                context, wrt, frame, point, world, world
+            )
+            bias = plant.CalcBiasTranslationalAcceleration(context, wrt, frame, point, world, world)
+            rows = slice(3 * i, 3 * i + 3)
+            errors = {
+                "jacobian": feet.jacobian[rows] - jacobian,
+                "bias": feet.bias[rows] - bias[:, 0],
+                "velocity": feet.velocity[rows] - jacobian @ v,
+                "centre": feet.centres[i] - (X_WF.translation() - p_WB),
+            }
+            for name, error in errors.items():
+                worst[name] = max(worst[name], float(np.abs(error).max()))
+    assert max(worst.values()) < 1e-9, worst

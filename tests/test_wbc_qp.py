@@ -7,6 +7,7 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from smartgait.control.qp_workspace import DaqpWorkspace, QpWorkspace
 from smartgait.control.wbc import WholeBodyController
@@ -36,7 +37,9 @@ def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_
     wbc.GetInputPort("joint_velocity").FixValue(context, np.zeros(robot.num_joints))
     feet = np.zeros((len(robot.leg_names), 9))
     wbc._set_plant_state(body.to_vector(), q, np.zeros(robot.num_joints))
-    for i, foot in enumerate(wbc._feet):
+    instance = wbc._plant.GetModelInstanceByName(robot.name)
+    for i, leg in enumerate(robot.leg_names):
+        foot = wbc._plant.GetFrameByName(f"{leg}_foot", instance)
         feet[i, 0:3] = foot.CalcPoseInWorld(wbc._plant_context).translation() + [0, 0, 0.01]
         feet[i, 3:6] = [0.0, 0.0, 0.2]
     wbc.GetInputPort("foot_reference").FixValue(context, feet.ravel())
@@ -122,6 +125,23 @@ def test_torques_satisfy_the_dynamics(robot):
     vdot, tau, f = x[: wbc.qp.nv], wbc.qp.torques(x), wbc.qp.forces(x)
     residual = problem.mass_matrix @ vdot + problem.bias - problem.foot_jacobian.T @ f
     np.testing.assert_allclose(residual, np.r_[np.zeros(6), tau], atol=1e-8)
+
+
+def test_the_problem_has_drakes_foot_jacobians(robot):
+    """The WBC's foot Jacobian (closed form, smartgait.robot.all_legs.FloatingBaseFeet)
+    is Drake's at its plant's state: a stance foot's rows those of the shank's point at
+    the ground contact, a swinging foot's those of its centre."""
+    wbc, problem, _ = logged_problem(robot, TRIPOD, body_velocity=(0.3, 0.1, 0.0))
+    plant, context = wbc._plant, wbc._plant_context
+    instance = plant.GetModelInstanceByName(robot.name)
+    for i, leg in enumerate(robot.leg_names):
+        foot = plant.GetFrameByName(f"{leg}_foot", instance)
+        R_WF = foot.CalcPoseInWorld(context).rotation()
+        down = [0.0, 0.0, 0.0 if leg in TRIPOD else -robot.params.foot_radius]
+        expected = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, foot, R_WF.inverse() @ down, *[plant.world_frame()] * 2
+        )
+        np.testing.assert_allclose(problem.foot_jacobian[3 * i : 3 * i + 3], expected, atol=1e-12)
 
 
 def test_the_wbc_outputs_the_qps_torques(robot):

@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.tree import JacobianWrtVariable
 
 from smartgait.control.body_planner import BODY_REFERENCE_SIZE
 from smartgait.control.qp_workspace import DaqpWorkspace
@@ -17,6 +16,7 @@ from smartgait.control.wbc_qp import WbcProblem, WbcQp, WbcWeights
 from smartgait.gait.swing_planner import FOOT_REFERENCE_SIZE
 from smartgait.geometry import orientation_error
 from smartgait.messages import BODY_STATE_SIZE, GaitRhythm, WbcStatus
+from smartgait.robot.all_legs import FloatingBaseFeet
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import ControllerConfig
 from smartgait.timing import TimedLeafSystem
@@ -97,17 +97,16 @@ class WholeBodyController(TimedLeafSystem):
         self._plant = plant
         instance = plant.GetModelInstanceByName(robot.name)
         body = plant.GetBodyByName("body", instance)
-        self._feet = [plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names]
-        self._world = plant.world_frame()
         joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
         self._nv = nv = plant.num_velocities()
         self._nq = nq = plant.num_positions()
         self._nl = nl = len(robot.leg_names)
         self._nj = nj = robot.num_joints
-        # The QP (wbc_qp) and the state copied below assume the plant's layout: the
-        # floating base first (quaternion wxyz, position; angular, linear velocity), then
-        # one position and velocity per joint in the robot's joint order, each joint
-        # driven by one unit-gain actuator (tau enters the dynamics as B = [0; I]).
+        # The QP (wbc_qp), the state copied below and the feet's closed-form kinematics
+        # (FloatingBaseFeet) assume the plant's layout: the floating base first
+        # (quaternion wxyz, position; angular, linear velocity, WCS), then one position
+        # and velocity per joint in the robot's joint order, each joint driven by one
+        # unit-gain actuator (tau enters the dynamics as B = [0; I]).
         B = plant.MakeActuationMatrix() @ plant.MakeActuatorSelectorMatrix(
             [j.index() for j in joints]
         )
@@ -149,14 +148,16 @@ class WholeBodyController(TimedLeafSystem):
         # Scratch space, written in place each tick (see the class docstring).
         self._plant_context = plant.CreateDefaultContext()
         self._state = np.zeros(nq + nv)
-        self._jdv = np.zeros(3 * nl)
-        self._jdv_column = self._jdv.reshape(-1, 1)  # a view, for the (3, 1) biases
+        # A stance foot's point is the shank's material point at the ground contact (the
+        # sphere rolls, its centre moves): the foot centre plus [0, 0, -radius]; a
+        # swinging foot's is its centre (offset scale 0). Their Jacobian is the problem's.
+        self._feet = FloatingBaseFeet(
+            robot, [0.0, 0.0, -robot.params.foot_radius], jacobian=self._problem.foot_jacobian
+        )
+        self._contact_scale = np.zeros(nl)
         self._foot_position = np.zeros(3 * nl)
-        self._foot_velocity = np.zeros(3 * nl)
         self._swing = np.zeros((nl, 3))
         self._swing_damping = np.zeros((nl, 3))
-        self._swing_point = np.zeros(3)
-        self._foot_radius = robot.params.foot_radius
         # Body task, as 6-vectors in the floating base's velocity order (angular, linear):
         # gains, and where the reference and the body state keep each entry.
         self._body_kp = np.r_[np.full(3, config.orientation_kp), config.body_kp]
@@ -245,50 +246,38 @@ class WholeBodyController(TimedLeafSystem):
         return True
 
     def _set_dynamics_and_feet(self, problem: WbcProblem, rhythm: GaitRhythm, t: float) -> None:
-        """Mass matrix, bias, and each foot's contact Jacobian, bias acceleration, stance
-        and force bound."""
-        plant, pc, world, kv = self._plant, self._plant_context, self._world, JacobianWrtVariable.kV
+        """Mass matrix, bias, and each foot's stance, force bound, contact Jacobian and
+        bias acceleration."""
+        plant, pc = self._plant, self._plant_context
         problem.mass_matrix[:] = plant.CalcMassMatrix(pc)
         np.subtract(
             plant.CalcBiasTerm(pc), plant.CalcGravityGeneralizedForces(pc), out=problem.bias
         )
-        f_min, f_max, radius = self.config.min_normal_force, self._max_force, self._foot_radius
-        jacobians, biases, positions, stance, bounds = [], [], [], [], []
+        f_min, f_max = self.config.min_normal_force, self._max_force
+        stance, bounds = [], []
         legs = rhythm.legs
-        jacobian, bias = (
-            plant.CalcJacobianTranslationalVelocity,
-            plant.CalcBiasTranslationalAcceleration,
-        )
-        for leg, foot in zip(self.robot.leg_names, self._feet, strict=True):
+        for leg in self.robot.leg_names:
             leg_rhythm = legs.get(leg)
             swinging = leg_rhythm is not None and leg_rhythm.swinging
-            X_WF = foot.CalcPoseInWorld(pc).GetAsMatrix34()  # [R_WF | p_WF], one call
-            if swinging:  # the foot centre
-                point = self._swing_point
+            if swinging:
                 bounds.append(0.0)
             else:
-                # The shank's material point at the ground contact (the sphere rolls, its
-                # centre moves): R_WF^T [0, 0, -radius], the bottom row of R_WF scaled.
-                point = X_WF[2, :3] * -radius
                 since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else math.inf
                 ramp = min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0)
                 bounds.append(f_min + ramp * (f_max - f_min))
             stance.append(not swinging)
-            jacobians.append(jacobian(pc, kv, foot, point, world, world))
-            biases.append(bias(pc, kv, foot, point, world, world))
-            positions.append(X_WF[:, 3])
-        # One copy each into the preallocated arrays (not one per leg).
-        np.concatenate(jacobians, out=problem.foot_jacobian)
-        np.concatenate(biases, out=self._jdv_column)
-        np.concatenate(positions, out=self._foot_position)
         problem.stance[:] = stance
         problem.normal_force_max[:] = bounds
+        self._contact_scale[:] = stance
+        x, nq, feet = self._state, self._nq, self._feet
+        feet.update(x[0:4], x[7:nq], x[nq:], self._contact_scale)  # problem.foot_jacobian
+        np.add(feet.centres, x[4:7], out=self._foot_position.reshape(self._nl, 3))
 
     def _set_foot_targets(self, problem: WbcProblem, foot_reference: np.ndarray) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
         swinging foot, the velocity damping for a stance foot (both less Jdot_i v)."""
         cfg = self.config
-        velocity = np.dot(problem.foot_jacobian, self._state[self._nq :], out=self._foot_velocity)
+        velocity = self._feet.velocity
         # Per leg (rows): reference position, velocity, acceleration; all 3-vectors, WCS.
         reference = foot_reference.reshape(self._nl, 3, 3)
         swing, damping = self._swing, self._swing_damping
@@ -301,7 +290,7 @@ class WholeBodyController(TimedLeafSystem):
         target = problem.foot_target
         np.multiply(velocity, -CONTACT_DAMPING, out=target)
         np.copyto(target.reshape(self._nl, 3), swing, where=~problem.stance[:, None])
-        target -= self._jdv
+        target -= self._feet.bias
 
     def _set_body_target(self, problem: WbcProblem, body, reference) -> None:
         """PD on pose and twist in the floating base's coordinates (angular then linear
