@@ -115,8 +115,8 @@ class OsqpFull:
 def stance_a_pattern(qp: StanceQp) -> np.ndarray:
     """Every nonzero a StanceQp's [I; A] can take."""
     pattern = np.vstack([np.eye(qp.n, dtype=bool), qp.A != 0.0])
-    pattern[qp.n : qp.n + qp.n_eq] = True  # dynamics and stance feet (the zeros stay)
-    pattern[qp.n + qp.n_eq + 4 * qp.k :] = True  # torque rows
+    pattern[qp.n : qp.n + qp.n_eq] = True  # stance feet and dynamics (the zeros stay)
+    pattern[qp.n + qp.torque_rows.start : qp.n + qp.torque_rows.stop] = True
     return pattern
 
 

@@ -97,12 +97,15 @@ class StanceQp:
                     lower[n_eq:] <= A[n_eq:] x <= upper[n_eq:]
                     x_lower <= x <= x_upper
 
-    Equality rows: the six floating-base rows of the dynamics, then three per stance foot
-    (its acceleration). Inequality rows: four friction faces per stance foot, then one row
-    per joint torque (tau = T x + h_j). Variable bounds: the normal forces. The tangential
-    bounds of the formulation before are implied by the pyramid and the normal bound, so
-    they are left out (a redundant active constraint only makes an active-set solver's
-    working set degenerate). A swinging foot's force is no variable at all: it is zero.
+    Rows: three per stance foot (its acceleration, an equality); then all nv rows of the
+    dynamics [M, -J_stance^T] x = B tau - h: the six floating-base rows (equalities, tau
+    does not enter them), then one row per joint torque (tau = T x + h_j within the
+    effort limits, inequalities); then four friction faces per stance foot. The dynamics
+    rows are adjacent so that ``build`` writes them, and their bounds, in one piece each.
+    Variable bounds: the normal forces. The tangential bounds of the formulation before
+    are implied by the pyramid and the normal bound, so they are left out (a redundant
+    active constraint only makes an active-set solver's working set degenerate). A
+    swinging foot's force is no variable at all: it is zero.
 
     Allocated once; WbcQp.build overwrites the values that change. The friction rows and
     the lower normal-force bound never change.
@@ -112,8 +115,8 @@ class StanceQp:
         nj = len(weights.effort_limits)
         self.k = k
         self.n = n = nv + 3 * k
-        self.n_eq = 6 + 3 * k
-        self.n_in = 4 * k + nj
+        self.n_eq = 3 * k + 6
+        self.n_in = nj + 4 * k
         self.m = m = self.n_eq + self.n_in
         self.H = np.zeros((n, n))
         self.g = np.zeros(n)
@@ -124,25 +127,33 @@ class StanceQp:
         self.all_upper = np.full(n + m, np.inf)
         self.x_lower, self.lower = self.all_lower[:n], self.all_lower[n:]
         self.x_upper, self.upper = self.all_upper[:n], self.all_upper[n:]
-        self.torque_rows = slice(self.n_eq + 4 * k, m)
+        self.stance_rows = slice(0, 3 * k)
+        self.dynamics_rows = slice(3 * k, 3 * k + nv)
+        self.torque_rows = slice(3 * k + 6, 3 * k + nv)
+        self.stance_jacobian = self.A[self.stance_rows, :nv]  # views
+        self.dynamics = self.A[self.dynamics_rows]
         # tau = T x + h_j: the joint rows of the dynamics, solved for the torques; T is
         # the torque rows of A (a view).
         self.T = self.A[self.torque_rows]
         self.h_joint = np.zeros(nj)
+        # The dynamics rows' bounds are these less h: -h_b (= for the base), then the
+        # effort limits less h_j.
+        self.dynamics_lower = np.r_[np.zeros(6), -weights.effort_limits]
+        self.dynamics_upper = np.r_[np.zeros(6), weights.effort_limits]
         self.diagonal = self.H.reshape(-1)[:: n + 1]  # a view: H's diagonal
-        # What the body task and the regularization add to it.
-        self.diagonal_constant = np.full(n, 2.0 * weights.regularization)
-        self.diagonal_constant[:6] += 2.0 * weights.body_weight
         # The costs as one least-squares stack |K x + r|^2 / 2 (H = K'K, g = K'r): the
-        # torque rows (scaled T), then the swing-task rows (scaled foot Jacobian rows).
-        self.K = np.zeros((nj + 3 * n_legs, n))
-        self.r = np.zeros(nj + 3 * n_legs)
-        self.stance_jacobian = self.A[6 : self.n_eq, :nv]  # a view: the stance rows
+        # torque rows (scaled T), the swing-task rows (scaled foot Jacobian rows), the
+        # body task rows (scaled, on the floating base's accelerations); the
+        # regularization is added to H's diagonal.
+        self.K = np.zeros((nj + 3 * n_legs + 6, n))
+        self.r = np.zeros(nj + 3 * n_legs + 6)
+        self.K[nj + 3 * n_legs :, :6] = np.sqrt(2.0 * weights.body_weight) * np.eye(6)
+        self.regularization = 2.0 * weights.regularization
         self.normal_force_max = self.x_upper[nv + 2 :: 3]  # a view
         self.x_lower[nv + 2 :: 3] = weights.min_normal_force
         for j in range(k):
             for face, (axis, sign) in enumerate(FRICTION_SIGNS):
-                row = self.n_eq + 4 * j + face
+                row = self.n_eq + nj + 4 * j + face
                 self.A[row, nv + 3 * j + axis] = sign
                 self.A[row, nv + 3 * j + 2] = -weights.mu
                 self.upper[row] = 0.0
@@ -176,47 +187,40 @@ class WbcQp:
                 -row_factor,
             )
         self._torque_factor = np.sqrt(2.0 * (weights.regularization + weights.torque_weight))
+        self._body_factor = -np.sqrt(2.0 * weights.body_weight)
         self._rows = self._subsets[np.ones(n_legs, bool).tobytes()][1]
 
     def build(self, p: WbcProblem) -> StanceQp:
         """Fills in the QP of ``p``'s stance legs and returns it."""
-        w, nv = self.weights, self.nv
+        nv, nj, n_legs = self.nv, self.n_joints, self.n_legs
         qp, rows, legs, row_factor, target_factor = self._subsets[p.stance.tobytes()]
         self.current, self._rows = qp, rows
-        H, g, A, T, n_eq = qp.H, qp.g, qp.A, qp.T, qp.n_eq
-        J = p.foot_jacobian
-        J_stance = qp.stance_jacobian
+        J, J_stance, dynamics = p.foot_jacobian, qp.stance_jacobian, qp.dynamics
+        # Stance feet: J_i vdot = target_i.
         np.take(J, rows, axis=0, out=J_stance)
-        # The torque map T = [M_j, -J_j^T] and the torque cost
-        # (regularization + torque_weight) |T x + h_j|^2.
-        T[:, :nv] = p.mass_matrix[6:]
-        np.negative(J_stance[:, 6:].T, out=T[:, nv:])
+        np.take(p.foot_target, rows, out=qp.lower[qp.stance_rows])
+        np.take(p.foot_target, rows, out=qp.upper[qp.stance_rows])
+        # The dynamics [M, -J_stance^T] x = B tau - h: = -h_b for the base, and the
+        # torques tau = T x + h_j within the effort limits.
+        dynamics[:, :nv] = p.mass_matrix
+        np.negative(J_stance.T, out=dynamics[:, nv:])
+        np.subtract(qp.dynamics_lower, p.bias, out=qp.lower[qp.dynamics_rows])
+        np.subtract(qp.dynamics_upper, p.bias, out=qp.upper[qp.dynamics_rows])
         h_joint = qp.h_joint
         h_joint[:] = p.bias[6:]
-        # Costs (x 2 for the 1/2 x'Hx form): (regularization + torque_weight) |T x + h_j|^2
-        # and swing_weight |J_i vdot - target_i|^2 over the swinging legs, as K and r ...
-        K, r, nj = qp.K, qp.r, self.n_joints
-        np.multiply(T, self._torque_factor, out=K[:nj])
-        np.multiply(J, row_factor, out=K[nj:, :nv])
-        np.multiply(h_joint, self._torque_factor, out=r[:nj])
-        np.multiply(p.foot_target, target_factor, out=r[nj:])
-        np.dot(K.T, K, out=H)
-        np.dot(K.T, r, out=g)
-        # ... then the body task on the floating base's accelerations and the
-        # regularization.
-        qp.diagonal += qp.diagonal_constant
-        g[:6] -= (2.0 * w.body_weight) * p.body_target
-
-        # Equalities: floating-base dynamics M_b vdot - J_b^T f = -h_b, stance feet.
-        A[:6, :nv] = p.mass_matrix[:6]
-        np.negative(J_stance[:, :6].T, out=A[:6, nv:])
-        np.negative(p.bias[:6], out=qp.lower[:6])
-        np.take(p.foot_target, rows, out=qp.lower[6:n_eq])
-        qp.upper[:n_eq] = qp.lower[:n_eq]
         np.take(p.normal_force_max, legs, out=qp.normal_force_max)
-        # Torque limits: -limit <= T x + h_j <= limit (T is A's torque rows already).
-        np.subtract(-w.effort_limits, h_joint, out=qp.lower[qp.torque_rows])
-        np.subtract(w.effort_limits, h_joint, out=qp.upper[qp.torque_rows])
+        # Costs (x 2 for the 1/2 x'Hx form) as K and r: (regularization + torque_weight)
+        # |T x + h_j|^2, swing_weight |J_i vdot - target_i|^2 over the swinging legs and
+        # body_weight |vdot_base - body_target|^2; then the regularization on H's diagonal.
+        K, r = qp.K, qp.r
+        np.multiply(qp.T, self._torque_factor, out=K[:nj])
+        np.multiply(J, row_factor, out=K[nj : nj + 3 * n_legs, :nv])
+        np.multiply(h_joint, self._torque_factor, out=r[:nj])
+        np.multiply(p.foot_target, target_factor, out=r[nj : nj + 3 * n_legs])
+        np.multiply(p.body_target, self._body_factor, out=r[nj + 3 * n_legs :])
+        np.dot(K.T, K, out=qp.H)
+        np.dot(K.T, r, out=qp.g)
+        qp.diagonal += qp.regularization
         return qp
 
     def torques(self, x: np.ndarray) -> np.ndarray:
