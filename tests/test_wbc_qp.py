@@ -19,8 +19,8 @@ from smartgait.scenario import ControllerConfig
 CONVERGED = {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000}
 
 
-def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_offset=0.0):
-    """The WbcProblem the WBC builds for a robot at its standing pose, moving at
+def standing_wbc(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_offset=0.0):
+    """A WBC and its context with the inputs of a robot at its standing pose, moving at
     ``body_velocity``, with ``swinging`` legs lifting at 0.2 m/s, and a body reference
     ``reference_offset`` [m] ahead of it."""
     wbc = WholeBodyController(robot, ControllerConfig(), friction=0.8)
@@ -36,7 +36,7 @@ def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_
     wbc.GetInputPort("joint_position").FixValue(context, q)
     wbc.GetInputPort("joint_velocity").FixValue(context, np.zeros(robot.num_joints))
     feet = np.zeros((len(robot.leg_names), 9))
-    wbc._set_plant_state(body.to_vector(), q, np.zeros(robot.num_joints))
+    wbc._take_inputs(body.to_vector(), q, np.zeros(robot.num_joints), reference, feet.ravel())
     instance = wbc._plant.GetModelInstanceByName(robot.name)
     for i, leg in enumerate(robot.leg_names):
         foot = wbc._plant.GetFrameByName(f"{leg}_foot", instance)
@@ -45,6 +45,13 @@ def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_
     wbc.GetInputPort("foot_reference").FixValue(context, feet.ravel())
     legs = {leg: LegRhythm(swinging=leg in swinging) for leg in robot.leg_names}
     wbc.GetInputPort("rhythm").FixValue(context, AbstractValue.Make(GaitRhythm(legs=legs)))
+    return wbc, context
+
+
+def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_offset=0.0):
+    """The WbcProblem the WBC builds for the inputs of ``standing_wbc``, with the WBC and
+    its update."""
+    wbc, context = standing_wbc(robot, swinging, body_velocity, reference_offset)
     wbc.problem_log = []
     update = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     assert len(wbc.problem_log) == 1
@@ -149,6 +156,24 @@ def test_the_wbc_outputs_the_qps_torques(robot):
     (tau, _), _ = solve_both(problem, wbc.qp.weights, wbc.qp.nv, wbc.qp.n_legs)
     np.testing.assert_allclose(update.get_vector(0).get_value(), tau, atol=1e-9)
     assert WbcStatus(update.get_vector(1).get_value()).solved == 1.0
+
+
+@pytest.mark.parametrize(
+    "port", ["body_state", "joint_position", "joint_velocity", "body_reference", "foot_reference"]
+)
+def test_a_non_finite_input_is_a_failed_solve_and_the_torques_hold(robot, port):
+    wbc, context = standing_wbc(robot, TRIPOD, body_velocity=(0.3, 0.0, 0.0))
+    good = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(good)
+    value = wbc.GetInputPort(port).Eval(context).copy()
+    value[-1] = np.inf if port.startswith("joint") else np.nan
+    wbc.GetInputPort(port).FixValue(context, value)
+    bad = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    status = WbcStatus(bad.get_vector(1).get_value())
+    assert (status.solved, status.failed_solves, status.consecutive_failures) == (0.0, 1.0, 1.0)
+    torques = good.get_vector(0).get_value()
+    np.testing.assert_array_equal(bad.get_vector(0).get_value(), torques)
+    assert np.abs(torques).max() > 0.1  # the torques that hold are the good solve's
 
 
 def test_an_infeasible_qp_is_a_failed_solve_and_the_next_one_solves(robot):

@@ -30,6 +30,13 @@ TOUCH_DOWN_RAMP = 0.03
 CONTACT_DAMPING = 20.0
 """Stance feet: commanded foot acceleration = -this x foot velocity [1/s]."""
 
+# The status vector's entries, by position: looked up by name once, written directly (the
+# namedview's attribute access cost more than the rest of the status handling).
+_SOLVED, _FAILED_SOLVES, _CONSECUTIVE_FAILURES, _SOLVE_TIME = (
+    WbcStatus.get_fields().index(name)
+    for name in ("solved", "failed_solves", "consecutive_failures", "solve_time_s")
+)
+
 
 class WholeBodyController(TimedLeafSystem):
     """Floating-base whole-body control as one QP per tick, over accelerations and contact
@@ -147,27 +154,48 @@ class WholeBodyController(TimedLeafSystem):
 
         # Scratch space, written in place each tick (see the class docstring).
         self._plant_context = plant.CreateDefaultContext()
-        self._state = np.zeros(nq + nv)
+        # The inputs in one vector: the plant state x = [quaternion wxyz, position,
+        # joints; angular velocity, linear velocity, joints], then the body reference
+        # (position, roll-pitch-yaw, linear velocity, angular velocity) and the foot
+        # reference (see _take_inputs).
+        self._inputs = np.zeros(nq + nv + BODY_REFERENCE_SIZE + FOOT_REFERENCE_SIZE * nl)
+        self._state = self._inputs[: nq + nv]
+        body_reference = nq + nv  # where the body reference starts in the inputs
         # A stance foot's point is the shank's material point at the ground contact (the
         # sphere rolls, its centre moves): the foot centre plus [0, 0, -radius]; a
         # swinging foot's is its centre (offset scale 0). Their Jacobian is the problem's.
         self._feet = FloatingBaseFeet(
             robot, [0.0, 0.0, -robot.params.foot_radius], jacobian=self._problem.foot_jacobian
         )
-        self._contact_scale = np.zeros(nl)
-        self._foot_position = np.zeros(3 * nl)
-        self._swing = np.zeros((nl, 3))
-        self._swing_damping = np.zeros((nl, 3))
-        # Body task, as 6-vectors in the floating base's velocity order (angular, linear):
-        # gains, and where the reference and the body state keep each entry.
-        self._body_kp = np.r_[np.full(3, config.orientation_kp), config.body_kp]
-        self._body_kd = np.r_[np.full(3, config.orientation_kd), config.body_kd]
-        self._twist_reference = np.r_[9:12, 6:9]
-        self._twist_state = np.r_[10:13, 7:10]
-        self._pose_error = np.zeros(6)
-        self._twist_error = np.zeros(6)
+        # Foot task: target_i = W_i . [p_ref, v_ref, a_ref, p, v, Jdot v]_i (rows of
+        # 3-vectors, WCS): the swing PD and the reference's acceleration for a swinging
+        # foot, the damping for a stance foot, both less Jdot v (see _set_foot_targets).
         if FOOT_REFERENCE_SIZE != 9:
             raise ValueError("WholeBodyController reads a foot reference as 3 x 3 per leg")
+        self._foot_terms = np.zeros((nl, 6, 3))
+        self._foot_reference_values = self._inputs[body_reference + BODY_REFERENCE_SIZE :].reshape(
+            nl, 3, 3
+        )
+        kp, kd = config.swing_kp, config.swing_kd
+        self._foot_weights_by_stance = np.array(
+            [[kp, kd, 1.0, -kp, -kd, -1.0], [0.0, 0.0, 0.0, 0.0, -CONTACT_DAMPING, -1.0]]
+        )
+        self._foot_weights = np.zeros((nl, 1, 6))
+        # Body task: a PD on the pose and twist errors, in the floating base's velocity
+        # order (angular, linear; WCS). Linear in the inputs but for the orientation
+        # error: body_target = this @ inputs + orientation_kp * orientation error.
+        self._body_gains = np.zeros((6, len(self._inputs)))
+        for axis in range(3):
+            errors = (  # (target row, the reference's entry, the estimate's entry, gain)
+                (axis, body_reference + 9 + axis, nq + axis, config.orientation_kd),  # w
+                (3 + axis, body_reference + axis, 4 + axis, config.body_kp[axis]),  # p
+                (3 + axis, body_reference + 6 + axis, nq + 3 + axis, config.body_kd[axis]),  # v
+            )
+            for row, reference, estimate, gain in errors:
+                self._body_gains[row, reference] += gain
+                self._body_gains[row, estimate] -= gain
+        self._orientation_kp = config.orientation_kp
+        self._reference_rpy = self._inputs[body_reference + 3 : body_reference + 6]
 
         self._body_state = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._body_reference = self.DeclareVectorInputPort("body_reference", BODY_REFERENCE_SIZE)
@@ -187,10 +215,10 @@ class WholeBodyController(TimedLeafSystem):
     # -- the control law -----------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         start = time.perf_counter()
-        status = WbcStatus(context.get_discrete_state(self._status).get_value().copy())
+        status = context.get_discrete_state(self._status).get_value().copy()
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
-            status.solve_time_s = 0.0
-            discrete_state.set_value(self._status, status[:])
+            status[_SOLVE_TIME] = 0.0
+            discrete_state.set_value(self._status, status)
             return
         try:
             torques = self._solve(context)
@@ -200,41 +228,49 @@ class WholeBodyController(TimedLeafSystem):
             torques = None
         if torques is not None:
             discrete_state.set_value(self._torque, torques)
-            status.solved, status.consecutive_failures = 1.0, 0.0
+            status[_SOLVED], status[_CONSECUTIVE_FAILURES] = 1.0, 0.0
         else:  # the torque output holds the last good torques
-            status.solved = 0.0
-            status.failed_solves += 1.0
-            status.consecutive_failures += 1.0
-        status.solve_time_s = time.perf_counter() - start
-        discrete_state.set_value(self._status, status[:])
+            status[_SOLVED] = 0.0
+            status[_FAILED_SOLVES] += 1.0
+            status[_CONSECUTIVE_FAILURES] += 1.0
+        status[_SOLVE_TIME] = time.perf_counter() - start
+        discrete_state.set_value(self._status, status)
 
     def _solve(self, context) -> np.ndarray | None:
         """This tick's torques, or None if an input is not finite or the QP failed."""
-        body = self._body_state.Eval(context)
-        reference = self._body_reference.Eval(context)
-        foot_reference = self._foot_reference.Eval(context)
-        # A finite sum means all entries finite (a NaN or an infinity stays in the sum;
-        # finite entries large enough to overflow it are no state to control from either).
-        if not math.isfinite(reference.sum() + foot_reference.sum()):
-            return None
-        if not self._set_plant_state(body, self._q.Eval(context), self._v.Eval(context)):
+        if not self._take_inputs(
+            self._body_state.Eval(context),
+            self._q.Eval(context),
+            self._v.Eval(context),
+            self._body_reference.Eval(context),
+            self._foot_reference.Eval(context),
+        ):
             return None
         problem = self._problem
         self._set_dynamics_and_feet(problem, self._rhythm.Eval(context), context.get_time())
-        self._set_foot_targets(problem, foot_reference)
-        self._set_body_target(problem, body, reference)
+        self._set_foot_targets(problem)
+        self._set_body_target(problem)
         if self.problem_log is not None:
             self.problem_log.append(problem.copy())
         x = self._solvers[self.qp.build(problem).k].solve()
         return None if x is None else self.qp.torques(x)
 
-    def _set_plant_state(self, body, q_joint, v_joint) -> bool:
-        """Sets the control plant at the estimate (body pose and twist, joints); False,
-        and the plant left as it was, if an entry is not finite."""
-        x = self._state
-        # [quaternion wxyz, position, joints; angular velocity, linear velocity, joints]
-        np.concatenate((body[3:7], body[0:3], q_joint, body[10:13], body[7:10], v_joint), out=x)
-        if not math.isfinite(x.sum()):  # as in _solve
+    def _take_inputs(self, body, q_joint, v_joint, body_reference, foot_reference) -> bool:
+        """Copies the inputs into the input vector and sets the control plant at the
+        estimate (body pose and twist, joints); False, and the plant left as it was, if
+        an entry is not finite."""
+        inputs, x = self._inputs, self._state
+        np.concatenate(
+            (
+                *(body[3:7], body[0:3], q_joint, body[10:13], body[7:10], v_joint),  # x
+                body_reference,
+                foot_reference,
+            ),
+            out=inputs,
+        )
+        # A finite sum means all entries finite (a NaN or an infinity stays in the sum;
+        # finite entries large enough to overflow it are no state to control from either).
+        if not math.isfinite(inputs.sum()):
             return False
         w, qx, qy, qz = x[0:4].tolist()
         norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
@@ -268,37 +304,29 @@ class WholeBodyController(TimedLeafSystem):
             stance.append(not swinging)
         problem.stance[:] = stance
         problem.normal_force_max[:] = bounds
-        self._contact_scale[:] = stance
-        x, nq, feet = self._state, self._nq, self._feet
-        feet.update(x[0:4], x[7:nq], x[nq:], self._contact_scale)  # problem.foot_jacobian
-        np.add(feet.centres, x[4:7], out=self._foot_position.reshape(self._nl, 3))
+        # Into problem.foot_jacobian; a stance foot's point is offset to the contact.
+        x, nq = self._state, self._nq
+        self._feet.update(x[0:4], x[7:nq], x[nq:], problem.stance)
 
-    def _set_foot_targets(self, problem: WbcProblem, foot_reference: np.ndarray) -> None:
+    def _set_foot_targets(self, problem: WbcProblem) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
         swinging foot, the velocity damping for a stance foot (both less Jdot_i v)."""
-        cfg = self.config
-        velocity = self._feet.velocity
-        # Per leg (rows): reference position, velocity, acceleration; all 3-vectors, WCS.
-        reference = foot_reference.reshape(self._nl, 3, 3)
-        swing, damping = self._swing, self._swing_damping
-        np.subtract(reference[:, 1], velocity.reshape(self._nl, 3), out=damping)
-        damping *= cfg.swing_kd
-        np.subtract(reference[:, 0], self._foot_position.reshape(self._nl, 3), out=swing)
-        swing *= cfg.swing_kp
-        swing += damping
-        swing += reference[:, 2]
-        target = problem.foot_target
-        np.multiply(velocity, -CONTACT_DAMPING, out=target)
-        np.copyto(target.reshape(self._nl, 3), swing, where=~problem.stance[:, None])
-        target -= self._feet.bias
+        terms, feet, nl = self._foot_terms, self._feet, self._nl
+        # The reference's position, velocity and acceleration; the foot's position,
+        # velocity and Jdot v.
+        np.copyto(terms[:, 0:3], self._foot_reference_values)
+        np.add(feet.centres, self._state[4:7], out=terms[:, 3])
+        np.copyto(terms[:, 4], feet.velocity.reshape(nl, 3))
+        np.copyto(terms[:, 5], feet.bias.reshape(nl, 3))
+        weights = self._foot_weights
+        stance = problem.stance.view(np.uint8)  # 1 in stance: row 1 of the table
+        np.take(self._foot_weights_by_stance, stance, axis=0, out=weights[:, 0])
+        np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
 
-    def _set_body_target(self, problem: WbcProblem, body, reference) -> None:
+    def _set_body_target(self, problem: WbcProblem) -> None:
         """PD on pose and twist in the floating base's coordinates (angular then linear
-        velocity, WCS)."""
-        pose, twist = self._pose_error, self._twist_error
-        pose[0:3] = orientation_error(reference[3:6].tolist(), self._state[0:4].tolist())
-        np.subtract(reference[0:3], body[0:3], out=pose[3:6])
-        np.subtract(reference[self._twist_reference], body[self._twist_state], out=twist)
-        np.multiply(self._body_kp, pose, out=problem.body_target)
-        twist *= self._body_kd
-        problem.body_target += twist
+        velocity, WCS): the gains on the inputs, then the orientation error's term."""
+        target = np.dot(self._body_gains, self._inputs, out=problem.body_target)
+        error = orientation_error(self._reference_rpy.tolist(), self._state[0:4].tolist())
+        kp = self._orientation_kp
+        target[0:3] += (kp * error[0], kp * error[1], kp * error[2])

@@ -234,7 +234,8 @@ class FloatingBaseFeet:
     ) -> None:
         """Computes every result at the body orientation ``quaternion_wxyz`` (unit, body to
         world), the joint angles, the generalized velocities ``velocities`` (nv) and the
-        points ``offset_scale`` (n_legs,) x the offset from the foot centres."""
+        points ``offset_scale`` (n_legs numbers, or booleans) x the offset from the foot
+        centres."""
         n, trig, geometry, R_BW = self.n_legs, self._trig, self._geometry, self._R_BW
         w, x, y, z = quaternion_wxyz.tolist()
         wx, wy, wz = velocities[0:3].tolist()
