@@ -8,6 +8,8 @@ warm-started from the previous solve's active set. ``QpWorkspace``: a sparse QP 
 
 from __future__ import annotations
 
+import math
+
 import daqp
 import numpy as np
 import osqp
@@ -74,7 +76,8 @@ class DaqpWorkspace:
                 self._cold = True
                 return None
         x, _, flag, _ = self._model.solve()
-        self._cold = flag != DAQP_SOLVED or not np.isfinite(x).all()
+        # A finite sum: every entry finite (or entries too large to be a solution).
+        self._cold = flag != DAQP_SOLVED or not math.isfinite(x.sum())
         return None if self._cold else x
 
 

@@ -177,10 +177,14 @@ class WholeBodyController(TimedLeafSystem):
             nl, 3, 3
         )
         kp, kd = config.swing_kp, config.swing_kd
-        self._foot_weights_by_stance = np.array(
-            [[kp, kd, 1.0, -kp, -kd, -1.0], [0.0, 0.0, 0.0, 0.0, -CONTACT_DAMPING, -1.0]]
-        )
-        self._foot_weights = np.zeros((nl, 1, 6))
+        swinging = np.array([kp, kd, 1.0, -kp, -kd, -1.0])
+        in_stance = np.array([0.0, 0.0, 0.0, 0.0, -CONTACT_DAMPING, -1.0])
+        # Every set of stance legs' W, (legs, 1, 6), by the stance mask's bytes.
+        self._foot_weights = {}
+        for bits in range(2**nl):
+            stance = np.array([(bits >> i) & 1 for i in range(nl)], bool)
+            weights = np.where(stance[:, None], in_stance, swinging)[:, None, :]
+            self._foot_weights[stance.tobytes()] = weights
         # Body task: a PD on the pose and twist errors, in the floating base's velocity
         # order (angular, linear; WCS). Linear in the inputs but for the orientation
         # error: body_target = this @ inputs + orientation_kp * orientation error.
@@ -289,19 +293,17 @@ class WholeBodyController(TimedLeafSystem):
         np.subtract(
             plant.CalcBiasTerm(pc), plant.CalcGravityGeneralizedForces(pc), out=problem.bias
         )
-        f_min, f_max = self.config.min_normal_force, self._max_force
+        f_min = self.config.min_normal_force
+        f_range = self._max_force - f_min
         stance, bounds = [], []
-        legs = rhythm.legs
-        for leg in self.robot.leg_names:
-            leg_rhythm = legs.get(leg)
-            swinging = leg_rhythm is not None and leg_rhythm.swinging
-            if swinging:
+        for leg_rhythm in map(rhythm.legs.get, self.robot.leg_names):
+            if leg_rhythm is not None and leg_rhythm.swinging:
+                stance.append(False)
                 bounds.append(0.0)
             else:
                 since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else math.inf
-                ramp = min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0)
-                bounds.append(f_min + ramp * (f_max - f_min))
-            stance.append(not swinging)
+                stance.append(True)
+                bounds.append(f_min + min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0) * f_range)
         problem.stance[:] = stance
         problem.normal_force_max[:] = bounds
         # Into problem.foot_jacobian; a stance foot's point is offset to the contact.
@@ -318,9 +320,7 @@ class WholeBodyController(TimedLeafSystem):
         np.add(feet.centres, self._state[4:7], out=terms[:, 3])
         np.copyto(terms[:, 4], feet.velocity.reshape(nl, 3))
         np.copyto(terms[:, 5], feet.bias.reshape(nl, 3))
-        weights = self._foot_weights
-        stance = problem.stance.view(np.uint8)  # 1 in stance: row 1 of the table
-        np.take(self._foot_weights_by_stance, stance, axis=0, out=weights[:, 0])
+        weights = self._foot_weights[problem.stance.tobytes()]
         np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
 
     def _set_body_target(self, problem: WbcProblem) -> None:

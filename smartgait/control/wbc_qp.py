@@ -199,7 +199,7 @@ class WbcQp:
         # Stance feet: J_i vdot = target_i.
         np.take(J, rows, axis=0, out=J_stance)
         np.take(p.foot_target, rows, out=qp.lower[qp.stance_rows])
-        np.take(p.foot_target, rows, out=qp.upper[qp.stance_rows])
+        qp.upper[qp.stance_rows] = qp.lower[qp.stance_rows]
         # The dynamics [M, -J_stance^T] x = B tau - h: = -h_b for the base, and the
         # torques tau = T x + h_j within the effort limits.
         dynamics[:, :nv] = p.mass_matrix
