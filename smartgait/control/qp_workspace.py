@@ -35,6 +35,11 @@ class DaqpWorkspace:
     forming the full problem first took 40% longer on the WBC's QPs). Each solve starts
     from the equalities alone (``warm_start=False``: the solution is a function of this
     solve's data only) or from the previous solve's active set.
+
+    The solver is set up here, on a placeholder problem of the same size (H = I, the
+    arrays' other values as they are): every solve is then an update of its data, the
+    first one too, not a set-up and its allocations in the middle of a run (on the WBC's
+    QPs a set-up and solve from cold took 45 us, an update and solve from cold 29 us).
     """
 
     SETTINGS = {"eq_reduction": 1, "eps_prox": 0.0}
@@ -55,26 +60,21 @@ class DaqpWorkspace:
         self._cold_sense = np.zeros(self.n + self.m, np.intc)
         self._cold_sense[self.n : self.n + n_eq] = DAQP_EQUALITY
         self._model = daqp.Model()
-        self._settings = {**self.SETTINGS, **(settings or {})}
-        self._set_up = False
+        flag, _ = self._model.setup(np.eye(self.n), g, A, upper, lower, self._cold_sense)
+        if flag < 0:
+            raise ValueError(f"DaqpWorkspace: DAQP refused the set-up (exit flag {flag})")
+        self._model.settings = {**self.SETTINGS, **(settings or {})}
         self.warm_start = warm_start
         self._cold = True
 
     def solve(self) -> np.ndarray | None:
         """The solution of the problem the arrays hold now, or None if DAQP found none."""
         H, g, A, upper, lower = self._data
-        if not self._set_up:
-            flag, _ = self._model.setup(H, g, A, upper, lower, self._cold_sense)
-            if flag < 0:
-                return None  # a singular H or bad data: set up again next time
-            self._model.settings = self._settings
-            self._set_up = True
-        else:
-            # Without ``sense`` DAQP keeps the previous solve's active set.
-            sense = self._cold_sense if self._cold or not self.warm_start else None
-            if self._model.update(H=H, f=g, A=A, bupper=upper, blower=lower, sense=sense) < 0:
-                self._cold = True
-                return None
+        # Without ``sense`` DAQP keeps the previous solve's active set.
+        sense = self._cold_sense if self._cold or not self.warm_start else None
+        if self._model.update(H=H, f=g, A=A, bupper=upper, blower=lower, sense=sense) < 0:
+            self._cold = True  # a singular H or bad data
+            return None
         x, _, flag, _ = self._model.solve()
         # A finite sum: every entry finite (or entries too large to be a solution).
         self._cold = flag != DAQP_SOLVED or not math.isfinite(x.sum())
