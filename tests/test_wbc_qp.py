@@ -134,12 +134,16 @@ def test_torques_satisfy_the_dynamics(robot):
     np.testing.assert_allclose(residual, np.r_[np.zeros(6), tau], atol=1e-8)
 
 
-def test_the_problem_has_drakes_foot_jacobians(robot):
-    """The WBC's foot Jacobian (closed form, smartgait.robot.all_legs.FloatingBaseFeet)
-    is Drake's at its plant's state: a stance foot's rows those of the shank's point at
-    the ground contact, a swinging foot's those of its centre."""
+def test_the_problem_has_drakes_dynamics_and_foot_jacobians(robot):
+    """The WBC's problem at its plant's state: the mass matrix and C v - tau_g (tau_g from
+    the mass matrix) are Drake's, and so is the foot Jacobian (closed form,
+    smartgait.robot.all_legs.FloatingBaseFeet): a stance foot's rows those of the shank's
+    point at the ground contact, a swinging foot's those of its centre."""
     wbc, problem, _ = logged_problem(robot, TRIPOD, body_velocity=(0.3, 0.1, 0.0))
     plant, context = wbc._plant, wbc._plant_context
+    np.testing.assert_allclose(problem.mass_matrix, plant.CalcMassMatrix(context), atol=1e-12)
+    bias = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+    np.testing.assert_allclose(problem.bias, bias, atol=1e-10)
     instance = plant.GetModelInstanceByName(robot.name)
     for i, leg in enumerate(robot.leg_names):
         foot = plant.GetFrameByName(f"{leg}_foot", instance)

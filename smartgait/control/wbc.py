@@ -117,20 +117,33 @@ class WholeBodyController(TimedLeafSystem):
         B = plant.MakeActuationMatrix() @ plant.MakeActuatorSelectorMatrix(
             [j.index() for j in joints]
         )
+        # Gravity pulls on every body as an upward acceleration g of the whole robot would
+        # push on it, so with the base's linear velocity in the WCS (v[3:6]) its
+        # generalized force is M[:, 3:6] g: one Drake call fewer each tick. Checked here at
+        # a turned standing pose, with the layout.
+        self._gravity = plant.gravity_field().gravity_vector().copy()
+        context = plant.CreateDefaultContext()
+        turned = np.array([0.9, 0.2, -0.3, 0.25]) / np.linalg.norm([0.9, 0.2, -0.3, 0.25])
+        plant.SetPositions(context, np.r_[turned, 0.1, -0.2, 0.3, robot.standing_joint_positions()])
+        tau_g = plant.CalcGravityGeneralizedForces(context)
         layout_ok = (
             body.floating_positions_start() == 0
             and body.floating_velocities_start_in_v() == 0
             and [j.position_start() for j in joints] == list(range(7, nq))
             and [j.velocity_start() for j in joints] == list(range(6, nv))
             and np.array_equal(B, np.vstack([np.zeros((6, nj)), np.eye(nj)]))
+            and np.allclose(
+                plant.CalcMassMatrix(context)[:, 3:6] @ self._gravity, tau_g, rtol=0, atol=1e-9
+            )
         )
         if not layout_ok:
             raise ValueError(
                 f"WholeBodyController: the control plant of {robot.name} does not have the "
-                "floating base's coordinates first, then one per joint in the robot's joint "
-                "order, each joint driven by its own unit-gain actuator"
+                "floating base's coordinates first (its linear velocity in the world frame), "
+                "then one per joint in the robot's joint order, each joint driven by its own "
+                "unit-gain actuator"
             )
-        g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
+        g = float(np.linalg.norm(self._gravity))
         self._max_force = MAX_FORCE_PER_WEIGHT * robot.total_mass * g
         weights = WbcWeights(
             mu=FRICTION_MARGIN * friction,
@@ -288,11 +301,10 @@ class WholeBodyController(TimedLeafSystem):
     def _set_dynamics_and_feet(self, problem: WbcProblem, rhythm: GaitRhythm, t: float) -> None:
         """Mass matrix, bias, and each foot's stance, force bound, contact Jacobian and
         bias acceleration."""
-        plant, pc = self._plant, self._plant_context
-        problem.mass_matrix[:] = plant.CalcMassMatrix(pc)
-        np.subtract(
-            plant.CalcBiasTerm(pc), plant.CalcGravityGeneralizedForces(pc), out=problem.bias
-        )
+        plant, pc, M = self._plant, self._plant_context, problem.mass_matrix
+        M[:] = plant.CalcMassMatrix(pc)
+        # C v - tau_g, tau_g = M[:, 3:6] g (see the constructor).
+        np.subtract(plant.CalcBiasTerm(pc), np.dot(M[:, 3:6], self._gravity), out=problem.bias)
         f_min = self.config.min_normal_force
         f_range = self._max_force - f_min
         stance, bounds = [], []
