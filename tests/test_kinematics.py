@@ -190,8 +190,8 @@ def test_floating_base_feet_match_drake(robot):
             rows = slice(3 * i, 3 * i + 3)
             errors = {
                 "jacobian": feet.jacobian[rows] - jacobian,
-                "bias": feet.bias[rows] - bias[:, 0],
-                "velocity": feet.velocity[rows] - jacobian @ v,
+                "bias": feet.bias[i] - bias[:, 0],
+                "velocity": feet.velocity[i] - jacobian @ v,
                 "centre": feet.centres[i] - (X_WF.translation() - p_WB),
             }
             for name, error in errors.items():

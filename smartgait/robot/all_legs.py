@@ -121,7 +121,7 @@ class FloatingBaseFeet:
     bias acceleration relative to the body, its three Jacobian columns) is linear in the
     leg's geometry there,
 
-        phi = [knee (x, z), knee to foot centre (x, z), offset in H (x, y, z), d],
+        phi = [knee (z, x), knee to foot centre (z, x), offset in H (x, y, z), d],
 
     with coefficients that are polynomials of degree two at most in the leg's joint rates
     qd (``_hip_frame_vectors``). Turned into the BCS, Rx(q1) = cos q1 E_c + sin q1 E_s +
@@ -140,8 +140,8 @@ class FloatingBaseFeet:
 
     # The vectors per leg: the foot centre, the point, its velocity and bias acceleration
     # relative to the body, its Jacobian columns of the hip, thigh and shank rates.
-    # Centre and point are adjacent (the hip position is added to both), point and
-    # velocity too (the bias reads them as one 6-vector).
+    # Centre and point are adjacent (the hip position is added to both), point, velocity
+    # and bias too (the point's velocity and bias are read from them as one 9-vector).
     _CENTRE, _POINT, _VELOCITY, _BIAS, _HIP, _THIGH, _SHANK = range(7)
     _N_GEOMETRY = 8  # len(phi)
 
@@ -163,10 +163,12 @@ class FloatingBaseFeet:
             raise ValueError(f"FloatingBaseFeet: the Jacobian must be {3 * n} x {nv} floats")
         self.jacobian = jacobian
         """Rows 3i..3i+3: d(leg i's point velocity, WCS)/dv."""
-        self.velocity = np.zeros(3 * n)
-        """Each point's velocity (WCS), ``jacobian @ v``."""
-        self.bias = np.zeros(3 * n)
-        """Each point's acceleration at zero generalized acceleration, Jdot v (WCS)."""
+        self._motion = np.zeros((n, 6))
+        self.bias = self._motion[:, :3]
+        """Each point's acceleration at zero generalized acceleration, Jdot v (WCS), (n_legs,
+        3)."""
+        self.velocity = self._motion[:, 3:]
+        """Each point's velocity (WCS), ``jacobian @ v``, (n_legs, 3)."""
 
         # The Jacobian's constant part: the base's linear velocity moves every point with
         # it; a leg's joints move no other leg's point.
@@ -185,16 +187,13 @@ class FloatingBaseFeet:
         zero = np.zeros(3)
         self._negative_cross = np.array([zero, z, -y, -z, zero, x, y, -x, zero]).T
 
-        # Joint angles (q1, q2, q3) per leg -> sin of [q2, q2 + pi/2, q2 + q3,
-        # q2 + q3 + pi/2, q1 + pi/2, q1]: (sin, cos) of q2 and of q2 + q3, then
-        # (cos, sin) of q1, in one np.sin; then a column of ones.
-        self._angle_map = np.array(
-            [[0, 0, 0, 0, 1, 1], [1, 1, 1, 1, 0, 0], [0, 0, 1, 1, 0, 0]], float
-        )
-        self._phase = np.array([0.0, 0.5, 0.0, 0.5, 0.5, 0.0]) * np.pi
-        self._angles = np.zeros((n, 6))
-        self._trig = np.ones((n, 7))
-        self._hip_trig = self._trig[:, 4:7]  # [cos q1, sin q1, 1]
+        # Joint angles (q1, q2, q3) per leg -> i [q2, q2 + q3, q1, 0], whose exponentials
+        # are (cos, sin) of q2, of q2 + q3 and of q1, then (1, 0): one np.exp for all.
+        self._angle_map = 1j * np.array([[0, 0, 1, 0], [1, 1, 0, 0], [0, 1, 0, 0]], float)
+        self._exponentials = np.zeros((n, 4), complex)
+        trig = self._exponentials.view(float)  # [c2, s2, c23, s23, c1, s1, 1, 0]
+        self._trig = trig[:, :4]
+        self._hip_trig = trig[:, 4:7]  # [cos q1, sin q1, 1]
         self._lengths = -np.array([[leg.thigh_length] * 2 + [leg.shank_length] * 2 for leg in legs])
         self._scaled_trig = np.zeros((n, 3))
 
@@ -213,12 +212,14 @@ class FloatingBaseFeet:
         self._hip_trig_column = self._hip_trig[:, :, None]
         self._geometry_row = geometry[:, None, :]
         self._coefficients = _body_frame_coefficients(*_hip_frame_coefficients())
-        # This tick's small matrices, filled from Python floats in one assignment:
-        # R_WB^T, the offset's map into H (see update) and the base's bias terms.
-        self._tick = np.zeros(9 + 9 + 18)
+        # This tick's small matrices, filled from Python floats in one assignment (the
+        # first 54 entries): R_WB^T, the offset's map into H (see update) and the base's
+        # terms of the points' motion, whose last three rows never change.
+        self._tick = np.zeros(9 + 9 + 54)
         self._R_BW = self._tick[0:9].reshape(3, 3)
         self._offset_map = self._tick[9:18].reshape(3, 3)
-        self._base_terms = self._tick[18:36].reshape(6, 3)
+        self._base_terms = self._tick[18:72].reshape(9, 6)
+        self._base_terms[6:9, 0:3] = np.eye(3)
         self._body = np.zeros((n, 7, 3))
         self._world = np.zeros((n, 7, 3))
         self._cross_entries = np.zeros((n, 9))
@@ -236,7 +237,7 @@ class FloatingBaseFeet:
         world), the joint angles, the generalized velocities ``velocities`` (nv) and the
         points ``offset_scale`` (n_legs numbers, or booleans) x the offset from the foot
         centres."""
-        n, trig, geometry, R_BW = self.n_legs, self._trig, self._geometry, self._R_BW
+        n, geometry, R_BW = self.n_legs, self._geometry, self._R_BW
         w, x, y, z = quaternion_wxyz.tolist()
         wx, wy, wz = velocities[0:3].tolist()
         # R_WB of the unit quaternion, transposed (row i: the body's axis i in the WCS).
@@ -250,24 +251,27 @@ class FloatingBaseFeet:
             r20 * ox + r21 * oy + r22 * oz,
         )
         spin = wx * wx + wy * wy + wz * wz
-        self._tick[:] = (
+        self._tick[:54] = (
             *(r00, r01, r02, r10, r11, r12, r20, r21, r22),
             # The offset in H is Rx(q1)^T b = (b_x, c1 b_y + s1 b_z, c1 b_z - s1 b_y):
             # [cos q1, sin q1, 1] @ this.
             *(0.0, by, bz, 0.0, bz, -by, bx, 0.0, 0.0),
-            # [w]x^2 = w w^T - |w|^2 I (symmetric), then 2 [w]x^T (see the bias below).
-            *(wx * wx - spin, wx * wy, wx * wz),
-            *(wy * wx, wy * wy - spin, wy * wz),
-            *(wz * wx, wz * wy, wz * wz - spin),
-            *(0.0, 2.0 * wz, -2.0 * wy, -2.0 * wz, 0.0, 2.0 * wx, 2.0 * wy, -2.0 * wx, 0.0),
+            # Rows of r: [w]x^2 = w w^T - |w|^2 I (symmetric), [w]x^T. Rows of v_rel:
+            # 2 [w]x^T, I (see the points' motion below).
+            *(wx * wx - spin, wx * wy, wx * wz, 0.0, wz, -wy),
+            *(wy * wx, wy * wy - spin, wy * wz, -wz, 0.0, wx),
+            *(wz * wx, wz * wy, wz * wz - spin, wy, -wx, 0.0),
+            *(0.0, 2.0 * wz, -2.0 * wy, 1.0, 0.0, 0.0),
+            *(-2.0 * wz, 0.0, 2.0 * wx, 0.0, 1.0, 0.0),
+            *(2.0 * wy, -2.0 * wx, 0.0, 0.0, 0.0, 1.0),
         )
-        np.dot(joint_positions.reshape(n, 3), self._angle_map, out=self._angles)
-        self._angles += self._phase
-        np.sin(self._angles, out=trig[:, :6])
+        exponentials = self._exponentials
+        np.dot(joint_positions.reshape(n, 3), self._angle_map, out=exponentials)
+        np.exp(exponentials, out=exponentials)
 
-        # phi: the knee at -L1 (sin q2, cos q2) from the thigh joint and the foot centre
-        # -L2 (sin, cos)(q2 + q3) from the knee, (x, z) in H; the offset in H, scaled.
-        np.multiply(trig[:, :4], self._lengths, out=geometry[:, :4])
+        # phi: the knee at -L1 (cos q2, sin q2) from the thigh joint and the foot centre
+        # -L2 (cos, sin)(q2 + q3) from the knee, (z, x) in H; the offset in H, scaled.
+        np.multiply(self._trig, self._lengths, out=geometry[:, :4])
         np.multiply(self._hip_trig, offset_scale[:, None], out=self._scaled_trig)
         np.matmul(self._scaled_trig, self._offset_map, out=geometry[:, 4:7])
         # The features, and with them every vector of every leg in the BCS (hip added).
@@ -285,15 +289,15 @@ class FloatingBaseFeet:
         np.dot(r, self._negative_cross, out=self._cross_entries)
         np.copyto(self._angular_columns, self._cross_entries.reshape(n, 3, 3))
         np.copyto(self._joint_blocks, world[:, self._HIP :].transpose(0, 2, 1))
-        np.dot(self.jacobian, velocities, out=self.velocity)
 
-        # With vdot = 0 the base neither accelerates nor turns faster, so the point's
-        # acceleration is w x (w x r) + 2 w x v_rel + a_rel (v_rel, a_rel: its velocity
-        # and bias relative to the body, WCS); row by row, the first two are
-        # [r, v_rel] @ [[w]x^2; 2 [w]x^T].
-        bias = self.bias.reshape(n, 3)
-        np.dot(world[:, self._POINT : self._VELOCITY + 1].reshape(n, 6), self._base_terms, out=bias)
-        bias += world[:, self._BIAS]
+        # The point's velocity is v_WB + w x r + v_rel and, with vdot = 0 (the base neither
+        # accelerates nor turns faster), its acceleration w x (w x r) + 2 w x v_rel + a_rel
+        # (v_rel, a_rel: its velocity and bias relative to the body, WCS): row by row,
+        # [r, v_rel, a_rel] @ the base terms = [Jdot v, J v - v_WB].
+        motion = self._motion
+        relative = world[:, self._POINT : self._BIAS + 1].reshape(n, 9)
+        np.dot(relative, self._base_terms, out=motion)
+        self.velocity += velocities[3:6]
 
 
 def _hip_frame_vectors(knee_xz, shank_xz, offset, lateral_offset, rates):
@@ -335,10 +339,11 @@ def _hip_frame_coefficients() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     in the rates, read off its expression: (constant (phi, entries), linear (qd, phi,
     entries), quadratic (qd, qd, phi, entries)); a product qd_a qd_b, a <= b, is at
     [a, b], [b, a] stays zero."""
-    phi = [Variable(name) for name in ("kx", "kz", "ex", "ez", "ox", "oy", "oz", "d")]
+    phi = [Variable(name) for name in ("kz", "kx", "ez", "ex", "ox", "oy", "oz", "d")]
     rates = [Variable(name) for name in ("qd1", "qd2", "qd3")]
     g, r = len(phi), len(rates)
-    vectors = _hip_frame_vectors(phi[0:2], phi[2:4], np.array(phi[4:7]), phi[7], rates)
+    knee_xz, shank_xz = (phi[1], phi[0]), (phi[3], phi[2])
+    vectors = _hip_frame_vectors(knee_xz, shank_xz, np.array(phi[4:7]), phi[7], rates)
     entries = [entry for vector in vectors for entry in vector]
     constant = np.zeros((g, len(entries)))
     linear = np.zeros((r, g, len(entries)))
