@@ -70,8 +70,8 @@ def record_problems(scenario: Scenario) -> list[WbcProblem]:
 
 
 def save_problems(path: Path, problems: list[WbcProblem]) -> None:
-    fields = problems[0].__dict__.keys()
-    np.savez_compressed(path, **{k: np.stack([p.__dict__[k] for p in problems]) for k in fields})
+    fields = WbcProblem.FIELDS
+    np.savez_compressed(path, **{k: np.stack([getattr(p, k) for p in problems]) for k in fields})
 
 
 def load_problems(path: Path) -> list[WbcProblem]:
@@ -81,8 +81,8 @@ def load_problems(path: Path) -> list[WbcProblem]:
     problems = []
     for t in range(len(data["stance"])):
         p = WbcProblem(nv, n_legs)
-        for name in p.__dict__:
-            p.__dict__[name][...] = data[name][t]
+        for name in WbcProblem.FIELDS:
+            getattr(p, name)[...] = data[name][t]
         problems.append(p)
     return problems
 

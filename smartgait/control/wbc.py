@@ -155,6 +155,7 @@ class WholeBodyController(TimedLeafSystem):
             torque_weight=config.torque_weight,
         )
         self._problem = WbcProblem(nv, nl)
+        self._linear_velocity_columns = self._problem.mass_matrix[:, 3:6]  # a view
         self.qp = WbcQp(nv, nl, weights)
         # One solver workspace per number of stance legs (the QP's size), each starting
         # from its last solve's active set (diagrams/wbc_solver_benchmark.py: a third
@@ -167,13 +168,22 @@ class WholeBodyController(TimedLeafSystem):
 
         # Scratch space, written in place each tick (see the class docstring).
         self._plant_context = plant.CreateDefaultContext()
-        # The inputs in one vector: the plant state x = [quaternion wxyz, position,
-        # joints; angular velocity, linear velocity, joints], then the body reference
-        # (position, roll-pitch-yaw, linear velocity, angular velocity) and the foot
-        # reference (see _take_inputs).
-        self._inputs = np.zeros(nq + nv + BODY_REFERENCE_SIZE + FOOT_REFERENCE_SIZE * nl)
-        self._state = self._inputs[: nq + nv]
-        body_reference = nq + nv  # where the body reference starts in the inputs
+        # The vector inputs in one vector, one after the other: the body state (position,
+        # quaternion wxyz, linear velocity, angular velocity), the joint positions and
+        # velocities, the body reference (position, roll-pitch-yaw, linear velocity,
+        # angular velocity) and the foot reference (see _take_inputs). The plant state
+        # x = [quaternion wxyz, position, joints; angular velocity, linear velocity,
+        # joints] is taken from it at these entries.
+        self._inputs = np.zeros(
+            BODY_STATE_SIZE + 2 * nj + BODY_REFERENCE_SIZE + FOOT_REFERENCE_SIZE * nl
+        )
+        joint_positions, joint_velocities = BODY_STATE_SIZE, BODY_STATE_SIZE + nj
+        body_reference = BODY_STATE_SIZE + 2 * nj  # where the body reference starts
+        pose, twist = [3, 4, 5, 6, 0, 1, 2], [10, 11, 12, 7, 8, 9]  # of the body state
+        self._state_entries = np.r_[
+            pose, joint_positions + np.arange(nj), twist, joint_velocities + np.arange(nj)
+        ]
+        self._state = np.zeros(nq + nv)
         # A stance foot's point is the shank's material point at the ground contact (the
         # sphere rolls, its centre moves): the foot centre plus [0, 0, -radius]; a
         # swinging foot's is its centre (offset scale 0). Their Jacobian is the problem's.
@@ -204,9 +214,9 @@ class WholeBodyController(TimedLeafSystem):
         self._body_gains = np.zeros((6, len(self._inputs)))
         for axis in range(3):
             errors = (  # (target row, the reference's entry, the estimate's entry, gain)
-                (axis, body_reference + 9 + axis, nq + axis, config.orientation_kd),  # w
-                (3 + axis, body_reference + axis, 4 + axis, config.body_kp[axis]),  # p
-                (3 + axis, body_reference + 6 + axis, nq + 3 + axis, config.body_kd[axis]),  # v
+                (axis, body_reference + 9 + axis, 10 + axis, config.orientation_kd),  # w
+                (3 + axis, body_reference + axis, axis, config.body_kp[axis]),  # p
+                (3 + axis, body_reference + 6 + axis, 7 + axis, config.body_kd[axis]),  # v
             )
             for row, reference, estimate, gain in errors:
                 self._body_gains[row, reference] += gain
@@ -277,18 +287,12 @@ class WholeBodyController(TimedLeafSystem):
         estimate (body pose and twist, joints); False, and the plant left as it was, if
         an entry is not finite."""
         inputs, x = self._inputs, self._state
-        np.concatenate(
-            (
-                *(body[3:7], body[0:3], q_joint, body[10:13], body[7:10], v_joint),  # x
-                body_reference,
-                foot_reference,
-            ),
-            out=inputs,
-        )
+        np.concatenate((body, q_joint, v_joint, body_reference, foot_reference), out=inputs)
         # A finite sum means all entries finite (a NaN or an infinity stays in the sum;
         # finite entries large enough to overflow it are no state to control from either).
         if not math.isfinite(inputs.sum()):
             return False
+        np.take(inputs, self._state_entries, out=x)
         w, qx, qy, qz = x[0:4].tolist()
         norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
         if norm > 0.0:
@@ -301,10 +305,11 @@ class WholeBodyController(TimedLeafSystem):
     def _set_dynamics_and_feet(self, problem: WbcProblem, rhythm: GaitRhythm, t: float) -> None:
         """Mass matrix, bias, and each foot's stance, force bound, contact Jacobian and
         bias acceleration."""
-        plant, pc, M = self._plant, self._plant_context, problem.mass_matrix
-        M[:] = plant.CalcMassMatrix(pc)
+        plant, pc = self._plant, self._plant_context
+        problem.mass_matrix[:] = plant.CalcMassMatrix(pc)
         # C v - tau_g, tau_g = M[:, 3:6] g (see the constructor).
-        np.subtract(plant.CalcBiasTerm(pc), np.dot(M[:, 3:6], self._gravity), out=problem.bias)
+        tau_g = np.dot(self._linear_velocity_columns, self._gravity)
+        np.subtract(plant.CalcBiasTerm(pc), tau_g, out=problem.bias)
         f_min = self.config.min_normal_force
         f_range = self._max_force - f_min
         stance, bounds = [], []
@@ -330,8 +335,8 @@ class WholeBodyController(TimedLeafSystem):
         # velocity and Jdot v.
         np.copyto(terms[:, 0:3], self._foot_reference_values)
         np.add(feet.centres, self._state[4:7], out=terms[:, 3])
-        np.copyto(terms[:, 4], feet.velocity.reshape(nl, 3))
-        np.copyto(terms[:, 5], feet.bias.reshape(nl, 3))
+        np.copyto(terms[:, 4], feet.velocity)
+        np.copyto(terms[:, 5], feet.bias)
         weights = self._foot_weights[problem.stance.tobytes()]
         np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
 

@@ -36,24 +36,32 @@ class WbcProblem:
     ``foot_target`` is the acceleration J_i vdot that foot i should have, WCS (J_i vdot +
     Jdot_i v is the foot's acceleration, so the Jdot v term is already taken out): a
     constraint for a stance foot, a task for a swinging one.
+
+    ``bias``, ``foot_target`` and ``body_target`` are consecutive parts of one array,
+    ``vectors``: WbcQp.build reads the costs' offsets from it in one piece.
     """
+
+    FIELDS = ("mass_matrix", "vectors", "foot_jacobian", "stance", "normal_force_max")
+    """The arrays that hold a problem (the others are views of ``vectors``)."""
 
     def __init__(self, nv: int, n_legs: int):
         self.mass_matrix = np.zeros((nv, nv))
-        self.bias = np.zeros(nv)
+        self.vectors = np.zeros(nv + 3 * n_legs + 6)
+        self.bias = self.vectors[:nv]
         """C(q, v) v - tau_g(q)."""
         self.foot_jacobian = np.zeros((3 * n_legs, nv))
         """Rows 3i..3i+3: leg i's contact-point translational Jacobian (WCS, w.r.t. v)."""
-        self.foot_target = np.zeros(3 * n_legs)
+        self.foot_target = self.vectors[nv : nv + 3 * n_legs]
         self.stance = np.zeros(n_legs, bool)
         self.normal_force_max = np.zeros(n_legs)
         """Bound on each stance foot's normal force [N] (it ramps up after touch-down)."""
-        self.body_target = np.zeros(6)
+        self.body_target = self.vectors[nv + 3 * n_legs :]
         """Desired floating-base accelerations: angular then linear, WCS."""
 
     def copy(self) -> WbcProblem:
-        copied = WbcProblem.__new__(WbcProblem)
-        copied.__dict__ = {name: value.copy() for name, value in self.__dict__.items()}
+        copied = WbcProblem(len(self.mass_matrix), len(self.stance))
+        for name in self.FIELDS:
+            np.copyto(getattr(copied, name), getattr(self, name))
         return copied
 
 
@@ -175,6 +183,10 @@ class WbcQp:
         # feet's rows of the stacked Jacobian, the stance legs, and each Jacobian row's
         # factor in K: sqrt(2 swing_weight) for a swinging foot's, 0 for a stance foot's.
         self._subsets = {}
+        # The factors of r (the cost's offsets, see build) on [h_j, foot_target,
+        # body_target], the tail of WbcProblem.vectors.
+        torque_factor = np.sqrt(2.0 * (weights.regularization + weights.torque_weight))
+        body_factor = -np.sqrt(2.0 * weights.body_weight)
         for bits in range(2**n_legs):
             stance = np.array([(bits >> i) & 1 for i in range(n_legs)], bool)
             rows = (3 * np.flatnonzero(stance)[:, None] + np.arange(3)).ravel()
@@ -184,16 +196,15 @@ class WbcQp:
                 rows,
                 np.flatnonzero(stance),
                 row_factor[:, None],
-                -row_factor,
+                np.r_[np.full(nj, torque_factor), -row_factor, np.full(6, body_factor)],
             )
-        self._torque_factor = np.sqrt(2.0 * (weights.regularization + weights.torque_weight))
-        self._body_factor = -np.sqrt(2.0 * weights.body_weight)
+        self._torque_factor = torque_factor
         self._rows = self._subsets[np.ones(n_legs, bool).tobytes()][1]
 
     def build(self, p: WbcProblem) -> StanceQp:
         """Fills in the QP of ``p``'s stance legs and returns it."""
         nv, nj, n_legs = self.nv, self.n_joints, self.n_legs
-        qp, rows, legs, row_factor, target_factor = self._subsets[p.stance.tobytes()]
+        qp, rows, legs, row_factor, offset_factor = self._subsets[p.stance.tobytes()]
         self.current, self._rows = qp, rows
         J, J_stance, dynamics = p.foot_jacobian, qp.stance_jacobian, qp.dynamics
         # Stance feet: J_i vdot = target_i.
@@ -215,9 +226,7 @@ class WbcQp:
         K, r = qp.K, qp.r
         np.multiply(qp.T, self._torque_factor, out=K[:nj])
         np.multiply(J, row_factor, out=K[nj : nj + 3 * n_legs, :nv])
-        np.multiply(h_joint, self._torque_factor, out=r[:nj])
-        np.multiply(p.foot_target, target_factor, out=r[nj : nj + 3 * n_legs])
-        np.multiply(p.body_target, self._body_factor, out=r[nj + 3 * n_legs :])
+        np.multiply(p.vectors[6:], offset_factor, out=r)  # [h_j, foot_target, body_target]
         np.dot(K.T, K, out=qp.H)
         np.dot(K.T, r, out=qp.g)
         qp.diagonal += qp.regularization
