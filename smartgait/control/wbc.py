@@ -184,18 +184,22 @@ class WholeBodyController(TimedLeafSystem):
             pose, joint_positions + np.arange(nj), twist, joint_velocities + np.arange(nj)
         ]
         self._state = np.zeros(nq + nv)
-        # A stance foot's point is the shank's material point at the ground contact (the
-        # sphere rolls, its centre moves): the foot centre plus [0, 0, -radius]; a
-        # swinging foot's is its centre (offset scale 0). Their Jacobian is the problem's.
-        self._feet = FloatingBaseFeet(
-            robot, [0.0, 0.0, -robot.params.foot_radius], jacobian=self._problem.foot_jacobian
-        )
         # Foot task: target_i = W_i . [p_ref, v_ref, a_ref, p, v, Jdot v]_i (rows of
         # 3-vectors, WCS): the swing PD and the reference's acceleration for a swinging
         # foot, the damping for a stance foot, both less Jdot v (see _set_foot_targets).
         if FOOT_REFERENCE_SIZE != 9:
             raise ValueError("WholeBodyController reads a foot reference as 3 x 3 per leg")
         self._foot_terms = np.zeros((nl, 6, 3))
+        # A stance foot's point is the shank's material point at the ground contact (the
+        # sphere rolls, its centre moves): the foot centre plus [0, 0, -radius]; a
+        # swinging foot's is its centre (offset scale 0). Their Jacobian is the problem's,
+        # their velocity and Jdot v go straight into the foot task's terms.
+        self._feet = FloatingBaseFeet(
+            robot,
+            [0.0, 0.0, -robot.params.foot_radius],
+            jacobian=self._problem.foot_jacobian,
+            motion=self._foot_terms[:, 4:6].reshape(nl, 6),
+        )
         self._foot_reference_values = self._inputs[body_reference + BODY_REFERENCE_SIZE :].reshape(
             nl, 3, 3
         )
@@ -330,13 +334,11 @@ class WholeBodyController(TimedLeafSystem):
     def _set_foot_targets(self, problem: WbcProblem) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
         swinging foot, the velocity damping for a stance foot (both less Jdot_i v)."""
-        terms, feet, nl = self._foot_terms, self._feet, self._nl
-        # The reference's position, velocity and acceleration; the foot's position,
-        # velocity and Jdot v.
+        terms, nl = self._foot_terms, self._nl
+        # The reference's position, velocity and acceleration; the foot's position (its
+        # velocity and Jdot v are there from FloatingBaseFeet.update).
         np.copyto(terms[:, 0:3], self._foot_reference_values)
-        np.add(feet.centres, self._state[4:7], out=terms[:, 3])
-        np.copyto(terms[:, 4], feet.velocity)
-        np.copyto(terms[:, 5], feet.bias)
+        np.add(self._feet.centres, self._state[4:7], out=terms[:, 3])
         weights = self._foot_weights[problem.stance.tobytes()]
         np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
 

@@ -146,11 +146,17 @@ class FloatingBaseFeet:
     _N_GEOMETRY = 8  # len(phi)
 
     def __init__(
-        self, robot: RobotDescription, offset: np.ndarray, jacobian: np.ndarray | None = None
+        self,
+        robot: RobotDescription,
+        offset: np.ndarray,
+        jacobian: np.ndarray | None = None,
+        motion: np.ndarray | None = None,
     ):
         """``offset``: the points' offset from the foot centres (WCS, 3). ``jacobian``: the
         (3 n_legs, 6 + joints) array to keep the Jacobian in (its constant entries are
-        written here, the others by each ``update``); a new one by default."""
+        written here, the others by each ``update``); ``motion``: an (n_legs, 6) array
+        (rows may be strided) to keep each point's velocity and bias in (``velocity`` and
+        ``bias`` are its halves). New ones by default."""
         legs = [robot.legs[leg] for leg in robot.leg_names]
         n = self.n_legs = len(legs)
         self.nv = nv = 6 + 3 * n
@@ -163,12 +169,16 @@ class FloatingBaseFeet:
             raise ValueError(f"FloatingBaseFeet: the Jacobian must be {3 * n} x {nv} floats")
         self.jacobian = jacobian
         """Rows 3i..3i+3: d(leg i's point velocity, WCS)/dv."""
-        self._motion = np.zeros((n, 6))
-        self.bias = self._motion[:, :3]
+        if motion is None:
+            motion = np.zeros((n, 6))
+        if motion.shape != (n, 6) or motion.dtype != np.float64:
+            raise ValueError(f"FloatingBaseFeet: the motion must be {n} x 6 floats")
+        self._motion = motion
+        self.velocity = motion[:, :3]
+        """Each point's velocity (WCS), ``jacobian @ v``, (n_legs, 3)."""
+        self.bias = motion[:, 3:]
         """Each point's acceleration at zero generalized acceleration, Jdot v (WCS), (n_legs,
         3)."""
-        self.velocity = self._motion[:, 3:]
-        """Each point's velocity (WCS), ``jacobian @ v``, (n_legs, 3)."""
 
         # The Jacobian's constant part: the base's linear velocity moves every point with
         # it; a leg's joints move no other leg's point.
@@ -219,7 +229,7 @@ class FloatingBaseFeet:
         self._R_BW = self._tick[0:9].reshape(3, 3)
         self._offset_map = self._tick[9:18].reshape(3, 3)
         self._base_terms = self._tick[18:72].reshape(9, 6)
-        self._base_terms[6:9, 0:3] = np.eye(3)
+        self._base_terms[6:9, 3:6] = np.eye(3)
         self._body = np.zeros((n, 7, 3))
         self._world = np.zeros((n, 7, 3))
         self._cross_entries = np.zeros((n, 9))
@@ -256,14 +266,14 @@ class FloatingBaseFeet:
             # The offset in H is Rx(q1)^T b = (b_x, c1 b_y + s1 b_z, c1 b_z - s1 b_y):
             # [cos q1, sin q1, 1] @ this.
             *(0.0, by, bz, 0.0, bz, -by, bx, 0.0, 0.0),
-            # Rows of r: [w]x^2 = w w^T - |w|^2 I (symmetric), [w]x^T. Rows of v_rel:
-            # 2 [w]x^T, I (see the points' motion below).
-            *(wx * wx - spin, wx * wy, wx * wz, 0.0, wz, -wy),
-            *(wy * wx, wy * wy - spin, wy * wz, -wz, 0.0, wx),
-            *(wz * wx, wz * wy, wz * wz - spin, wy, -wx, 0.0),
-            *(0.0, 2.0 * wz, -2.0 * wy, 1.0, 0.0, 0.0),
-            *(-2.0 * wz, 0.0, 2.0 * wx, 0.0, 1.0, 0.0),
-            *(2.0 * wy, -2.0 * wx, 0.0, 0.0, 0.0, 1.0),
+            # Rows of r: [w]x^T, [w]x^2 = w w^T - |w|^2 I (symmetric). Rows of v_rel: I,
+            # 2 [w]x^T (see the points' motion below).
+            *(0.0, wz, -wy, wx * wx - spin, wx * wy, wx * wz),
+            *(-wz, 0.0, wx, wy * wx, wy * wy - spin, wy * wz),
+            *(wy, -wx, 0.0, wz * wx, wz * wy, wz * wz - spin),
+            *(1.0, 0.0, 0.0, 0.0, 2.0 * wz, -2.0 * wy),
+            *(0.0, 1.0, 0.0, -2.0 * wz, 0.0, 2.0 * wx),
+            *(0.0, 0.0, 1.0, 2.0 * wy, -2.0 * wx, 0.0),
         )
         exponentials = self._exponentials
         np.dot(joint_positions.reshape(n, 3), self._angle_map, out=exponentials)
@@ -293,10 +303,9 @@ class FloatingBaseFeet:
         # The point's velocity is v_WB + w x r + v_rel and, with vdot = 0 (the base neither
         # accelerates nor turns faster), its acceleration w x (w x r) + 2 w x v_rel + a_rel
         # (v_rel, a_rel: its velocity and bias relative to the body, WCS): row by row,
-        # [r, v_rel, a_rel] @ the base terms = [Jdot v, J v - v_WB].
-        motion = self._motion
+        # [r, v_rel, a_rel] @ the base terms = [J v - v_WB, Jdot v].
         relative = world[:, self._POINT : self._BIAS + 1].reshape(n, 9)
-        np.dot(relative, self._base_terms, out=motion)
+        np.matmul(relative, self._base_terms, out=self._motion)
         self.velocity += velocities[3:6]
 
 
