@@ -197,11 +197,16 @@ class FloatingBaseFeet:
         zero = np.zeros(3)
         self._negative_cross = np.array([zero, z, -y, -z, zero, x, y, -x, zero]).T
 
-        # Joint angles (q1, q2, q3) per leg -> i [q2, q2 + q3, q1, 0], whose exponentials
-        # are (cos, sin) of q2, of q2 + q3 and of q1, then (1, 0): one np.exp for all.
-        self._angle_map = 1j * np.array([[0, 0, 1, 0], [1, 1, 0, 0], [0, 1, 0, 0]], float)
-        self._exponentials = np.zeros((n, 4), complex)
-        trig = self._exponentials.view(float)  # [c2, s2, c23, s23, c1, s1, 1, 0]
+        # Joint angles (q1, q2, q3) per leg -> [q2 + pi/2, q2, q2 + q3 + pi/2, q2 + q3,
+        # q1 + pi/2, q1], whose sines are (cos, sin) of q2, of q2 + q3 and of q1: one np.sin
+        # for all (sin(a + pi/2) = cos a); then a column of ones.
+        self._angle_map = np.array(
+            [[0, 0, 0, 0, 1, 1], [1, 1, 1, 1, 0, 0], [0, 0, 1, 1, 0, 0]], float
+        )
+        self._phase = np.array([0.5, 0.0, 0.5, 0.0, 0.5, 0.0]) * np.pi
+        self._angles = np.zeros((n, 6))
+        trig = np.ones((n, 7))  # [c2, s2, c23, s23, c1, s1, 1]
+        self._sines = trig[:, :6]
         self._trig = trig[:, :4]
         self._hip_trig = trig[:, 4:7]  # [cos q1, sin q1, 1]
         self._lengths = -np.array([[leg.thigh_length] * 2 + [leg.shank_length] * 2 for leg in legs])
@@ -275,9 +280,9 @@ class FloatingBaseFeet:
             *(0.0, 1.0, 0.0, -2.0 * wz, 0.0, 2.0 * wx),
             *(0.0, 0.0, 1.0, 2.0 * wy, -2.0 * wx, 0.0),
         )
-        exponentials = self._exponentials
-        np.dot(joint_positions.reshape(n, 3), self._angle_map, out=exponentials)
-        np.exp(exponentials, out=exponentials)
+        np.dot(joint_positions.reshape(n, 3), self._angle_map, out=self._angles)
+        self._angles += self._phase
+        np.sin(self._angles, out=self._sines)
 
         # phi: the knee at -L1 (cos q2, sin q2) from the thigh joint and the foot centre
         # -L2 (cos, sin)(q2 + q3) from the knee, (z, x) in H; the offset in H, scaled.
