@@ -177,8 +177,9 @@ def test_floating_base_feet_match_drake(robot):
             q = rng.uniform(robot.position_lower, robot.position_upper)
         v = rng.normal(0.0, 3.0, plant.num_velocities())
         scale = rng.choice([0.0, 1.0, 0.6], len(frames))
-        plant.SetPositionsAndVelocities(context, np.r_[quaternion, rng.normal(size=3), q, v])
-        feet.update(quaternion, q, v, scale)
+        feet.state[:] = np.r_[quaternion, rng.normal(size=3), q, v]
+        plant.SetPositionsAndVelocities(context, feet.state)
+        feet.update(scale)
         p_WB = body.EvalPoseInWorld(context).translation()
         for i, frame in enumerate(frames):
             X_WF = frame.CalcPoseInWorld(context)

@@ -183,7 +183,6 @@ class WholeBodyController(TimedLeafSystem):
         self._state_entries = np.r_[
             pose, joint_positions + np.arange(nj), twist, joint_velocities + np.arange(nj)
         ]
-        self._state = np.zeros(nq + nv)
         # Foot task: target_i = W_i . [p_ref, v_ref, a_ref, p, v, Jdot v]_i (rows of
         # 3-vectors, WCS): the swing PD and the reference's acceleration for a swinging
         # foot, the damping for a stance foot, both less Jdot v (see _set_foot_targets).
@@ -200,6 +199,8 @@ class WholeBodyController(TimedLeafSystem):
             jacobian=self._problem.foot_jacobian,
             motion=self._foot_terms[:, 4:6].reshape(nl, 6),
         )
+        self._state = self._feet.state  # the plant state, read by the feet's update
+        self._quaternion, self._base_position = self._state[0:4], self._state[4:7]  # views
         self._foot_reference_values = self._inputs[body_reference + BODY_REFERENCE_SIZE :].reshape(
             nl, 3, 3
         )
@@ -297,12 +298,13 @@ class WholeBodyController(TimedLeafSystem):
         if not math.isfinite(inputs.sum()):
             return False
         np.take(inputs, self._state_entries, out=x)
-        w, qx, qy, qz = x[0:4].tolist()
+        quaternion = self._quaternion
+        w, qx, qy, qz = quaternion.tolist()
         norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
         if norm > 0.0:
-            x[0:4] /= norm
+            quaternion /= norm
         else:
-            x[0:4] = (1.0, 0.0, 0.0, 0.0)
+            quaternion[:] = (1.0, 0.0, 0.0, 0.0)
         self._plant.SetPositionsAndVelocities(self._plant_context, x)
         return True
 
@@ -327,9 +329,9 @@ class WholeBodyController(TimedLeafSystem):
                 bounds.append(f_min + min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0) * f_range)
         problem.stance[:] = stance
         problem.normal_force_max[:] = bounds
-        # Into problem.foot_jacobian; a stance foot's point is offset to the contact.
-        x, nq = self._state, self._nq
-        self._feet.update(x[0:4], x[7:nq], x[nq:], problem.stance)
+        # At the plant state; into problem.foot_jacobian and the foot task's terms; a
+        # stance foot's point is offset to the contact.
+        self._feet.update(problem.stance)
 
     def _set_foot_targets(self, problem: WbcProblem) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
@@ -338,7 +340,7 @@ class WholeBodyController(TimedLeafSystem):
         # The reference's position, velocity and acceleration; the foot's position (its
         # velocity and Jdot v are there from FloatingBaseFeet.update).
         np.copyto(terms[:, 0:3], self._foot_reference_values)
-        np.add(self._feet.centres, self._state[4:7], out=terms[:, 3])
+        np.add(self._feet.centres, self._base_position, out=terms[:, 3])
         weights = self._foot_weights[problem.stance.tobytes()]
         np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
 
@@ -346,6 +348,6 @@ class WholeBodyController(TimedLeafSystem):
         """PD on pose and twist in the floating base's coordinates (angular then linear
         velocity, WCS): the gains on the inputs, then the orientation error's term."""
         target = np.dot(self._body_gains, self._inputs, out=problem.body_target)
-        error = orientation_error(self._reference_rpy.tolist(), self._state[0:4].tolist())
+        error = orientation_error(self._reference_rpy.tolist(), self._quaternion.tolist())
         kp = self._orientation_kp
         target[0:3] += (kp * error[0], kp * error[1], kp * error[2])

@@ -57,6 +57,8 @@ class WbcProblem:
         """Bound on each stance foot's normal force [N] (it ramps up after touch-down)."""
         self.body_target = self.vectors[nv + 3 * n_legs :]
         """Desired floating-base accelerations: angular then linear, WCS."""
+        self.joint_bias = self.bias[6:]  # views for WbcQp.build: h_j,
+        self.offsets = self.vectors[6:]  # and [h_j, foot_target, body_target]
 
     def copy(self) -> WbcProblem:
         copied = WbcProblem(len(self.mass_matrix), len(self.stance))
@@ -138,8 +140,13 @@ class StanceQp:
         self.stance_rows = slice(0, 3 * k)
         self.dynamics_rows = slice(3 * k, 3 * k + nv)
         self.torque_rows = slice(3 * k + 6, 3 * k + nv)
-        self.stance_jacobian = self.A[self.stance_rows, :nv]  # views
+        self.stance_jacobian = self.A[self.stance_rows, :nv]  # views, for build
+        self.stance_lower = self.lower[self.stance_rows]
+        self.stance_upper = self.upper[self.stance_rows]
         self.dynamics = self.A[self.dynamics_rows]
+        self.dynamics_force_columns = self.dynamics[:, nv:]
+        self.dynamics_lower_bounds = self.lower[self.dynamics_rows]
+        self.dynamics_upper_bounds = self.upper[self.dynamics_rows]
         # tau = T x + h_j: the joint rows of the dynamics, solved for the torques; T is
         # the torque rows of A (a view).
         self.T = self.A[self.torque_rows]
@@ -156,6 +163,11 @@ class StanceQp:
         self.K = np.zeros((nj + 3 * n_legs + 6, n))
         self.r = np.zeros(nj + 3 * n_legs + 6)
         self.K[nj + 3 * n_legs :, :6] = np.sqrt(2.0 * weights.body_weight) * np.eye(6)
+        self.K_T, self.K_torque, self.K_swing = (
+            self.K.T,
+            self.K[:nj],
+            self.K[nj : nj + 3 * n_legs, :nv],
+        )
         self.regularization = 2.0 * weights.regularization
         self.normal_force_max = self.x_upper[nv + 2 :: 3]  # a view
         self.x_lower[nv + 2 :: 3] = weights.min_normal_force
@@ -203,32 +215,29 @@ class WbcQp:
 
     def build(self, p: WbcProblem) -> StanceQp:
         """Fills in the QP of ``p``'s stance legs and returns it."""
-        nv, nj, n_legs = self.nv, self.n_joints, self.n_legs
         qp, rows, legs, row_factor, offset_factor = self._subsets[p.stance.tobytes()]
         self.current, self._rows = qp, rows
-        J, J_stance, dynamics = p.foot_jacobian, qp.stance_jacobian, qp.dynamics
+        J, J_stance = p.foot_jacobian, qp.stance_jacobian
         # Stance feet: J_i vdot = target_i.
         np.take(J, rows, axis=0, out=J_stance)
-        np.take(p.foot_target, rows, out=qp.lower[qp.stance_rows])
-        qp.upper[qp.stance_rows] = qp.lower[qp.stance_rows]
+        np.take(p.foot_target, rows, out=qp.stance_lower)
+        np.copyto(qp.stance_upper, qp.stance_lower)
         # The dynamics [M, -J_stance^T] x = B tau - h: = -h_b for the base, and the
         # torques tau = T x + h_j within the effort limits.
-        dynamics[:, :nv] = p.mass_matrix
-        np.negative(J_stance.T, out=dynamics[:, nv:])
-        np.subtract(qp.dynamics_lower, p.bias, out=qp.lower[qp.dynamics_rows])
-        np.subtract(qp.dynamics_upper, p.bias, out=qp.upper[qp.dynamics_rows])
-        h_joint = qp.h_joint
-        h_joint[:] = p.bias[6:]
+        qp.dynamics[:, : self.nv] = p.mass_matrix
+        np.negative(J_stance.T, out=qp.dynamics_force_columns)
+        np.subtract(qp.dynamics_lower, p.bias, out=qp.dynamics_lower_bounds)
+        np.subtract(qp.dynamics_upper, p.bias, out=qp.dynamics_upper_bounds)
+        np.copyto(qp.h_joint, p.joint_bias)
         np.take(p.normal_force_max, legs, out=qp.normal_force_max)
         # Costs (x 2 for the 1/2 x'Hx form) as K and r: (regularization + torque_weight)
         # |T x + h_j|^2, swing_weight |J_i vdot - target_i|^2 over the swinging legs and
         # body_weight |vdot_base - body_target|^2; then the regularization on H's diagonal.
-        K, r = qp.K, qp.r
-        np.multiply(qp.T, self._torque_factor, out=K[:nj])
-        np.multiply(J, row_factor, out=K[nj : nj + 3 * n_legs, :nv])
-        np.multiply(p.vectors[6:], offset_factor, out=r)  # [h_j, foot_target, body_target]
-        np.dot(K.T, K, out=qp.H)
-        np.dot(K.T, r, out=qp.g)
+        np.multiply(qp.T, self._torque_factor, out=qp.K_torque)
+        np.multiply(J, row_factor, out=qp.K_swing)
+        np.multiply(p.offsets, offset_factor, out=qp.r)  # [h_j, foot_target, body_target]
+        np.dot(qp.K_T, qp.K, out=qp.H)
+        np.dot(qp.K_T, qp.r, out=qp.g)
         qp.diagonal += qp.regularization
         return qp
 

@@ -104,9 +104,12 @@ class FloatingBaseFeet:
     tick, in place of three Drake calls per leg (tests check every quantity against
     Drake's).
 
-    The generalized velocities are the control plant's, ``v = [w_WB, v_WB, qdot]``: the
-    body's angular velocity and its frame origin's velocity (both WCS: Drake's quaternion
-    floating joint), then the joint rates in the description's order. Leg i's point is its
+    The state is the control plant's, written into ``state`` before each ``update``:
+    x = [quaternion wxyz (unit, body to world), position, joint angles; v] with the
+    generalized velocities ``v = [w_WB, v_WB, qdot]``, the body's angular velocity and its
+    frame origin's velocity (both WCS: Drake's quaternion floating joint), then the joint
+    rates in the description's order (the position is not read: the results are relative
+    to the body frame's origin). Leg i's point is its
     foot centre plus ``offset_scale[i] * offset`` (``offset`` in the WCS, given at
     construction; the scales to each ``update``), as a point fixed in the shank at this
     instant: what Drake's CalcJacobianTranslationalVelocity and
@@ -162,6 +165,13 @@ class FloatingBaseFeet:
         self.nv = nv = 6 + 3 * n
         g = self._N_GEOMETRY
         self._offset = tuple(float(value) for value in offset)
+        self.state = np.zeros(7 + 3 * n + nv)
+        """The state to compute at, written by the caller (see above)."""
+        self._quaternion = self.state[0:4]  # views of it
+        self._joint_positions = self.state[7 : 7 + 3 * n].reshape(n, 3)
+        self._angular_velocity = self.state[7 + 3 * n : 10 + 3 * n]
+        self._linear_velocity = self.state[10 + 3 * n : 13 + 3 * n]
+        self._joint_rates = self.state[13 + 3 * n :].reshape(n, 3, 1)
 
         if jacobian is None:
             jacobian = np.zeros((3 * n, nv))
@@ -241,20 +251,12 @@ class FloatingBaseFeet:
         self.centres = self._world[:, self._CENTRE]
         """Each foot centre relative to the body frame's origin (WCS), (n_legs, 3)."""
 
-    def update(
-        self,
-        quaternion_wxyz: np.ndarray,
-        joint_positions: np.ndarray,
-        velocities: np.ndarray,
-        offset_scale: np.ndarray,
-    ) -> None:
-        """Computes every result at the body orientation ``quaternion_wxyz`` (unit, body to
-        world), the joint angles, the generalized velocities ``velocities`` (nv) and the
-        points ``offset_scale`` (n_legs numbers, or booleans) x the offset from the foot
-        centres."""
+    def update(self, offset_scale: np.ndarray) -> None:
+        """Computes every result at ``state``, for the points ``offset_scale`` (n_legs
+        numbers, or booleans) x the offset from the foot centres."""
         n, geometry, R_BW = self.n_legs, self._geometry, self._R_BW
-        w, x, y, z = quaternion_wxyz.tolist()
-        wx, wy, wz = velocities[0:3].tolist()
+        w, x, y, z = self._quaternion.tolist()
+        wx, wy, wz = self._angular_velocity.tolist()
         # R_WB of the unit quaternion, transposed (row i: the body's axis i in the WCS).
         r00, r01, r02 = 1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y + w * z), 2.0 * (x * z - w * y)
         r10, r11, r12 = 2.0 * (x * y - w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z + w * x)
@@ -280,7 +282,7 @@ class FloatingBaseFeet:
             *(0.0, 1.0, 0.0, -2.0 * wz, 0.0, 2.0 * wx),
             *(0.0, 0.0, 1.0, 2.0 * wy, -2.0 * wx, 0.0),
         )
-        np.dot(joint_positions.reshape(n, 3), self._angle_map, out=self._angles)
+        np.dot(self._joint_positions, self._angle_map, out=self._angles)
         self._angles += self._phase
         np.sin(self._angles, out=self._sines)
 
@@ -290,7 +292,7 @@ class FloatingBaseFeet:
         np.multiply(self._hip_trig, offset_scale[:, None], out=self._scaled_trig)
         np.matmul(self._scaled_trig, self._offset_map, out=geometry[:, 4:7])
         # The features, and with them every vector of every leg in the BCS (hip added).
-        qd = velocities[6:].reshape(n, 3, 1)
+        qd = self._joint_rates
         np.multiply(self._hip_trig_column, self._geometry_row, out=self._turned)
         np.multiply(qd, self._turned_row, out=self._linear)
         np.multiply(qd, self._linear_row, out=self._quadratic)
@@ -311,7 +313,7 @@ class FloatingBaseFeet:
         # [r, v_rel, a_rel] @ the base terms = [J v - v_WB, Jdot v].
         relative = world[:, self._POINT : self._BIAS + 1].reshape(n, 9)
         np.matmul(relative, self._base_terms, out=self._motion)
-        self.velocity += velocities[3:6]
+        self.velocity += self._linear_velocity
 
 
 def _hip_frame_vectors(knee_xz, shank_xz, offset, lateral_offset, rates):
