@@ -359,7 +359,10 @@ def _hip_frame_coefficients() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     rates = [Variable(name) for name in ("qd1", "qd2", "qd3")]
     g, r = len(phi), len(rates)
     knee_xz, shank_xz = (phi[1], phi[0]), (phi[3], phi[2])
-    vectors = _hip_frame_vectors(knee_xz, shank_xz, np.array(phi[4:7]), phi[7], rates)
+    # Arrays of expressions: NumPy's floating-point checks after their arithmetic mean
+    # nothing (under pytest they reported an 'invalid value', a flag raised before).
+    with np.errstate(invalid="ignore"):
+        vectors = _hip_frame_vectors(knee_xz, shank_xz, np.array(phi[4:7]), phi[7], rates)
     entries = [entry for vector in vectors for entry in vector]
     constant = np.zeros((g, len(entries)))
     linear = np.zeros((r, g, len(entries)))
