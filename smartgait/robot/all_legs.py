@@ -109,10 +109,11 @@ class FloatingBaseFeet:
     generalized velocities ``v = [w_WB, v_WB, qdot]``, the body's angular velocity and its
     frame origin's velocity (both WCS: Drake's quaternion floating joint), then the joint
     rates in the description's order (the position is not read: the results are relative
-    to the body frame's origin). Leg i's point is its
-    foot centre plus ``offset_scale[i] * offset`` (``offset`` in the WCS, given at
-    construction; the scales to each ``update``), as a point fixed in the shank at this
-    instant: what Drake's CalcJacobianTranslationalVelocity and
+    to the body frame's origin).
+
+    Leg i's point is its foot centre plus ``offset_scale[i] * offset`` (``offset`` in the
+    WCS, given at construction; the scales to each ``update``), as a point fixed in the
+    shank at this instant: what Drake's CalcJacobianTranslationalVelocity and
     CalcBiasTranslationalAcceleration compute for a point fixed in the foot frame (a
     rolling foot's contact point: ``offset`` down by the foot radius; scale 0: the centre).
 
@@ -134,7 +135,7 @@ class FloatingBaseFeet:
 
     so one product with a constant coefficient matrix (read off the formulas once,
     symbolically) gives them all, for all legs, and one more turns them into the WCS.
-    About twenty NumPy calls on small arrays instead of 18 Drake calls and the NumPy
+    Some fifteen NumPy calls on small arrays instead of 18 Drake calls and the NumPy
     around them: the cost is in the number of calls from Python, not in the arithmetic.
 
     Results are arrays kept here and overwritten by each ``update`` (one instance must
