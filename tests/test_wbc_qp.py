@@ -180,6 +180,22 @@ def test_a_non_finite_input_is_a_failed_solve_and_the_torques_hold(robot, port):
     assert np.abs(torques).max() > 0.1  # the torques that hold are the good solve's
 
 
+def test_the_body_quaternion_is_normalized(robot):
+    """The estimate's quaternion at another length is the same orientation: the same
+    torques."""
+    wbc, context = standing_wbc(robot, TRIPOD, body_velocity=(0.3, 0.0, 0.0))
+    port = wbc.GetInputPort("body_state")
+    body = port.Eval(context).copy()
+    body[3:7] = RollPitchYaw(0.05, -0.03, 0.4).ToQuaternion().wxyz()  # turned a little
+    torques = []
+    for length in (1.0, 1.7):
+        port.FixValue(context, np.r_[body[0:3], length * body[3:7], body[7:]])
+        update = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+        assert WbcStatus(update.get_vector(1).get_value()).solved == 1.0
+        torques.append(update.get_vector(0).get_value().copy())
+    np.testing.assert_allclose(torques[1], torques[0], atol=1e-9)
+
+
 def test_an_infeasible_qp_is_a_failed_solve_and_the_next_one_solves(robot):
     wbc, problem, _ = logged_problem(robot)
     qp = wbc.qp.build(problem)

@@ -301,10 +301,10 @@ class WholeBodyController(TimedLeafSystem):
         quaternion = self._quaternion
         w, qx, qy, qz = quaternion.tolist()
         norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
-        if norm > 0.0:
-            quaternion /= norm
-        else:
+        if norm == 0.0:
             quaternion[:] = (1.0, 0.0, 0.0, 0.0)
+        elif norm != 1.0:  # the estimator's is a unit quaternion as a rule
+            quaternion /= norm
         self._plant.SetPositionsAndVelocities(self._plant_context, x)
         return True
 

@@ -150,7 +150,6 @@ class StanceQp:
         # tau = T x + h_j: the joint rows of the dynamics, solved for the torques; T is
         # the torque rows of A (a view).
         self.T = self.A[self.torque_rows]
-        self.h_joint = np.zeros(nj)
         # The dynamics rows' bounds are these less h: -h_b (= for the base), then the
         # effort limits less h_j.
         self.dynamics_lower = np.r_[np.zeros(6), -weights.effort_limits]
@@ -212,6 +211,7 @@ class WbcQp:
             )
         self._torque_factor = torque_factor
         self._rows = self._subsets[np.ones(n_legs, bool).tobytes()][1]
+        self._joint_bias = np.zeros(nj)
 
     def build(self, p: WbcProblem) -> StanceQp:
         """Fills in the QP of ``p``'s stance legs and returns it."""
@@ -228,7 +228,7 @@ class WbcQp:
         np.negative(J_stance.T, out=qp.dynamics_force_columns)
         np.subtract(qp.dynamics_lower, p.bias, out=qp.dynamics_lower_bounds)
         np.subtract(qp.dynamics_upper, p.bias, out=qp.dynamics_upper_bounds)
-        np.copyto(qp.h_joint, p.joint_bias)
+        self._joint_bias = p.joint_bias  # h_j, for torques
         np.take(p.normal_force_max, legs, out=qp.normal_force_max)
         # Costs (x 2 for the 1/2 x'Hx form) as K and r: (regularization + torque_weight)
         # |T x + h_j|^2, swing_weight |J_i vdot - target_i|^2 over the swinging legs and
@@ -242,9 +242,9 @@ class WbcQp:
         return qp
 
     def torques(self, x: np.ndarray) -> np.ndarray:
-        """The joint torques of solution x of the last build."""
-        qp = self.current
-        return qp.T @ x + qp.h_joint
+        """The joint torques of solution x of the last build, T x + h_j (h_j from the
+        problem it was built from)."""
+        return self.current.T @ x + self._joint_bias
 
     def forces(self, x: np.ndarray) -> np.ndarray:
         """The contact forces of solution x of the last build, 3 per leg (0 in swing)."""
