@@ -7,6 +7,7 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable
 
 from smartgait.control.qp_workspace import DaqpWorkspace, QpWorkspace
 from smartgait.control.wbc import WholeBodyController
@@ -18,8 +19,8 @@ from smartgait.scenario import ControllerConfig
 CONVERGED = {"eps_abs": 1e-10, "eps_rel": 1e-10, "max_iter": 200000}
 
 
-def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_offset=0.0):
-    """The WbcProblem the WBC builds for a robot at its standing pose, moving at
+def standing_wbc(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_offset=0.0):
+    """A WBC and its context with the inputs of a robot at its standing pose, moving at
     ``body_velocity``, with ``swinging`` legs lifting at 0.2 m/s, and a body reference
     ``reference_offset`` [m] ahead of it."""
     wbc = WholeBodyController(robot, ControllerConfig(), friction=0.8)
@@ -35,13 +36,22 @@ def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_
     wbc.GetInputPort("joint_position").FixValue(context, q)
     wbc.GetInputPort("joint_velocity").FixValue(context, np.zeros(robot.num_joints))
     feet = np.zeros((len(robot.leg_names), 9))
-    wbc._set_plant_state(body.to_vector(), q, np.zeros(robot.num_joints))
-    for i, foot in enumerate(wbc._feet):
+    wbc._take_inputs(body.to_vector(), q, np.zeros(robot.num_joints), reference, feet.ravel())
+    instance = wbc._plant.GetModelInstanceByName(robot.name)
+    for i, leg in enumerate(robot.leg_names):
+        foot = wbc._plant.GetFrameByName(f"{leg}_foot", instance)
         feet[i, 0:3] = foot.CalcPoseInWorld(wbc._plant_context).translation() + [0, 0, 0.01]
         feet[i, 3:6] = [0.0, 0.0, 0.2]
     wbc.GetInputPort("foot_reference").FixValue(context, feet.ravel())
     legs = {leg: LegRhythm(swinging=leg in swinging) for leg in robot.leg_names}
     wbc.GetInputPort("rhythm").FixValue(context, AbstractValue.Make(GaitRhythm(legs=legs)))
+    return wbc, context
+
+
+def logged_problem(robot, swinging=(), body_velocity=(0.0, 0.0, 0.0), reference_offset=0.0):
+    """The WbcProblem the WBC builds for the inputs of ``standing_wbc``, with the WBC and
+    its update."""
+    wbc, context = standing_wbc(robot, swinging, body_velocity, reference_offset)
     wbc.problem_log = []
     update = wbc.EvalUniquePeriodicDiscreteUpdate(context)
     assert len(wbc.problem_log) == 1
@@ -124,11 +134,66 @@ def test_torques_satisfy_the_dynamics(robot):
     np.testing.assert_allclose(residual, np.r_[np.zeros(6), tau], atol=1e-8)
 
 
+def test_the_problem_has_drakes_dynamics_and_foot_jacobians(robot):
+    """The WBC's problem at its plant's state: the mass matrix and C v - tau_g (tau_g from
+    the mass matrix) are Drake's, and so is the foot Jacobian (closed form,
+    smartgait.robot.all_legs.FloatingBaseFeet): a stance foot's rows those of the shank's
+    point at the ground contact, a swinging foot's those of its centre."""
+    wbc, problem, _ = logged_problem(robot, TRIPOD, body_velocity=(0.3, 0.1, 0.0))
+    plant, context = wbc._plant, wbc._plant_context
+    np.testing.assert_allclose(problem.mass_matrix, plant.CalcMassMatrix(context), atol=1e-12)
+    bias = plant.CalcBiasTerm(context) - plant.CalcGravityGeneralizedForces(context)
+    np.testing.assert_allclose(problem.bias, bias, atol=1e-10)
+    instance = plant.GetModelInstanceByName(robot.name)
+    for i, leg in enumerate(robot.leg_names):
+        foot = plant.GetFrameByName(f"{leg}_foot", instance)
+        R_WF = foot.CalcPoseInWorld(context).rotation()
+        down = [0.0, 0.0, 0.0 if leg in TRIPOD else -robot.params.foot_radius]
+        expected = plant.CalcJacobianTranslationalVelocity(
+            context, JacobianWrtVariable.kV, foot, R_WF.inverse() @ down, *[plant.world_frame()] * 2
+        )
+        np.testing.assert_allclose(problem.foot_jacobian[3 * i : 3 * i + 3], expected, atol=1e-12)
+
+
 def test_the_wbc_outputs_the_qps_torques(robot):
     wbc, problem, update = logged_problem(robot, TRIPOD)
     (tau, _), _ = solve_both(problem, wbc.qp.weights, wbc.qp.nv, wbc.qp.n_legs)
     np.testing.assert_allclose(update.get_vector(0).get_value(), tau, atol=1e-9)
     assert WbcStatus(update.get_vector(1).get_value()).solved == 1.0
+
+
+@pytest.mark.parametrize(
+    "port", ["body_state", "joint_position", "joint_velocity", "body_reference", "foot_reference"]
+)
+def test_a_non_finite_input_is_a_failed_solve_and_the_torques_hold(robot, port):
+    wbc, context = standing_wbc(robot, TRIPOD, body_velocity=(0.3, 0.0, 0.0))
+    good = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    context.SetDiscreteState(good)
+    value = wbc.GetInputPort(port).Eval(context).copy()
+    value[-1] = np.inf if port.startswith("joint") else np.nan
+    wbc.GetInputPort(port).FixValue(context, value)
+    bad = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+    status = WbcStatus(bad.get_vector(1).get_value())
+    assert (status.solved, status.failed_solves, status.consecutive_failures) == (0.0, 1.0, 1.0)
+    torques = good.get_vector(0).get_value()
+    np.testing.assert_array_equal(bad.get_vector(0).get_value(), torques)
+    assert np.abs(torques).max() > 0.1  # the torques that hold are the good solve's
+
+
+def test_the_body_quaternion_is_normalized(robot):
+    """The estimate's quaternion at another length is the same orientation: the same
+    torques."""
+    wbc, context = standing_wbc(robot, TRIPOD, body_velocity=(0.3, 0.0, 0.0))
+    port = wbc.GetInputPort("body_state")
+    body = port.Eval(context).copy()
+    body[3:7] = RollPitchYaw(0.05, -0.03, 0.4).ToQuaternion().wxyz()  # turned a little
+    torques = []
+    for length in (1.0, 1.7):
+        port.FixValue(context, np.r_[body[0:3], length * body[3:7], body[7:]])
+        update = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+        assert WbcStatus(update.get_vector(1).get_value()).solved == 1.0
+        torques.append(update.get_vector(0).get_value().copy())
+    np.testing.assert_allclose(torques[1], torques[0], atol=1e-9)
 
 
 def test_an_infeasible_qp_is_a_failed_solve_and_the_next_one_solves(robot):

@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.multibody.tree import JacobianWrtVariable
 
 from smartgait.control.body_planner import BODY_REFERENCE_SIZE
 from smartgait.control.qp_workspace import DaqpWorkspace
@@ -17,6 +16,7 @@ from smartgait.control.wbc_qp import WbcProblem, WbcQp, WbcWeights
 from smartgait.gait.swing_planner import FOOT_REFERENCE_SIZE
 from smartgait.geometry import orientation_error
 from smartgait.messages import BODY_STATE_SIZE, GaitRhythm, WbcStatus
+from smartgait.robot.all_legs import FloatingBaseFeet
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import ControllerConfig
 from smartgait.timing import TimedLeafSystem
@@ -29,6 +29,13 @@ TOUCH_DOWN_RAMP = 0.03
 """A foot's force bound ramps up over this long after touch-down [s]."""
 CONTACT_DAMPING = 20.0
 """Stance feet: commanded foot acceleration = -this x foot velocity [1/s]."""
+
+# The status vector's entries, by position: looked up by name once, written directly (the
+# namedview's attribute access cost more than the rest of the status handling).
+_SOLVED, _FAILED_SOLVES, _CONSECUTIVE_FAILURES, _SOLVE_TIME = (
+    WbcStatus.get_fields().index(name)
+    for name in ("solved", "failed_solves", "consecutive_failures", "solve_time_s")
+)
 
 
 class WholeBodyController(TimedLeafSystem):
@@ -97,34 +104,46 @@ class WholeBodyController(TimedLeafSystem):
         self._plant = plant
         instance = plant.GetModelInstanceByName(robot.name)
         body = plant.GetBodyByName("body", instance)
-        self._feet = [plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names]
-        self._world = plant.world_frame()
         joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
         self._nv = nv = plant.num_velocities()
         self._nq = nq = plant.num_positions()
         self._nl = nl = len(robot.leg_names)
         self._nj = nj = robot.num_joints
-        # The QP (wbc_qp) and the state copied below assume the plant's layout: the
-        # floating base first (quaternion wxyz, position; angular, linear velocity), then
-        # one position and velocity per joint in the robot's joint order, each joint
-        # driven by one unit-gain actuator (tau enters the dynamics as B = [0; I]).
+        # The QP (wbc_qp), the state copied below and the feet's closed-form kinematics
+        # (FloatingBaseFeet) assume the plant's layout: the floating base first
+        # (quaternion wxyz, position; angular, linear velocity, WCS), then one position
+        # and velocity per joint in the robot's joint order, each joint driven by one
+        # unit-gain actuator (tau enters the dynamics as B = [0; I]).
         B = plant.MakeActuationMatrix() @ plant.MakeActuatorSelectorMatrix(
             [j.index() for j in joints]
         )
+        # Gravity pulls on every body as an upward acceleration g of the whole robot would
+        # push on it, so with the base's linear velocity in the WCS (v[3:6]) its
+        # generalized force is M[:, 3:6] g: one Drake call fewer each tick. Checked here at
+        # a turned standing pose, with the layout.
+        self._gravity = plant.gravity_field().gravity_vector().copy()
+        context = plant.CreateDefaultContext()
+        turned = np.array([0.9, 0.2, -0.3, 0.25]) / np.linalg.norm([0.9, 0.2, -0.3, 0.25])
+        plant.SetPositions(context, np.r_[turned, 0.1, -0.2, 0.3, robot.standing_joint_positions()])
+        tau_g = plant.CalcGravityGeneralizedForces(context)
         layout_ok = (
             body.floating_positions_start() == 0
             and body.floating_velocities_start_in_v() == 0
             and [j.position_start() for j in joints] == list(range(7, nq))
             and [j.velocity_start() for j in joints] == list(range(6, nv))
             and np.array_equal(B, np.vstack([np.zeros((6, nj)), np.eye(nj)]))
+            and np.allclose(
+                plant.CalcMassMatrix(context)[:, 3:6] @ self._gravity, tau_g, rtol=0, atol=1e-9
+            )
         )
         if not layout_ok:
             raise ValueError(
                 f"WholeBodyController: the control plant of {robot.name} does not have the "
-                "floating base's coordinates first, then one per joint in the robot's joint "
-                "order, each joint driven by its own unit-gain actuator"
+                "floating base's coordinates first (its linear velocity in the world frame), "
+                "then one per joint in the robot's joint order, each joint driven by its own "
+                "unit-gain actuator"
             )
-        g = float(np.linalg.norm(plant.gravity_field().gravity_vector()))
+        g = float(np.linalg.norm(self._gravity))
         self._max_force = MAX_FORCE_PER_WEIGHT * robot.total_mass * g
         weights = WbcWeights(
             mu=FRICTION_MARGIN * friction,
@@ -136,6 +155,7 @@ class WholeBodyController(TimedLeafSystem):
             torque_weight=config.torque_weight,
         )
         self._problem = WbcProblem(nv, nl)
+        self._linear_velocity_columns = self._problem.mass_matrix[:, 3:6]  # a view
         self.qp = WbcQp(nv, nl, weights)
         # One solver workspace per number of stance legs (the QP's size), each starting
         # from its last solve's active set (diagrams/wbc_solver_benchmark.py: a third
@@ -148,25 +168,66 @@ class WholeBodyController(TimedLeafSystem):
 
         # Scratch space, written in place each tick (see the class docstring).
         self._plant_context = plant.CreateDefaultContext()
-        self._state = np.zeros(nq + nv)
-        self._jdv = np.zeros(3 * nl)
-        self._jdv_column = self._jdv.reshape(-1, 1)  # a view, for the (3, 1) biases
-        self._foot_position = np.zeros(3 * nl)
-        self._foot_velocity = np.zeros(3 * nl)
-        self._swing = np.zeros((nl, 3))
-        self._swing_damping = np.zeros((nl, 3))
-        self._swing_point = np.zeros(3)
-        self._foot_radius = robot.params.foot_radius
-        # Body task, as 6-vectors in the floating base's velocity order (angular, linear):
-        # gains, and where the reference and the body state keep each entry.
-        self._body_kp = np.r_[np.full(3, config.orientation_kp), config.body_kp]
-        self._body_kd = np.r_[np.full(3, config.orientation_kd), config.body_kd]
-        self._twist_reference = np.r_[9:12, 6:9]
-        self._twist_state = np.r_[10:13, 7:10]
-        self._pose_error = np.zeros(6)
-        self._twist_error = np.zeros(6)
+        # The vector inputs in one vector, one after the other: the body state (position,
+        # quaternion wxyz, linear velocity, angular velocity), the joint positions and
+        # velocities, the body reference (position, roll-pitch-yaw, linear velocity,
+        # angular velocity) and the foot reference (see _take_inputs). The plant state
+        # x = [quaternion wxyz, position, joints; angular velocity, linear velocity,
+        # joints] is taken from it at these entries.
+        self._inputs = np.zeros(
+            BODY_STATE_SIZE + 2 * nj + BODY_REFERENCE_SIZE + FOOT_REFERENCE_SIZE * nl
+        )
+        joint_positions, joint_velocities = BODY_STATE_SIZE, BODY_STATE_SIZE + nj
+        body_reference = BODY_STATE_SIZE + 2 * nj  # where the body reference starts
+        pose, twist = [3, 4, 5, 6, 0, 1, 2], [10, 11, 12, 7, 8, 9]  # of the body state
+        self._state_entries = np.r_[
+            pose, joint_positions + np.arange(nj), twist, joint_velocities + np.arange(nj)
+        ]
+        # Foot task: target_i = W_i . [p_ref, v_ref, a_ref, p, v, Jdot v]_i (rows of
+        # 3-vectors, WCS): the swing PD and the reference's acceleration for a swinging
+        # foot, the damping for a stance foot, both less Jdot v (see _set_foot_targets).
         if FOOT_REFERENCE_SIZE != 9:
             raise ValueError("WholeBodyController reads a foot reference as 3 x 3 per leg")
+        self._foot_terms = np.zeros((nl, 6, 3))
+        # A stance foot's point is the shank's material point at the ground contact (the
+        # sphere rolls, its centre moves): the foot centre plus [0, 0, -radius]; a
+        # swinging foot's is its centre (offset scale 0). Their Jacobian is the problem's,
+        # their velocity and Jdot v go straight into the foot task's terms.
+        self._feet = FloatingBaseFeet(
+            robot,
+            [0.0, 0.0, -robot.params.foot_radius],
+            jacobian=self._problem.foot_jacobian,
+            motion=self._foot_terms[:, 4:6].reshape(nl, 6),
+        )
+        self._state = self._feet.state  # the plant state, read by the feet's update
+        self._quaternion, self._base_position = self._state[0:4], self._state[4:7]  # views
+        self._foot_reference_values = self._inputs[body_reference + BODY_REFERENCE_SIZE :].reshape(
+            nl, 3, 3
+        )
+        kp, kd = config.swing_kp, config.swing_kd
+        swinging = np.array([kp, kd, 1.0, -kp, -kd, -1.0])
+        in_stance = np.array([0.0, 0.0, 0.0, 0.0, -CONTACT_DAMPING, -1.0])
+        # Every set of stance legs' W, (legs, 1, 6), by the stance mask's bytes.
+        self._foot_weights = {}
+        for bits in range(2**nl):
+            stance = np.array([(bits >> i) & 1 for i in range(nl)], bool)
+            weights = np.where(stance[:, None], in_stance, swinging)[:, None, :]
+            self._foot_weights[stance.tobytes()] = weights
+        # Body task: a PD on the pose and twist errors, in the floating base's velocity
+        # order (angular, linear; WCS). Linear in the inputs but for the orientation
+        # error: body_target = this @ inputs + orientation_kp * orientation error.
+        self._body_gains = np.zeros((6, len(self._inputs)))
+        for axis in range(3):
+            errors = (  # (target row, the reference's entry, the estimate's entry, gain)
+                (axis, body_reference + 9 + axis, 10 + axis, config.orientation_kd),  # w
+                (3 + axis, body_reference + axis, axis, config.body_kp[axis]),  # p
+                (3 + axis, body_reference + 6 + axis, 7 + axis, config.body_kd[axis]),  # v
+            )
+            for row, reference, estimate, gain in errors:
+                self._body_gains[row, reference] += gain
+                self._body_gains[row, estimate] -= gain
+        self._orientation_kp = config.orientation_kp
+        self._reference_rpy = self._inputs[body_reference + 3 : body_reference + 6]
 
         self._body_state = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._body_reference = self.DeclareVectorInputPort("body_reference", BODY_REFERENCE_SIZE)
@@ -186,10 +247,10 @@ class WholeBodyController(TimedLeafSystem):
     # -- the control law -----------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         start = time.perf_counter()
-        status = WbcStatus(context.get_discrete_state(self._status).get_value().copy())
+        status = context.get_discrete_state(self._status).get_value().copy()
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
-            status.solve_time_s = 0.0
-            discrete_state.set_value(self._status, status[:])
+            status[_SOLVE_TIME] = 0.0
+            discrete_state.set_value(self._status, status)
             return
         try:
             torques = self._solve(context)
@@ -199,117 +260,94 @@ class WholeBodyController(TimedLeafSystem):
             torques = None
         if torques is not None:
             discrete_state.set_value(self._torque, torques)
-            status.solved, status.consecutive_failures = 1.0, 0.0
+            status[_SOLVED], status[_CONSECUTIVE_FAILURES] = 1.0, 0.0
         else:  # the torque output holds the last good torques
-            status.solved = 0.0
-            status.failed_solves += 1.0
-            status.consecutive_failures += 1.0
-        status.solve_time_s = time.perf_counter() - start
-        discrete_state.set_value(self._status, status[:])
+            status[_SOLVED] = 0.0
+            status[_FAILED_SOLVES] += 1.0
+            status[_CONSECUTIVE_FAILURES] += 1.0
+        status[_SOLVE_TIME] = time.perf_counter() - start
+        discrete_state.set_value(self._status, status)
 
     def _solve(self, context) -> np.ndarray | None:
         """This tick's torques, or None if an input is not finite or the QP failed."""
-        body = self._body_state.Eval(context)
-        reference = self._body_reference.Eval(context)
-        foot_reference = self._foot_reference.Eval(context)
-        # A finite sum means all entries finite (a NaN or an infinity stays in the sum;
-        # finite entries large enough to overflow it are no state to control from either).
-        if not math.isfinite(reference.sum() + foot_reference.sum()):
-            return None
-        if not self._set_plant_state(body, self._q.Eval(context), self._v.Eval(context)):
+        if not self._take_inputs(
+            self._body_state.Eval(context),
+            self._q.Eval(context),
+            self._v.Eval(context),
+            self._body_reference.Eval(context),
+            self._foot_reference.Eval(context),
+        ):
             return None
         problem = self._problem
         self._set_dynamics_and_feet(problem, self._rhythm.Eval(context), context.get_time())
-        self._set_foot_targets(problem, foot_reference)
-        self._set_body_target(problem, body, reference)
+        self._set_foot_targets(problem)
+        self._set_body_target(problem)
         if self.problem_log is not None:
             self.problem_log.append(problem.copy())
         x = self._solvers[self.qp.build(problem).k].solve()
         return None if x is None else self.qp.torques(x)
 
-    def _set_plant_state(self, body, q_joint, v_joint) -> bool:
-        """Sets the control plant at the estimate (body pose and twist, joints); False,
-        and the plant left as it was, if an entry is not finite."""
-        x = self._state
-        # [quaternion wxyz, position, joints; angular velocity, linear velocity, joints]
-        np.concatenate((body[3:7], body[0:3], q_joint, body[10:13], body[7:10], v_joint), out=x)
-        if not math.isfinite(x.sum()):  # as in _solve
+    def _take_inputs(self, body, q_joint, v_joint, body_reference, foot_reference) -> bool:
+        """Copies the inputs into the input vector and sets the control plant at the
+        estimate (body pose and twist, joints); False, and the plant left as it was, if
+        an entry is not finite."""
+        inputs, x = self._inputs, self._state
+        np.concatenate((body, q_joint, v_joint, body_reference, foot_reference), out=inputs)
+        # A finite sum means all entries finite (a NaN or an infinity stays in the sum;
+        # finite entries large enough to overflow it are no state to control from either).
+        if not math.isfinite(inputs.sum()):
             return False
-        w, qx, qy, qz = x[0:4].tolist()
+        np.take(inputs, self._state_entries, out=x)
+        quaternion = self._quaternion
+        w, qx, qy, qz = quaternion.tolist()
         norm = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
-        if norm > 0.0:
-            x[0:4] /= norm
-        else:
-            x[0:4] = (1.0, 0.0, 0.0, 0.0)
+        if norm == 0.0:
+            quaternion[:] = (1.0, 0.0, 0.0, 0.0)
+        elif norm != 1.0:  # the estimator's is a unit quaternion as a rule
+            quaternion /= norm
         self._plant.SetPositionsAndVelocities(self._plant_context, x)
         return True
 
     def _set_dynamics_and_feet(self, problem: WbcProblem, rhythm: GaitRhythm, t: float) -> None:
-        """Mass matrix, bias, and each foot's contact Jacobian, bias acceleration, stance
-        and force bound."""
-        plant, pc, world, kv = self._plant, self._plant_context, self._world, JacobianWrtVariable.kV
+        """Mass matrix, bias, and each foot's stance, force bound, contact Jacobian and
+        bias acceleration."""
+        plant, pc = self._plant, self._plant_context
         problem.mass_matrix[:] = plant.CalcMassMatrix(pc)
-        np.subtract(
-            plant.CalcBiasTerm(pc), plant.CalcGravityGeneralizedForces(pc), out=problem.bias
-        )
-        f_min, f_max, radius = self.config.min_normal_force, self._max_force, self._foot_radius
-        jacobians, biases, positions, stance, bounds = [], [], [], [], []
-        legs = rhythm.legs
-        jacobian, bias = (
-            plant.CalcJacobianTranslationalVelocity,
-            plant.CalcBiasTranslationalAcceleration,
-        )
-        for leg, foot in zip(self.robot.leg_names, self._feet, strict=True):
-            leg_rhythm = legs.get(leg)
-            swinging = leg_rhythm is not None and leg_rhythm.swinging
-            X_WF = foot.CalcPoseInWorld(pc).GetAsMatrix34()  # [R_WF | p_WF], one call
-            if swinging:  # the foot centre
-                point = self._swing_point
+        # C v - tau_g, tau_g = M[:, 3:6] g (see the constructor).
+        tau_g = np.dot(self._linear_velocity_columns, self._gravity)
+        np.subtract(plant.CalcBiasTerm(pc), tau_g, out=problem.bias)
+        f_min = self.config.min_normal_force
+        f_range = self._max_force - f_min
+        stance, bounds = [], []
+        for leg_rhythm in map(rhythm.legs.get, self.robot.leg_names):
+            if leg_rhythm is not None and leg_rhythm.swinging:
+                stance.append(False)
                 bounds.append(0.0)
             else:
-                # The shank's material point at the ground contact (the sphere rolls, its
-                # centre moves): R_WF^T [0, 0, -radius], the bottom row of R_WF scaled.
-                point = X_WF[2, :3] * -radius
                 since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else math.inf
-                ramp = min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0)
-                bounds.append(f_min + ramp * (f_max - f_min))
-            stance.append(not swinging)
-            jacobians.append(jacobian(pc, kv, foot, point, world, world))
-            biases.append(bias(pc, kv, foot, point, world, world))
-            positions.append(X_WF[:, 3])
-        # One copy each into the preallocated arrays (not one per leg).
-        np.concatenate(jacobians, out=problem.foot_jacobian)
-        np.concatenate(biases, out=self._jdv_column)
-        np.concatenate(positions, out=self._foot_position)
+                stance.append(True)
+                bounds.append(f_min + min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0) * f_range)
         problem.stance[:] = stance
         problem.normal_force_max[:] = bounds
+        # At the plant state; into problem.foot_jacobian and the foot task's terms; a
+        # stance foot's point is offset to the contact.
+        self._feet.update(problem.stance)
 
-    def _set_foot_targets(self, problem: WbcProblem, foot_reference: np.ndarray) -> None:
+    def _set_foot_targets(self, problem: WbcProblem) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
         swinging foot, the velocity damping for a stance foot (both less Jdot_i v)."""
-        cfg = self.config
-        velocity = np.dot(problem.foot_jacobian, self._state[self._nq :], out=self._foot_velocity)
-        # Per leg (rows): reference position, velocity, acceleration; all 3-vectors, WCS.
-        reference = foot_reference.reshape(self._nl, 3, 3)
-        swing, damping = self._swing, self._swing_damping
-        np.subtract(reference[:, 1], velocity.reshape(self._nl, 3), out=damping)
-        damping *= cfg.swing_kd
-        np.subtract(reference[:, 0], self._foot_position.reshape(self._nl, 3), out=swing)
-        swing *= cfg.swing_kp
-        swing += damping
-        swing += reference[:, 2]
-        target = problem.foot_target
-        np.multiply(velocity, -CONTACT_DAMPING, out=target)
-        np.copyto(target.reshape(self._nl, 3), swing, where=~problem.stance[:, None])
-        target -= self._jdv
+        terms, nl = self._foot_terms, self._nl
+        # The reference's position, velocity and acceleration; the foot's position (its
+        # velocity and Jdot v are there from FloatingBaseFeet.update).
+        np.copyto(terms[:, 0:3], self._foot_reference_values)
+        np.add(self._feet.centres, self._base_position, out=terms[:, 3])
+        weights = self._foot_weights[problem.stance.tobytes()]
+        np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
 
-    def _set_body_target(self, problem: WbcProblem, body, reference) -> None:
+    def _set_body_target(self, problem: WbcProblem) -> None:
         """PD on pose and twist in the floating base's coordinates (angular then linear
-        velocity, WCS)."""
-        pose, twist = self._pose_error, self._twist_error
-        pose[0:3] = orientation_error(reference[3:6].tolist(), self._state[0:4].tolist())
-        np.subtract(reference[0:3], body[0:3], out=pose[3:6])
-        np.subtract(reference[self._twist_reference], body[self._twist_state], out=twist)
-        np.multiply(self._body_kp, pose, out=problem.body_target)
-        twist *= self._body_kd
-        problem.body_target += twist
+        velocity, WCS): the gains on the inputs, then the orientation error's term."""
+        target = np.dot(self._body_gains, self._inputs, out=problem.body_target)
+        error = orientation_error(self._reference_rpy.tolist(), self._quaternion.tolist())
+        kp = self._orientation_kp
+        target[0:3] += (kp * error[0], kp * error[1], kp * error[2])

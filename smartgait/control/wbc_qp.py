@@ -36,24 +36,34 @@ class WbcProblem:
     ``foot_target`` is the acceleration J_i vdot that foot i should have, WCS (J_i vdot +
     Jdot_i v is the foot's acceleration, so the Jdot v term is already taken out): a
     constraint for a stance foot, a task for a swinging one.
+
+    ``bias``, ``foot_target`` and ``body_target`` are consecutive parts of one array,
+    ``vectors``: WbcQp.build reads the costs' offsets from it in one piece.
     """
+
+    FIELDS = ("mass_matrix", "vectors", "foot_jacobian", "stance", "normal_force_max")
+    """The arrays that hold a problem (the others are views of ``vectors``)."""
 
     def __init__(self, nv: int, n_legs: int):
         self.mass_matrix = np.zeros((nv, nv))
-        self.bias = np.zeros(nv)
+        self.vectors = np.zeros(nv + 3 * n_legs + 6)
+        self.bias = self.vectors[:nv]
         """C(q, v) v - tau_g(q)."""
         self.foot_jacobian = np.zeros((3 * n_legs, nv))
         """Rows 3i..3i+3: leg i's contact-point translational Jacobian (WCS, w.r.t. v)."""
-        self.foot_target = np.zeros(3 * n_legs)
+        self.foot_target = self.vectors[nv : nv + 3 * n_legs]
         self.stance = np.zeros(n_legs, bool)
         self.normal_force_max = np.zeros(n_legs)
         """Bound on each stance foot's normal force [N] (it ramps up after touch-down)."""
-        self.body_target = np.zeros(6)
+        self.body_target = self.vectors[nv + 3 * n_legs :]
         """Desired floating-base accelerations: angular then linear, WCS."""
+        self.joint_bias = self.bias[6:]  # views for WbcQp.build: h_j,
+        self.offsets = self.vectors[6:]  # and [h_j, foot_target, body_target]
 
     def copy(self) -> WbcProblem:
-        copied = WbcProblem.__new__(WbcProblem)
-        copied.__dict__ = {name: value.copy() for name, value in self.__dict__.items()}
+        copied = WbcProblem(len(self.mass_matrix), len(self.stance))
+        for name in self.FIELDS:
+            np.copyto(getattr(copied, name), getattr(self, name))
         return copied
 
 
@@ -97,12 +107,15 @@ class StanceQp:
                     lower[n_eq:] <= A[n_eq:] x <= upper[n_eq:]
                     x_lower <= x <= x_upper
 
-    Equality rows: the six floating-base rows of the dynamics, then three per stance foot
-    (its acceleration). Inequality rows: four friction faces per stance foot, then one row
-    per joint torque (tau = T x + h_j). Variable bounds: the normal forces. The tangential
-    bounds of the formulation before are implied by the pyramid and the normal bound, so
-    they are left out (a redundant active constraint only makes an active-set solver's
-    working set degenerate). A swinging foot's force is no variable at all: it is zero.
+    Rows: three per stance foot (its acceleration, an equality); then all nv rows of the
+    dynamics [M, -J_stance^T] x = B tau - h: the six floating-base rows (equalities, tau
+    does not enter them), then one row per joint torque (tau = T x + h_j within the
+    effort limits, inequalities); then four friction faces per stance foot. The dynamics
+    rows are adjacent so that ``build`` writes them, and their bounds, in one piece each.
+    Variable bounds: the normal forces. The tangential bounds of the formulation before
+    are implied by the pyramid and the normal bound, so they are left out (a redundant
+    active constraint only makes an active-set solver's working set degenerate). A
+    swinging foot's force is no variable at all: it is zero.
 
     Allocated once; WbcQp.build overwrites the values that change. The friction rows and
     the lower normal-force bound never change.
@@ -112,8 +125,8 @@ class StanceQp:
         nj = len(weights.effort_limits)
         self.k = k
         self.n = n = nv + 3 * k
-        self.n_eq = 6 + 3 * k
-        self.n_in = 4 * k + nj
+        self.n_eq = 3 * k + 6
+        self.n_in = nj + 4 * k
         self.m = m = self.n_eq + self.n_in
         self.H = np.zeros((n, n))
         self.g = np.zeros(n)
@@ -124,25 +137,42 @@ class StanceQp:
         self.all_upper = np.full(n + m, np.inf)
         self.x_lower, self.lower = self.all_lower[:n], self.all_lower[n:]
         self.x_upper, self.upper = self.all_upper[:n], self.all_upper[n:]
-        self.torque_rows = slice(self.n_eq + 4 * k, m)
+        self.stance_rows = slice(0, 3 * k)
+        self.dynamics_rows = slice(3 * k, 3 * k + nv)
+        self.torque_rows = slice(3 * k + 6, 3 * k + nv)
+        self.stance_jacobian = self.A[self.stance_rows, :nv]  # views, for build
+        self.stance_lower = self.lower[self.stance_rows]
+        self.stance_upper = self.upper[self.stance_rows]
+        self.dynamics = self.A[self.dynamics_rows]
+        self.dynamics_force_columns = self.dynamics[:, nv:]
+        self.dynamics_lower_bounds = self.lower[self.dynamics_rows]
+        self.dynamics_upper_bounds = self.upper[self.dynamics_rows]
         # tau = T x + h_j: the joint rows of the dynamics, solved for the torques; T is
         # the torque rows of A (a view).
         self.T = self.A[self.torque_rows]
-        self.h_joint = np.zeros(nj)
+        # The dynamics rows' bounds are these less h: -h_b (= for the base), then the
+        # effort limits less h_j.
+        self.dynamics_lower = np.r_[np.zeros(6), -weights.effort_limits]
+        self.dynamics_upper = np.r_[np.zeros(6), weights.effort_limits]
         self.diagonal = self.H.reshape(-1)[:: n + 1]  # a view: H's diagonal
-        # What the body task and the regularization add to it.
-        self.diagonal_constant = np.full(n, 2.0 * weights.regularization)
-        self.diagonal_constant[:6] += 2.0 * weights.body_weight
         # The costs as one least-squares stack |K x + r|^2 / 2 (H = K'K, g = K'r): the
-        # torque rows (scaled T), then the swing-task rows (scaled foot Jacobian rows).
-        self.K = np.zeros((nj + 3 * n_legs, n))
-        self.r = np.zeros(nj + 3 * n_legs)
-        self.stance_jacobian = self.A[6 : self.n_eq, :nv]  # a view: the stance rows
+        # torque rows (scaled T), the swing-task rows (scaled foot Jacobian rows), the
+        # body task rows (scaled, on the floating base's accelerations); the
+        # regularization is added to H's diagonal.
+        self.K = np.zeros((nj + 3 * n_legs + 6, n))
+        self.r = np.zeros(nj + 3 * n_legs + 6)
+        self.K[nj + 3 * n_legs :, :6] = np.sqrt(2.0 * weights.body_weight) * np.eye(6)
+        self.K_T, self.K_torque, self.K_swing = (
+            self.K.T,
+            self.K[:nj],
+            self.K[nj : nj + 3 * n_legs, :nv],
+        )
+        self.regularization = 2.0 * weights.regularization
         self.normal_force_max = self.x_upper[nv + 2 :: 3]  # a view
         self.x_lower[nv + 2 :: 3] = weights.min_normal_force
         for j in range(k):
             for face, (axis, sign) in enumerate(FRICTION_SIGNS):
-                row = self.n_eq + 4 * j + face
+                row = self.n_eq + nj + 4 * j + face
                 self.A[row, nv + 3 * j + axis] = sign
                 self.A[row, nv + 3 * j + 2] = -weights.mu
                 self.upper[row] = 0.0
@@ -164,6 +194,10 @@ class WbcQp:
         # feet's rows of the stacked Jacobian, the stance legs, and each Jacobian row's
         # factor in K: sqrt(2 swing_weight) for a swinging foot's, 0 for a stance foot's.
         self._subsets = {}
+        # The factors of r (the cost's offsets, see build) on [h_j, foot_target,
+        # body_target], the tail of WbcProblem.vectors.
+        torque_factor = np.sqrt(2.0 * (weights.regularization + weights.torque_weight))
+        body_factor = -np.sqrt(2.0 * weights.body_weight)
         for bits in range(2**n_legs):
             stance = np.array([(bits >> i) & 1 for i in range(n_legs)], bool)
             rows = (3 * np.flatnonzero(stance)[:, None] + np.arange(3)).ravel()
@@ -173,56 +207,44 @@ class WbcQp:
                 rows,
                 np.flatnonzero(stance),
                 row_factor[:, None],
-                -row_factor,
+                np.r_[np.full(nj, torque_factor), -row_factor, np.full(6, body_factor)],
             )
-        self._torque_factor = np.sqrt(2.0 * (weights.regularization + weights.torque_weight))
+        self._torque_factor = torque_factor
         self._rows = self._subsets[np.ones(n_legs, bool).tobytes()][1]
+        self._joint_bias = np.zeros(nj)
 
     def build(self, p: WbcProblem) -> StanceQp:
         """Fills in the QP of ``p``'s stance legs and returns it."""
-        w, nv = self.weights, self.nv
-        qp, rows, legs, row_factor, target_factor = self._subsets[p.stance.tobytes()]
+        qp, rows, legs, row_factor, offset_factor = self._subsets[p.stance.tobytes()]
         self.current, self._rows = qp, rows
-        H, g, A, T, n_eq = qp.H, qp.g, qp.A, qp.T, qp.n_eq
-        J = p.foot_jacobian
-        J_stance = qp.stance_jacobian
+        J, J_stance = p.foot_jacobian, qp.stance_jacobian
+        # Stance feet: J_i vdot = target_i.
         np.take(J, rows, axis=0, out=J_stance)
-        # The torque map T = [M_j, -J_j^T] and the torque cost
-        # (regularization + torque_weight) |T x + h_j|^2.
-        T[:, :nv] = p.mass_matrix[6:]
-        np.negative(J_stance[:, 6:].T, out=T[:, nv:])
-        h_joint = qp.h_joint
-        h_joint[:] = p.bias[6:]
-        # Costs (x 2 for the 1/2 x'Hx form): (regularization + torque_weight) |T x + h_j|^2
-        # and swing_weight |J_i vdot - target_i|^2 over the swinging legs, as K and r ...
-        K, r, nj = qp.K, qp.r, self.n_joints
-        np.multiply(T, self._torque_factor, out=K[:nj])
-        np.multiply(J, row_factor, out=K[nj:, :nv])
-        np.multiply(h_joint, self._torque_factor, out=r[:nj])
-        np.multiply(p.foot_target, target_factor, out=r[nj:])
-        np.dot(K.T, K, out=H)
-        np.dot(K.T, r, out=g)
-        # ... then the body task on the floating base's accelerations and the
-        # regularization.
-        qp.diagonal += qp.diagonal_constant
-        g[:6] -= (2.0 * w.body_weight) * p.body_target
-
-        # Equalities: floating-base dynamics M_b vdot - J_b^T f = -h_b, stance feet.
-        A[:6, :nv] = p.mass_matrix[:6]
-        np.negative(J_stance[:, :6].T, out=A[:6, nv:])
-        np.negative(p.bias[:6], out=qp.lower[:6])
-        np.take(p.foot_target, rows, out=qp.lower[6:n_eq])
-        qp.upper[:n_eq] = qp.lower[:n_eq]
+        np.take(p.foot_target, rows, out=qp.stance_lower)
+        np.copyto(qp.stance_upper, qp.stance_lower)
+        # The dynamics [M, -J_stance^T] x = B tau - h: = -h_b for the base, and the
+        # torques tau = T x + h_j within the effort limits.
+        qp.dynamics[:, : self.nv] = p.mass_matrix
+        np.negative(J_stance.T, out=qp.dynamics_force_columns)
+        np.subtract(qp.dynamics_lower, p.bias, out=qp.dynamics_lower_bounds)
+        np.subtract(qp.dynamics_upper, p.bias, out=qp.dynamics_upper_bounds)
+        self._joint_bias = p.joint_bias  # h_j, for torques
         np.take(p.normal_force_max, legs, out=qp.normal_force_max)
-        # Torque limits: -limit <= T x + h_j <= limit (T is A's torque rows already).
-        np.subtract(-w.effort_limits, h_joint, out=qp.lower[qp.torque_rows])
-        np.subtract(w.effort_limits, h_joint, out=qp.upper[qp.torque_rows])
+        # Costs (x 2 for the 1/2 x'Hx form) as K and r: (regularization + torque_weight)
+        # |T x + h_j|^2, swing_weight |J_i vdot - target_i|^2 over the swinging legs and
+        # body_weight |vdot_base - body_target|^2; then the regularization on H's diagonal.
+        np.multiply(qp.T, self._torque_factor, out=qp.K_torque)
+        np.multiply(J, row_factor, out=qp.K_swing)
+        np.multiply(p.offsets, offset_factor, out=qp.r)  # [h_j, foot_target, body_target]
+        np.dot(qp.K_T, qp.K, out=qp.H)
+        np.dot(qp.K_T, qp.r, out=qp.g)
+        qp.diagonal += qp.regularization
         return qp
 
     def torques(self, x: np.ndarray) -> np.ndarray:
-        """The joint torques of solution x of the last build."""
-        qp = self.current
-        return qp.T @ x + qp.h_joint
+        """The joint torques of solution x of the last build, T x + h_j (h_j from the
+        problem it was built from)."""
+        return self.current.T @ x + self._joint_bias
 
     def forces(self, x: np.ndarray) -> np.ndarray:
         """The contact forces of solution x of the last build, 3 per leg (0 in swing)."""
