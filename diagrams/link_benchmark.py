@@ -4,15 +4,17 @@
     python diagrams/link_benchmark.py --metrics out/link.json
 
 Starts smartgait-bridge (the simulated robot) in a second process and runs, over
-loopback: (1) the stand-up controller at real time, 6 s; (2) the same with the state
-stream frozen for 0.2 s at 4 s (the watchdog's damping latency); (3) the walking
-controller at 0.2x real time (hardware_walk.yaml), as it is not real-time here.
+loopback, all at real time (``real_time_rate: 1``): (1) the stand-up controller, 6 s;
+(2) the same with the state stream frozen for 0.2 s at 4 s (the watchdog's damping
+latency); (3) the walking controller, a 10 s walk at 0.3 m/s (hardware_walk.yaml).
 Loop latency: wall time from a state message leaving the bridge to the arrival of the
 first command that answers it (`state_seq`), so it includes the controller's tick and
 the bridge's 2 ms (robot-clock) polling. Jitter: |interval between commands - nominal|.
-The last column says whether the simulated robot kept its clock (on a 2-core machine it
-may not at 1x with a controller beside it). Prints a Markdown table (README, "The real
-robot").
+Response: the controller's own time from reading a state to sending its command
+(RobotLink.response_times); a deadline miss is a response longer than the 2 ms control
+period. The walk's faults and safety events say whether the controller kept the robot's
+clock (CLOCK_LAG otherwise), and its tracking whether it walked. Prints a Markdown table
+(README, "The real robot").
 """
 
 from __future__ import annotations
@@ -66,6 +68,9 @@ def main(argv: list[str] | None = None) -> int:
     def walk(scenario):
         return run_walk_on_hardware(scenario).metrics
 
+    # 10 s of walking after the 0.6 s stand-up and the hand-over (walking from 1.3 s).
+    walk_text = loopback_hardware_text("real_time_rate: 1.0") + "\nduration: 11.3"
+
     cases = [
         run_case("stand-up controller, 1x", None, STAND + loopback_hardware_text(), stand),
         run_case(
@@ -76,10 +81,11 @@ def main(argv: list[str] | None = None) -> int:
             ("--freeze-at", "4.0", "--freeze-duration", "0.2"),
         ),
         run_case(
-            "walking controller, 0.2x",
+            "walking controller, 1x, 10 s at 0.3 m/s",
             SCENARIOS / "hardware_walk.yaml",
-            loopback_hardware_text(),
+            walk_text,
             walk,
+            ("--window-start", "2.3"),
         ),
     ]
     print(
@@ -97,6 +103,23 @@ def main(argv: list[str] | None = None) -> int:
             f"{_fmt(link['damping_after_freeze_wall_ms'])} | "
             f"{case['robot']['realtime_factor']:.2f} of {link['real_time_rate']} |"
         )
+    walked = cases[-1]
+    station, robot = walked["controller"]["station"], walked["robot"]
+    response = station["response_ms"]
+    print(
+        "\n| walk at 1x | response median / p99 / max [ms] | deadline misses (of ticks) | "
+        "faults | safety events | failed solves | mean velocity [m/s] | fell |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print(
+        f"| {walked['name']} | {_fmt(response['median'])} / {_fmt(response['p99'])} / "
+        f"{_fmt(response['max'])} | {int(station['deadline_misses'])} "
+        f"(of {response['count']}) | "
+        f"{', '.join(r['code'] for r in station['fault_log']) or 'none'} | "
+        f"{walked['controller']['safety']['events']} | "
+        f"{walked['controller']['wbc']['failed_solves']} | "
+        f"{robot['mean_velocity_mps'][0]:.3f} | {robot['fell']} |"
+    )
     if args.metrics:
         args.metrics.parent.mkdir(parents=True, exist_ok=True)
         args.metrics.write_text(json.dumps(cases, indent=2) + "\n")
