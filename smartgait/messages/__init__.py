@@ -20,7 +20,13 @@ from smartgait.messages.body_state import (
     BodyState,
 )
 from smartgait.messages.gait_rhythm import GaitRhythm, LegRhythm, rhythm_vector_view
-from smartgait.messages.station_ports import STATION_STATUS_FIELDS, StationPorts, StationStatus
+from smartgait.messages.station_ports import (
+    MEASURED_QUANTITIES,
+    STATION_STATUS_FIELDS,
+    StationPorts,
+    StationStatus,
+    measured_sizes,
+)
 from smartgait.messages.status import (
     StandUpStatus,
     SupervisorStatus,
@@ -35,7 +41,9 @@ __all__ = [
     "LINEAR_VELOCITY",
     "ORIENTATION",
     "POSITION",
+    "MEASURED_QUANTITIES",
     "STATION_STATUS_FIELDS",
+    "measured_sizes",
     "BodyState",
     "GaitRhythm",
     "LegRhythm",

@@ -30,6 +30,23 @@ sent, of faults begun, of robot restarts (its sequence began again) and of deadl
 (commands sent more than a control period after the state they answer was read), and
 how far the controller's clock is behind the robot's [s]."""
 
+MEASURED_QUANTITIES = (
+    "joint_position_measured",
+    "joint_velocity_measured",
+    "joint_torque_measured",
+    "imu_orientation_measured",
+    "imu_angular_velocity_measured",
+    "imu_linear_acceleration_measured",
+)
+"""What the robot measures, as StationPorts attributes (the port names less the robot's
+prefix), in the order of the state message."""
+
+
+def measured_sizes(num_joints: int) -> dict[str, int]:
+    """Each of MEASURED_QUANTITIES -> its vector's size."""
+    return dict(zip(MEASURED_QUANTITIES, (num_joints,) * 3 + (4, 3, 3), strict=True))
+
+
 StationStatus = namedview("StationStatus", STATION_STATUS_FIELDS)
 """The ``station_status`` vector by name: ``StationStatus(x).clock_lag``."""
 

@@ -51,7 +51,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from smartgait.control.static_support import make_control_plant
 from smartgait.joint_command import PD_BLOCKS, no_pd
-from smartgait.messages import STATION_STATUS_FIELDS, StationPorts
+from smartgait.messages import MEASURED_QUANTITIES, STATION_STATUS_FIELDS, StationPorts
 from smartgait.metrics import RunLoggers, RunRecord
 from smartgait.robot.description import RobotDescription
 from smartgait.runs.assembly import LOG_PERIOD, RunDiagram, add_walking_controller
@@ -67,16 +67,7 @@ from smartgait.station import MakeStation
 from smartgait.station.hardware_station import READ_AHEAD
 from smartgait.visualization.replay import MeshcatReplay
 
-MEASUREMENTS = (
-    "joint_position_measured",
-    "joint_velocity_measured",
-    "joint_torque_measured",
-    "imu_orientation_measured",
-    "imu_angular_velocity_measured",
-    "imu_linear_acceleration_measured",
-    "station_fault",
-    "station_status",
-)
+MEASUREMENTS = (*MEASURED_QUANTITIES, "station_fault", "station_status")
 """The station outputs a state carries (StationPorts attributes), in its order: every
 output of a station but the sim-only ground truth, which stays with the robot's loggers."""
 

@@ -20,7 +20,12 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from smartgait.hardware.link import LinkFault, LinkSnapshot, RobotLink
 from smartgait.joint_command import PD_BLOCKS
-from smartgait.messages import STATION_STATUS_FIELDS, StationPorts
+from smartgait.messages import (
+    MEASURED_QUANTITIES,
+    STATION_STATUS_FIELDS,
+    StationPorts,
+    measured_sizes,
+)
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Scenario
 from smartgait.timing import TimedLeafSystem
@@ -81,12 +86,7 @@ class RobotStateReceiver(TimedLeafSystem):
         n = num_joints
         self._outputs = {}
         for name, size in (
-            ("joint_position_measured", n),
-            ("joint_velocity_measured", n),
-            ("joint_torque_measured", n),
-            ("imu_orientation_measured", 4),
-            ("imu_angular_velocity_measured", 3),
-            ("imu_linear_acceleration_measured", 3),
+            *measured_sizes(n).items(),
             ("station_fault", 1),
             ("state_seq", 1),
             ("station_status", len(STATION_STATUS_FIELDS)),
@@ -239,16 +239,7 @@ class HardwareStation(Diagram):
         )
         builder.ExportInput(sender.GetInputPort("joint_pd_commanded"), ports.joint_pd_commanded)
         builder.Connect(receiver.GetOutputPort("state_seq"), sender.GetInputPort("state_seq"))
-        for quantity in (
-            "joint_position_measured",
-            "joint_velocity_measured",
-            "joint_torque_measured",
-            "imu_orientation_measured",
-            "imu_angular_velocity_measured",
-            "imu_linear_acceleration_measured",
-            "station_fault",
-            "station_status",
-        ):
+        for quantity in (*MEASURED_QUANTITIES, "station_fault", "station_status"):
             builder.ExportOutput(receiver.GetOutputPort(quantity), getattr(ports, quantity))
         builder.BuildInto(self)
         self.set_name("station")

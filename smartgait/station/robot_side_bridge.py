@@ -32,6 +32,7 @@ from smartgait.hardware.protocol import (
     encode_state,
 )
 from smartgait.joint_command import drive_torque
+from smartgait.messages import measured_sizes
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import HardwareConfig
 
@@ -144,14 +145,7 @@ class RobotSideBridge(LeafSystem):
         self.log = LinkLog()
         self._inputs = {
             name: self.DeclareVectorInputPort(name, size)
-            for name, size in (
-                ("joint_position_measured", n),
-                ("joint_velocity_measured", n),
-                ("joint_torque_measured", n),
-                ("imu_orientation_measured", 4),
-                ("imu_angular_velocity_measured", 3),
-                ("imu_linear_acceleration_measured", 3),
-            )
+            for name, size in measured_sizes(n).items()
         }
         # (the newest valid command or None, the robot time it arrived).
         self._command = self.DeclareAbstractState(AbstractValue.Make((None, -math.inf)))
