@@ -105,10 +105,10 @@ class WholeBodyController(TimedLeafSystem):
         instance = plant.GetModelInstanceByName(robot.name)
         body = plant.GetBodyByName("body", instance)
         joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
-        self._nv = nv = plant.num_velocities()
-        self._nq = nq = plant.num_positions()
+        nv = plant.num_velocities()
+        nq = plant.num_positions()
         self._nl = nl = len(robot.leg_names)
-        self._nj = nj = robot.num_joints
+        nj = robot.num_joints
         # The QP (wbc_qp), the state copied below and the feet's closed-form kinematics
         # (FloatingBaseFeet) assume the plant's layout: the floating base first
         # (quaternion wxyz, position; angular, linear velocity, WCS), then one position
