@@ -191,11 +191,10 @@ class WbcQp:
         self.current = self.by_count[n_legs]
         """The StanceQp of the last build."""
         # Per set of stance legs (keyed by the stance mask's bytes): the QP, the stance
-        # feet's rows of the stacked Jacobian, the stance legs, and each Jacobian row's
-        # factor in K: sqrt(2 swing_weight) for a swinging foot's, 0 for a stance foot's.
+        # feet's rows of the stacked Jacobian, the stance legs, each Jacobian row's factor
+        # in K (sqrt(2 swing_weight) for a swinging foot's, 0 for a stance foot's) and the
+        # factors of r on [h_j, foot_target, body_target], the tail of WbcProblem.vectors.
         self._subsets = {}
-        # The factors of r (the cost's offsets, see build) on [h_j, foot_target,
-        # body_target], the tail of WbcProblem.vectors.
         torque_factor = np.sqrt(2.0 * (weights.regularization + weights.torque_weight))
         body_factor = -np.sqrt(2.0 * weights.body_weight)
         for bits in range(2**n_legs):
