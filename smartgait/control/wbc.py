@@ -247,10 +247,11 @@ class WholeBodyController(TimedLeafSystem):
     # -- the control law -----------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         start = time.perf_counter()
-        status = context.get_discrete_state(self._status).get_value().copy()
+        # The update's values start as the current ones (Drake copies them in): the
+        # status is changed in place, the torques hold unless a solve replaces them.
+        status = discrete_state.get_mutable_vector(self._status).get_mutable_value()
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
             status[_SOLVE_TIME] = 0.0
-            discrete_state.set_value(self._status, status)
             return
         try:
             torques = self._solve(context)
@@ -266,7 +267,6 @@ class WholeBodyController(TimedLeafSystem):
             status[_FAILED_SOLVES] += 1.0
             status[_CONSECUTIVE_FAILURES] += 1.0
         status[_SOLVE_TIME] = time.perf_counter() - start
-        discrete_state.set_value(self._status, status)
 
     def _solve(self, context) -> np.ndarray | None:
         """This tick's torques, or None if an input is not finite or the QP failed."""
