@@ -105,10 +105,10 @@ class WholeBodyController(TimedLeafSystem):
         instance = plant.GetModelInstanceByName(robot.name)
         body = plant.GetBodyByName("body", instance)
         joints = [plant.GetJointByName(n, instance) for n in robot.joint_names]
-        self._nv = nv = plant.num_velocities()
-        self._nq = nq = plant.num_positions()
+        nv = plant.num_velocities()
+        nq = plant.num_positions()
         self._nl = nl = len(robot.leg_names)
-        self._nj = nj = robot.num_joints
+        nj = robot.num_joints
         # The QP (wbc_qp), the state copied below and the feet's closed-form kinematics
         # (FloatingBaseFeet) assume the plant's layout: the floating base first
         # (quaternion wxyz, position; angular, linear velocity, WCS), then one position
@@ -247,10 +247,11 @@ class WholeBodyController(TimedLeafSystem):
     # -- the control law -----------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
         start = time.perf_counter()
-        status = context.get_discrete_state(self._status).get_value().copy()
+        # The update's values start as the current ones (Drake copies them in): the
+        # status is changed in place, the torques hold unless a solve replaces them.
+        status = discrete_state.get_mutable_vector(self._status).get_mutable_value()
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
             status[_SOLVE_TIME] = 0.0
-            discrete_state.set_value(self._status, status)
             return
         try:
             torques = self._solve(context)
@@ -266,7 +267,6 @@ class WholeBodyController(TimedLeafSystem):
             status[_FAILED_SOLVES] += 1.0
             status[_CONSECUTIVE_FAILURES] += 1.0
         status[_SOLVE_TIME] = time.perf_counter() - start
-        discrete_state.set_value(self._status, status)
 
     def _solve(self, context) -> np.ndarray | None:
         """This tick's torques, or None if an input is not finite or the QP failed."""
