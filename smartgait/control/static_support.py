@@ -36,7 +36,9 @@ def vertical_support_forces(
     carries nothing and legs share in proportion to w_i otherwise. Forces that would pull
     (the CoM outside the support) are clipped to zero. Returns (legs,).
     """
+    # A leg of weight 0 (or below, or NaN) carries nothing.
     weights = np.asarray(weights, float)
+    weights = np.where(weights > 1e-9, weights, 0.0)
     forces = np.zeros(len(weights))
     if weight <= 0 or not np.any(weights > 1e-9):
         return forces

@@ -288,10 +288,12 @@ class RobotLink:
             return self._state
 
     # -- what the diagram calls ---------------------------------------------------------
-    def snapshot(self) -> LinkSnapshot:
+    def snapshot(self, timed: bool = True) -> LinkSnapshot:
+        """The link now. ``timed``: the diagram's read before a tick, from which the
+        next command's response time counts (not the reads while it initializes)."""
         self._wait_for_overdue_thread()
         with self._lock:
-            self._read_wall = time.monotonic()
+            self._read_wall = time.monotonic() if timed else None
             age = self._age()
             return LinkSnapshot(
                 state=self._state,

@@ -78,11 +78,11 @@ def _vector(value, size: int, name: str) -> list[float]:
     error: a receiver catches ProtocolError only).
 
     Both sides run this on every message (500 a second each way, on the controller's
-    interpreter), so the usual case is checked in bulk: a float array or a list of floats
+    interpreter), so the usual case is checked in bulk: a float64 array or a list of floats
     whose sum is finite. Anything else (ints, other types, a sum that is not finite)
     takes the element-by-element checks."""
     if isinstance(value, np.ndarray):
-        if value.dtype.kind == "f":
+        if value.dtype == np.float64:  # tolist() gives Python floats
             array = value.ravel().tolist()
             if len(array) != size:
                 raise ProtocolError(f"{name}: {len(array)} values, expected {size}")

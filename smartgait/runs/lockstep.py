@@ -260,9 +260,13 @@ class LockstepProcess:
                     self.process.join()
         finally:
             if self._memory is not None:
-                self._memory.close()
-                self._memory.unlink()
-                self._memory = None
+                # Unlinked first: a close that fails (a view still alive) must not
+                # leave the block in /dev/shm.
+                memory, self._memory = self._memory, None
+                try:
+                    memory.unlink()
+                finally:
+                    memory.close()
 
 
 def _child_main(target, connection, memory_name, state_size, command_size, period, args):

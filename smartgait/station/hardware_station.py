@@ -94,19 +94,22 @@ class RobotStateReceiver(TimedLeafSystem):
             self._outputs[name] = self.DeclareDiscreteState(size)
             self.DeclareStateOutputPort(name, self._outputs[name])
 
-    def _read_link(self) -> LinkSnapshot:
-        snapshot = self._link.snapshot()
+    def _read_link(self, timed: bool) -> LinkSnapshot:
+        snapshot = self._link.snapshot(timed)
         if snapshot.state is None:
             self._link.wait_for_first_state()
-            snapshot = self._link.snapshot()
+            snapshot = self._link.snapshot(timed)
         return snapshot
 
     def _read(self, context, pacing: bool):
         """(the least schedule lag, each output's value) from the link's newest state;
         ``pacing``: the simulator is pacing the diagram (the periodic reads), so the lag
         is measured."""
+        # The least lag seen, from the first paced read on (a new run starts afresh).
         (least_behind,) = context.get_abstract_state(self._clock).get_value()
-        snapshot = self._read_link()
+        if not pacing:
+            least_behind = np.inf
+        snapshot = self._read_link(timed=pacing)
         robot = snapshot.state
         lag = 0.0
         if pacing:

@@ -38,7 +38,8 @@ def add_imu_orientation(
     builder: DiagramBuilder, plant: MultibodyPlant, imu_frame: Frame
 ) -> OutputPort:
     """Adds the IMU's orientation on ``imu_frame`` and returns its output port: the unit
-    quaternion [w, x, y, z] of R_WS.
+    quaternion [w, x, y, z] of R_WS, of either sign (q and -q are the same rotation; the
+    plant's quaternion may have w < 0, and every reader takes the rotation, not the sign).
 
     ::
 
