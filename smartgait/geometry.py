@@ -35,19 +35,6 @@ def world_to_heading(yaw: float, x: float, y: float) -> tuple[float, float]:
     return c * x + s * y, -s * x + c * y
 
 
-def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise a x b for (n, 3) arrays (either may be a single 3-vector, broadcast)."""
-    a, b = np.asarray(a), np.asarray(b)
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
-
-
 def finite_or_zero(v: np.ndarray) -> np.ndarray:
     """``v`` itself when every entry is finite (the usual case, checked fast), else a copy
     with NaN as 0 and infinities as the largest finite floats (``np.nan_to_num``)."""
