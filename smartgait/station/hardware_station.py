@@ -105,14 +105,12 @@ class RobotStateReceiver(TimedLeafSystem):
         """(the least schedule lag, each output's value) from the link's newest state;
         ``pacing``: the simulator is pacing the diagram (the periodic reads), so the lag
         is measured."""
-        # The least lag seen, from the first paced read on (a new run starts afresh).
-        (least_behind,) = context.get_abstract_state(self._clock).get_value()
-        if not pacing:
-            least_behind = np.inf
         snapshot = self._read_link(timed=pacing)
         robot = snapshot.state
-        lag = 0.0
+        # The least lag seen, from the first paced read on (a new run starts afresh).
+        least_behind, lag = np.inf, 0.0
         if pacing:
+            (least_behind,) = context.get_abstract_state(self._clock).get_value()
             # How far the diagram is behind its real-time schedule (wall clock x rate),
             # from the best it has been. Not against the robot's stamps: a state that
             # arrives late (a network hiccup, a simulated robot catching up after a
