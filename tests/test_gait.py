@@ -10,7 +10,6 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from smartgait.control.wbc import WholeBodyController
-from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.messages import BodyState, GaitRhythm, LegRhythm, WbcStatus
 from smartgait.scenario import ControllerConfig
@@ -55,9 +54,7 @@ def scheduler_run(robot, period_schedule, duration=3.0):
     traj = PiecewisePolynomial.ZeroOrderHold(times, np.array([[v, 0.55] for v in values]).T)
     period_source = builder.AddSystem(TrajectorySource(traj))
     builder.Connect(period_source.get_output_port(), scheduler.GetInputPort("period_duty"))
-    vector = builder.AddSystem(RhythmToVector(robot.leg_names))
-    builder.Connect(scheduler.get_output_port(), vector.get_input_port())
-    log = LogVectorOutput(vector.get_output_port(), builder, dt)
+    log = LogVectorOutput(scheduler.GetOutputPort("rhythm_vector"), builder, dt)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(duration)

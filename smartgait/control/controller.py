@@ -17,7 +17,6 @@ from smartgait.control.wbc import WholeBodyController
 from smartgait.cycle.period_duty_schedule import PeriodDutySchedule
 from smartgait.cycle.table import PeriodDutyTable
 from smartgait.estimation.state_estimator import StateEstimator
-from smartgait.gait.rhythm_vector import RhythmToVector
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.gait.swing_planner import SwingPlanner
 from smartgait.hardware.remote_command import RemoteCommandReceiver
@@ -115,7 +114,6 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)
     no_lifts = builder.AddNamedSystem("no_lift_requests", ConstantVectorSource(np.zeros(n_legs)))
-    rhythm_vector = builder.AddSystem(RhythmToVector(robot.leg_names))
 
     def export_input(name, *destinations):
         port = builder.ExportInput(destinations[0], name)
@@ -153,7 +151,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     rhythm = scheduler.GetOutputPort("rhythm")
     for system in (scheduler, body_planner, wbc):
         builder.Connect(body_state, system.GetInputPort("body_state"))
-    for system in (estimator, swing, wbc, rhythm_vector):
+    for system in (estimator, swing, wbc):
         builder.Connect(rhythm, system.GetInputPort("rhythm"))
     builder.Connect(command.GetOutputPort("command"), scheduler.GetInputPort("command"))
     builder.Connect(command.GetOutputPort("command"), body_planner.GetInputPort("command"))
@@ -189,7 +187,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     builder.ExportOutput(command.GetOutputPort("command"), "command")
     builder.ExportOutput(body_state, "body_state_estimate")
     builder.ExportOutput(rhythm, "rhythm")
-    builder.ExportOutput(rhythm_vector.get_output_port(), "rhythm_vector")
+    builder.ExportOutput(scheduler.GetOutputPort("rhythm_vector"), "rhythm_vector")
     builder.ExportOutput(wbc.GetOutputPort("status"), "wbc_status")
     builder.ExportOutput(swing.GetOutputPort("library_fallback"), "library_fallback")
     builder.ExportOutput(standup.GetOutputPort("status"), "standup_status")

@@ -99,6 +99,28 @@ _STATE_FIELDS = (
     "wbc_ok_since",  # the WBC solving, every tick, since (nan while not)
 )
 _I = {name: i for i, name in enumerate(_STATE_FIELDS)}
+_MODES = tuple(ControllerMode)
+assert all(mode == i for i, mode in enumerate(_MODES)), "modes must be numbered 0, 1, ..."
+"""The modes by value: indexing this costs a fraction of ``ControllerMode(value)``, and
+the mode is read several times a tick."""
+
+
+def _flag_inputs(x) -> tuple:
+    """Every entry of the supervisor's state the flag outputs depend on (``_flag_reads``
+    in ``Supervisor``): when these are unchanged, so are the flags."""
+    return (
+        x[_I["mode"]],
+        math.isfinite(x[_I["holding_since"]]),
+        x[_I["wbc_failing"]],
+        x[_I["restands"]],
+        x[_I["walking_resets"]],
+    )
+
+
+_WBC_SOLVED = WbcStatus.get_fields().index("solved")
+_WBC_FAILURES = WbcStatus.get_fields().index("consecutive_failures")
+_STANDUP_HOLDING = StandUpStatus.get_fields().index("holding")
+_STANDUP_ANSWERED = StandUpStatus.get_fields().index("restarts_answered")
 
 
 class Supervisor(TimedLeafSystem):
@@ -157,8 +179,9 @@ class Supervisor(TimedLeafSystem):
     ``stand`` is ``1 - walk_enable`` (the scheduler's stop); ``standup_restart`` and
     ``walking_reset`` are counters; ``wbc_active`` and ``standup_active`` tell the two
     controllers when their work is wanted (neither computes while the other has the
-    joints and is doing well). Every output but the commands is from the state alone,
-    so the command source, the WBC and the stand-up see no loop through the supervisor.
+    joints and is doing well). Every output but the commands is the supervisor's state
+    (written by each tick's update), so the command source, the WBC and the stand-up see
+    no loop through the supervisor, and the loggers read them without calling Python.
     """
 
     def __init__(
@@ -244,12 +267,9 @@ class Supervisor(TimedLeafSystem):
         for name, read in self._flag_reads.items():
             self._flags[name] = self.DeclareDiscreteState([read(initial)])
             self.DeclareStateOutputPort(name, self._flags[name])
-        self.DeclareVectorOutputPort(
-            "status",
-            BasicVector(len(SupervisorStatus.get_fields())),
-            self._calc_status,
-            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()},
-        )
+        # The status too is state, written by the update: the loggers read it every tick.
+        self._status = self.DeclareDiscreteState(self._status_of(initial, 0.0))
+        self.DeclareStateOutputPort("status", self._status)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     # -- outputs ----------------------------------------------------------------------------
@@ -258,7 +278,7 @@ class Supervisor(TimedLeafSystem):
         """The WBC solves while it has the joints or may get them: in fallback (to know
         when it can take them back) and from the moment a stand-up holds (so it has
         solved before the hand-over)."""
-        mode = ControllerMode(int(x[_I["mode"]]))
+        mode = _MODES[int(x[_I["mode"]])]
         if OWNERS[mode] == "wbc" or mode == ControllerMode.WBC_FALLBACK:
             return 1.0
         standing_up = mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING)
@@ -269,11 +289,11 @@ class Supervisor(TimedLeafSystem):
         """The stand-up computes unless the WBC has the joints and is solving: in
         damping too, so its output is fresh the tick a re-stand begins, and from the
         WBC's first failed solve, so it is fresh the tick the fallback begins."""
-        mode = ControllerMode(int(x[_I["mode"]]))
+        mode = _MODES[int(x[_I["mode"]])]
         return float(OWNERS[mode] != "wbc" or x[_I["wbc_failing"]] > 0.5)
 
     def _mode(self, context) -> ControllerMode:
-        return ControllerMode(int(context.get_discrete_state(self._state).get_value()[0]))
+        return _MODES[int(context.get_discrete_state(self._state).get_value()[0])]
 
     def _owner_values(self, context, mode: ControllerMode):
         """(torque, PD command) the mode's owner outputs, finite or not; None in DAMPING."""
@@ -294,7 +314,7 @@ class Supervisor(TimedLeafSystem):
         return None if values is None or self._nonfinite(values) else values
 
     def _restand_begun(self, context) -> bool:
-        answered = StandUpStatus(self._standup_status.Eval(context)).restarts_answered
+        answered = self._standup_status.Eval(context)[_STANDUP_ANSWERED]
         restands = context.get_discrete_state(self._state).get_value()[_I["restands"]]
         return answered >= restands
 
@@ -323,17 +343,18 @@ class Supervisor(TimedLeafSystem):
         (command,) = self._command.Eval(context)
         output.SetFromVector(self._damping_pd if command is None else command[1])
 
-    def _calc_status(self, context, output) -> None:
-        x = context.get_discrete_state(self._state).get_value()
+    @staticmethod
+    def _status_of(x, t: float) -> np.ndarray:
+        """The status of the mode machine's state ``x`` at time ``t``."""
         status = SupervisorStatus.Zero()
         status.mode = x[_I["mode"]]
-        status.time_in_mode_s = context.get_time() - x[_I["since"]]
+        status.time_in_mode_s = t - x[_I["since"]]
         status.safety_events = x[_I["events"]]
         status.cause = x[_I["cause"]]
         status.fault_code = x[_I["fault_code"]]
         status.nonfinite_torques = x[_I["nonfinite"]]
         status.restands = x[_I["restands"]]
-        output.SetFromVector(status[:])
+        return status[:]
 
     # -- the mode machine -------------------------------------------------------------------
     def _update(self, context, discrete_state) -> None:
@@ -342,13 +363,16 @@ class Supervisor(TimedLeafSystem):
         # scalar types cost more than the logic.
         x = context.get_discrete_state(self._state).get_value().tolist()
         x_before = list(x)
-        mode = ControllerMode(int(x[_I["mode"]]))
+        mode = _MODES[int(x[_I["mode"]])]
         cfg = self._config
         fault = float(self._fault.Eval(context)[0])
         station_ok = fault == 0.0
         fresh = float(self._fresh.Eval(context)[0]) > 0.5
-        wbc = WbcStatus(self._wbc_status.Eval(context))
-        standup = StandUpStatus(self._standup_status.Eval(context))
+        # The two statuses by index (a namedview costs more than the fields read here).
+        wbc = self._wbc_status.Eval(context)
+        wbc_solved = wbc[_WBC_SOLVED] > 0.5
+        wbc_failures = wbc[_WBC_FAILURES]
+        standup_holding = self._standup_status.Eval(context)[_STANDUP_HOLDING] > 0.5
 
         def since(name, condition):
             if not condition:
@@ -370,17 +394,17 @@ class Supervisor(TimedLeafSystem):
         standing_up = mode in (ControllerMode.STANDING_UP, ControllerMode.RECOVERING)
         stance_held_for = since(
             "holding_since",
-            standing_up and standup.holding > 0.5 and self._still(context),
+            standing_up and standup_holding and self._still(context),
         )
         # The WBC (wbc_active from the moment the stance holds) has solved every tick for
         # as long: its torques are ready when it takes the joints.
-        wbc_ok_for = since("wbc_ok_since", self._wbc_active(x) > 0.5 and wbc.solved > 0.5)
+        wbc_ok_for = since("wbc_ok_since", self._wbc_active(x) > 0.5 and wbc_solved)
         stance_held = (
             stance_held_for >= HOLD_BEFORE_WALKING - 1e-9
             and wbc_ok_for >= HOLD_BEFORE_WALKING - 1e-9
         )
-        solves_failing = wbc.consecutive_failures >= FAILED_SOLVES_TO_FALL_BACK
-        x[_I["wbc_failing"]] = float(wbc.consecutive_failures >= 1)
+        solves_failing = wbc_failures >= FAILED_SOLVES_TO_FALL_BACK
+        x[_I["wbc_failing"]] = float(wbc_failures >= 1)
         # A command that is not finite goes out as damping (the outputs see to that) and
         # is counted; it also hands the joints on: from the WBC to the stand-up's hold,
         # from the stand-up to damping.
@@ -418,7 +442,7 @@ class Supervisor(TimedLeafSystem):
         elif mode == ControllerMode.WBC_FALLBACK:
             if fault_lasted:
                 new, cause = ControllerMode.DAMPING, ModeCause.STATION_FAULT
-            elif wbc.solved > 0.5:
+            elif wbc_solved:
                 new, cause = ControllerMode.STAND_STILL, ModeCause.SOLVED
         elif mode == ControllerMode.DAMPING:
             if station_ok_for >= cfg.resume_delay - 1e-9 and x[_I["restands"]] < cfg.max_restands:
@@ -442,11 +466,14 @@ class Supervisor(TimedLeafSystem):
             x[_I["healthy_since"]] = t if station_ok and fresh else math.nan
             x[_I["station_ok_since"]] = t if station_ok else math.nan
         discrete_state.set_value(self._state, np.array(x))
-        # The update starts from the current state: write only the flags that change.
-        for name, read in self._flag_reads.items():
-            flag = read(x)
-            if flag != read(x_before):
-                discrete_state.set_value(self._flags[name], [flag])
+        discrete_state.set_value(self._status, self._status_of(x, t))
+        # The update starts from the current state: write only the flags that change
+        # (most ticks, none: their inputs stay the same).
+        if _flag_inputs(x) != _flag_inputs(x_before):
+            for name, read in self._flag_reads.items():
+                flag = read(x)
+                if flag != read(x_before):
+                    discrete_state.set_value(self._flags[name], [flag])
 
     def _still(self, context) -> bool:
         wx, wy, wz = (float(v) for v in self._gyro.Eval(context))

@@ -52,7 +52,7 @@ class GaitScheduler(TimedLeafSystem):
         period_duty (2) --->|               |
         command (3) ------->|               |
         body_state (13) --->| GaitScheduler |--> rhythm (GaitRhythm)
-        joint_position (18)>|               |
+        joint_position (18)>|               |--> rhythm_vector (2 x legs + 2)
         lift_request (6) -->|               |
         swing_time (6) ---->|               |
         stand (1) --------->|               |
@@ -96,10 +96,31 @@ class GaitScheduler(TimedLeafSystem):
         initial = GaitRhythm(legs={leg: LegRhythm() for leg in self._legs})
         self._rhythm = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.DeclareStateOutputPort("rhythm", self._rhythm)
+        # The rhythm as a plain vector (rhythm_vector_view), for loggers and plots: state
+        # written with the rhythm, so logging it every tick calls no Python.
+        self._vector = self.DeclareDiscreteState(self._vector_of(initial))
+        self.DeclareStateOutputPort("rhythm_vector", self._vector)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._update)
 
     # -- helpers -------------------------------------------------------------------------
+    def _vector_of(self, rhythm: GaitRhythm) -> np.ndarray:
+        """``rhythm`` as the vector ``rhythm_vector_view(legs)`` names: each leg's
+        swinging flag, each leg's swing progress, the period and the duty."""
+        legs = [rhythm.legs[leg] for leg in self._legs]
+        return np.array(
+            [
+                *(float(leg.swinging) for leg in legs),
+                *(leg.progress for leg in legs),
+                rhythm.period,
+                rhythm.duty,
+            ]
+        )
+
+    def _set(self, state, rhythm: GaitRhythm) -> None:
+        state.get_mutable_abstract_state(self._rhythm).set_value(rhythm)
+        state.get_mutable_discrete_state(self._vector).SetFromVector(self._vector_of(rhythm))
+
     def _feet_world(self, context) -> dict[str, np.ndarray]:
         body = BodyState.from_vector(self._body.Eval(context))
         feet = self.robot.feet_bcs(self._q.Eval(context))
@@ -163,7 +184,7 @@ class GaitScheduler(TimedLeafSystem):
             rhythm.legs[leg].lift_off_position = feet[leg].copy()
             rhythm.legs[leg].touch_down_position = feet[leg].copy()
         rhythm.time = context.get_time()
-        state.get_mutable_abstract_state(self._rhythm).set_value(rhythm)
+        self._set(state, rhythm)
 
     def _update(self, context, state) -> None:
         t = context.get_time()
@@ -251,4 +272,4 @@ class GaitScheduler(TimedLeafSystem):
             leg_rhythm.touch_down_position = foothold
             rhythm.clamped_footholds += int(clamped)
             rhythm.lift_offs += 1
-        state.get_mutable_abstract_state(self._rhythm).set_value(rhythm)
+        self._set(state, rhythm)

@@ -110,8 +110,8 @@ class GaitRhythm:
 
 
 def rhythm_vector_view(leg_names):
-    """The namedview of the rhythm as a plain vector (RhythmToVector's output, and its
-    log): ``swinging_<leg>`` (1.0 in the air) per leg, ``progress_<leg>`` per leg, then
+    """The namedview of the rhythm as a plain vector (the GaitScheduler's ``rhythm_vector``
+    output, and its log): ``swinging_<leg>`` (1.0 in the air) per leg, ``progress_<leg>`` per leg, then
     ``period`` [s] and ``duty``."""
     legs = tuple(leg_names)
     return namedview(

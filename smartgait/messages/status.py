@@ -70,7 +70,7 @@ SupervisorStatus = namedview(
         "mode",
         # ControllerMode (smartgait.control.supervisor)
         "time_in_mode_s",
-        # time since the mode began [s]
+        # time since the mode began, at the supervisor's last tick [s]
         "safety_events",
         # entries into a safe mode so far (STAND_STILL from walking, WBC_FALLBACK, DAMPING)
         "cause",
