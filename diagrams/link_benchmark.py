@@ -4,9 +4,13 @@
     python diagrams/link_benchmark.py --metrics out/link.json
 
 Starts smartgait-bridge (the simulated robot) in a second process and runs, over
-loopback, all at real time (``real_time_rate: 1``): (1) the stand-up controller, 6 s;
-(2) the same with the state stream frozen for 0.2 s at 4 s (the watchdog's damping
-latency); (3) the walking controller, a 10 s walk at 0.3 m/s (hardware_walk.yaml).
+loopback: (1) the stand-up controller, 6 s at real time (``real_time_rate: 1``); (2) the
+same with the state stream frozen for 0.2 s at 4 s (the watchdog's damping latency);
+(3) the CPU budget: the walking controller walking hardware_walk.yaml for 6 s on a robot
+clock at BUDGET_RATE (slow enough to keep on any machine), with the CPU time per control
+tick of the controller's two Python threads (the diagram's and the link's; they share
+one interpreter lock, so at 1x their sum must fit in a control period) and the cores the
+simulated robot takes at 1x; (4) the walking controller at 1x, a 10 s walk at 0.3 m/s.
 Loop latency: wall time from a state message leaving the bridge to the arrival of the
 first command that answers it (`state_seq`), so it includes the controller's tick and
 the bridge's 2 ms (robot-clock) polling. Jitter: |interval between commands - nominal|.
@@ -32,6 +36,9 @@ from smartgait.testing.bridge_process import bridge_command
 from smartgait.testing.endpoints import loopback_hardware_text
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
+BUDGET_RATE = 0.4
+"""The CPU-budget walk runs on a robot clock this slow, so it keeps the clock on any
+machine and its CPU figures are those of a healthy run."""
 STAND = "initial_pose: {kind: standing}\nduration: 6.0\n"
 
 
@@ -81,6 +88,13 @@ def main(argv: list[str] | None = None) -> int:
             ("--freeze-at", "4.0", "--freeze-duration", "0.2"),
         ),
         run_case(
+            f"walking controller, {BUDGET_RATE}x, CPU budget",
+            SCENARIOS / "hardware_walk.yaml",
+            loopback_hardware_text(f"real_time_rate: {BUDGET_RATE}") + "\nduration: 6.0",
+            walk,
+            ("--window-start", "2.3"),
+        ),
+        run_case(
             "walking controller, 1x, 10 s at 0.3 m/s",
             SCENARIOS / "hardware_walk.yaml",
             walk_text,
@@ -103,6 +117,25 @@ def main(argv: list[str] | None = None) -> int:
             f"{_fmt(link['damping_after_freeze_wall_ms'])} | "
             f"{case['robot']['realtime_factor']:.2f} of {link['real_time_rate']} |"
         )
+    budget = cases[-2]
+    cpu = budget["controller"]["station"]["cpu_ms_per_tick"]
+    period_ms = 1e3 / load_scenario(SCENARIOS / "hardware_walk.yaml").controller.rate
+    # The diagram's work is per tick (it scales with the robot's clock); the link's thread
+    # wakes on the wall clock (POLL_PERIOD_MS), so its share of a core is its CPU over
+    # the wall time of the tick.
+    diagram_cores = cpu["diagram_thread"] / period_ms
+    link_cores = cpu["link_thread"] / (period_ms / BUDGET_RATE)
+    print(
+        f"\n| CPU budget (walking at {BUDGET_RATE}x) | controller's diagram thread [ms per "
+        f"{period_ms:.0f} ms tick] | controller's link thread [share of a core] | cores "
+        "needed at 1x: controller (one interpreter lock, at most 1) | cores needed at 1x: "
+        "simulated robot |"
+    )
+    print("| --- | --- | --- | --- | --- |")
+    print(
+        f"| {budget['name']} | {cpu['diagram_thread']:.2f} | {link_cores:.2f} | "
+        f"{diagram_cores + link_cores:.2f} | {budget['robot']['cpu_per_robot_second']:.2f} |"
+    )
     walked = cases[-1]
     station, robot = walked["controller"]["station"], walked["robot"]
     response = station["response_ms"]

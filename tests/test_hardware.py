@@ -110,7 +110,16 @@ def assert_walked_cleanly(controller, robot):
 
 
 def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
-    assert_walked_cleanly(*walk_through_the_bridge(tmp_path))
+    controller, robot = walk_through_the_bridge(tmp_path)
+    assert_walked_cleanly(controller, robot)
+    # The CPU budget link_benchmark.py reports: each of the controller's threads has its
+    # CPU per tick measured, the watchdog's far below the diagram's, and one thread's no
+    # more than the wall time of a tick on the robot's clock.
+    scenario = load_scenario(WALK, text=loopback_hardware_text())
+    wall_per_tick_ms = 1e3 / scenario.controller.rate / scenario.hardware.real_time_rate
+    cpu = controller["station"]["cpu_ms_per_tick"]
+    assert 0 < cpu["link_thread"] < cpu["diagram_thread"] <= wall_per_tick_ms, cpu
+    assert robot["cpu_per_robot_second"] > 0
 
 
 def test_walks_through_the_bridge_beside_a_busy_process(tmp_path):

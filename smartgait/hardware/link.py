@@ -223,10 +223,17 @@ class RobotLink:
         self._last_diagram_wall: float | None = None
         self._thread_ran_wall = time.monotonic()
         self._command_seq = 0
+        self._thread_cpu_s = 0.0
 
     @property
     def running(self) -> bool:
         return self._thread is not None
+
+    @property
+    def thread_cpu_s(self) -> float:
+        """CPU time [s] the link's thread used, over every start so far (each run's
+        share is read when its thread has stopped: after ``close``)."""
+        return self._thread_cpu_s
 
     # -- life cycle -----------------------------------------------------------------------
     def start(self) -> RobotLink:
@@ -455,13 +462,17 @@ class RobotLink:
     def _run(self) -> None:
         poller = zmq.Poller()
         poller.register(self._state_socket, zmq.POLLIN)
-        while not self._stop.is_set():
-            try:
-                poller.poll(POLL_PERIOD_MS)
-                self._watch()
-            except Exception as e:  # noqa: BLE001 - the watchdog must outlive any bug
-                with self._lock:
-                    self._last_error = f"link thread: {type(e).__name__}: {e}"
+        try:
+            while not self._stop.is_set():
+                try:
+                    poller.poll(POLL_PERIOD_MS)
+                    self._watch()
+                except Exception as e:  # noqa: BLE001 - the watchdog must outlive any bug
+                    with self._lock:
+                        self._last_error = f"link thread: {type(e).__name__}: {e}"
+        finally:
+            # This thread's own CPU time (the share of a core the link costs at its rate).
+            self._thread_cpu_s += time.thread_time()
 
     def _watch(self) -> None:
         """The thread's own safe command: the state cannot be trusted (so neither can the

@@ -105,6 +105,7 @@ def run_bridge(
                 time.sleep(1.0 / STATE_RATE)
         simulator.ResetStatistics()
         wall_start = time.perf_counter()
+        cpu_start = time.process_time()
         step = 0.05
 
         def advance_to(end):
@@ -113,6 +114,8 @@ def run_bridge(
 
         advance_to(duration)
         wall = time.perf_counter() - wall_start
+        cpu = time.process_time() - cpu_start
+        robot_time = root.get_time()
         # A real robot does not vanish when a controller's run ends: stay up for as long
         # as a controller within its limits may lag behind (max_clock_lag) plus
         # state_timeout, so its last ticks still see a live robot. Not in the metrics.
@@ -129,6 +132,8 @@ def run_bridge(
     start = min(start, max(float(record.time[-1]) - LOG_PERIOD, 0.0))
     metrics = compute_metrics(robot, plant, record, window_start=start, wall_time_s=wall)
     metrics["link"] = link_metrics(bridge.log, config, 1.0 / scenario.controller.rate)
+    # CPU seconds per robot-clock second: the cores the simulated robot takes at 1x.
+    metrics["cpu_per_robot_second"] = cpu / robot_time if robot_time > 0 else None
     metrics["faults"] = dataclasses.asdict(faults)
     return metrics
 

@@ -95,4 +95,11 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
     metrics, phases = controller_side_metrics(
         logs, scenario, built.robot.leg_names, wall, fault_log, link.response_times()
     )
+    # CPU per control tick of the controller process's two Python threads: at 1x each
+    # must stay well inside the period (and, sharing the interpreter lock, their sum).
+    ticks = max(round(scenario.duration * scenario.controller.rate), 1)
+    metrics["station"]["cpu_ms_per_tick"] = {
+        "diagram_thread": 1e3 * built.station.diagram_cpu_s / ticks,
+        "link_thread": 1e3 * link.thread_cpu_s / ticks,
+    }
     return HardwareWalkRun(metrics, logs, phases)

@@ -221,6 +221,8 @@ class HardwareStation(Diagram):
         robot = RobotDescription.load(scenario.robot)
         self.robot = robot
         self.config = scenario.hardware
+        self.diagram_cpu_s = 0.0
+        """CPU time [s] the diagram's thread used over the last run_realtime."""
         period = 1.0 / scenario.controller.rate
         n = robot.num_joints
         self.link = RobotLink(
@@ -277,7 +279,9 @@ def run_realtime(simulator: Simulator, station: HardwareStation, duration: float
         start = time.perf_counter()
         simulator.Initialize()
         simulator.ResetStatistics()  # the pacing starts now, not before the connection
+        cpu = time.thread_time()
         simulator.AdvanceTo(duration)
+        station.diagram_cpu_s = time.thread_time() - cpu
         return time.perf_counter() - start
 
 
