@@ -17,6 +17,7 @@ from smartgait.control.wbc import WholeBodyController
 from smartgait.cycle.period_duty_schedule import PeriodDutySchedule
 from smartgait.cycle.table import PeriodDutyTable
 from smartgait.estimation.state_estimator import StateEstimator
+from smartgait.gait.foothold_map import FootholdMap
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.gait.swing_planner import SwingPlanner
 from smartgait.hardware.remote_command import RemoteCommandReceiver
@@ -75,7 +76,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         )
     estimator = builder.AddSystem(StateEstimator(robot, period))
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
-    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period))
+    foothold_map = FootholdMap.from_terrain(scenario.terrain, gait.foothold_margin)
+    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, foothold_map))
     library = None
     if isinstance(gait.swing_trajectory, Optimized) or isinstance(gait.period_duty, Table):
         # The table's walking costs come from the library's swings, so it needs it too.

@@ -8,7 +8,14 @@ import math
 import numpy as np
 from pydrake.common.value import AbstractValue
 
-from smartgait.messages import BODY_STATE_SIZE, BodyState, GaitRhythm, LegRhythm
+from smartgait.gait.foothold_map import FootholdMap
+from smartgait.messages import (
+    BODY_STATE_SIZE,
+    RHYTHM_COUNTERS,
+    BodyState,
+    GaitRhythm,
+    LegRhythm,
+)
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
 
@@ -41,7 +48,11 @@ class GaitScheduler(TimedLeafSystem):
     Touch-down positions follow a Raibert-style rule: the nominal foothold under the
     hip's predicted position at touch-down, plus half the stance stroke, plus a
     correction proportional to the velocity error; then pulled back, if needed, so that
-    the foot stays in the leg's workspace over the whole coming stance (counted).
+    the foot stays in the leg's workspace over the whole coming stance (counted). With a
+    ``foothold_map`` (the terrain the controller knows), a touch-down the map forbids
+    moves to the nearest allowed point in reach straight across the forbidden region; a
+    leg with none does not lift (``blocked_lifts``), and a swing whose new plan has none
+    keeps its last one.
 
     The rhythm is abstract state, updated every ``period``: a zero-order hold with no
     algebraic loop.
@@ -52,7 +63,7 @@ class GaitScheduler(TimedLeafSystem):
         period_duty (2) --->|               |
         command (3) ------->|               |
         body_state (13) --->| GaitScheduler |--> rhythm (GaitRhythm)
-        joint_position (18)>|               |--> rhythm_vector (2 x legs + 2)
+        joint_position (18)>|               |--> rhythm_vector (2 x legs + 6)
         lift_request (6) -->|               |
         swing_time (6) ---->|               |
         stand (1) --------->|               |
@@ -73,10 +84,12 @@ class GaitScheduler(TimedLeafSystem):
         robot: RobotDescription,
         offsets: dict[str, float] | None,
         period: float,
+        foothold_map: FootholdMap | None = None,
     ):
         super().__init__()
         self.set_name("gait_scheduler")
         self.robot = robot
+        self._map = foothold_map or FootholdMap()
         self._legs = robot.leg_names
         if offsets is not None:
             missing = set(self._legs) - set(offsets)
@@ -106,7 +119,7 @@ class GaitScheduler(TimedLeafSystem):
     # -- helpers -------------------------------------------------------------------------
     def _vector_of(self, rhythm: GaitRhythm) -> np.ndarray:
         """``rhythm`` as the vector ``rhythm_vector_view(legs)`` names: each leg's
-        swinging flag, each leg's swing progress, the period and the duty."""
+        swinging flag, each leg's swing progress, the period, the duty and the counters."""
         legs = [rhythm.legs[leg] for leg in self._legs]
         return np.array(
             [
@@ -114,6 +127,7 @@ class GaitScheduler(TimedLeafSystem):
                 *(leg.progress for leg in legs),
                 rhythm.period,
                 rhythm.duty,
+                *(float(getattr(rhythm, name)) for name in RHYTHM_COUNTERS),
             ]
         )
 
@@ -128,8 +142,11 @@ class GaitScheduler(TimedLeafSystem):
 
     def plan_foothold(
         self, leg: str, body: BodyState, command: np.ndarray, remaining: float, stance: float
-    ) -> tuple[np.ndarray, bool]:
-        """Planned touch-down foot centre (WCS) and whether it had to be clamped.
+    ) -> tuple[np.ndarray, bool, bool]:
+        """Planned touch-down foot centre (WCS), whether it had to be clamped into the
+        workspace, and whether it is allowed by the foothold map (a foothold the map
+        forbids is moved to the nearest allowed point straight across the forbidden
+        region that the leg reaches; False if there is none).
 
         Every vector here is horizontal but the body's position, so the arithmetic is on
         scalars (it runs for each swinging leg every tick)."""
@@ -155,23 +172,30 @@ class GaitScheduler(TimedLeafSystem):
         foot_z = self.robot.params.foot_radius - self.robot.params.standing.body_height - hz
         sx = ct * vfx * stance + st * vfy * stance
         sy = -st * vfx * stance + ct * vfy * stance
+
+        def reachable(a: float, b: float) -> bool:
+            """A foothold (a, b) from the predicted body centre, WCS axes, stays in reach
+            at touch-down and at the end of the stance stroke."""
+            px, py = ct * a + st * b - hx, -st * a + ct * b - hy
+            return kin.in_workspace((px, py, foot_z), WORKSPACE_MARGIN) and kin.in_workspace(
+                (px - sx, py - sy, foot_z), WORKSPACE_MARGIN
+            )
+
         clamped = False
         for scale in (1.0, 0.8, 0.6, 0.4, 0.2, 0.0):
-            a, b = rx + scale * ox, ry + scale * oy
-            px, py = ct * a + st * b - hx, -st * a + ct * b - hy
-            if kin.in_workspace((px, py, foot_z), WORKSPACE_MARGIN) and kin.in_workspace(
-                (px - sx, py - sy, foot_z), WORKSPACE_MARGIN
-            ):
+            if reachable(rx + scale * ox, ry + scale * oy):
                 break
             clamped = True
-        foothold = np.array(
-            [
-                nominal_x + scale * ox,
-                nominal_y + scale * oy,
-                self.robot.params.foot_radius - TOUCH_DOWN_DEPTH,
-            ]
-        )
-        return foothold, clamped
+        x, y = nominal_x + scale * ox, nominal_y + scale * oy
+        allowed = True
+        if self._map and not self._map.allowed(x, y):
+            allowed = False
+            for ex, ey in self._map.nearest_allowed(x, y):
+                if reachable(rx + ex - nominal_x, ry + ey - nominal_y):
+                    x, y, allowed = ex, ey, True
+                    break
+        foothold = np.array([x, y, self.robot.params.foot_radius - TOUCH_DOWN_DEPTH])
+        return foothold, clamped, allowed
 
     # -- events --------------------------------------------------------------------------
     def _initialize(self, context, state) -> None:
@@ -247,8 +271,11 @@ class GaitScheduler(TimedLeafSystem):
                     rhythm.touch_downs += 1
                     continue
                 remaining = (1.0 - leg_rhythm.progress) * leg_rhythm.swing_duration
-                foothold, clamped = self.plan_foothold(leg, body, command, remaining, duty * period)
-                leg_rhythm.touch_down_position = foothold
+                foothold, clamped, allowed = self.plan_foothold(
+                    leg, body, command, remaining, duty * period
+                )
+                if allowed:  # else the last plan stands (allowed when the leg lifted)
+                    leg_rhythm.touch_down_position = foothold
                 rhythm.clamped_footholds += int(clamped)
         for leg, swing_time in sorted(lifts):
             leg_rhythm = rhythm.legs[leg]
@@ -257,6 +284,12 @@ class GaitScheduler(TimedLeafSystem):
             standing = sum(not r.swinging for r in rhythm.legs.values())
             if standing - 1 < MIN_STANCE_LEGS:
                 rhythm.refused_lifts += 1  # never leave the body on fewer feet
+                continue
+            foothold, clamped, allowed = self.plan_foothold(
+                leg, body, command, swing_time, duty * period
+            )
+            if not allowed:
+                rhythm.blocked_lifts += 1  # no allowed foothold in reach: stay down
                 continue
             if feet is None:
                 feet = self._feet_world(context)
@@ -268,7 +301,6 @@ class GaitScheduler(TimedLeafSystem):
             leg_rhythm.lift_off_position = feet[leg].copy()
             leg_rhythm.lift_off_velocity = np.array(command[:2], float)
             leg_rhythm.lift_off_yaw = body.yaw
-            foothold, clamped = self.plan_foothold(leg, body, command, swing_time, duty * period)
             leg_rhythm.touch_down_position = foothold
             rhythm.clamped_footholds += int(clamped)
             rhythm.lift_offs += 1

@@ -19,7 +19,12 @@ from smartgait.messages.body_state import (
     POSITION,
     BodyState,
 )
-from smartgait.messages.gait_rhythm import GaitRhythm, LegRhythm, rhythm_vector_view
+from smartgait.messages.gait_rhythm import (
+    RHYTHM_COUNTERS,
+    GaitRhythm,
+    LegRhythm,
+    rhythm_vector_view,
+)
 from smartgait.messages.station_ports import (
     MEASURED_QUANTITIES,
     STATION_STATUS_FIELDS,
@@ -55,4 +60,5 @@ __all__ = [
     "column",
     "columns",
     "rhythm_vector_view",
+    "RHYTHM_COUNTERS",
 ]

@@ -66,6 +66,8 @@ class GaitRhythm:
         lift_offs: lift-off events so far.
         touch_downs: touch-down events so far.
         refused_lifts: lifts refused because too few legs would have stayed down.
+        blocked_lifts: lifts refused because no allowed foothold was in reach (the
+            foothold map: known forbidden terrain).
     """
 
     time: float = 0.0
@@ -77,6 +79,7 @@ class GaitRhythm:
     lift_offs: int = 0
     touch_downs: int = 0
     refused_lifts: int = 0
+    blocked_lifts: int = 0
     resets: float = 0.0
     """The estimator resets the footholds were last taken again at."""
     _shared: set = dataclasses.field(default_factory=set, repr=False, compare=False)
@@ -109,14 +112,18 @@ class GaitRhythm:
         return np.array([not self.legs[leg].swinging for leg in leg_names])
 
 
+RHYTHM_COUNTERS = ("lift_offs", "refused_lifts", "blocked_lifts", "clamped_footholds")
+"""The rhythm's event counters, at the end of its plain-vector form."""
+
+
 def rhythm_vector_view(leg_names):
     """The namedview of the rhythm as a plain vector (the GaitScheduler's ``rhythm_vector``
-    output, and its log): ``swinging_<leg>`` (1.0 in the air) per leg, ``progress_<leg>`` per leg, then
-    ``period`` [s] and ``duty``."""
+    output, and its log): ``swinging_<leg>`` (1.0 in the air) per leg, ``progress_<leg>``
+    per leg, ``period`` [s] and ``duty``, then the RHYTHM_COUNTERS."""
     legs = tuple(leg_names)
     return namedview(
         "RhythmVector",
         [f"swinging_{leg}" for leg in legs]
         + [f"progress_{leg}" for leg in legs]
-        + ["period", "duty"],
+        + ["period", "duty", *RHYTHM_COUNTERS],
     )

@@ -14,6 +14,7 @@ from smartgait.control.supervisor import ControllerMode, ModeCause
 from smartgait.messages import (
     LINEAR_VELOCITY,
     POSITION,
+    RHYTHM_COUNTERS,
     STATION_STATUS_FIELDS,
     BodyState,
     StandUpStatus,
@@ -25,6 +26,7 @@ from smartgait.messages import (
     rhythm_vector_view,
 )
 from smartgait.metrics.ground_truth import RunRecord, compute_metrics
+from smartgait.metrics.terrain import trench_metrics
 from smartgait.scenario import Scenario, variant_name
 
 
@@ -96,7 +98,8 @@ def simulated_walk_metrics(
 ) -> tuple[dict, Phases]:
     """A simulated walk's metrics: the ground-truth figures (compute_metrics) over the
     window from ``settle_time`` after walking starts (default: default_settle_time), plus
-    ``walk``, ``wbc``, ``safety``, ``gait_events`` and ``estimator``."""
+    ``walk``, ``wbc``, ``safety``, ``gait_events`` and ``estimator``; over a trench,
+    ``trench`` (trench_metrics)."""
     phases = Phases.from_logs(logs)
     n = len(record.time)
     swinging = swing_mask(logs, robot.leg_names, n)
@@ -126,6 +129,8 @@ def simulated_walk_metrics(
         "period_s": _range(column(rhythm, view, "period")[walking_samples]),
         "duty": _range(column(rhythm, view, "duty")[walking_samples]),
         "swing_trajectory": variant_name(scenario.gait.swing_trajectory),
+        # The scheduler's event counts over the run (RHYTHM_COUNTERS).
+        **{name: int(column(rhythm, view, name)[-1]) for name in RHYTHM_COUNTERS},
         # Share of swinging samples that the swing library did not cover (cycloid used).
         "library_fallback_share": float(
             np.sum(logs["library_fallback"][1][:n] > 0.5) / max(np.sum(swinging), 1)
@@ -135,6 +140,8 @@ def simulated_walk_metrics(
     metrics["safety"] = safety_metrics(*logs["supervisor_status"])
     metrics["gait_events"] = gait_events(robot.leg_names, record.time, swinging)
     metrics["estimator"] = estimator_errors(record, logs["body_state_estimate"][1][:n], window)
+    if scenario.terrain.trench is not None:
+        metrics["trench"] = trench_metrics(plant, robot, record, scenario.terrain.trench)
     return metrics, phases
 
 

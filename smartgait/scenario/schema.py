@@ -48,6 +48,9 @@ class Trench:
     """Depth of the trench floor below the platform tops [m]."""
     extent: float = 20.0
     """Size of each platform along and across the heading [m]."""
+    known: bool = True
+    """The controller knows where it is: its feet never plan to land in the gap (plus
+    ``gait.foothold_margin`` on each side). False: only the simulated robot has it."""
 
 
 @dataclasses.dataclass
@@ -328,6 +331,9 @@ class GaitConfig:
     ``!Polynomial {}``."""
     step_height: float = 0.06
     """Swing apex above the lift-off/touch-down line [m]."""
+    foothold_margin: float = 0.05
+    """Virtual safety margin [m]: known forbidden terrain (a trench's gap) is widened by
+    this much on each side before footholds are planned around it (the paper's 0.05 m)."""
 
 
 def variant_name(value) -> str:

@@ -20,6 +20,9 @@ from smartgait.scenario.checks import (
 )
 from smartgait.scenario.schema import GAIT_PATTERNS, INITIAL_POSE_KINDS, Scenario
 
+MAX_FOOTHOLD_MARGIN = 0.2
+"""[m] The largest virtual safety margin around known forbidden terrain."""
+
 
 def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> None:
     """Checks values the types cannot: ranges, sizes, and leg names against the robot's
@@ -116,6 +119,12 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
     gait.period_duty.validate("gait.period_duty")
     gait.swing_trajectory.validate("gait.swing_trajectory")
     non_negative(gait.step_height, "gait.step_height")
+    non_negative(gait.foothold_margin, "gait.foothold_margin")
+    if gait.foothold_margin > MAX_FOOTHOLD_MARGIN:
+        raise ScenarioError(
+            f"gait.foothold_margin = {gait.foothold_margin}: must be at most "
+            f"{MAX_FOOTHOLD_MARGIN} m (wider, no foothold within a step stays allowed)"
+        )
     control = scenario.controller
     positive(control.rate, "controller.rate")
     for name in ("body_kp", "body_kd"):

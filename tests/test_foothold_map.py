@@ -1,0 +1,128 @@
+"""The controller's terrain knowledge: the foothold map, and the scheduler planning around it."""
+
+import numpy as np
+import pytest
+from pydrake.math import RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from smartgait.gait.foothold_map import EDGE_CLEARANCE, FootholdMap, ForbiddenStrip
+from smartgait.gait.scheduler import GaitScheduler
+from smartgait.messages import BodyState, rhythm_vector_view
+from smartgait.scenario import ScenarioError, Terrain, Trench, load_scenario
+
+
+def trench_map(known=True, margin=0.05, heading=0.0):
+    terrain = Terrain(trench=Trench(center=[1.0, 0.0], width=0.25, heading=heading, known=known))
+    return FootholdMap.from_terrain(terrain, margin)
+
+
+def test_a_known_trench_forbids_its_gap_and_the_margins():
+    footholds = trench_map()
+    # The gap is 0.25 m, widened by 0.05 m each side: x in (0.825, 1.175) is forbidden.
+    for x, allowed in ((0.80, True), (0.83, False), (1.0, False), (1.17, False), (1.18, True)):
+        assert footholds.allowed(x, 0.3) is allowed, x
+    assert footholds.allowed(1.0, 11.0)  # beyond the platforms' length (extent 20 m)
+    assert not trench_map(known=False)  # only the simulated robot knows it: an empty map
+    assert trench_map(known=False).allowed(1.0, 0.0)
+
+
+def test_the_batch_test_agrees_with_the_scalar_one():
+    footholds = trench_map(heading=0.7)
+    points = np.random.default_rng(3).uniform([0.0, -1.0], [2.0, 1.0], size=(500, 2))
+    batch = footholds.allowed_xy(points)
+    assert batch.shape == (500,)
+    assert list(batch) == [footholds.allowed(x, y) for x, y in points]
+    assert 50 < np.sum(~batch) < 450  # the sample covers both sides of the question
+    assert FootholdMap().allowed_xy(points.reshape(50, 10, 2)).all()
+
+
+def test_a_forbidden_point_exits_straight_across_the_nearer_edge_first():
+    footholds = trench_map()
+    exits = footholds.nearest_allowed(0.9, 0.2)
+    assert exits[0] == pytest.approx((0.825 - EDGE_CLEARANCE, 0.2))
+    assert exits[1] == pytest.approx((1.175 + EDGE_CLEARANCE, 0.2))
+    assert all(footholds.allowed(*p) for p in exits)
+    assert footholds.nearest_allowed(0.5, 0.2) == [(0.5, 0.2)]
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("gait: {foothold_margin: -0.01}", "gait.foothold_margin"),
+        ("gait: {foothold_margin: .nan}", "gait.foothold_margin"),
+        ("gait: {foothold_margin: 0.5}", "gait.foothold_margin"),
+    ],
+)
+def test_bad_margins_are_clear_errors(text, field):
+    with pytest.raises(ScenarioError, match=field):
+        load_scenario(None, text=text)
+
+
+def test_bad_strips_are_clear_errors():
+    with pytest.raises(ValueError, match="half_width"):
+        ForbiddenStrip(center=(0.0, 0.0), heading=0.0, half_width=-1.0, half_length=1.0)
+    with pytest.raises(ValueError, match="center"):
+        ForbiddenStrip(center=(0.0, np.nan), heading=0.0, half_width=1.0, half_length=1.0)
+
+
+def standing_body():
+    return BodyState(np.array([0, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
+
+
+def test_a_forbidden_foothold_moves_to_the_nearest_allowed_one_in_reach(robot):
+    free = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002)
+    command = np.array([0.3, 0.0, 0.0])
+    nominal, _, allowed = free.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
+    assert allowed
+    # A narrow strip across the nominal foothold: the foot lands just before or after it.
+    strip = ForbiddenStrip(center=tuple(nominal[:2]), heading=0.0, half_width=0.03, half_length=1)
+    mapped = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((strip,)))
+    moved, _, allowed = mapped.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
+    assert allowed and not strip.contains(*moved[:2])
+    assert abs(moved[0] - nominal[0]) == pytest.approx(0.03 + EDGE_CLEARANCE)
+    assert moved[1] == pytest.approx(nominal[1]) and moved[2] == nominal[2]
+    # A strip wider than the leg's reach: there is no allowed foothold.
+    wide = ForbiddenStrip(center=tuple(nominal[:2]), heading=0.0, half_width=0.5, half_length=1)
+    blocked = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((wide,)))
+    assert not blocked.plan_foothold("FL", standing_body(), command, 0.15, 0.2)[2]
+
+
+def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
+    """The tripod on a standing robot, with the front-left foot's ground forbidden all
+    around: that leg never lifts (each refusal counted), the others step as usual."""
+    dt = 0.002
+    fx, fy = robot.params.standing.footprint["FL"]
+    # 0.3 m either side of the foot along x (out of its reach), 0.1 m along y (clear of
+    # the middle leg's foot).
+    strip = ForbiddenStrip(center=(fx + 0.03, fy), heading=0.0, half_width=0.3, half_length=0.1)
+    assert FootholdMap((strip,)).allowed_xy(
+        np.array([robot.params.standing.footprint[leg] for leg in robot.leg_names])
+    ).tolist() == [leg != "FL" for leg in robot.leg_names]
+    builder = DiagramBuilder()
+    scheduler = builder.AddSystem(
+        GaitScheduler(robot, robot.params.gaits["tripod"], dt, FootholdMap((strip,)))
+    )
+    for name, value in (
+        ("command", np.zeros(3)),
+        ("body_state", standing_body().to_vector()),
+        ("joint_position", robot.standing_joint_positions()),
+        ("lift_request", np.zeros(6)),
+        ("swing_time", np.zeros(6)),
+        ("period_duty", np.array([0.7, 0.55])),
+    ):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), scheduler.GetInputPort(name))
+    log = LogVectorOutput(scheduler.GetOutputPort("rhythm_vector"), builder, dt)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    simulator.AdvanceTo(2.0)
+    data = log.FindLog(simulator.get_context()).data().T
+    view = rhythm_vector_view(robot.leg_names)
+    fields = view.get_fields()
+    swinging = {leg: data[:, fields.index(f"swinging_{leg}")] > 0.5 for leg in robot.leg_names}
+    assert not swinging["FL"].any()
+    assert all(swinging[leg].any() for leg in robot.leg_names if leg != "FL")
+    final = view(data[-1])
+    assert final.blocked_lifts >= 2  # FL's turn came at least twice in 2 s (T = 0.7 s)
