@@ -16,7 +16,11 @@ ratios inside a run, not the absolute numbers across machines).
   child process, the controller in this one, in parallel: smartgait.runs.cosimulation);
   ``realtime_factor.plant_only``: the station with only the stand-up controller
   holding the stance; ``realtime_factor.physics_only``: the station with constant joint
-  torques and nothing else (the physics' own cost). All over the same duration.
+  torques and nothing else (the physics' own cost). All over the same duration, in
+  ``--rounds`` rounds (default 3) of the four back to back: the medians over the rounds,
+  ``ratio_to_physics.<kind>`` the median of each round's ratio to its physics-only
+  factor (the figure to compare: the machine's speed drifts within minutes), and
+  ``realtime_factor_rounds`` every round's four.
 - ``cosimulation``: where the co-simulated walk's wall time went, per tick
   (CosimulationTiming.summary: the controller side's wait for each state, the robot
   side's advance and its wait for each command), ``wall_ms_per_tick``, and
@@ -88,7 +92,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds")
     parser.add_argument("--metrics", type=Path, metavar="FILE.json")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=3,
+        help="rounds of the four real-time factors, each back to back (medians reported)",
+    )
     args = parser.parse_args(argv)
+    if args.rounds < 1:
+        parser.error(f"--rounds {args.rounds}: must be at least 1")
 
     text = f"duration: {args.duration}"
     walk_scenario = load_scenario(filename=SCENARIOS / "walk_forward.yaml", text=text)
@@ -99,17 +111,38 @@ def main(argv: list[str] | None = None) -> int:
     station = {name: per_tick.pop(name) for name in STATION_SYSTEMS & set(per_tick)}
     per_tick.pop("controller")
     per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
-    walk = run_walk(walk_scenario)
-    parallel = run_walk(walk_scenario, parallel=True)
     standing = load_scenario(text=f"initial_pose: {{kind: standing}}\n{text}")
+    # The machine's speed drifts within minutes (a shared host): each round measures all
+    # four factors back to back, and the ratios are taken within a round.
+    rounds, failed_solves = [], 0
+    for _ in range(args.rounds):
+        physics = physics_only_realtime_factor(standing)
+        walk = run_walk(walk_scenario)
+        parallel = run_walk(walk_scenario, parallel=True)
+        plant = run_stand(standing).metrics["realtime_factor"]
+        rounds.append(
+            {
+                "closed_loop": walk.metrics["realtime_factor"],
+                "closed_loop_parallel": parallel.metrics["realtime_factor"],
+                "plant_only": plant,
+                "physics_only": physics,
+            }
+        )
+        failed_solves = max(
+            failed_solves,
+            walk.metrics["wbc"]["failed_solves"],
+            parallel.metrics["wbc"]["failed_solves"],
+        )
     figures = {
         "tick_ms": {name: percentiles_ms(times) for name, times in per_tick.items()},
         "realtime_factor": {
-            "closed_loop": walk.metrics["realtime_factor"],
-            "closed_loop_parallel": parallel.metrics["realtime_factor"],
-            "plant_only": run_stand(standing).metrics["realtime_factor"],
-            "physics_only": physics_only_realtime_factor(standing),
+            kind: float(np.median([r[kind] for r in rounds])) for kind in rounds[0]
         },
+        "ratio_to_physics": {
+            kind: float(np.median([r[kind] / r["physics_only"] for r in rounds]))
+            for kind in ("closed_loop", "closed_loop_parallel", "plant_only")
+        },
+        "realtime_factor_rounds": rounds,
         "cosimulation": {
             **parallel.metrics["cosimulation"],
             "wall_ms_per_tick": 1e3
@@ -119,8 +152,7 @@ def main(argv: list[str] | None = None) -> int:
         },
         "ticks": int(len(per_tick["controller"])),
         "sim_time_s": args.duration,
-        "walk_failed_solves": walk.metrics["wbc"]["failed_solves"],
-        "parallel_walk_failed_solves": parallel.metrics["wbc"]["failed_solves"],
+        "failed_solves": failed_solves,
     }
     figures["tick_ms"].update(
         {f"station.{name}": percentiles_ms(times) for name, times in station.items()}
@@ -128,15 +160,21 @@ def main(argv: list[str] | None = None) -> int:
     print("| system | median [ms] | p99 [ms] |\n| --- | --- | --- |")
     for name, value in sorted(figures["tick_ms"].items(), key=lambda kv: -kv[1]["median"]):
         print(f"| {name} | {value['median']:.3f} | {value['p99']:.3f} |")
-    rtf = figures["realtime_factor"]
-    physics = rtf["physics_only"]
     print(
-        f"\nreal-time factor ({args.duration:.0f} s): closed loop {rtf['closed_loop']:.2f}, "
-        f"co-simulated {rtf['closed_loop_parallel']:.2f}, plant only {rtf['plant_only']:.2f}, "
-        f"physics only {physics:.2f} (/ physics only: closed loop "
-        f"{rtf['closed_loop'] / physics:.2f}, co-simulated "
-        f"{rtf['closed_loop_parallel'] / physics:.2f})"
+        f"\n| real-time factor ({args.duration:g} s) | "
+        + " | ".join(f"round {i + 1}" for i in range(len(rounds)))
+        + " | median | median / physics only |"
     )
+    print("| --- |" + " --- |" * (len(rounds) + 2))
+    for kind in ("closed_loop", "closed_loop_parallel", "plant_only", "physics_only"):
+        ratio = figures["ratio_to_physics"].get(kind)
+        print(
+            f"| {kind} | "
+            + " | ".join(f"{r[kind]:.2f}" for r in rounds)
+            + f" | {figures['realtime_factor'][kind]:.2f} | "
+            + (f"{ratio:.2f} |" if ratio is not None else "1 |")
+        )
+    print(f"failed QP solves, every walk: {failed_solves}")
     cosim = figures["cosimulation"]
     print(
         f"co-simulated, per tick (median): {cosim['wall_ms_per_tick']:.3f} ms of wall; the "
