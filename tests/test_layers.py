@@ -21,6 +21,7 @@ LAYERS = (
     ("swing",),
     ("cycle",),
     ("estimation", "gait"),
+    ("adaptor",),
     ("hardware",),
     ("control",),
     ("station",),
