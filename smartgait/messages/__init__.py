@@ -28,6 +28,7 @@ from smartgait.messages.station_ports import (
     measured_sizes,
 )
 from smartgait.messages.status import (
+    AdaptorStatus,
     StandUpStatus,
     SupervisorStatus,
     WbcStatus,
@@ -36,6 +37,7 @@ from smartgait.messages.status import (
 )
 
 __all__ = [
+    "AdaptorStatus",
     "ANGULAR_VELOCITY",
     "BODY_STATE_SIZE",
     "LINEAR_VELOCITY",

@@ -86,6 +86,33 @@ SupervisorStatus = namedview(
 """The supervisor's ``status`` output."""
 
 
+AdaptorStatus = namedview(
+    "AdaptorStatus",
+    [
+        "candidates",
+        # leg-stage combinations the last decision evaluated (the allowable set, eq. 22)
+        "best_code",
+        # s*_c of eq. (23) as an integer: bit i set when leg i (robot's leg order) swings
+        "lifts",
+        # legs the last decision lifted (0 when it held: eq. 24 chose to wait)
+        "cost",
+        # J_s(s*_c), eq. (21)
+        "cost_wait",
+        # J+_s(s*_c): the same lifts one decision later (eq. 24); = cost when s*_c lifts
+        # nothing
+        "decision_time_s",
+        # wall-clock time the last decision took [s]
+        "decisions",
+        # decisions so far
+        "swing_cost_clamped",
+        # decisions whose swing-cost query left the swing library's grid (clamped to it)
+        "invalid_inputs",
+        # decisions skipped (held) because an input was not finite
+    ],
+)
+"""The Gait Adaptor's ``status`` output."""
+
+
 def column(samples, view, field: str):
     """One field of a logged vector by name: ``samples`` is (time, entries), e.g. a
     logger's data transposed; ``view`` the vector's namedview."""

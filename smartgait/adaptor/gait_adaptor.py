@@ -1,0 +1,234 @@
+"""The Gait Adaptor (module C) as a Drake system: eqs. (17)-(24) online, at its own rate."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RollPitchYaw
+
+from smartgait.adaptor.leg_lift import LegLiftDecider, LiftState, LiftWeights
+from smartgait.adaptor.swing_cost import SwingCostTable
+from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log
+from smartgait.cycle.force_distribution import ForceDistribution
+from smartgait.cycle.period_duty_schedule import stance_stroke_limits
+from smartgait.gait.scheduler import FOOTHOLD_VELOCITY_GAIN, MIN_STANCE_LEGS, MIN_STANCE_TIME
+from smartgait.messages import BODY_STATE_SIZE, AdaptorStatus, BodyState, GaitRhythm, LegRhythm
+from smartgait.robot.all_legs import AllLegsKinematics
+from smartgait.robot.description import RobotDescription
+from smartgait.swing.library import SwingLibrary
+from smartgait.timing import TimedLeafSystem
+
+DECISION_PERIOD = 0.01
+"""[s] The adaptor decides at 100 Hz: five times a 0.05 s contact-sequence resolution the
+scheduler can follow (it lifts on its next 2 ms tick), twice the paper's minimum need."""
+BODY_REFERENCE_SIZE = 12
+"""The body planner's reference [p (3), rpy (3), v (3), w (3)], WCS (the planner,
+smartgait.control.body_planner, is a layer above and cannot be imported here)."""
+MAX_DECISION_PERIOD = 0.02
+"""[s] At least 50 decisions a second (issue 13)."""
+
+
+def support_rates(robot: RobotDescription, alpha: float) -> np.ndarray:
+    """(2^legs,) module B's support-torque cost rate alpha |tau_c*|^2 [(N m)^2] for the
+    stance set of every combination (bit i: leg i swings), from the force-distribution
+    QP of eq. (13) at the nominal standing posture; infinite where fewer than
+    MIN_STANCE_LEGS stand or the QP cannot balance the weight."""
+    support = ForceDistribution(robot)
+    q = robot.standing_joint_positions()
+    legs = robot.leg_names
+    rates = np.full(2 ** len(legs), np.inf)
+    for code in range(len(rates)):
+        stance = {leg: not (code >> i) & 1 for i, leg in enumerate(legs)}
+        if sum(stance.values()) < MIN_STANCE_LEGS:
+            continue
+        solution = support.solve(q, stance)
+        tau = np.concatenate([solution.torques[leg] for leg in legs])
+        if solution.success and np.linalg.norm(solution.residual[:3]) < 1e-3 * support.weight:
+            rates[code] = alpha * float(tau @ tau)
+    return rates
+
+
+class GaitAdaptor(TimedLeafSystem):
+    """Module C: each decision lifts the stance legs eqs. (21)-(24) choose and gives every
+    leg its swing time of eqs. (17)-(20), for the Gait Scheduler's event mode.
+
+    The math is in :mod:`smartgait.adaptor.swing_time` and
+    :mod:`smartgait.adaptor.leg_lift`; this system reads the ports into the heading
+    frame, and builds the constant tables once: the support-torque rate of every stance
+    set (module B's QP), each leg's reach about its nominal foothold (its kinematics),
+    the swing costs (module A's library). The same weights serve every scenario.
+
+    Every ``decision_period`` (at most MAX_DECISION_PERIOD) a periodic discrete update
+    decides; the outputs are its state, held until the next decision (a zero-order hold,
+    no algebraic loop). ``lift_request`` is 1.0 for the legs to lift now, 0.0 otherwise;
+    the scheduler lifts them on its next tick (a request held across its ticks is
+    harmless: the leg is in the air by then). ``swing_time`` is T*_sw,i for every leg
+    (the scheduler reads a leg's at its lift). A decision with a non-finite input lifts
+    nothing and keeps the last swing times (counted in the status).
+
+    ::
+
+                               +-------------+
+        body_state (13) ------>|             |--> lift_request (6)  [1 = lift now]
+        joint_position (18) -->|             |
+        rhythm (GaitRhythm) -->| GaitAdaptor |--> swing_time (6)    T*_sw,i [s]
+        body_reference (12) -->|             |
+        command (3) ---------->|             |--> status (AdaptorStatus)
+        period_duty (2) ------>|             |
+                               +-------------+
+
+    ``body_state``: the estimate [p, quat wxyz, v, w] (WCS). ``body_reference``: the body
+    planner's [p, rpy, v, w] (WCS): R_d and w_d. ``command``: (vx, vy [m/s], wz
+    [rad/s]), heading frame: the target velocity of eq. (19). ``period_duty``: T [s] and
+    duty in force; T_sw = (1 - duty) T is eq. (17)'s benchmark.
+
+    Args:
+        robot: the robot.
+        library: module A's swing library (default: the robot's).
+        decision_period: [s], in (0, MAX_DECISION_PERIOD].
+        weights: eq. (21)'s weights (default: LiftWeights()).
+        swing_time_adjuster: eqs. (17)-(20) (default gains: see swing_time).
+
+    Raises:
+        ValueError: a decision period out of range, naming it and the limit.
+    """
+
+    def __init__(
+        self,
+        robot: RobotDescription,
+        library: SwingLibrary | None = None,
+        decision_period: float = DECISION_PERIOD,
+        weights: LiftWeights | None = None,
+        swing_time_adjuster: SwingTimeAdjuster | None = None,
+    ):
+        super().__init__()
+        self.set_name("gait_adaptor")
+        if not (math.isfinite(decision_period) and 0 < decision_period <= MAX_DECISION_PERIOD):
+            raise ValueError(
+                f"decision_period = {decision_period!r} s: must be in (0, "
+                f"{MAX_DECISION_PERIOD}] (at least {1 / MAX_DECISION_PERIOD:.0f} decisions "
+                "a second)"
+            )
+        self.robot = robot
+        self._legs = robot.leg_names
+        self._dt = float(decision_period)
+        library = library if library is not None else SwingLibrary.load(robot)
+        self.swing_costs = SwingCostTable.from_library(library, self._legs)
+        alpha = float(library.metadata["settings"]["weights"]["alpha"])
+        self.adjuster = swing_time_adjuster or SwingTimeAdjuster()
+        strokes = stance_stroke_limits(robot)  # full strokes centred on the nominal foothold
+        nominal = np.array([robot.params.standing.footprint[leg] for leg in self._legs])
+        self.decider = LegLiftDecider(
+            nominal_feet=nominal,
+            reach=np.array([0.5 * strokes[leg] for leg in self._legs]),
+            support_rate=support_rates(robot, alpha),
+            body_height=robot.params.standing.body_height,
+            weights=weights or LiftWeights(),
+            min_stance_legs=MIN_STANCE_LEGS,
+            foothold_velocity_gain=FOOTHOLD_VELOCITY_GAIN,
+        )
+        self._kinematics = AllLegsKinematics(robot)
+        n = len(self._legs)
+        self._body = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
+        self._q = self.DeclareVectorInputPort("joint_position", robot.num_joints)
+        initial = GaitRhythm(legs={leg: LegRhythm() for leg in self._legs})
+        self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(initial))
+        self._reference = self.DeclareVectorInputPort("body_reference", BODY_REFERENCE_SIZE)
+        self._command = self.DeclareVectorInputPort("command", 3)
+        self._period_duty = self.DeclareVectorInputPort("period_duty", 2)
+        self._lift = self.DeclareDiscreteState(n)
+        self._swing_time = self.DeclareDiscreteState(n)
+        self._status = self.DeclareDiscreteState(len(AdaptorStatus.get_fields()))
+        self.DeclareStateOutputPort("lift_request", self._lift)
+        self.DeclareStateOutputPort("swing_time", self._swing_time)
+        self.DeclareStateOutputPort("status", self._status)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+
+    def lift_state(self, context) -> tuple[LiftState | None, bool]:
+        """The decision's inputs (heading frame, see LiftState) from the ports (None if
+        any is not finite), and whether the swing-cost query was clamped to the
+        library's grid."""
+        x = self._body.Eval(context)
+        q = self._q.Eval(context)
+        reference = self._reference.Eval(context)
+        command = self._command.Eval(context)
+        period, duty = (float(v) for v in self._period_duty.Eval(context))
+        if not (
+            np.isfinite(x).all()
+            and np.isfinite(q).all()
+            and np.isfinite(reference).all()
+            and np.isfinite(command).all()
+            and math.isfinite(period)
+            and period > 0
+            and 0 < duty < 1
+        ):
+            return None, False
+        rhythm = self._rhythm.Eval(context)
+        body = BodyState.from_vector(x)
+        R = body.rotation.matrix()
+        yaw = body.yaw
+        c, s = math.cos(yaw), math.sin(yaw)
+        H = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])  # heading frame -> WCS
+        feet_bcs = self._kinematics.feet_bcs(q)
+        swing_time = (1.0 - duty) * period
+        R_d = RollPitchYaw(reference[3:6]).ToRotationMatrix().matrix()
+        v_cmd = np.array([command[0], command[1], 0.0])
+        swing_times = self.adjuster.swing_times(
+            swing_time,
+            feet_bcs,
+            R,
+            body.angular_velocity,
+            R_d,
+            reference[9:12],
+            R.T @ (H @ v_cmd),
+        )
+        t = context.get_time()
+        legs = [rhythm.legs[leg] for leg in self._legs]
+        swinging = np.array([leg.swinging for leg in legs])
+        remaining = np.array([(1.0 - leg.progress) * leg.swing_duration for leg in legs])
+        ready = np.array([t - leg.touch_down_time >= MIN_STANCE_TIME for leg in legs])
+        touch_down = np.array([leg.touch_down_position for leg in legs]) - body.position
+        to_heading = H.T
+        costs, clamped = self.swing_costs(command[0], command[1], swing_times, duty)
+        state = LiftState(
+            swinging=swinging,
+            remaining=remaining,
+            ready=ready & ~swinging,
+            feet=(feet_bcs @ (to_heading @ R).T)[:, :2],
+            touch_down=(touch_down @ to_heading.T)[:, :2],
+            velocity=v_cmd[:2],
+            yaw_rate=float(command[2]),
+            velocity_error=(to_heading @ body.linear_velocity)[:2] - v_cmd[:2],
+            tilt=(to_heading @ rotation_log(R @ R_d.T))[:2],
+            swing_time=swing_times,
+            swing_cost=costs,
+            period=period,
+            duty=duty,
+            forecast=self._dt,
+        )
+        return state, clamped
+
+    def _update(self, context, discrete_state) -> None:
+        start = time.perf_counter()
+        status = AdaptorStatus(context.get_discrete_state(self._status).get_value().copy())
+        state, clamped = self.lift_state(context)
+        status.decisions += 1
+        if state is None:
+            status.invalid_inputs += 1
+            status.lifts = 0
+            discrete_state.set_value(self._lift, np.zeros(len(self._legs)))
+        else:
+            decision = self.decider.decide(state)
+            status.candidates = decision.candidates
+            status.best_code = decision.best_code
+            status.lifts = int(decision.lift.sum())
+            status.cost = decision.cost
+            status.cost_wait = decision.cost_wait
+            status.swing_cost_clamped += int(clamped)
+            discrete_state.set_value(self._lift, decision.lift.astype(float))
+            discrete_state.set_value(self._swing_time, state.swing_time)
+        status.decision_time_s = time.perf_counter() - start
+        discrete_state.set_value(self._status, status[:])
