@@ -1,0 +1,452 @@
+"""Module C, the Gait Adaptor: swing times (eqs. 17-20), the allowable set (eq. 22), the
+batch cost (eq. 21), the lift-now-or-wait rule (eq. 24) and the Drake system."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RollPitchYaw, RotationMatrix
+
+from smartgait.adaptor.leg_lift import LegLiftDecider, LiftState, LiftWeights, all_combinations
+from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log
+
+# A LittleStrong-like footprint (BR, BL, ML, FL, FR, MR) and a reach of 0.1 m in every
+# direction: the numpy modules need no model.
+NOMINAL = np.array(
+    [[-0.3, -0.18], [-0.3, 0.18], [0.0, 0.22], [0.3, 0.18], [0.3, -0.18], [0.0, -0.22]]
+)
+RIGHT = NOMINAL[:, 1] < 0
+FRONT = NOMINAL[:, 0] > 0
+REACH = 0.1
+
+
+def rates() -> np.ndarray:
+    """A support rate growing with the legs in the air (as module B's does)."""
+    up = all_combinations(6).sum(axis=1)
+    return 70.0 * 6.0 / np.maximum(6 - up, 1)
+
+
+def decider(**kwargs) -> LegLiftDecider:
+    return LegLiftDecider(NOMINAL, np.full((6, 12), REACH), rates(), 0.33, **kwargs)
+
+
+def state(**overrides) -> LiftState:
+    values = dict(
+        swinging=np.zeros(6, bool),
+        remaining=np.zeros(6),
+        ready=np.ones(6, bool),
+        feet=NOMINAL.copy(),
+        touch_down=NOMINAL.copy(),
+        velocity=np.zeros(2),
+        yaw_rate=0.0,
+        velocity_error=np.zeros(2),
+        tilt=np.zeros(2),
+        swing_time=np.full(6, 0.24),
+        swing_cost=np.full(6, 2.5),
+        period=0.6,
+        duty=0.6,
+        forecast=0.01,
+    )
+    values.update(overrides)
+    return LiftState(**values)
+
+
+def inside_margin(points: np.ndarray, p: np.ndarray) -> float:
+    """Signed distance of p inside the convex hull of ``points`` (> 0 inside), by the
+    hull's edges (Andrew's monotone chain): an independent check of the decider's
+    support-function test."""
+    pts = sorted(map(tuple, points))
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for q in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], q) <= 0:
+            lower.pop()
+        lower.append(q)
+    for q in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], q) <= 0:
+            upper.pop()
+        upper.append(q)
+    hull = lower[:-1] + upper[:-1]  # counter-clockwise
+    margins = []
+    for a, b in zip(hull, hull[1:] + hull[:1], strict=True):
+        edge = np.subtract(b, a)
+        margins.append(cross(a, b, p) / np.hypot(*edge))
+    return min(margins)
+
+
+# -- eq. (22): the allowable set --------------------------------------------------------
+
+
+def random_states(count: int, seed: int = 3):
+    rng = np.random.default_rng(seed)
+    for _ in range(count):
+        swinging = np.zeros(6, bool)
+        swinging[rng.choice(6, size=rng.integers(0, 4), replace=False)] = True
+        yield state(
+            swinging=swinging,
+            remaining=np.where(swinging, rng.uniform(0.01, 0.24, 6), 0.0),
+            ready=rng.random(6) < 0.7,
+            feet=NOMINAL + rng.uniform(-0.08, 0.08, (6, 2)),
+            velocity=rng.uniform(-0.3, 0.3, 2),
+        )
+
+
+def test_allowed_candidates_keep_three_down_swings_up_and_only_ready_legs_lift():
+    d = decider()
+    combinations = all_combinations(6)
+    for s in random_states(200):
+        allowed = d.allowed(s)
+        hold = d.code(s.swinging)
+        assert allowed[hold], "holding the current stages is always allowed"
+        for code in np.flatnonzero(allowed):
+            stages = combinations[code]
+            assert np.all(stages[s.swinging]), "a swinging leg was dropped"
+            new = stages & ~s.swinging
+            assert not np.any(new & ~s.ready), "a leg that is not ready lifts"
+            if code != hold:
+                assert (~stages).sum() >= 3, f"{stages} leaves fewer than three legs down"
+                # The legs left down hold the body's centre (checked independently).
+                assert inside_margin(s.feet[~stages], np.zeros(2)) >= d.min_support_margin - 1e-9
+
+
+def test_the_support_condition_refuses_lifting_a_tripod_that_leaves_the_centre_outside():
+    d = decider()
+    # Three legs on the right side down only: the centre is outside their polygon.
+    left = ~RIGHT
+    assert not d.allowed(state())[d.code(left)]
+    # Either tripod may lift from a level stand.
+    tripod = np.array([True, False, True, False, True, False])  # BR, ML, FR
+    assert d.allowed(state())[d.code(tripod)]
+    assert d.allowed(state())[d.code(~tripod)]
+
+
+# -- eqs. (21), (23), (24): the decision -------------------------------------------------
+
+
+def test_at_rest_and_level_nothing_lifts():
+    decision = decider().decide(state())
+    assert decision.candidates > 1
+    assert not decision.lift.any()
+    assert decision.best_code == 0  # no combination beats six legs down
+
+
+def test_walking_forward_lifts_the_legs_that_reach_their_limit():
+    d = decider()
+    v = np.array([0.3, 0.0])
+    # Fresh footholds: no leg needs to move within the next decision, so it waits.
+    assert not d.decide(state(velocity=v)).lift.any()
+    # Every foot just at the back of its reach: waiting one more decision on six legs
+    # costs less than the feet's excess over it, so it waits (eq. 24).
+    assert not d.decide(state(velocity=v, feet=NOMINAL - [REACH, 0.0])).lift.any()
+    # A centimetre beyond: legs lift, three at most, and three stay down around the body.
+    back = NOMINAL - [REACH + 0.01, 0.0]
+    decision = d.decide(state(velocity=v, feet=back))
+    assert decision.lift.any()
+    assert decision.cost < decision.cost_wait
+    assert (~decision.lift).sum() >= 3
+    assert inside_margin(back[~decision.lift], np.zeros(2)) > 0
+
+
+def test_a_push_keeps_the_legs_on_the_side_it_pushes_to_down():
+    """A body moving off to the right (a velocity error) needs its centre of pressure to
+    the right, under its capture point: lifting the right middle leg (the one farthest
+    out on that side) costs more than lifting the left one."""
+    d = decider()
+    ml, mr = np.eye(6, dtype=bool)[2], np.eye(6, dtype=bool)[5]
+    level, _ = d.costs(state(), np.array([ml, mr]))
+    assert level[0] == pytest.approx(level[1])  # the footprint is symmetric
+    pushed, _ = d.costs(state(velocity_error=np.array([0.0, -1.1])), np.array([ml, mr]))
+    assert pushed[1] > pushed[0] + 1.0
+    assert pushed[0] == pytest.approx(level[0])  # with the right legs down it stays inside
+
+
+def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> np.ndarray:
+    """Eq. (21) candidate by candidate, step by step, leg by leg (plain Python): the
+    batch must agree with it."""
+    w = d.weights
+    t, dt = d.time_grid(s)
+    delta = 2 * t[0]
+    directions = d.directions(s.feet)
+    landings = d.planned_footholds(s, (0.0, delta))
+    h, g = d.height, d.gravity
+    results = []
+    for delay_branch in (1, 2):
+        row_costs = []
+        for row in lift:
+            energy = float(np.dot(row, s.swing_cost))
+            balance = workspace = 0.0
+            velocity = position = 0.0
+            for k, tk in enumerate(t):
+                code, points = 0, []
+                for i in range(6):
+                    if row[i]:
+                        start = 0.0 if delay_branch == 1 else delta
+                        air = start <= tk < start + s.swing_time[i]
+                        landed = tk >= start + s.swing_time[i]
+                        where = landings[delay_branch - 1, i]
+                    else:
+                        air = bool(s.swinging[i]) and tk < s.remaining[i]
+                        landed = bool(s.swinging[i]) and not air
+                        where = s.touch_down[i]
+                    if air:
+                        code |= 1 << i
+                        continue
+                    foot = where if landed else s.feet[i]
+                    points.append(foot)
+                    # Workspace excess of this stance foot, body at v t, heading w t.
+                    yaw = s.yaw_rate * tk
+                    rel = foot - s.velocity * tk
+                    x = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1] - NOMINAL[i, 0]
+                    y = -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1] - NOMINAL[i, 1]
+                    workspace += w.workspace * max(math.hypot(x, y) - REACH, 0.0) ** 2 * dt[k]
+                energy += d.support_rate[code] * dt[k]
+                offset = math.sqrt(h / g) * s.velocity_error + h * np.array([s.tilt[1], -s.tilt[0]])
+                needed = s.velocity * tk + math.exp(-tk / max(s.swing_time)) * offset
+                signed = max(
+                    float(u @ needed) - max(float(u @ p) for p in points) for u in directions
+                )
+                acceleration = g / h * min(max(signed, 0.0), h)
+                velocity += acceleration * dt[k]
+                position += velocity * dt[k]
+                balance += (
+                    w.acceleration * acceleration**2
+                    + w.velocity * velocity**2
+                    + w.position * position**2
+                ) * dt[k]
+            row_costs.append(w.energy * energy + balance + workspace)
+        results.append(np.array(row_costs))
+    return results[0], results[1]
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_batch_cost_equals_the_per_candidate_loop(case):
+    d = decider()
+    s = list(random_states(4, seed=11))[case]
+    s.velocity_error = np.array([0.1, -0.2]) * case
+    s.tilt = np.array([0.05, -0.02]) * case
+    s.yaw_rate = 0.3 * (case - 1.5)
+    lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
+    now, wait = d.costs(s, lifts)
+    ref_now, ref_wait = reference_costs(d, s, lifts)
+    np.testing.assert_allclose(now, ref_now, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(wait, ref_wait, rtol=1e-9, atol=1e-9)
+
+
+# -- eqs. (17)-(20): swing times ---------------------------------------------------------
+
+FEET_3D = np.column_stack([NOMINAL, np.full(6, -0.31)])
+
+
+@pytest.mark.parametrize("velocity", [(0.0, 0.0), (0.3, 0.0), (-0.2, 0.0), (0.2, 0.05)])
+def test_a_body_toppling_to_one_side_shortens_that_sides_swings(velocity):
+    adjuster = SwingTimeAdjuster()
+    level = np.eye(3)
+    rolled_right = RollPitchYaw(0.1, 0.0, 0.0).ToRotationMatrix().matrix()  # right side down
+    times = adjuster.swing_times(
+        0.24, FEET_3D, rolled_right, np.zeros(3), level, np.zeros(3), velocity
+    )
+    assert np.all(times[RIGHT] < 0.24 - 0.01)
+    np.testing.assert_allclose(times[~RIGHT], 0.24)  # never longer than the benchmark
+    # Rolling toward the right (no tilt yet): the rate alone does it too.
+    times = adjuster.swing_times(
+        0.24, FEET_3D, level, np.array([0.5, 0, 0]), level, np.zeros(3), velocity
+    )
+    assert np.all(times[RIGHT] < 0.24) and np.all(times[~RIGHT] == 0.24)
+
+
+def test_walking_sideways_the_tip_height_weighs_in_as_eq_20_says():
+    """With the tips' height in B l_i, walking sideways (n = [0, 1, 1]) adds the lever
+    -l_z n_y = 0.31 m to every leg's roll term: toppling toward the direction of travel
+    shortens every swing (the far side's most), toppling against it none."""
+    adjuster = SwingTimeAdjuster()
+    level = np.eye(3)
+    rolled_left = RollPitchYaw(-0.1, 0.0, 0.0).ToRotationMatrix().matrix()
+    left = (0.0, 0.2)
+    times = adjuster.swing_times(0.24, FEET_3D, rolled_left, np.zeros(3), level, np.zeros(3), left)
+    assert np.all(times < 0.24) and np.all(times[~RIGHT] < times[RIGHT])
+    rolled_right = RollPitchYaw(0.1, 0.0, 0.0).ToRotationMatrix().matrix()
+    times = adjuster.swing_times(0.24, FEET_3D, rolled_right, np.zeros(3), level, np.zeros(3), left)
+    np.testing.assert_allclose(times, 0.24)
+
+
+def test_nose_down_shortens_the_front_swings_and_the_cap_holds():
+    adjuster = SwingTimeAdjuster(max_shortening=0.4)
+    nose_down = RollPitchYaw(0.0, 0.1, 0.0).ToRotationMatrix().matrix()
+    times = adjuster.swing_times(
+        0.24, FEET_3D, nose_down, np.zeros(3), np.eye(3), np.zeros(3), (0, 0)
+    )
+    assert np.all(times[FRONT] < 0.24) and np.all(times[~FRONT] == 0.24)
+    # A big tilt: clipped at dt_max = 0.4 T_sw.
+    tipped = RollPitchYaw(0.0, 1.0, 0.0).ToRotationMatrix().matrix()
+    times = adjuster.swing_times(0.24, FEET_3D, tipped, np.zeros(3), np.eye(3), np.zeros(3), (0, 0))
+    np.testing.assert_allclose(times[FRONT], 0.6 * 0.24)
+
+
+def test_level_and_on_target_changes_no_swing_time():
+    adjuster = SwingTimeAdjuster()
+    times = adjuster.swing_times(
+        0.3, FEET_3D, np.eye(3), np.zeros(3), np.eye(3), np.zeros(3), (0.2, 0)
+    )
+    np.testing.assert_allclose(times, 0.3)
+
+
+def test_the_direction_of_eq_19_is_continuous_through_rest():
+    adjuster = SwingTimeAdjuster(direction_speed=0.05)
+    np.testing.assert_allclose(adjuster.direction((0.0, 0.0)), [0, 0, 1])
+    np.testing.assert_allclose(adjuster.direction((0.3, -0.4)), [0.6, -0.8, 1])  # eq. 19
+    np.testing.assert_allclose(adjuster.direction((0.01, 0.0)), [0.2, 0, 1])  # fading in
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-8, 0.3, 2.0, math.pi - 1e-6, math.pi])
+def test_rotation_log_matches_drake(angle):
+    rng = np.random.default_rng(int(angle * 1000))
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    from pydrake.common.eigen_geometry import AngleAxis
+
+    R = RotationMatrix(AngleAxis(angle, axis)).matrix()
+    log = rotation_log(R)
+    assert np.linalg.norm(log) == pytest.approx(angle, abs=1e-6)
+    if 1e-6 < angle < math.pi - 1e-3:
+        np.testing.assert_allclose(log, angle * axis, atol=1e-6)
+    # Whatever the sign near pi, it is the same rotation.
+    if angle > 1e-6:
+        back = RotationMatrix(AngleAxis(np.linalg.norm(log), log / np.linalg.norm(log)))
+        np.testing.assert_allclose(back.matrix(), R, atol=1e-5)
+
+
+# -- bad arguments -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(horizon_periods=0.5), "horizon_periods = 0.5: must be >= 1"),
+        (dict(min_stance_legs=2), "min_stance_legs = 2: must be an integer in [3, 6]"),
+        (dict(horizon_steps=2), "horizon_steps = 2: must be an integer >= 4"),
+        (dict(min_support_margin=-0.01), "min_support_margin = -0.01 m: must be >= 0"),
+        (dict(weights=LiftWeights(workspace=-1.0)), "weights.workspace = -1.0"),
+    ],
+)
+def test_bad_decider_arguments_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        decider(**kwargs)
+
+
+def test_bad_tables_are_named():
+    with pytest.raises(ValueError, match=r"reach has shape \(6, 2\)"):
+        LegLiftDecider(NOMINAL, np.full((6, 2), 0.1), rates(), 0.33)
+    with pytest.raises(ValueError, match=r"support_rate has shape \(32,\): must be \(64,\)"):
+        LegLiftDecider(NOMINAL, np.full((6, 12), 0.1), np.ones(32), 0.33)
+    with pytest.raises(ValueError, match="body_height = 0.0 m"):
+        LegLiftDecider(NOMINAL, np.full((6, 12), 0.1), rates(), 0.0)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(kp=(1.0, -1.0, 1.0)), "kp = "),
+        (dict(kd=(1.0, 1.0)), "kd = "),
+        (dict(max_shortening=1.0), r"max_shortening = 1.0: must be in \[0, 1\)"),
+        (dict(direction_speed=0.0), "direction_speed = 0.0 m/s: must be > 0"),
+    ],
+)
+def test_bad_swing_time_arguments_are_named(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        SwingTimeAdjuster(**kwargs)
+
+
+# -- with the robot: the swing-cost table and the Drake system -----------------------------
+
+
+@pytest.fixture(scope="module")
+def library(robot):
+    from smartgait.swing.library import SwingLibrary
+
+    return SwingLibrary.load(robot)
+
+
+def test_the_swing_cost_table_matches_the_library(robot, library):
+    from smartgait.adaptor.swing_cost import SwingCostTable
+
+    table = SwingCostTable.from_library(library, robot.leg_names)
+    for vx, vy, duty in itertools.product((0.0, 0.33, -0.6), (0.0, 0.21, -0.4), (0.55, 0.8)):
+        times = np.linspace(0.12, 0.5, 6)
+        costs, clamped = table(vx, vy, times, duty)
+        assert not clamped
+        for i, leg in enumerate(robot.leg_names):
+            expected, why = library.swing_cost(leg, vx, vy, times[i], duty)
+            if expected is not None:
+                assert costs[i] == pytest.approx(float(expected), rel=1e-9)
+    _, clamped = table(2.0, 0.0, np.full(6, 0.2), 0.6)
+    assert clamped
+
+
+@pytest.fixture(scope="module")
+def adaptor(robot, library):
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+
+    return GaitAdaptor(robot, library)
+
+
+def fixed_context(robot, adaptor, command, feet_shift=(0.0, 0.0), roll=0.0):
+    from smartgait.messages import BodyState, GaitRhythm, LegRhythm
+
+    context = adaptor.CreateDefaultContext()
+    feet = robot.standing_feet_lcs()
+    shifted = {leg: p + [feet_shift[0], feet_shift[1], 0.0] for leg, p in feet.items()}
+    rotation = RotationMatrix(RollPitchYaw(roll, 0.0, 0.0))
+    body = BodyState(np.array([0.0, 0.0, 0.33]), rotation, np.zeros(3), np.zeros(3))
+    rhythm = GaitRhythm(legs={leg: LegRhythm() for leg in robot.leg_names})
+    adaptor.GetInputPort("body_state").FixValue(context, body.to_vector())
+    adaptor.GetInputPort("joint_position").FixValue(context, robot.feet_to_joints(shifted))
+    adaptor.GetInputPort("rhythm").FixValue(context, AbstractValue.Make(rhythm))
+    adaptor.GetInputPort("body_reference").FixValue(context, np.r_[0, 0, 0.33, np.zeros(9)])
+    adaptor.GetInputPort("command").FixValue(context, np.asarray(command, float))
+    adaptor.GetInputPort("period_duty").FixValue(context, [0.6, 0.6])
+    return context
+
+
+def decide(adaptor, context):
+    from smartgait.messages import AdaptorStatus
+
+    update = adaptor.EvalUniquePeriodicDiscreteUpdate(context)
+    lift, swing_time, status = (update.get_vector(i).get_value() for i in range(3))
+    return lift.copy(), swing_time.copy(), AdaptorStatus(status.copy())
+
+
+def test_the_adaptor_system_holds_at_rest_and_lifts_when_the_feet_run_out(robot, adaptor):
+    n = len(robot.leg_names)
+    assert adaptor.GetOutputPort("lift_request").size() == n
+    assert adaptor.GetOutputPort("swing_time").size() == n
+    lift, swing_time, status = decide(adaptor, fixed_context(robot, adaptor, [0, 0, 0]))
+    assert not lift.any()
+    np.testing.assert_allclose(swing_time, 0.4 * 0.6)
+    assert status.candidates > 1 and status.decisions == 1 and status.decision_time_s > 0
+    # Walking forward, every foot 9 cm back (the corner legs reach 8): it lifts, and
+    # three or more stay down.
+    context = fixed_context(robot, adaptor, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+    lift, _, status = decide(adaptor, context)
+    assert 1 <= lift.sum() <= 3 and status.lifts == lift.sum()
+    assert status.cost < status.cost_wait
+
+
+def test_the_adaptor_system_shortens_the_swings_on_the_side_it_tips_to(robot, adaptor):
+    _, swing_time, _ = decide(adaptor, fixed_context(robot, adaptor, [0, 0, 0], roll=0.08))
+    right = np.array([robot.params.standing.footprint[leg][1] < 0 for leg in robot.leg_names])
+    assert np.all(swing_time[right] < 0.24) and np.all(swing_time[~right] == pytest.approx(0.24))
+
+
+def test_the_adaptor_system_holds_on_nonfinite_inputs_and_refuses_a_slow_rate(robot, adaptor):
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+
+    context = fixed_context(robot, adaptor, [np.nan, 0, 0])
+    lift, _, status = decide(adaptor, context)
+    assert not lift.any() and status.invalid_inputs == 1
+    with pytest.raises(ValueError, match=r"decision_period = 0.05 s: must be in \(0, 0.02\]"):
+        GaitAdaptor(robot, decision_period=0.05)
