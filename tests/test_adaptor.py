@@ -171,8 +171,22 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> np.nda
     w = d.weights
     t, dt = d.time_grid(s)
     delta = 2 * t[0]
-    directions = d.directions(s.feet)
-    landings = d.planned_footholds(s, (0.0, delta))
+    feet = s.feet[:, 0] + 1j * s.feet[:, 1]
+    directions = [np.array([u.real, -u.imag]) for u in d.directions(feet)]  # unconjugated
+    landings = [
+        [
+            (lambda z: np.array([z.real, z.imag]))(
+                d.planned_footholds(s, np.array([start + s.swing_time[i]] * 6))[i]
+            )
+            for i in range(6)
+        ]
+        for start in (0.0, delta)
+    ]
+    bins = d.reach.shape[1]
+    reach_directions = [
+        np.array([math.cos(2 * math.pi * k / bins), math.sin(2 * math.pi * k / bins)])
+        for k in range(bins)
+    ]
     h, g = d.height, d.gravity
     results = []
     for delay_branch in (1, 2):
@@ -188,7 +202,7 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> np.nda
                         start = 0.0 if delay_branch == 1 else delta
                         air = start <= tk < start + s.swing_time[i]
                         landed = tk >= start + s.swing_time[i]
-                        where = landings[delay_branch - 1, i]
+                        where = landings[delay_branch - 1][i]
                     else:
                         air = bool(s.swinging[i]) and tk < s.remaining[i]
                         landed = bool(s.swinging[i]) and not air
@@ -198,12 +212,14 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> np.nda
                         continue
                     foot = where if landed else s.feet[i]
                     points.append(foot)
-                    # Workspace excess of this stance foot, body at v t, heading w t.
+                    # Workspace excess of this stance foot, body at v t, heading w t,
+                    # against the reach polygon {d : u_k . d <= reach}.
                     yaw = s.yaw_rate * tk
                     rel = foot - s.velocity * tk
                     x = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1] - NOMINAL[i, 0]
                     y = -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1] - NOMINAL[i, 1]
-                    workspace += w.workspace * max(math.hypot(x, y) - REACH, 0.0) ** 2 * dt[k]
+                    beyond = max(float(u @ [x, y]) - REACH for u in reach_directions)
+                    workspace += w.workspace * max(beyond, 0.0) ** 2 * dt[k]
                 energy += d.support_rate[code] * dt[k]
                 offset = math.sqrt(h / g) * s.velocity_error + h * np.array([s.tilt[1], -s.tilt[0]])
                 needed = s.velocity * tk + math.exp(-tk / max(s.swing_time)) * offset

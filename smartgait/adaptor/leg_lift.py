@@ -260,30 +260,50 @@ class LegLiftDecider:
         worst = float(rate[finite].max()) if finite.any() else 1.0
         self.support_rate = np.where(finite, rate, 1e3 * max(worst, 1.0))
         self.combinations = all_combinations(legs)
+        self._transposed = np.ascontiguousarray(self.combinations.T)  # (legs, 2^legs)
         self._weights_of_bits = 1 << np.arange(legs)
         self._codes = np.arange(2**legs)
         self._stance_count = legs - self.combinations.sum(axis=1)
         self._enough_down = self._stance_count >= self.min_stance_legs
         first, second = np.nonzero(~np.eye(legs, dtype=bool))
         self._pairs = (first, second)  # every ordered pair of legs
-        self._fractions = (np.arange(self.steps) + 0.5) / self.steps  # step midpoints / T_h
-        self._reach_bins = reach.shape[1]
-        self._leg_index = np.arange(legs)
+        # Planar vectors are complex numbers x + iy below: a rotation is one product,
+        # a dot product u . x is Re(conj(u) x), and a (.., 2) array needs no stacking.
+        self._nominal = nominal[:, 0] + 1j * nominal[:, 1]
+        bins = reach.shape[1]
+        self._reach_directions = np.conj(np.exp(2j * np.pi * np.arange(bins) / bins))
+        # The time grid on [0, T_h]: t = a (T_h - delta) + b delta, weights likewise.
+        steps = self.steps
+        self._t_a = np.r_[0.0, (np.arange(steps) + 0.5) / steps]
+        self._t_b = np.r_[0.5, np.ones(steps)]
+        self._dt_a = np.r_[0.0, np.full(steps, 1.0 / steps)]
+        self._dt_b = np.r_[1.0, np.zeros(steps)]
 
     # -- pieces ----------------------------------------------------------------------
-    def directions(self, feet: np.ndarray) -> np.ndarray:
-        """(pairs, 2) unit normals (to the right) of the lines from foot i to foot j for
-        every ordered pair: the support polygon's edge normals are among them. A pair of
-        coincident feet gets the x axis (any unit vector keeps the max a lower bound)."""
-        edge = feet[self._pairs[1]] - feet[self._pairs[0]]
-        length = np.hypot(edge[:, 0], edge[:, 1])
-        normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1)
-        return np.where(
-            length[:, None] > 1e-9, normal / np.maximum(length, 1e-9)[:, None], [1.0, 0.0]
-        )
+    @staticmethod
+    def planar(points) -> np.ndarray:
+        """(n, 2) points as (n,) complex numbers."""
+        points = np.asarray(points, float)
+        return points[..., 0] + 1j * points[..., 1]
 
-    def allowed(self, state: LiftState) -> np.ndarray:
-        """(2^legs,) bool: the allowable set of eq. (22) (see the module's docstring)."""
+    def directions(self, feet: np.ndarray) -> np.ndarray:
+        """(P,) conjugated unit normals (to the right, complex) of the lines from foot i
+        to foot j, for every ordered pair of ``feet`` ((legs,) complex), each distinct
+        one once: the support polygon's edge normals are among them; u . x is
+        Re(result x). A pair of coincident feet gets the x axis (any unit vector keeps
+        the max a lower bound)."""
+        edge = feet[self._pairs[1]] - feet[self._pairs[0]]
+        length = np.abs(edge)
+        # normal = -i edge / |edge|; its conjugate i conj(edge) / |edge|
+        normals = np.where(length > 1e-9, 1j * np.conj(edge) / np.maximum(length, 1e-9), 1.0)
+        # Parallel edges share a normal (a symmetric footprint has many): one is enough,
+        # and it halves the batch's largest arrays at a symmetric stand.
+        _, first = np.unique(np.rint(np.angle(normals) * 1e4), return_index=True)
+        return normals[first]
+
+    def allowed(self, state: LiftState, directions: np.ndarray | None = None) -> np.ndarray:
+        """(2^legs,) bool: the allowable set of eq. (22) (see the module's docstring).
+        ``directions``: ``self.directions`` of the feet now, if already at hand."""
         swinging = np.asarray(state.swinging, bool)
         swing_code = self.code(swinging)
         free_code = self.code(np.asarray(state.ready, bool) & ~swinging)
@@ -291,21 +311,24 @@ class LegLiftDecider:
         # Swinging legs stay in swing; only ready stance legs lift; enough stay down.
         allowed = ((codes & swing_code) == swing_code) & ((codes & ~(swing_code | free_code)) == 0)
         allowed &= self._enough_down
+        allowed[swing_code] = False
         rows = np.flatnonzero(allowed)
-        # Support: the centre, now and when the candidate's first swing ends, inside the
-        # polygon of the legs left down by the margin.
-        s = self.combinations[rows]
-        remaining = np.where(swinging, state.remaining, np.inf).min()
-        ends = np.where(s & ~swinging, state.swing_time, np.inf).min(axis=1)
-        first_end = np.minimum(remaining, ends)
-        first_end[~np.isfinite(first_end)] = 0.0
-        feet = np.asarray(state.feet, float)
-        directions = self.directions(feet)
-        projections = feet @ directions.T  # (legs, P)
-        support = np.where(s.T[:, :, None], -_FAR, projections[:, None]).max(axis=0)  # (rows, P)
-        later = first_end[:, None] * (np.asarray(state.velocity, float) @ directions.T)
-        distance = np.maximum((-support).max(axis=1), (later - support).max(axis=1))
-        allowed[rows] = distance <= -self.min_support_margin
+        if len(rows):
+            # Support: the centre, now and when the candidate's first swing ends, inside
+            # the polygon of the legs left down by the margin.
+            up = self._transposed[:, rows]  # (legs, rows)
+            remaining = float(np.min(state.remaining[swinging])) if swing_code else np.inf
+            ends = np.where(up & ~swinging[:, None], state.swing_time[:, None], np.inf).min(0)
+            first_end = np.minimum(ends, remaining)
+            feet = self.planar(state.feet)
+            if directions is None:
+                directions = self.directions(feet)
+            projections = (feet[:, None] * directions).real  # (legs, P)
+            support = np.where(up[..., None], -_FAR, projections[:, None]).max(axis=0)
+            velocity = (complex(state.velocity[0], state.velocity[1]) * directions).real
+            later = np.minimum(first_end, _FAR)[:, None] * velocity - support  # (rows, P)
+            distance = np.maximum((-support).max(axis=1), later.max(axis=1))
+            allowed[rows] = distance <= -self.min_support_margin
         allowed[swing_code] = True  # holding (no new lift) is always possible
         return allowed
 
@@ -313,159 +336,158 @@ class LegLiftDecider:
         """The integer code of a combination (bit i: leg i swings)."""
         return int(np.asarray(stages, bool) @ self._weights_of_bits)
 
-    def planned_footholds(self, state: LiftState, delays) -> np.ndarray:
-        """(delays, legs, 2): where each leg would land if lifted each of ``delays``
-        seconds from now, by the scheduler's rule, in the heading frame now."""
-        v = np.asarray(state.velocity, float)
-        wz = float(state.yaw_rate)
-        t_land = np.asarray(delays, float)[:, None] + np.asarray(state.swing_time, float)
-        # In the body frame a stance foot moves at -(v + w z x r); it lands half a stroke
-        # ahead of its nominal foothold, in the body's heading at touch-down.
-        half = 0.5 * state.duty * state.period
-        ax = self.nominal[:, 0] + half * (v[0] - wz * self.nominal[:, 1])
-        ay = self.nominal[:, 1] + half * (v[1] + wz * self.nominal[:, 0])
-        c, s = np.cos(wz * t_land), np.sin(wz * t_land)
-        gain = self.foothold_gain
-        out = np.empty((*t_land.shape, 2))
-        out[..., 0] = c * ax - s * ay + t_land * v[0] + gain * float(state.velocity_error[0])
-        out[..., 1] = s * ax + c * ay + t_land * v[1] + gain * float(state.velocity_error[1])
-        return out
-
-    def excess(self, positions: np.ndarray, centre: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-        """(steps, ..., legs): each foot's distance beyond its reach [m], feet at
-        ``positions`` (..., legs, 2) with the body at ``centre`` (steps, 2) and heading
-        ``yaw`` (steps,) relative to now."""
-        extra = (1,) * (positions.ndim - 1)
-        relative = positions[None] - centre.reshape(-1, *extra, 2)  # (steps, ..., legs, 2)
-        c, s = np.cos(yaw).reshape(-1, *extra), np.sin(yaw).reshape(-1, *extra)
-        x = c * relative[..., 0] + s * relative[..., 1] - self.nominal[:, 0]
-        y = -s * relative[..., 0] + c * relative[..., 1] - self.nominal[:, 1]
-        distance = np.hypot(x, y)
-        bins = np.rint(np.arctan2(y, x) * (self._reach_bins / (2 * np.pi))).astype(int)
-        reach = self.reach[self._leg_index, bins % self._reach_bins]
-        return np.maximum(distance - reach, 0.0)
-
     def time_grid(self, state: LiftState) -> tuple[np.ndarray, np.ndarray]:
         """(sample times, their weights) on [0, T_h] [s]: the forecast step [0, delta]
         first, then ``horizon_steps`` equal steps (midpoints). The first step makes the
         one difference between lifting now and lifting at the next decision (the legs'
         stance over [0, delta]) visible to eq. (24) however coarse the rest."""
-        horizon = self.horizon_periods * state.period
+        horizon = self.horizon_periods * float(state.period)
         delta = min(max(float(state.forecast), 0.0), 0.5 * horizon)
-        step = (horizon - delta) / self.steps
-        t = np.empty(self.steps + 1)
-        t[0] = 0.5 * delta
-        t[1:] = delta + (np.arange(self.steps) + 0.5) * step
-        weights = np.full(self.steps + 1, step)
-        weights[0] = delta
-        return t, weights
+        rest = horizon - delta
+        return self._t_a * rest + self._t_b * delta, self._dt_a * rest + self._dt_b * delta
 
-    def branches(self, state: LiftState, t: np.ndarray):
-        """Each leg's course over the horizon on its three branches: 0 not lifted (a
-        swinging leg lands on its planned touch-down, a stance leg stays), 1 lifted now,
-        2 lifted at the forecast step (stance until then). Returns (air (3, N, legs),
-        landed (3, N, legs), landing positions (3, legs, 2))."""
-        swinging = np.asarray(state.swinging, bool)
-        swing_time = np.asarray(state.swing_time, float)
-        remaining = np.where(swinging, state.remaining, 0.0)
-        delta = t[0] * 2.0
-        tt = t[:, None]
-        air = np.empty((3, len(t), self.legs), bool)
-        air[0] = swinging & (tt < remaining)
-        air[1] = tt < swing_time
-        air[2] = (tt >= delta) & (tt < delta + swing_time)
-        landed = np.empty_like(air)
-        landed[0] = swinging & ~air[0]
-        landed[1] = ~air[1]
-        landed[2] = tt >= delta + swing_time
-        positions = np.empty((3, self.legs, 2))
-        positions[0] = state.touch_down
-        positions[1:] = self.planned_footholds(state, (0.0, delta))
-        return air, landed, positions
+    def planned_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
+        """Where each leg lands (complex, heading frame now) after a swing ending at
+        ``t_land`` ((..., legs) [s]), by the scheduler's rule: in the body frame a stance
+        foot moves at -(v + w z x r), so it lands half a stance stroke ahead of its
+        nominal foothold, in the body's heading at touch-down, plus the velocity-error
+        correction."""
+        v = complex(state.velocity[0], state.velocity[1])
+        wz = float(state.yaw_rate)
+        error = complex(state.velocity_error[0], state.velocity_error[1])
+        half = 0.5 * float(state.duty) * float(state.period)
+        ahead = self._nominal + half * (v + 1j * wz * self._nominal)
+        return np.exp(1j * wz * t_land) * ahead + (t_land * v + self.foothold_gain * error)
 
-    def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def excess(self, positions: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
+        """(steps, ..., legs): each foot's distance beyond its reach [m], the feet at
+        ``positions`` ((steps, ..., legs) complex, heading frame now) with the body at
+        v t, heading w t. The reach is the polygon {d : u_k . d <= reach_k} of the K
+        directions, so the excess is max_k (u_k . d - reach_k), clipped at 0: the
+        distance beyond along the worst direction (conservative between directions)."""
+        v = complex(state.velocity[0], state.velocity[1])
+        shape = (-1,) + (1,) * (positions.ndim - 1)
+        heading = np.exp(-1j * float(state.yaw_rate) * t).reshape(shape)
+        displaced = (positions - (t * v).reshape(shape)) * heading - self._nominal
+        along = (displaced[..., None] * self._reach_directions).real - self.reach
+        return np.maximum(along.max(axis=-1), 0.0)
+
+    def costs(
+        self, state: LiftState, lift: np.ndarray, directions: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
         lifted), lifting now, and J+_s of eq. (24), the same lifts at the next decision:
         ((candidates,), (candidates,)), in one batch.
 
-        A leg's course has three branches only (see ``branches``); each is computed once
-        per leg and step on small (steps, legs) arrays, and a row picks one per leg. The
-        one array of the candidates' size is the support polygon's selection, over the
-        legs that may lift ("free"); the others' share is one max.
+        A leg's course over the horizon has three branches: 0 not lifted (a swinging leg
+        lands on its planned touch-down, a stance leg stays), 1 lifted now, 2 lifted at
+        the forecast step (stance until then); each lifted swing lasts T*_sw,i and lands
+        on the foothold the scheduler plans. Every branch is computed once per leg and
+        step on small (steps, 3, legs) arrays, and a row picks one per leg: the one
+        array of the candidates' size is the support polygon's selection over the legs
+        some candidate lifts; the others' share is one max.
         """
         w = self.weights
         lift = np.asarray(lift, bool)
         rows = len(lift)
+        swinging = np.asarray(state.swinging, bool)
+        swing_time = np.asarray(state.swing_time, float)
         t, dt = self.time_grid(state)
-        v = np.asarray(state.velocity, float)
-        centre = t[:, None] * v  # (N, 2)
-        air, landed, landings = self.branches(state, t)
-        feet = np.asarray(state.feet, float)
-        directions = self.directions(feet)  # (P, 2)
-        # Branch per leg of every row: rows [0, C) lift now, rows [C, 2C) wait.
-        branch = np.concatenate([lift * 1, lift * 2])  # (R, legs)
-        one = (branch == 1).astype(float)
-        two = (branch == 2).astype(float)
+        delta = 2.0 * t[0]
+        # Branch windows (3, legs): in the air from start to end, landed after end.
+        end = np.empty((3, self.legs))
+        end[0] = np.where(swinging, state.remaining, np.inf)
+        end[1] = swing_time
+        end[2] = swing_time + delta
+        tt = t[:, None, None]
+        landed = tt >= end  # (N, 3, legs)
+        air = ~landed
+        air[:, 0] &= swinging
+        air[:, 2] &= tt[:, 0] >= delta
+        feet = self.planar(state.feet)
+        landing = np.empty((3, self.legs), complex)
+        landing[0] = self.planar(state.touch_down)
+        landing[1:] = self.planned_footholds(state, end[1:])
+        positions = np.where(landed, landing, feet)  # (N, 3, legs)
         # Support function of every branch's foot, legs first: (3, legs, N, P).
-        proj_feet = feet @ directions.T  # (legs, P)
-        proj_landed = landings @ directions.T  # (3, legs, P)
-        proj = np.where(
-            landed.transpose(0, 2, 1)[..., None], proj_landed[:, :, None], proj_feet[:, None]
-        )
-        proj[air.transpose(0, 2, 1)] = -_FAR
+        if directions is None:
+            directions = self.directions(feet)
+        proj = (positions[..., None] * directions).real
+        proj[air] = -_FAR
+        proj = proj.transpose(1, 2, 0, 3)
+        branch = np.concatenate([lift, lift]) * self._branch_of_row(rows)  # (R, legs)
         lifted_somewhere = lift.any(axis=0)
         free = np.flatnonzero(lifted_somewhere)
         fixed = np.flatnonzero(~lifted_somewhere)
-        support = np.full((rows * 2, len(t), len(directions)), -_FAR)
-        if len(fixed):
-            support[:] = proj[0, fixed].max(axis=0)
         if len(free):
-            picked = proj[branch[:, free].T, free[:, None]]  # (free, R, N, P)
-            np.maximum(support, picked.max(axis=0), out=support)
-        # Body balance against the needed centre of pressure.
+            support = proj[branch[:, free].T, free[:, None]].max(axis=0)  # (R, N, P)
+            if len(fixed):
+                np.maximum(support, proj[0, fixed].max(axis=0), out=support)
+        else:
+            support = np.broadcast_to(proj[0].max(axis=0), (2 * rows, *proj.shape[2:]))
+        # Body balance: the needed centre of pressure against the polygon.
         h, g = self.height, self.gravity
-        tilt = np.asarray(state.tilt, float)
-        offset = math.sqrt(h / g) * np.asarray(state.velocity_error, float) + h * np.array(
-            [tilt[1], -tilt[0]]
-        )
-        decay = np.exp(-t / max(float(np.max(state.swing_time)), 1e-3))
-        needed = (centre + decay[:, None] * offset) @ directions.T  # (N, P)
-        signed = (needed - support).max(axis=2)  # (R, N)
-        acceleration = (g / h) * np.clip(signed, 0.0, h)  # a fallen body goes no farther
+        offset = math.sqrt(h / g) * complex(
+            state.velocity_error[0], state.velocity_error[1]
+        ) + h * complex(state.tilt[1], -state.tilt[0])
+        v = complex(state.velocity[0], state.velocity[1])
+        needed = t * v + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
+        signed = ((needed[:, None] * directions).real - support).max(axis=2)  # (R, N)
+        acceleration = np.clip(signed, 0.0, h) * (g / h)  # a fallen body goes no farther
         velocity = np.cumsum(acceleration * dt, axis=1)
         position = np.cumsum(velocity * dt, axis=1)
         balance = (
-            w.acceleration * acceleration**2 + w.velocity * velocity**2 + w.position * position**2
-        ) @ dt
+            (acceleration * acceleration) @ (w.acceleration * dt)
+            + (velocity * velocity) @ (w.velocity * dt)
+            + (position * position) @ (w.position * dt)
+        )
         # Workspace: each branch's stance feet beyond reach, integrated per leg.
-        yaw = state.yaw_rate * t
-        excess = self.excess(np.concatenate([feet[None], landings]), centre, yaw)  # (N, 4, legs)
-        excess = np.where(landed, excess[:, 1:].transpose(1, 0, 2), excess[:, 0][None])
-        per_leg = np.where(air, 0.0, excess * excess).transpose(0, 2, 1) @ dt  # (3, legs)
+        excess = self.excess(positions, t, state)
+        excess[air] = 0.0
+        per_leg = (dt @ (excess * excess).reshape(len(t), -1)).reshape(3, self.legs)
+        one = (branch == 1).astype(float)
+        two = (branch == 2).astype(float)
         workspace = w.workspace * (
             per_leg[0].sum() + one @ (per_leg[1] - per_leg[0]) + two @ (per_leg[2] - per_leg[0])
         )
         # J*_st: the support rate of each step's stance set (its code: the legs in the
         # air), plus the lifted legs' swings.
-        bits = air * self._weights_of_bits  # (3, N, legs)
-        codes = (
-            bits[0].sum(axis=1)
-            + (one @ (bits[1] - bits[0]).T).astype(int)
-            + (two @ (bits[2] - bits[0]).T).astype(int)
-        )  # (R, N)
-        swings = (one + two) @ np.asarray(state.swing_cost, float)
-        energy = self.support_rate[codes] @ dt + swings
+        bits = air @ self._weights_of_bits  # (N, 3) codes of each branch's legs alone
+        leg_bits = air * self._weights_of_bits  # (N, 3, legs)
+        codes = bits[:, 0] + (
+            one @ (leg_bits[:, 1] - leg_bits[:, 0]).T + two @ (leg_bits[:, 2] - leg_bits[:, 0]).T
+        ).astype(int)  # (R, N)
+        energy = self.support_rate[codes] @ dt + (one + two) @ np.asarray(state.swing_cost, float)
         total = w.energy * energy + balance + workspace
         return total[:rows], total[rows:]
 
+    @staticmethod
+    def _branch_of_row(rows: int) -> np.ndarray:
+        """(2 rows, 1): 1 for the rows lifting now, 2 for those lifting at the forecast."""
+        return np.repeat([[1], [2]], rows, axis=0)
+
     # -- the decision ------------------------------------------------------------------
     def decide(self, state: LiftState) -> LiftDecision:
-        """Eqs. (22)-(24): the allowable set, its best combination, lift now or wait."""
+        """Eqs. (22)-(24): the allowable set, its best combination, lift now or wait.
+
+        When holding is the only allowed combination there is nothing to compare and
+        nothing is scored (cost and cost_wait are NaN): the common case while a tripod
+        swings."""
         swinging = np.asarray(state.swinging, bool)
-        allowed = self.allowed(state)
+        directions = self.directions(self.planar(state.feet))
+        allowed = self.allowed(state, directions)
         candidates = self.combinations[allowed]
+        if len(candidates) == 1:
+            return LiftDecision(
+                lift=np.zeros(self.legs, bool),
+                best=candidates[0].copy(),
+                best_code=self.code(candidates[0]),
+                cost=math.nan,
+                cost_wait=math.nan,
+                candidates=1,
+            )
         lifts = candidates & ~swinging
-        costs, waits = self.costs(state, lifts)
+        costs, waits = self.costs(state, lifts, directions)
         best = int(np.argmin(costs))
         cost = float(costs[best])
         cost_wait = float(waits[best]) if lifts[best].any() else cost
