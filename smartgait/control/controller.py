@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from smartgait.adaptor.gait_adaptor import GaitAdaptor
 from smartgait.control.body_planner import BodyTrajectoryPlanner
 from smartgait.control.commands import VelocityCommandSource
 from smartgait.control.standup import StandUpController
@@ -27,7 +28,9 @@ from smartgait.scenario import Optimized, Remote, Scenario, Table, variant_name
 from smartgait.swing.library import SwingLibrary
 
 
-def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
+def MakeController(
+    robot: RobotDescription, scenario: Scenario, *, gait_adaptor: bool = False
+) -> Diagram:
     """The controller Diagram, with the station's port names (it sees nothing else of the
     station, so the sim and the hardware station take it alike).
 
@@ -61,6 +64,11 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status`` (WbcStatus),
     ``library_fallback``, ``standup_status`` (StandUpStatus), ``supervisor_status``
     (SupervisorStatus).
+
+    ``gait_adaptor``: the gait comes from the Gait Adaptor (module C) instead of the
+    scenario's periodic pattern: the scheduler runs in event mode on the adaptor's
+    ``lift_request`` and ``swing_time``, and ``adaptor_status`` (AdaptorStatus) is
+    exported too. (An interim switch: the scenario's ``gait`` will select it.)
     """
     ports = StationPorts(robot.name)
     period = 1.0 / scenario.controller.rate
@@ -76,7 +84,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         )
     estimator = builder.AddSystem(StateEstimator(robot, period))
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
-    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period))
+    scheduler = builder.AddSystem(GaitScheduler(robot, None if gait_adaptor else offsets, period))
     library = None
     if isinstance(gait.swing_trajectory, Optimized) or isinstance(gait.period_duty, Table):
         # The table's walking costs come from the library's swings, so it needs it too.
@@ -114,7 +122,15 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         )
         period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)
-    no_lifts = builder.AddNamedSystem("no_lift_requests", ConstantVectorSource(np.zeros(n_legs)))
+    if gait_adaptor:
+        adaptor = builder.AddSystem(GaitAdaptor(robot, library))
+        lift_request = adaptor.GetOutputPort("lift_request")
+        swing_time = adaptor.GetOutputPort("swing_time")
+    else:
+        no_lifts = builder.AddNamedSystem(
+            "no_lift_requests", ConstantVectorSource(np.zeros(n_legs))
+        )
+        lift_request = swing_time = no_lifts.get_output_port()
     rhythm_vector = builder.AddSystem(RhythmToVector(robot.leg_names))
 
     def export_input(name, *destinations):
@@ -128,6 +144,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         scheduler.GetInputPort("joint_position"),
         wbc.GetInputPort("joint_position"),
         standup.GetInputPort("joint_position_measured"),
+        *([adaptor.GetInputPort("joint_position")] if gait_adaptor else []),
     )
     export_input(
         ports.joint_velocity_measured,
@@ -158,8 +175,15 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     builder.Connect(command.GetOutputPort("command"), scheduler.GetInputPort("command"))
     builder.Connect(command.GetOutputPort("command"), body_planner.GetInputPort("command"))
     builder.Connect(period_duty_port, scheduler.GetInputPort("period_duty"))
-    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("lift_request"))
-    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
+    builder.Connect(lift_request, scheduler.GetInputPort("lift_request"))
+    builder.Connect(swing_time, scheduler.GetInputPort("swing_time"))
+    if gait_adaptor:
+        builder.Connect(body_state, adaptor.GetInputPort("body_state"))
+        builder.Connect(rhythm, adaptor.GetInputPort("rhythm"))
+        builder.Connect(body_planner.get_output_port(), adaptor.GetInputPort("body_reference"))
+        builder.Connect(command.GetOutputPort("command"), adaptor.GetInputPort("command"))
+        builder.Connect(period_duty_port, adaptor.GetInputPort("period_duty"))
+        builder.ExportOutput(adaptor.GetOutputPort("status"), "adaptor_status")
     builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
     builder.Connect(swing.GetOutputPort("foot_reference"), wbc.GetInputPort("foot_reference"))
     for source, name in (
