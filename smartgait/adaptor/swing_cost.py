@@ -46,7 +46,21 @@ class SwingCostTable:
         self.flip = np.where(np.asarray(mirrored, bool), -1.0, 1.0)
         self._lower = np.array([a[0] for a in self.axes])
         self._upper = np.array([a[-1] for a in self.axes])
-        self._corners = np.array(list(itertools.product((0, 1), repeat=4)))  # (16, 4)
+        # Every axis padded to one length with +inf: one comparison finds all four cells.
+        longest = max(grid)
+        self._padded = np.full((4, longest + 1), np.inf)
+        for k, axis in enumerate(self.axes):
+            self._padded[k, : len(axis)] = axis
+        self._last_cell = np.array(grid) - 2
+        # The table flattened: a corner is one index, a cell's 16 corners fixed offsets.
+        strides = np.array(self.cost.strides[1:]) // self.cost.itemsize
+        self._leg_offset = self.rows * (self.cost.strides[0] // self.cost.itemsize)
+        corners = np.array(list(itertools.product((0, 1), repeat=4)))  # (16, 4)
+        self._corner_offset = corners @ strides
+        self._strides = strides
+        self._corners = corners.astype(bool)
+        self._flat_cost = np.where(self.success, self.cost, 0.0).ravel()
+        self._flat_success = self.success.astype(float).ravel()
         # A leg whose every neighbouring cell failed: the median of its solved cells.
         self._fallback = np.array(
             [
@@ -76,20 +90,20 @@ class SwingCostTable:
         query[:, 3] = duty
         clipped = np.clip(query, self._lower, self._upper)
         clamped = bool(np.any(np.abs(clipped - query) > 1e-9))
-        index = np.empty((legs, 4), int)
-        fraction = np.empty((legs, 4))
-        for k, axis in enumerate(self.axes):  # four axes, not a loop over legs
-            i = np.clip(np.searchsorted(axis, clipped[:, k]) - 1, 0, len(axis) - 2)
-            index[:, k] = i
-            fraction[:, k] = (clipped[:, k] - axis[i]) / (axis[i + 1] - axis[i])
-        corner = index[:, None, :] + self._corners[None]  # (legs, 16, 4)
-        weight = np.prod(
-            np.where(self._corners[None] == 1, fraction[:, None, :], 1.0 - fraction[:, None, :]),
-            axis=2,
-        )
-        key = (self.rows[:, None], corner[..., 0], corner[..., 1], corner[..., 2], corner[..., 3])
-        weight = weight * self.success[key]
+        # The cell of each query on each axis: the interior knots at or below it.
+        cell = (clipped[:, :, None] >= self._padded[None, :, 1:]).sum(axis=2)
+        cell = np.minimum(cell, self._last_cell)  # (legs, 4)
+        axis_index = np.arange(4)
+        low = self._padded[axis_index, cell]
+        high = self._padded[axis_index, cell + 1]
+        fraction = (clipped - low) / (high - low)  # (legs, 4)
+        # Corner weights: the product over the axes of f or 1 - f.
+        weight = np.where(self._corners, fraction[:, None, :], 1.0 - fraction[:, None, :]).prod(
+            axis=2
+        )  # (legs, 16)
+        index = (self._leg_offset + cell @ self._strides)[:, None] + self._corner_offset
+        weight = weight * self._flat_success[index]
         covered = weight.sum(axis=1)
-        total = (weight * np.where(self.success[key], self.cost[key], 0.0)).sum(axis=1)
+        total = (weight * self._flat_cost[index]).sum(axis=1)
         value = np.where(covered > 1e-9, total / np.maximum(covered, 1e-12), self._fallback)
         return value, clamped

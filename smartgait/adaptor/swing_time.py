@@ -148,8 +148,12 @@ class SwingTimeAdjuster:
             direction: B n of eq. (19).
             swing_time: the benchmark T_sw [s] (dt_max = max_shortening T_sw).
         """
-        levers = np.cross(np.asarray(feet_bcs, float), direction)  # (legs, 3)
-        dt = levers @ correction
+        # (l x n) . w_dot = l . (n x w_dot): one cross product of two 3-vectors, not six.
+        n, w = direction, correction
+        n_cross_w = np.array(
+            [n[1] * w[2] - n[2] * w[1], n[2] * w[0] - n[0] * w[2], n[0] * w[1] - n[1] * w[0]]
+        )
+        dt = np.asarray(feet_bcs, float) @ n_cross_w
         return np.clip(dt, 0.0, self.max_shortening * float(swing_time))
 
     def swing_times(
