@@ -27,6 +27,8 @@ scheduler can follow (it lifts on its next 2 ms tick), twice the paper's minimum
 BODY_REFERENCE_SIZE = 12
 """The body planner's reference [p (3), rpy (3), v (3), w (3)], WCS (the planner,
 smartgait.control.body_planner, is a layer above and cannot be imported here)."""
+REACH_DIRECTIONS = 12
+"""Directions of the feet's reach polygon (every 30 degrees)."""
 MAX_DECISION_PERIOD = 0.02
 """[s] At least 50 decisions a second (issue 13)."""
 
@@ -49,6 +51,26 @@ def support_rates(robot: RobotDescription, alpha: float) -> np.ndarray:
         if solution.success and np.linalg.norm(solution.residual[:3]) < 1e-3 * support.weight:
             rates[code] = alpha * float(tau @ tau)
     return rates
+
+
+def reach_table(robot: RobotDescription, directions: int = REACH_DIRECTIONS) -> np.ndarray:
+    """(legs, directions) each foot's reach [m] from its nominal foothold in the
+    directions 2 pi k / directions (BCS): half the stance stroke the table's margin
+    allows (stance_stroke_limits, the same as module B's), the least of the strokes
+    within half a bin either side, so the reach polygon of the decider stays inside."""
+    strokes = stance_stroke_limits(robot)
+    table = []
+    for leg in robot.leg_names:
+        stroke = 0.5 * np.asarray(strokes[leg])
+        fine = len(stroke)
+        angles = 2 * np.pi * np.arange(fine) / fine
+        row = []
+        for k in range(directions):
+            centre = 2 * np.pi * k / directions
+            gap = np.abs((angles - centre + np.pi) % (2 * np.pi) - np.pi)
+            row.append(stroke[gap <= np.pi / directions + 1e-9].min())
+        table.append(row)
+    return np.array(table)
 
 
 class GaitAdaptor(TimedLeafSystem):
@@ -119,11 +141,10 @@ class GaitAdaptor(TimedLeafSystem):
         self.swing_costs = SwingCostTable.from_library(library, self._legs)
         alpha = float(library.metadata["settings"]["weights"]["alpha"])
         self.adjuster = swing_time_adjuster or SwingTimeAdjuster()
-        strokes = stance_stroke_limits(robot)  # full strokes centred on the nominal foothold
         nominal = np.array([robot.params.standing.footprint[leg] for leg in self._legs])
         self.decider = LegLiftDecider(
             nominal_feet=nominal,
-            reach=np.array([0.5 * strokes[leg] for leg in self._legs]),
+            reach=reach_table(robot),
             support_rate=support_rates(robot, alpha),
             body_height=robot.params.standing.body_height,
             weights=weights or LiftWeights(),
