@@ -466,3 +466,20 @@ def test_the_adaptor_system_holds_on_nonfinite_inputs_and_refuses_a_slow_rate(ro
     assert not lift.any() and status.invalid_inputs == 1
     with pytest.raises(ValueError, match=r"decision_period = 0.05 s: must be in \(0, 0.02\]"):
         GaitAdaptor(robot, decision_period=0.05)
+
+
+def test_the_controller_runs_the_scheduler_on_the_adaptor_when_asked(robot):
+    from smartgait.control.controller import MakeController
+    from smartgait.messages import AdaptorStatus
+    from smartgait.scenario import Scenario
+
+    controller = MakeController(robot, Scenario(), gait_adaptor=True)
+    assert controller.HasSubsystemNamed("gait_adaptor")
+    assert not controller.HasSubsystemNamed("no_lift_requests")
+    status = controller.GetOutputPort("adaptor_status")
+    assert status.size() == len(AdaptorStatus.get_fields())
+    scheduler = controller.GetSubsystemByName("gait_scheduler")
+    assert scheduler._offsets is None  # event mode
+    periodic = MakeController(robot, Scenario())
+    assert not periodic.HasSubsystemNamed("gait_adaptor")
+    assert periodic.GetSubsystemByName("gait_scheduler")._offsets is not None
