@@ -143,6 +143,18 @@ class LiftState:
 
 
 @dataclasses.dataclass
+class _Branches:
+    """The per-decision arrays every row of a batch shares (LegLiftDecider.branch_data)."""
+
+    dt: np.ndarray  # (N,) step weights [s]
+    proj: np.ndarray  # (3, legs, N, P) support function of each branch's foot
+    needed: np.ndarray  # (N, P) the needed centre of pressure, projected
+    workspace: np.ndarray  # (3, legs) weighted integrated squared excess per branch
+    bits: np.ndarray  # (N, 3, legs) leg i's bit where it is in the air
+    swing_cost: np.ndarray  # (legs,) J_sw
+
+
+@dataclasses.dataclass
 class LiftDecision:
     """One decision's outcome.
 
@@ -372,24 +384,13 @@ class LegLiftDecider:
         along = (displaced[..., None] * self._reach_directions).real - self.reach
         return np.maximum(along.max(axis=-1), 0.0)
 
-    def costs(
-        self, state: LiftState, lift: np.ndarray, directions: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
-        lifted), lifting now, and J+_s of eq. (24), the same lifts at the next decision:
-        ((candidates,), (candidates,)), in one batch.
-
-        A leg's course over the horizon has three branches: 0 not lifted (a swinging leg
-        lands on its planned touch-down, a stance leg stays), 1 lifted now, 2 lifted at
-        the forecast step (stance until then); each lifted swing lasts T*_sw,i and lands
-        on the foothold the scheduler plans. Every branch is computed once per leg and
-        step on small (steps, 3, legs) arrays, and a row picks one per leg: the one
-        array of the candidates' size is the support polygon's selection over the legs
-        some candidate lifts; the others' share is one max.
-        """
+    def branch_data(self, state: LiftState, directions: np.ndarray | None = None) -> _Branches:
+        """Every leg's course over the horizon on its three branches, once per decision:
+        0 not lifted (a swinging leg lands on its planned touch-down, a stance leg
+        stays), 1 lifted now, 2 lifted at the forecast step (stance until then); a
+        lifted swing lasts T*_sw,i and lands on the foothold the scheduler plans.
+        Everything here is (steps, 3, legs) or smaller; ``score`` picks per row."""
         w = self.weights
-        lift = np.asarray(lift, bool)
-        rows = len(lift)
         swinging = np.asarray(state.swinging, bool)
         swing_time = np.asarray(state.swing_time, float)
         t, dt = self.time_grid(state)
@@ -415,24 +416,45 @@ class LegLiftDecider:
         proj = (positions[..., None] * directions).real
         proj[air] = -_FAR
         proj = proj.transpose(1, 2, 0, 3)
-        branch = np.concatenate([lift, lift]) * self._branch_of_row(rows)  # (R, legs)
-        lifted_somewhere = lift.any(axis=0)
-        free = np.flatnonzero(lifted_somewhere)
-        fixed = np.flatnonzero(~lifted_somewhere)
-        if len(free):
-            support = proj[branch[:, free].T, free[:, None]].max(axis=0)  # (R, N, P)
-            if len(fixed):
-                np.maximum(support, proj[0, fixed].max(axis=0), out=support)
-        else:
-            support = np.broadcast_to(proj[0].max(axis=0), (2 * rows, *proj.shape[2:]))
-        # Body balance: the needed centre of pressure against the polygon.
+        # The needed centre of pressure, projected: (N, P).
         h, g = self.height, self.gravity
         offset = math.sqrt(h / g) * complex(
             state.velocity_error[0], state.velocity_error[1]
         ) + h * complex(state.tilt[1], -state.tilt[0])
         v = complex(state.velocity[0], state.velocity[1])
         needed = t * v + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
-        signed = ((needed[:, None] * directions).real - support).max(axis=2)  # (R, N)
+        # Workspace: each branch's stance feet beyond reach, integrated per leg.
+        excess = self.excess(positions, t, state)
+        excess[air] = 0.0
+        squared = (dt @ (excess * excess).reshape(len(t), -1)).reshape(3, self.legs)
+        return _Branches(
+            dt=dt,
+            proj=proj,
+            needed=(needed[:, None] * directions).real,
+            workspace=w.workspace * squared,
+            bits=air * self._weights_of_bits,
+            swing_cost=np.asarray(state.swing_cost, float),
+        )
+
+    def score(self, data: _Branches, branch: np.ndarray) -> np.ndarray:
+        """J_s of eq. (21) for every row of ``branch`` ((rows, legs) ints, each leg's
+        branch 0, 1 or 2: see ``branch_data``), in one batch. The one array of the rows'
+        size is the support polygon's selection over the legs some row moves off branch
+        0; the others' share is one max."""
+        w = self.weights
+        dt, proj = data.dt, data.proj
+        rows = len(branch)
+        moved = branch.any(axis=0)
+        free = np.flatnonzero(moved)
+        if len(free):
+            support = proj[branch[:, free].T, free[:, None]].max(axis=0)  # (R, N, P)
+            if len(free) < self.legs:
+                np.maximum(support, proj[0, ~moved].max(axis=0), out=support)
+        else:
+            support = np.broadcast_to(proj[0].max(axis=0), (rows, *proj.shape[2:]))
+        # Body balance: the needed centre of pressure against the polygon.
+        h, g = self.height, self.gravity
+        signed = (data.needed - support).max(axis=2)  # (R, N)
         acceleration = np.clip(signed, 0.0, h) * (g / h)  # a fallen body goes no farther
         velocity = np.cumsum(acceleration * dt, axis=1)
         position = np.cumsum(velocity * dt, axis=1)
@@ -441,30 +463,28 @@ class LegLiftDecider:
             + (velocity * velocity) @ (w.velocity * dt)
             + (position * position) @ (w.position * dt)
         )
-        # Workspace: each branch's stance feet beyond reach, integrated per leg.
-        excess = self.excess(positions, t, state)
-        excess[air] = 0.0
-        per_leg = (dt @ (excess * excess).reshape(len(t), -1)).reshape(3, self.legs)
         one = (branch == 1).astype(float)
         two = (branch == 2).astype(float)
-        workspace = w.workspace * (
-            per_leg[0].sum() + one @ (per_leg[1] - per_leg[0]) + two @ (per_leg[2] - per_leg[0])
-        )
+        base = data.workspace[0]
+        workspace = base.sum() + one @ (data.workspace[1] - base) + two @ (data.workspace[2] - base)
         # J*_st: the support rate of each step's stance set (its code: the legs in the
         # air), plus the lifted legs' swings.
-        bits = air @ self._weights_of_bits  # (N, 3) codes of each branch's legs alone
-        leg_bits = air * self._weights_of_bits  # (N, 3, legs)
-        codes = bits[:, 0] + (
-            one @ (leg_bits[:, 1] - leg_bits[:, 0]).T + two @ (leg_bits[:, 2] - leg_bits[:, 0]).T
+        bits = data.bits
+        codes = bits[:, 0].sum(axis=1) + (
+            one @ (bits[:, 1] - bits[:, 0]).T + two @ (bits[:, 2] - bits[:, 0]).T
         ).astype(int)  # (R, N)
-        energy = self.support_rate[codes] @ dt + (one + two) @ np.asarray(state.swing_cost, float)
-        total = w.energy * energy + balance + workspace
-        return total[:rows], total[rows:]
+        energy = self.support_rate[codes] @ dt + (one + two) @ data.swing_cost
+        return w.energy * energy + balance + workspace
 
-    @staticmethod
-    def _branch_of_row(rows: int) -> np.ndarray:
-        """(2 rows, 1): 1 for the rows lifting now, 2 for those lifting at the forecast."""
-        return np.repeat([[1], [2]], rows, axis=0)
+    def costs(
+        self, state: LiftState, lift: np.ndarray, directions: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
+        lifted), lifting now, and J+_s of eq. (24), the same lifts at the next decision:
+        ((candidates,), (candidates,)). (``decide`` scores J+ of the best only.)"""
+        lift = np.asarray(lift, bool).astype(int)
+        data = self.branch_data(state, directions)
+        return self.score(data, lift), self.score(data, 2 * lift)
 
     # -- the decision ------------------------------------------------------------------
     def decide(self, state: LiftState) -> LiftDecision:
@@ -486,12 +506,17 @@ class LegLiftDecider:
                 cost_wait=math.nan,
                 candidates=1,
             )
-        lifts = candidates & ~swinging
-        costs, waits = self.costs(state, lifts, directions)
+        lifts = (candidates & ~swinging).astype(int)
+        data = self.branch_data(state, directions)
+        costs = self.score(data, lifts)
         best = int(np.argmin(costs))
         cost = float(costs[best])
-        cost_wait = float(waits[best]) if lifts[best].any() else cost
-        lift = lifts[best] if cost < cost_wait else np.zeros(self.legs, bool)
+        lifted = lifts[best].astype(bool)
+        if lifted.any():
+            cost_wait = float(self.score(data, 2 * lifts[best : best + 1])[0])
+        else:
+            cost_wait = cost
+        lift = lifted if cost < cost_wait else np.zeros(self.legs, bool)
         return LiftDecision(
             lift=lift,
             best=candidates[best].copy(),
