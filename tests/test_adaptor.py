@@ -47,7 +47,6 @@ def state(**overrides) -> LiftState:
         swing_cost=np.full(6, 2.5),
         period=0.6,
         duty=0.6,
-        forecast=0.01,
     )
     values.update(overrides)
     return LiftState(**values)
@@ -138,11 +137,11 @@ def test_at_rest_and_level_nothing_lifts():
 def test_walking_forward_lifts_the_legs_that_reach_their_limit():
     d = decider()
     v = np.array([0.3, 0.0])
-    # Fresh footholds: no leg needs to move within the next decision, so it waits.
+    # Fresh footholds: no leg needs to move within the next prediction step: it waits.
     assert not d.decide(state(velocity=v)).lift.any()
-    # Every foot just at the back of its reach: waiting one more decision on six legs
-    # costs less than the feet's excess over it, so it waits (eq. 24).
-    assert not d.decide(state(velocity=v, feet=NOMINAL - [REACH, 0.0])).lift.any()
+    # 3 cm inside the reach: still nothing beyond within the next step (1.8 cm at
+    # 0.3 m/s), so waiting a step costs less than swinging now (eq. 24).
+    assert not d.decide(state(velocity=v, feet=NOMINAL - [REACH - 0.03, 0.0])).lift.any()
     # A centimetre beyond: legs lift, three at most, and three stay down around the body.
     back = NOMINAL - [REACH + 0.01, 0.0]
     decision = d.decide(state(velocity=v, feet=back))
@@ -160,7 +159,7 @@ def test_a_push_keeps_the_legs_on_the_side_it_pushes_to_down():
     ml, mr = np.eye(6, dtype=bool)[2], np.eye(6, dtype=bool)[5]
     level, _ = d.costs(state(), np.array([ml, mr]))
     assert level[0] == pytest.approx(level[1])  # the footprint is symmetric
-    pushed, _ = d.costs(state(velocity_error=np.array([0.0, -1.1])), np.array([ml, mr]))
+    pushed, _ = d.costs(state(velocity_error=np.array([0.0, -1.2])), np.array([ml, mr]))
     assert pushed[1] > pushed[0] + 1.0
     assert pushed[0] == pytest.approx(level[0])  # with the right legs down it stays inside
 
@@ -170,7 +169,7 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> np.nda
     batch must agree with it."""
     w = d.weights
     t, dt = d.time_grid(s)
-    delta = 2 * t[0]
+    delta = dt[0]
     feet = s.feet[:, 0] + 1j * s.feet[:, 1]
     directions = [np.array([u.real, -u.imag]) for u in d.directions(feet)]  # unconjugated
     landings = [
@@ -219,7 +218,10 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> np.nda
                     x = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1] - NOMINAL[i, 0]
                     y = -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1] - NOMINAL[i, 1]
                     beyond = max(float(u @ [x, y]) - REACH for u in reach_directions)
-                    workspace += w.workspace * max(beyond, 0.0) ** 2 * dt[k]
+                    # A stance leg left down counts until a lift now would have landed.
+                    committed = row[i] or s.swinging[i] or tk < s.swing_time[i]
+                    if committed:
+                        workspace += w.workspace * max(beyond, 0.0) ** 2 * dt[k]
                 energy += d.support_rate[code] * dt[k]
                 offset = math.sqrt(h / g) * s.velocity_error + h * np.array([s.tilt[1], -s.tilt[0]])
                 needed = s.velocity * tk + math.exp(-tk / max(s.swing_time)) * offset

@@ -228,7 +228,6 @@ class GaitAdaptor(TimedLeafSystem):
             swing_cost=costs,
             period=period,
             duty=duty,
-            forecast=self._dt,
         )
         return state, clamped
 

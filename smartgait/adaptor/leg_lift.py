@@ -7,8 +7,14 @@ eq. (22) allows, scores all of them at once with eq. (21),
     E(t)   = |e_b''|^2_Qa + |e_b'|^2_Qv + |e_b|^2_Qp + sum_{i in c(t)} |e_l,i(t)|^2_Ql,
 
 takes the best, s*_c (eq. 23), and lifts its new legs only if that is cheaper now than
-at the next decision (eq. 24): J_s(s*_c) < J+_s(s*_c), the same lifts one decision
-later. Otherwise the current stages s_c hold.
+at the next forecast moment (eq. 24): J_s(s*_c) < J+_s(s*_c), the same lifts one
+prediction step later. Otherwise the current stages s_c hold. The forecast moment is
+the horizon's next sample, not the adaptor's next decision (10 ms): with a delay
+shorter than a step, J+ differed from J by which sample a shifted landing fell on
+(a sampling artefact of a whole step's support cost, which decided lifts in the first
+walks: legs lifted again 0.06 s after landing); shifted by exactly one step, both see
+the same swing, and they differ by what waiting a step really changes: the lifted legs'
+stance (and their excess over reach) in the first step, the landing a step later.
 
 The predicted contact sequence of a candidate, on ``horizon_steps`` midpoints of
 [0, T_h], T_h = ``horizon_periods`` x T >= T_sw + T_c (the paper's rule): a leg now in
@@ -46,7 +52,12 @@ The three terms (where the paper is silent, the choices are said here):
   loop.
 * Workspace: each stance foot's excess over its leg's reach about the nominal foothold,
   in the direction it is displaced (``reach``, from the leg's kinematics), as the body
-  moves on: squared, weighted, integrated.
+  moves on: squared, weighted, integrated. A leg the candidate leaves down counts only
+  until a lift now would have landed (T*_sw,i): later decisions may still lift it, so
+  its excess after that is not this decision's. (Counted over all of T_h, as "stance
+  legs stay" reads literally, every leg that would run out of reach within the horizon
+  rode along with whichever leg had to lift: in closed loop legs lifted again 0.06 s
+  after landing, and the walk cost 45% more torque than the tripod.)
 
 The allowable set of eq. (22): legs in swing stay in swing; stance legs marked ready (the
 caller's rule, e.g. a minimum stance time) may lift or hold; others hold; at least
@@ -123,7 +134,6 @@ class LiftState:
         swing_time: (legs,) T*_sw,i (eq. 17) [s].
         swing_cost: (legs,) J_sw of a swing of each leg at T*_sw,i.
         period, duty: the gait period [s] and duty in force.
-        forecast: the delay of J+_s, eq. (24): the time to the next decision [s].
     """
 
     swinging: np.ndarray
@@ -139,7 +149,6 @@ class LiftState:
     swing_cost: np.ndarray
     period: float
     duty: float
-    forecast: float
 
 
 @dataclasses.dataclass
@@ -284,12 +293,7 @@ class LegLiftDecider:
         self._nominal = nominal[:, 0] + 1j * nominal[:, 1]
         bins = reach.shape[1]
         self._reach_directions = np.conj(np.exp(2j * np.pi * np.arange(bins) / bins))
-        # The time grid on [0, T_h]: t = a (T_h - delta) + b delta, weights likewise.
-        steps = self.steps
-        self._t_a = np.r_[0.0, (np.arange(steps) + 0.5) / steps]
-        self._t_b = np.r_[0.5, np.ones(steps)]
-        self._dt_a = np.r_[0.0, np.full(steps, 1.0 / steps)]
-        self._dt_b = np.r_[1.0, np.zeros(steps)]
+        self._t_unit = np.arange(self.steps) + 0.5  # step midpoints, in steps
 
     # -- pieces ----------------------------------------------------------------------
     @staticmethod
@@ -349,14 +353,10 @@ class LegLiftDecider:
         return int(np.asarray(stages, bool) @ self._weights_of_bits)
 
     def time_grid(self, state: LiftState) -> tuple[np.ndarray, np.ndarray]:
-        """(sample times, their weights) on [0, T_h] [s]: the forecast step [0, delta]
-        first, then ``horizon_steps`` equal steps (midpoints). The first step makes the
-        one difference between lifting now and lifting at the next decision (the legs'
-        stance over [0, delta]) visible to eq. (24) however coarse the rest."""
-        horizon = self.horizon_periods * float(state.period)
-        delta = min(max(float(state.forecast), 0.0), 0.5 * horizon)
-        rest = horizon - delta
-        return self._t_a * rest + self._t_b * delta, self._dt_a * rest + self._dt_b * delta
+        """(sample times, their weights) on [0, T_h] [s]: ``horizon_steps`` equal steps,
+        at their midpoints. One step is also the forecast step of eq. (24)."""
+        step = self.horizon_periods * float(state.period) / self.steps
+        return self._t_unit * step, np.full(self.steps, step)
 
     def planned_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
         """Where each leg lands (complex, heading frame now) after a swing ending at
@@ -394,7 +394,7 @@ class LegLiftDecider:
         swinging = np.asarray(state.swinging, bool)
         swing_time = np.asarray(state.swing_time, float)
         t, dt = self.time_grid(state)
-        delta = 2.0 * t[0]
+        delta = dt[0]  # the forecast step of eq. (24)
         # Branch windows (3, legs): in the air from start to end, landed after end.
         end = np.empty((3, self.legs))
         end[0] = np.where(swinging, state.remaining, np.inf)
@@ -426,6 +426,12 @@ class LegLiftDecider:
         # Workspace: each branch's stance feet beyond reach, integrated per leg.
         excess = self.excess(positions, t, state)
         excess[air] = 0.0
+        # A leg left down now is not kept down: a later decision may lift it. What not
+        # lifting it now commits to is its stance until a lift from now would have
+        # landed, T*_sw,i; its excess after that is a later decision's to avoid.
+        # Counted over the whole horizon it would make every leg that runs out of reach
+        # anywhere in T_h worth lifting at once, with whichever leg must lift now.
+        excess[:, 0][(tt[:, 0] >= swing_time) & ~swinging] = 0.0
         squared = (dt @ (excess * excess).reshape(len(t), -1)).reshape(3, self.legs)
         return _Branches(
             dt=dt,

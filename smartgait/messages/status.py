@@ -96,10 +96,10 @@ AdaptorStatus = namedview(
         "lifts",
         # legs the last decision lifted (0 when it held: eq. 24 chose to wait)
         "cost",
-        # J_s(s*_c), eq. (21)
+        # J_s(s*_c), eq. (21) (NaN when holding was the only choice: nothing scored)
         "cost_wait",
-        # J+_s(s*_c): the same lifts one decision later (eq. 24); = cost when s*_c lifts
-        # nothing
+        # J+_s(s*_c): the same lifts one prediction step later (eq. 24); = cost when s*_c
+        # lifts nothing; NaN when holding was the only choice (nothing scored)
         "decision_time_s",
         # wall-clock time the last decision took [s]
         "decisions",
