@@ -9,6 +9,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from smartgait.adaptor.gait_adaptor import GaitAdaptor
 from smartgait.control.body_planner import BodyTrajectoryPlanner
 from smartgait.control.commands import VelocityCommandSource
 from smartgait.control.standup import StandUpController
@@ -23,7 +24,7 @@ from smartgait.gait.swing_planner import SwingPlanner
 from smartgait.hardware.remote_command import RemoteCommandReceiver
 from smartgait.messages import StationPorts
 from smartgait.robot.description import RobotDescription
-from smartgait.scenario import Optimized, Remote, Scenario, Table, variant_name
+from smartgait.scenario import Adaptive, Optimized, Remote, Scenario, Table, variant_name
 from smartgait.swing.library import SwingLibrary
 
 
@@ -61,10 +62,17 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status`` (WbcStatus),
     ``library_fallback``, ``standup_status`` (StandUpStatus), ``supervisor_status``
     (SupervisorStatus).
+
+    ``gait: {mode: !Adaptive {}}``: the gait comes from the Gait Adaptor (module C)
+    instead of the periodic pattern: the scheduler runs in event mode on the adaptor's
+    ``lift_request`` and ``swing_time``, and ``adaptor_status`` (AdaptorStatus) is
+    exported too. The scheduler plans its footholds around the terrain the scenario
+    declares as known (FootholdMap), in either mode.
     """
     ports = StationPorts(robot.name)
     period = 1.0 / scenario.controller.rate
     gait = scenario.gait
+    gait_adaptor = isinstance(gait.mode, Adaptive)
     builder = DiagramBuilder()
     if isinstance(scenario.command, Remote):
         command = builder.AddSystem(
@@ -77,7 +85,9 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     estimator = builder.AddSystem(StateEstimator(robot, period))
     offsets = dict(gait.offsets) or robot.params.gaits[gait.pattern]
     foothold_map = FootholdMap.from_terrain(scenario.terrain, gait.foothold_margin)
-    scheduler = builder.AddSystem(GaitScheduler(robot, offsets, period, foothold_map))
+    scheduler = builder.AddSystem(
+        GaitScheduler(robot, None if gait_adaptor else offsets, period, foothold_map)
+    )
     library = None
     if isinstance(gait.swing_trajectory, Optimized) or isinstance(gait.period_duty, Table):
         # The table's walking costs come from the library's swings, so it needs it too.
@@ -115,7 +125,15 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         )
         period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)
-    no_lifts = builder.AddNamedSystem("no_lift_requests", ConstantVectorSource(np.zeros(n_legs)))
+    if gait_adaptor:
+        adaptor = builder.AddSystem(GaitAdaptor(robot, library))
+        lift_request = adaptor.GetOutputPort("lift_request")
+        swing_time = adaptor.GetOutputPort("swing_time")
+    else:
+        no_lifts = builder.AddNamedSystem(
+            "no_lift_requests", ConstantVectorSource(np.zeros(n_legs))
+        )
+        lift_request = swing_time = no_lifts.get_output_port()
 
     def export_input(name, *destinations):
         port = builder.ExportInput(destinations[0], name)
@@ -128,6 +146,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         scheduler.GetInputPort("joint_position"),
         wbc.GetInputPort("joint_position"),
         standup.GetInputPort("joint_position_measured"),
+        *([adaptor.GetInputPort("joint_position")] if gait_adaptor else []),
     )
     export_input(
         ports.joint_velocity_measured,
@@ -158,8 +177,15 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     builder.Connect(command.GetOutputPort("command"), scheduler.GetInputPort("command"))
     builder.Connect(command.GetOutputPort("command"), body_planner.GetInputPort("command"))
     builder.Connect(period_duty_port, scheduler.GetInputPort("period_duty"))
-    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("lift_request"))
-    builder.Connect(no_lifts.get_output_port(), scheduler.GetInputPort("swing_time"))
+    builder.Connect(lift_request, scheduler.GetInputPort("lift_request"))
+    builder.Connect(swing_time, scheduler.GetInputPort("swing_time"))
+    if gait_adaptor:
+        builder.Connect(body_state, adaptor.GetInputPort("body_state"))
+        builder.Connect(rhythm, adaptor.GetInputPort("rhythm"))
+        builder.Connect(body_planner.get_output_port(), adaptor.GetInputPort("body_reference"))
+        builder.Connect(command.GetOutputPort("command"), adaptor.GetInputPort("command"))
+        builder.Connect(period_duty_port, adaptor.GetInputPort("period_duty"))
+        builder.ExportOutput(adaptor.GetOutputPort("status"), "adaptor_status")
     builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
     builder.Connect(swing.GetOutputPort("foot_reference"), wbc.GetInputPort("foot_reference"))
     for source, name in (

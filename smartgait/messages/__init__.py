@@ -33,6 +33,7 @@ from smartgait.messages.station_ports import (
     measured_sizes,
 )
 from smartgait.messages.status import (
+    AdaptorStatus,
     StandUpStatus,
     SupervisorStatus,
     WbcStatus,
@@ -41,6 +42,7 @@ from smartgait.messages.status import (
 )
 
 __all__ = [
+    "AdaptorStatus",
     "ANGULAR_VELOCITY",
     "BODY_STATE_SIZE",
     "LINEAR_VELOCITY",

@@ -14,6 +14,7 @@ Example::
 from smartgait.scenario.checks import ScenarioError, validate_velocity_command
 from smartgait.scenario.loading import check_yaml_against_schema, load_scenario
 from smartgait.scenario.schema import (
+    Adaptive,
     BodyKick,
     Command,
     CommandLimits,
@@ -29,6 +30,7 @@ from smartgait.scenario.schema import (
     InitialPose,
     LinkFault,
     Optimized,
+    Periodic,
     Polynomial,
     Profile,
     Remote,
@@ -45,6 +47,7 @@ from smartgait.scenario.schema import (
 from smartgait.scenario.validation import validate_scenario
 
 __all__ = [
+    "Adaptive",
     "BodyKick",
     "Command",
     "CommandLimits",
@@ -60,6 +63,7 @@ __all__ = [
     "InitialPose",
     "LinkFault",
     "Optimized",
+    "Periodic",
     "Polynomial",
     "Profile",
     "Remote",

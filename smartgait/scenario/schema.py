@@ -317,8 +317,35 @@ SwingTrajectory = typing.Union[Optimized, Cycloid, Polynomial]  # noqa: UP007
 
 
 @dataclasses.dataclass
+class Periodic:
+    """``!Periodic``: every leg lifts when the gait's clock passes its phase offset (the
+    ``pattern``'s or ``offsets``): the baseline."""
+
+    def validate(self, field: str) -> None:
+        pass
+
+
+@dataclasses.dataclass
+class Adaptive:
+    """``!Adaptive``: the full Smart Gait. The Gait Adaptor (module C) decides from the
+    robot's state which legs lift and for how long; ``pattern`` and ``offsets`` are not
+    used. Its weights are the robot's, the same for every scenario."""
+
+    def validate(self, field: str) -> None:
+        pass
+
+
+GaitMode = typing.Union[Periodic, Adaptive]  # noqa: UP007
+"""Who decides when legs lift; untagged means ``!Periodic``."""
+
+
+@dataclasses.dataclass
 class GaitConfig:
-    """The periodic gait (the baseline; the Gait Adaptor replaces it later)."""
+    """The gait: who times the lifts (``mode``), the period and duty, the swing curves."""
+
+    mode: GaitMode = dataclasses.field(default_factory=Periodic)
+    """``!Periodic {}`` (the default: the clock of ``pattern``) or ``!Adaptive {}`` (the
+    Gait Adaptor, module C)."""
 
     pattern: str = "tripod"
     """A gait of the robot's parameter file: tripod, tetrapod or wave."""

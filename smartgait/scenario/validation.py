@@ -116,6 +116,7 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         raise ScenarioError(
             f"gait.pattern = {gait.pattern!r}: must be one of {', '.join(GAIT_PATTERNS)}"
         )
+    gait.mode.validate("gait.mode")
     gait.period_duty.validate("gait.period_duty")
     gait.swing_trajectory.validate("gait.swing_trajectory")
     non_negative(gait.step_height, "gait.step_height")

@@ -1,0 +1,533 @@
+"""Which stance legs to lift now: eqs. (21)-(24) of the paper, as one numpy batch.
+
+Every decision enumerates the leg-stage combinations s (bit i set: leg i swings) that
+eq. (22) allows, scores all of them at once with eq. (21),
+
+    J_s(s) = J*_st(s, T*_sw) + int_0^T_h E(t) dt,
+    E(t)   = |e_b''|^2_Qa + |e_b'|^2_Qv + |e_b|^2_Qp + sum_{i in c(t)} |e_l,i(t)|^2_Ql,
+
+takes the best, s*_c (eq. 23), and lifts its new legs only if that is cheaper now than
+at the next forecast moment (eq. 24): J_s(s*_c) < J+_s(s*_c), the same lifts one
+prediction step later. Otherwise the current stages s_c hold. The forecast moment is
+the horizon's next sample, not the adaptor's next decision (10 ms): with a delay
+shorter than a step, J+ differed from J by which sample a shifted landing fell on
+(a sampling artefact of a whole step's support cost, which decided lifts in the first
+walks: legs lifted again 0.06 s after landing); shifted by exactly one step, both see
+the same swing, and they differ by what waiting a step really changes: the lifted legs'
+stance (and their excess over reach) in the first step, the landing a step later.
+
+The predicted contact sequence of a candidate, on ``horizon_steps`` midpoints of
+[0, T_h], T_h = ``horizon_periods`` x T >= T_sw + T_c (the paper's rule): a leg now in
+swing lands after its remaining swing time on its planned foothold; a leg the candidate
+lifts swings for its T*_sw,i (eqs. 17-20) and lands on the foothold the scheduler would
+plan (the nominal one about the body at touch-down, half a stance stroke ahead, plus the
+velocity-error correction); every other leg stays where it stands. The body's centre
+moves on at the commanded velocity (and yaw rate). Uniform steps suffice: every term is
+smooth in time but the contact switches, and those are resolved to one step (T_h / 10
+by default, 0.06 s for a 0.6 s period, a quarter of a swing).
+
+The three terms (where the paper is silent, the choices are said here):
+
+* J*_st: module B's stance cost (eq. 14) with the candidate's stages instead of the
+  tripod's: the support-torque rate of its stance set (``support_rate``, one value per
+  combination, from the force-distribution QP of eq. 13, solved offline at the nominal
+  posture) integrated over the horizon, plus J_sw of every leg it lifts (module A's
+  library at T*_sw,i). The stance legs' own dynamics (tau_J of eq. 14) are the same for
+  every candidate and left out.
+* Body balance: eq. (12) with unilateral contact (the friction pyramid's normal row of
+  eq. 13) for vertical forces reduces to: the centre of pressure the body needs must lie
+  in the support polygon of the stance feet. The needed centre of pressure is the body's
+  centre plus the offset that rights it: the capture point of its velocity error,
+  sqrt(h / g) (v - v_cmd), and the shift h (tilt_y, -tilt_x) of a body tipped by
+  ``tilt`` about its feet; that offset decays over one swing time (a step corrects it).
+  Where it is outside the polygon by d, the body accelerates away at e_b'' = (g / h) d
+  (the linear inverted pendulum): integrated twice into e_b' and e_b. The distance is
+  the polygon's support function h(u) = max_{i in c} u . x_i taken on the normals u of
+  the lines through every ordered pair of feet now: max_u (u . p - h(u)). For a point
+  inside, that is exactly minus its distance to the polygon's boundary (every edge of the
+  polygon of the feet now is such a pair); outside, it is the distance to the farthest
+  edge line, at most the true distance. Feet that have moved (landed swings) shift the
+  edges a little off these normals; a few millimetres for strides of a few centimetres.
+  It is one masked max over a (legs, candidates, steps, directions) array: no hull, no
+  loop.
+* Workspace: each stance foot's excess over its leg's reach about the nominal foothold,
+  in the direction it is displaced (``reach``, from the leg's kinematics), as the body
+  moves on: squared, weighted, integrated. A leg the candidate leaves down counts only
+  until a lift now would have landed (T*_sw,i): later decisions may still lift it, so
+  its excess after that is not this decision's. (Counted over all of T_h, as "stance
+  legs stay" reads literally, every leg that would run out of reach within the horizon
+  rode along with whichever leg had to lift: in closed loop legs lifted again 0.06 s
+  after landing, and the walk cost 45% more torque than the tripod.)
+
+The allowable set of eq. (22): legs in swing stay in swing; stance legs marked ready (the
+caller's rule, e.g. a minimum stance time) may lift or hold; others hold; at least
+``min_stance_legs`` stay down; and the legs left down must hold the body: its centre now
+and where it will be when the first swing of the candidate ends lies in their support
+polygon by ``min_support_margin``. The current stages (no new lift) are always allowed:
+holding is always possible, even when the polygon is already poor.
+
+Pure numpy, no Drake: constants are built once in the constructor; a decision is about
+ten array expressions over the candidates.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+STANDARD_GRAVITY = 9.81
+_FAR = 1e3
+"""[m] A leg in the air projects this far behind every direction: out of the support
+polygon's max (a finite stand-in for -inf, so no inf - inf arises)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class LiftWeights:
+    """The weights of eq. (21). One set for every scenario (the paper gives none).
+
+    The units make the terms comparable: J*_st is in (N m)^2 s (alpha = 1, module B's
+    weight), so lifting a tripod for 0.2 s costs about 30 (its support torques are three
+    times those of six legs) plus three J_sw of about 2.5.
+
+    Attributes:
+        energy: factor on J*_st (module B's units).
+        acceleration: Q_a on e_b'' [per (m/s^2)^2 s]. The balance weights make a body
+            unsupported by 5 cm for 0.2 s (it would fall) cost about 400, far above any
+            lift's energy: balance first, energy among the balanced.
+        velocity: Q_v on e_b' [per (m/s)^2 s].
+        position: Q_p on e_b [per m^2 s].
+        workspace: Q_l on a stance foot's excess over its reach [per m^2 s]: 1 cm beyond
+            for 0.1 s costs 10, as much as a third of a tripod lift.
+    """
+
+    energy: float = 1.0
+    acceleration: float = 100.0
+    velocity: float = 1e4
+    position: float = 1e6
+    workspace: float = 1e6
+
+    def check(self) -> None:
+        for field in dataclasses.fields(self):
+            value = getattr(self, field.name)
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"weights.{field.name} = {value!r}: must be finite and >= 0")
+
+
+@dataclasses.dataclass
+class LiftState:
+    """What one decision reads. Planar vectors are in the heading frame (x along the
+    body's heading, z up) with the origin below the body's centre now; per-leg arrays
+    are in the robot's leg order.
+
+    Attributes:
+        swinging: (legs,) bool, legs in swing now.
+        remaining: (legs,) remaining swing time of the swinging legs [s].
+        ready: (legs,) bool, stance legs that may lift now.
+        feet: (legs, 2) feet now [m].
+        touch_down: (legs, 2) planned touch-downs of the swinging legs [m].
+        velocity: commanded (vx, vy) [m/s].
+        yaw_rate: commanded yaw rate [rad/s].
+        velocity_error: estimated minus commanded (vx, vy) [m/s].
+        tilt: (roll, pitch) of the body relative to its target, heading axes [rad].
+        swing_time: (legs,) T*_sw,i (eq. 17) [s].
+        swing_cost: (legs,) J_sw of a swing of each leg at T*_sw,i.
+        period, duty: the gait period [s] and duty in force.
+    """
+
+    swinging: np.ndarray
+    remaining: np.ndarray
+    ready: np.ndarray
+    feet: np.ndarray
+    touch_down: np.ndarray
+    velocity: np.ndarray
+    yaw_rate: float
+    velocity_error: np.ndarray
+    tilt: np.ndarray
+    swing_time: np.ndarray
+    swing_cost: np.ndarray
+    period: float
+    duty: float
+
+
+@dataclasses.dataclass
+class _Branches:
+    """The per-decision arrays every row of a batch shares (LegLiftDecider.branch_data)."""
+
+    dt: np.ndarray  # (N,) step weights [s]
+    proj: np.ndarray  # (3, legs, N, P) support function of each branch's foot
+    needed: np.ndarray  # (N, P) the needed centre of pressure, projected
+    workspace: np.ndarray  # (3, legs) weighted integrated squared excess per branch
+    bits: np.ndarray  # (N, 3, legs) leg i's bit where it is in the air
+    swing_cost: np.ndarray  # (legs,) J_sw
+
+
+@dataclasses.dataclass
+class LiftDecision:
+    """One decision's outcome.
+
+    Attributes:
+        lift: (legs,) bool, stance legs to lift now (all False when holding).
+        best: (legs,) bool, s*_c: the best allowed combination (1 = swing).
+        best_code: s*_c as an integer, bit i for leg i.
+        cost: J_s(s*_c).
+        cost_wait: J+_s(s*_c), the same lifts one forecast step later (= cost when s*_c
+            lifts nothing).
+        candidates: allowed combinations evaluated.
+    """
+
+    lift: np.ndarray
+    best: np.ndarray
+    best_code: int
+    cost: float
+    cost_wait: float
+    candidates: int
+
+
+def all_combinations(legs: int) -> np.ndarray:
+    """(2^legs, legs) bool: row c is the combination with code c (bit i: leg i swings)."""
+    codes = np.arange(2**legs)
+    return ((codes[:, None] >> np.arange(legs)) & 1).astype(bool)
+
+
+class LegLiftDecider:
+    """Eqs. (21)-(24) for one robot (see the module's docstring).
+
+    Args:
+        nominal_feet: (legs, 2) nominal footholds about the body's centre, BCS [m].
+        reach: (legs, K) each foot's reach [m] from its nominal foothold in K horizontal
+            directions 2 pi k / K (BCS), K >= 4.
+        support_rate: (2^legs,) J*_st rate [cost / s] of each combination's stance set,
+            indexed by code; infinite or NaN where it cannot stand (never chosen then).
+        body_height: h, the body centre's height over the ground [m].
+        weights: the weights of eq. (21).
+        horizon_periods: T_h / T, >= 1 (the paper: T_h >= T_sw + T_c).
+        horizon_steps: time steps on the horizon, >= 4.
+        min_stance_legs: legs that always stay down, >= 3 (a body on fewer falls).
+        min_support_margin: how far inside the polygon of the legs left down the body's
+            centre must stay [m], >= 0.
+        foothold_velocity_gain: the scheduler's Raibert gain [s] (its foothold rule).
+        gravity: [m/s^2].
+
+    Raises:
+        ValueError: an argument of the wrong shape or outside its range; the message
+            names it and the limit.
+    """
+
+    def __init__(
+        self,
+        nominal_feet: np.ndarray,
+        reach: np.ndarray,
+        support_rate: np.ndarray,
+        body_height: float,
+        weights: LiftWeights = LiftWeights(),
+        *,
+        horizon_periods: float = 1.0,
+        horizon_steps: int = 10,
+        min_stance_legs: int = 3,
+        min_support_margin: float = 0.02,
+        foothold_velocity_gain: float = 0.08,
+        gravity: float = STANDARD_GRAVITY,
+    ):
+        nominal = np.asarray(nominal_feet, float)
+        if nominal.ndim != 2 or nominal.shape[1] != 2 or not 3 <= nominal.shape[0] <= 12:
+            raise ValueError(
+                f"nominal_feet has shape {nominal.shape}: must be (legs, 2) with 3..12 legs"
+            )
+        legs = nominal.shape[0]
+        reach = np.asarray(reach, float)
+        if reach.ndim != 2 or reach.shape[0] != legs or reach.shape[1] < 4:
+            raise ValueError(f"reach has shape {reach.shape}: must be ({legs}, K) with K >= 4")
+        if not np.all(np.isfinite(reach)) or np.any(reach <= 0):
+            raise ValueError(f"reach: every entry must be finite and > 0 (min {reach.min()})")
+        rate = np.asarray(support_rate, float)
+        if rate.shape != (2**legs,):
+            raise ValueError(f"support_rate has shape {rate.shape}: must be ({2**legs},)")
+        if not (math.isfinite(body_height) and body_height > 0):
+            raise ValueError(f"body_height = {body_height!r} m: must be > 0")
+        if not (math.isfinite(horizon_periods) and horizon_periods >= 1.0):
+            raise ValueError(
+                f"horizon_periods = {horizon_periods!r}: must be >= 1 (eq. 21 needs "
+                "T_h >= T_sw + T_c, one period)"
+            )
+        if int(horizon_steps) != horizon_steps or horizon_steps < 4:
+            raise ValueError(f"horizon_steps = {horizon_steps!r}: must be an integer >= 4")
+        if int(min_stance_legs) != min_stance_legs or not 3 <= min_stance_legs <= legs:
+            raise ValueError(
+                f"min_stance_legs = {min_stance_legs!r}: must be an integer in [3, {legs}]"
+            )
+        if not (math.isfinite(min_support_margin) and min_support_margin >= 0):
+            raise ValueError(f"min_support_margin = {min_support_margin!r} m: must be >= 0")
+        if not (math.isfinite(foothold_velocity_gain) and foothold_velocity_gain >= 0):
+            raise ValueError(f"foothold_velocity_gain = {foothold_velocity_gain!r} s: must be >= 0")
+        if not (math.isfinite(gravity) and gravity > 0):
+            raise ValueError(f"gravity = {gravity!r} m/s^2: must be > 0")
+        weights.check()
+        self.legs = legs
+        self.nominal = nominal
+        self.reach = reach
+        self.weights = weights
+        self.height = float(body_height)
+        self.gravity = float(gravity)
+        self.horizon_periods = float(horizon_periods)
+        self.steps = int(horizon_steps)
+        self.min_stance_legs = int(min_stance_legs)
+        self.min_support_margin = float(min_support_margin)
+        self.foothold_gain = float(foothold_velocity_gain)
+        # Infeasible stance sets are never chosen: an infinite rate would turn 0 x inf
+        # into NaN in the sums, so they cost a finite amount far above any other.
+        finite = np.isfinite(rate)
+        worst = float(rate[finite].max()) if finite.any() else 1.0
+        self.support_rate = np.where(finite, rate, 1e3 * max(worst, 1.0))
+        self.combinations = all_combinations(legs)
+        self._transposed = np.ascontiguousarray(self.combinations.T)  # (legs, 2^legs)
+        self._weights_of_bits = 1 << np.arange(legs)
+        self._codes = np.arange(2**legs)
+        self._stance_count = legs - self.combinations.sum(axis=1)
+        self._enough_down = self._stance_count >= self.min_stance_legs
+        first, second = np.nonzero(~np.eye(legs, dtype=bool))
+        self._pairs = (first, second)  # every ordered pair of legs
+        # Planar vectors are complex numbers x + iy below: a rotation is one product,
+        # a dot product u . x is Re(conj(u) x), and a (.., 2) array needs no stacking.
+        self._nominal = nominal[:, 0] + 1j * nominal[:, 1]
+        bins = reach.shape[1]
+        self._reach_directions = np.conj(np.exp(2j * np.pi * np.arange(bins) / bins))
+        self._t_unit = np.arange(self.steps) + 0.5  # step midpoints, in steps
+
+    # -- pieces ----------------------------------------------------------------------
+    @staticmethod
+    def planar(points) -> np.ndarray:
+        """(n, 2) points as (n,) complex numbers."""
+        points = np.asarray(points, float)
+        return points[..., 0] + 1j * points[..., 1]
+
+    def directions(self, feet: np.ndarray) -> np.ndarray:
+        """(P,) conjugated unit normals (to the right, complex) of the lines from foot i
+        to foot j, for every ordered pair of ``feet`` ((legs,) complex), each distinct
+        one once: the support polygon's edge normals are among them; u . x is
+        Re(result x). A pair of coincident feet gets the x axis (any unit vector keeps
+        the max a lower bound)."""
+        edge = feet[self._pairs[1]] - feet[self._pairs[0]]
+        length = np.abs(edge)
+        # normal = -i edge / |edge|; its conjugate i conj(edge) / |edge|
+        normals = np.where(length > 1e-9, 1j * np.conj(edge) / np.maximum(length, 1e-9), 1.0)
+        # Parallel edges share a normal (a symmetric footprint has many): one is enough,
+        # and it halves the batch's largest arrays at a symmetric stand.
+        _, first = np.unique(np.rint(np.angle(normals) * 1e4), return_index=True)
+        return normals[first]
+
+    def allowed(self, state: LiftState, directions: np.ndarray | None = None) -> np.ndarray:
+        """(2^legs,) bool: the allowable set of eq. (22) (see the module's docstring).
+        ``directions``: ``self.directions`` of the feet now, if already at hand."""
+        swinging = np.asarray(state.swinging, bool)
+        swing_code = self.code(swinging)
+        free_code = self.code(np.asarray(state.ready, bool) & ~swinging)
+        codes = self._codes
+        # Swinging legs stay in swing; only ready stance legs lift; enough stay down.
+        allowed = ((codes & swing_code) == swing_code) & ((codes & ~(swing_code | free_code)) == 0)
+        allowed &= self._enough_down
+        allowed[swing_code] = False
+        rows = np.flatnonzero(allowed)
+        if len(rows):
+            # Support: the centre, now and when the candidate's first swing ends, inside
+            # the polygon of the legs left down by the margin.
+            up = self._transposed[:, rows]  # (legs, rows)
+            remaining = float(np.min(state.remaining[swinging])) if swing_code else np.inf
+            ends = np.where(up & ~swinging[:, None], state.swing_time[:, None], np.inf).min(0)
+            first_end = np.minimum(ends, remaining)
+            feet = self.planar(state.feet)
+            if directions is None:
+                directions = self.directions(feet)
+            projections = (feet[:, None] * directions).real  # (legs, P)
+            support = np.where(up[..., None], -_FAR, projections[:, None]).max(axis=0)
+            velocity = (complex(state.velocity[0], state.velocity[1]) * directions).real
+            later = np.minimum(first_end, _FAR)[:, None] * velocity - support  # (rows, P)
+            distance = np.maximum((-support).max(axis=1), later.max(axis=1))
+            allowed[rows] = distance <= -self.min_support_margin
+        allowed[swing_code] = True  # holding (no new lift) is always possible
+        return allowed
+
+    def code(self, stages) -> int:
+        """The integer code of a combination (bit i: leg i swings)."""
+        return int(np.asarray(stages, bool) @ self._weights_of_bits)
+
+    def time_grid(self, state: LiftState) -> tuple[np.ndarray, np.ndarray]:
+        """(sample times, their weights) on [0, T_h] [s]: ``horizon_steps`` equal steps,
+        at their midpoints. One step is also the forecast step of eq. (24)."""
+        step = self.horizon_periods * float(state.period) / self.steps
+        return self._t_unit * step, np.full(self.steps, step)
+
+    def planned_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
+        """Where each leg lands (complex, heading frame now) after a swing ending at
+        ``t_land`` ((..., legs) [s]), by the scheduler's rule: in the body frame a stance
+        foot moves at -(v + w z x r), so it lands half a stance stroke ahead of its
+        nominal foothold, in the body's heading at touch-down, plus the velocity-error
+        correction."""
+        v = complex(state.velocity[0], state.velocity[1])
+        wz = float(state.yaw_rate)
+        error = complex(state.velocity_error[0], state.velocity_error[1])
+        half = 0.5 * float(state.duty) * float(state.period)
+        ahead = self._nominal + half * (v + 1j * wz * self._nominal)
+        return np.exp(1j * wz * t_land) * ahead + (t_land * v + self.foothold_gain * error)
+
+    def excess(self, positions: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
+        """(steps, ..., legs): each foot's distance beyond its reach [m], the feet at
+        ``positions`` ((steps, ..., legs) complex, heading frame now) with the body at
+        v t, heading w t. The reach is the polygon {d : u_k . d <= reach_k} of the K
+        directions, so the excess is max_k (u_k . d - reach_k), clipped at 0: the
+        distance beyond along the worst direction (conservative between directions)."""
+        v = complex(state.velocity[0], state.velocity[1])
+        shape = (-1,) + (1,) * (positions.ndim - 1)
+        heading = np.exp(-1j * float(state.yaw_rate) * t).reshape(shape)
+        displaced = (positions - (t * v).reshape(shape)) * heading - self._nominal
+        along = (displaced[..., None] * self._reach_directions).real - self.reach
+        return np.maximum(along.max(axis=-1), 0.0)
+
+    def branch_data(self, state: LiftState, directions: np.ndarray | None = None) -> _Branches:
+        """Every leg's course over the horizon on its three branches, once per decision:
+        0 not lifted (a swinging leg lands on its planned touch-down, a stance leg
+        stays), 1 lifted now, 2 lifted at the forecast step (stance until then); a
+        lifted swing lasts T*_sw,i and lands on the foothold the scheduler plans.
+        Everything here is (steps, 3, legs) or smaller; ``score`` picks per row."""
+        w = self.weights
+        swinging = np.asarray(state.swinging, bool)
+        swing_time = np.asarray(state.swing_time, float)
+        t, dt = self.time_grid(state)
+        delta = dt[0]  # the forecast step of eq. (24)
+        # Branch windows (3, legs): in the air from start to end, landed after end.
+        end = np.empty((3, self.legs))
+        end[0] = np.where(swinging, state.remaining, np.inf)
+        end[1] = swing_time
+        end[2] = swing_time + delta
+        tt = t[:, None, None]
+        landed = tt >= end  # (N, 3, legs)
+        air = ~landed
+        air[:, 0] &= swinging
+        air[:, 2] &= tt[:, 0] >= delta
+        feet = self.planar(state.feet)
+        landing = np.empty((3, self.legs), complex)
+        landing[0] = self.planar(state.touch_down)
+        landing[1:] = self.planned_footholds(state, end[1:])
+        positions = np.where(landed, landing, feet)  # (N, 3, legs)
+        # Support function of every branch's foot, legs first: (3, legs, N, P).
+        if directions is None:
+            directions = self.directions(feet)
+        proj = (positions[..., None] * directions).real
+        proj[air] = -_FAR
+        proj = proj.transpose(1, 2, 0, 3)
+        # The needed centre of pressure, projected: (N, P).
+        h, g = self.height, self.gravity
+        offset = math.sqrt(h / g) * complex(
+            state.velocity_error[0], state.velocity_error[1]
+        ) + h * complex(state.tilt[1], -state.tilt[0])
+        v = complex(state.velocity[0], state.velocity[1])
+        needed = t * v + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
+        # Workspace: each branch's stance feet beyond reach, integrated per leg.
+        excess = self.excess(positions, t, state)
+        excess[air] = 0.0
+        # A leg left down now is not kept down: a later decision may lift it. What not
+        # lifting it now commits to is its stance until a lift from now would have
+        # landed, T*_sw,i; its excess after that is a later decision's to avoid.
+        # Counted over the whole horizon it would make every leg that runs out of reach
+        # anywhere in T_h worth lifting at once, with whichever leg must lift now.
+        excess[:, 0][(tt[:, 0] >= swing_time) & ~swinging] = 0.0
+        squared = (dt @ (excess * excess).reshape(len(t), -1)).reshape(3, self.legs)
+        return _Branches(
+            dt=dt,
+            proj=proj,
+            needed=(needed[:, None] * directions).real,
+            workspace=w.workspace * squared,
+            bits=air * self._weights_of_bits,
+            swing_cost=np.asarray(state.swing_cost, float),
+        )
+
+    def score(self, data: _Branches, branch: np.ndarray) -> np.ndarray:
+        """J_s of eq. (21) for every row of ``branch`` ((rows, legs) ints, each leg's
+        branch 0, 1 or 2: see ``branch_data``), in one batch. The one array of the rows'
+        size is the support polygon's selection over the legs some row moves off branch
+        0; the others' share is one max."""
+        w = self.weights
+        dt, proj = data.dt, data.proj
+        rows = len(branch)
+        moved = branch.any(axis=0)
+        free = np.flatnonzero(moved)
+        if len(free):
+            support = proj[branch[:, free].T, free[:, None]].max(axis=0)  # (R, N, P)
+            if len(free) < self.legs:
+                np.maximum(support, proj[0, ~moved].max(axis=0), out=support)
+        else:
+            support = np.broadcast_to(proj[0].max(axis=0), (rows, *proj.shape[2:]))
+        # Body balance: the needed centre of pressure against the polygon.
+        h, g = self.height, self.gravity
+        signed = (data.needed - support).max(axis=2)  # (R, N)
+        acceleration = np.clip(signed, 0.0, h) * (g / h)  # a fallen body goes no farther
+        velocity = np.cumsum(acceleration * dt, axis=1)
+        position = np.cumsum(velocity * dt, axis=1)
+        balance = (
+            (acceleration * acceleration) @ (w.acceleration * dt)
+            + (velocity * velocity) @ (w.velocity * dt)
+            + (position * position) @ (w.position * dt)
+        )
+        one = (branch == 1).astype(float)
+        two = (branch == 2).astype(float)
+        base = data.workspace[0]
+        workspace = base.sum() + one @ (data.workspace[1] - base) + two @ (data.workspace[2] - base)
+        # J*_st: the support rate of each step's stance set (its code: the legs in the
+        # air), plus the lifted legs' swings.
+        bits = data.bits
+        codes = bits[:, 0].sum(axis=1) + (
+            one @ (bits[:, 1] - bits[:, 0]).T + two @ (bits[:, 2] - bits[:, 0]).T
+        ).astype(int)  # (R, N)
+        energy = self.support_rate[codes] @ dt + (one + two) @ data.swing_cost
+        return w.energy * energy + balance + workspace
+
+    def costs(
+        self, state: LiftState, lift: np.ndarray, directions: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
+        lifted), lifting now, and J+_s of eq. (24), the same lifts at the next decision:
+        ((candidates,), (candidates,)). (``decide`` scores J+ of the best only.)"""
+        lift = np.asarray(lift, bool).astype(int)
+        data = self.branch_data(state, directions)
+        return self.score(data, lift), self.score(data, 2 * lift)
+
+    # -- the decision ------------------------------------------------------------------
+    def decide(self, state: LiftState) -> LiftDecision:
+        """Eqs. (22)-(24): the allowable set, its best combination, lift now or wait.
+
+        When holding is the only allowed combination there is nothing to compare and
+        nothing is scored (cost and cost_wait are NaN): the common case while a tripod
+        swings."""
+        swinging = np.asarray(state.swinging, bool)
+        directions = self.directions(self.planar(state.feet))
+        allowed = self.allowed(state, directions)
+        candidates = self.combinations[allowed]
+        if len(candidates) == 1:
+            return LiftDecision(
+                lift=np.zeros(self.legs, bool),
+                best=candidates[0].copy(),
+                best_code=self.code(candidates[0]),
+                cost=math.nan,
+                cost_wait=math.nan,
+                candidates=1,
+            )
+        lifts = (candidates & ~swinging).astype(int)
+        data = self.branch_data(state, directions)
+        costs = self.score(data, lifts)
+        best = int(np.argmin(costs))
+        cost = float(costs[best])
+        lifted = lifts[best].astype(bool)
+        if lifted.any():
+            cost_wait = float(self.score(data, 2 * lifts[best : best + 1])[0])
+        else:
+            cost_wait = cost
+        lift = lifted if cost < cost_wait else np.zeros(self.legs, bool)
+        return LiftDecision(
+            lift=lift,
+            best=candidates[best].copy(),
+            best_code=self.code(candidates[best]),
+            cost=cost,
+            cost_wait=cost_wait,
+            candidates=int(len(candidates)),
+        )
