@@ -485,3 +485,24 @@ def test_the_controller_runs_the_scheduler_on_the_adaptor_when_asked(robot):
     periodic = MakeController(robot, Scenario())
     assert not periodic.HasSubsystemNamed("gait_adaptor")
     assert periodic.GetSubsystemByName("gait_scheduler")._offsets is not None
+
+
+def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robot, library):
+    """Walking forward with every foot 9 cm back, the free adaptor lifts the back legs;
+    with the ground forbidden around their footholds, wider than they reach across (the
+    scheduler could not place them), it lifts no back leg: they leave the allowable set."""
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+    from smartgait.gait.foothold_map import FootholdMap, ForbiddenStrip
+
+    back = np.array([robot.params.standing.footprint[leg][0] < -0.1 for leg in robot.leg_names])
+    free = GaitAdaptor(robot, library)
+    lift, _, free_status = decide(
+        free, fixed_context(robot, free, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+    )
+    assert lift[back].all() and not lift[~back].any()
+    behind = ForbiddenStrip(center=(-0.2, 0.0), heading=0.0, half_width=0.2, half_length=0.5)
+    mapped = GaitAdaptor(robot, library, foothold_map=FootholdMap((behind,)))
+    context = fixed_context(robot, mapped, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+    lift, _, status = decide(mapped, context)
+    assert not lift[back].any() and status.lifts == lift.sum()
+    assert status.candidates < free_status.candidates

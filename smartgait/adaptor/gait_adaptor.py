@@ -14,7 +14,9 @@ from smartgait.adaptor.swing_cost import SwingCostTable
 from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log
 from smartgait.cycle.force_distribution import ForceDistribution
 from smartgait.cycle.period_duty_schedule import stance_stroke_limits
-from smartgait.gait.scheduler import FOOTHOLD_VELOCITY_GAIN, MIN_STANCE_LEGS, MIN_STANCE_TIME
+from smartgait.gait.foothold_map import FootholdMap
+from smartgait.gait.foothold_planner import FOOTHOLD_VELOCITY_GAIN, FootholdPlanner
+from smartgait.gait.scheduler import MIN_STANCE_LEGS, MIN_STANCE_TIME
 from smartgait.messages import BODY_STATE_SIZE, AdaptorStatus, BodyState, GaitRhythm, LegRhythm
 from smartgait.robot.all_legs import AllLegsKinematics
 from smartgait.robot.description import RobotDescription
@@ -113,6 +115,9 @@ class GaitAdaptor(TimedLeafSystem):
         decision_period: [s], in (0, MAX_DECISION_PERIOD].
         weights: eq. (21)'s weights (default: LiftWeights()).
         swing_time_adjuster: eqs. (17)-(20) (default gains: see swing_time).
+        foothold_map: the terrain the controller knows (the scheduler's map): each
+            ready leg's lift is scored on the foothold the scheduler will plan around it
+            (FootholdPlanner), and a leg with no allowed foothold in reach is not lifted.
 
     Raises:
         ValueError: a decision period out of range, naming it and the limit.
@@ -125,6 +130,7 @@ class GaitAdaptor(TimedLeafSystem):
         decision_period: float = DECISION_PERIOD,
         weights: LiftWeights | None = None,
         swing_time_adjuster: SwingTimeAdjuster | None = None,
+        foothold_map: FootholdMap | None = None,
     ):
         super().__init__()
         self.set_name("gait_adaptor")
@@ -152,6 +158,9 @@ class GaitAdaptor(TimedLeafSystem):
             foothold_velocity_gain=FOOTHOLD_VELOCITY_GAIN,
         )
         self._kinematics = AllLegsKinematics(robot)
+        # The scheduler's own foothold rule and terrain map: a lift is judged by where
+        # the scheduler will really put the foot.
+        self.footholds = FootholdPlanner(robot, foothold_map)
         n = len(self._legs)
         self._body = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._q = self.DeclareVectorInputPort("joint_position", robot.num_joints)
@@ -214,10 +223,31 @@ class GaitAdaptor(TimedLeafSystem):
         touch_down = np.array([leg.touch_down_position for leg in legs]) - body.position
         to_heading = H.T
         costs, clamped = self.swing_costs(command[0], command[1], swing_times, duty)
+        ready &= ~swinging
+        landing = None
+        if self.footholds.map:
+            # Known terrain: where the scheduler would put each ready leg's foot if it
+            # lifted now; a leg with no allowed foothold in reach is not ready (the
+            # scheduler would refuse the lift).
+            landing = np.full((len(legs), 2), np.nan)
+            for i in np.flatnonzero(ready):
+                foothold, _, allowed = self.footholds.plan(
+                    self._legs[i],
+                    body.position,
+                    yaw,
+                    body.linear_velocity,
+                    command,
+                    float(swing_times[i]),
+                    duty * period,
+                )
+                if allowed:
+                    landing[i] = (to_heading @ (foothold - body.position))[:2]
+                else:
+                    ready[i] = False
         state = LiftState(
             swinging=swinging,
             remaining=remaining,
-            ready=ready & ~swinging,
+            ready=ready,
             feet=(feet_bcs @ (to_heading @ R).T)[:, :2],
             touch_down=(touch_down @ to_heading.T)[:, :2],
             velocity=v_cmd[:2],
@@ -228,6 +258,7 @@ class GaitAdaptor(TimedLeafSystem):
             swing_cost=costs,
             period=period,
             duty=duty,
+            landing=landing,
         )
         return state, clamped
 

@@ -134,6 +134,9 @@ class LiftState:
         swing_time: (legs,) T*_sw,i (eq. 17) [s].
         swing_cost: (legs,) J_sw of a swing of each leg at T*_sw,i.
         period, duty: the gait period [s] and duty in force.
+        landing: (legs, 2) where a lift now would land, as the scheduler will plan it
+            around known forbidden terrain (NaN rows: the rule of planned_footholds);
+            None: the rule for every leg (no terrain known).
     """
 
     swinging: np.ndarray
@@ -149,6 +152,7 @@ class LiftState:
     swing_cost: np.ndarray
     period: float
     duty: float
+    landing: np.ndarray | None = None
 
 
 @dataclasses.dataclass
@@ -409,6 +413,13 @@ class LegLiftDecider:
         landing = np.empty((3, self.legs), complex)
         landing[0] = self.planar(state.touch_down)
         landing[1:] = self.planned_footholds(state, end[1:])
+        if state.landing is not None:
+            # Footholds the scheduler moves around known terrain: a lift now lands there;
+            # one a step later, there shifted by what the rule's foothold moves in a step.
+            given = self.planar(state.landing)
+            known = np.isfinite(given)
+            landing[2] = np.where(known, given + landing[2] - landing[1], landing[2])
+            landing[1] = np.where(known, given, landing[1])
         positions = np.where(landed, landing, feet)  # (N, 3, legs)
         # Support function of every branch's foot, legs first: (3, legs, N, P).
         if directions is None:

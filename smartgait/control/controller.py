@@ -126,7 +126,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)
     if gait_adaptor:
-        adaptor = builder.AddSystem(GaitAdaptor(robot, library))
+        adaptor = builder.AddSystem(GaitAdaptor(robot, library, foothold_map=foothold_map))
         lift_request = adaptor.GetOutputPort("lift_request")
         swing_time = adaptor.GetOutputPort("swing_time")
     else:

@@ -79,9 +79,9 @@ class FootholdMap:
         self._axes = np.array(
             [(math.cos(s.heading), math.sin(s.heading)) for s in self.strips], float
         ).reshape(-1, 2)
-        self._half = np.array(
-            [(s.half_width, s.half_length) for s in self.strips], float
-        ).reshape(-1, 2)
+        self._half = np.array([(s.half_width, s.half_length) for s in self.strips], float).reshape(
+            -1, 2
+        )
 
     @staticmethod
     def from_terrain(terrain: Terrain, margin: float) -> FootholdMap:

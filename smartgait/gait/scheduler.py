@@ -3,12 +3,11 @@ Gait Adaptor) plus the period and duty into the gait rhythm every leg follows.""
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 
 from smartgait.gait.foothold_map import FootholdMap
+from smartgait.gait.foothold_planner import FootholdPlanner
 from smartgait.messages import (
     BODY_STATE_SIZE,
     RHYTHM_COUNTERS,
@@ -19,19 +18,12 @@ from smartgait.messages import (
 from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
 
-FOOTHOLD_VELOCITY_GAIN = 0.08
-"""Raibert-style correction [s]: a foothold moves this far per m/s of velocity error."""
 MIN_STANCE_TIME = 0.06
 """A leg stays on the ground at least this long after touch-down [s]."""
 STAND_STILL_SPEED = 1e-3
 """A command below this on every axis [m/s, rad/s] counts as zero for ``stand``."""
 MIN_STANCE_LEGS = 3
 """A lift that would leave fewer legs than this on the ground is refused (and counted)."""
-WORKSPACE_MARGIN = 0.01
-"""Planned footholds keep this much [m] inside the leg's reach at both ends of stance."""
-TOUCH_DOWN_DEPTH = 0.005
-"""Swings aim this far below the ground [m], so the foot meets the ground by the end of
-its swing even when it lags its reference, instead of hovering when stance begins."""
 
 
 class GaitScheduler(TimedLeafSystem):
@@ -89,7 +81,7 @@ class GaitScheduler(TimedLeafSystem):
         super().__init__()
         self.set_name("gait_scheduler")
         self.robot = robot
-        self._map = foothold_map or FootholdMap()
+        self.footholds = FootholdPlanner(robot, foothold_map)
         self._legs = robot.leg_names
         if offsets is not None:
             missing = set(self._legs) - set(offsets)
@@ -143,59 +135,10 @@ class GaitScheduler(TimedLeafSystem):
     def plan_foothold(
         self, leg: str, body: BodyState, command: np.ndarray, remaining: float, stance: float
     ) -> tuple[np.ndarray, bool, bool]:
-        """Planned touch-down foot centre (WCS), whether it had to be clamped into the
-        workspace, and whether it is allowed by the foothold map (a foothold the map
-        forbids is moved to the nearest allowed point straight across the forbidden
-        region that the leg reaches; False if there is none).
-
-        Every vector here is horizontal but the body's position, so the arithmetic is on
-        scalars (it runs for each swinging leg every tick)."""
-        cx, cy, wz = float(command[0]), float(command[1]), float(command[2])
-        yaw = body.yaw
-        yaw_td = yaw + wz * remaining
-        c, s = math.cos(yaw), math.sin(yaw)
-        vcx, vcy = c * cx - s * cy, s * cx + c * cy  # commanded velocity, WCS
-        # The hip's foothold at touch-down (the footprint about the predicted body).
-        fx, fy = self.robot.params.standing.footprint[leg]
-        ct, st = math.cos(yaw_td), math.sin(yaw_td)
-        rx, ry = ct * fx - st * fy, st * fx + ct * fy
-        nominal_x = float(body.position[0]) + vcx * remaining + rx
-        nominal_y = float(body.position[1]) + vcy * remaining + ry
-        # The foot's ground velocity over the coming stance, and the velocity error.
-        vfx, vfy = vcx - wz * ry, vcy + wz * rx
-        ox = 0.5 * stance * vfx + FOOTHOLD_VELOCITY_GAIN * (float(body.linear_velocity[0]) - vcx)
-        oy = 0.5 * stance * vfy + FOOTHOLD_VELOCITY_GAIN * (float(body.linear_velocity[1]) - vcy)
-        # Keep the foot reachable at touch-down and at the end of its stance stroke (in
-        # the LCS of the body at touch-down, at the nominal height).
-        kin = self.robot.legs[leg]
-        hx, hy, hz = self.robot.hip_positions[leg]
-        foot_z = self.robot.params.foot_radius - self.robot.params.standing.body_height - hz
-        sx = ct * vfx * stance + st * vfy * stance
-        sy = -st * vfx * stance + ct * vfy * stance
-
-        def reachable(a: float, b: float) -> bool:
-            """A foothold (a, b) from the predicted body centre, WCS axes, stays in reach
-            at touch-down and at the end of the stance stroke."""
-            px, py = ct * a + st * b - hx, -st * a + ct * b - hy
-            return kin.in_workspace((px, py, foot_z), WORKSPACE_MARGIN) and kin.in_workspace(
-                (px - sx, py - sy, foot_z), WORKSPACE_MARGIN
-            )
-
-        clamped = False
-        for scale in (1.0, 0.8, 0.6, 0.4, 0.2, 0.0):
-            if reachable(rx + scale * ox, ry + scale * oy):
-                break
-            clamped = True
-        x, y = nominal_x + scale * ox, nominal_y + scale * oy
-        allowed = True
-        if self._map and not self._map.allowed(x, y):
-            allowed = False
-            for ex, ey in self._map.nearest_allowed(x, y):
-                if reachable(rx + ex - nominal_x, ry + ey - nominal_y):
-                    x, y, allowed = ex, ey, True
-                    break
-        foothold = np.array([x, y, self.robot.params.foot_radius - TOUCH_DOWN_DEPTH])
-        return foothold, clamped, allowed
+        """(foothold WCS, clamped, allowed): FootholdPlanner.plan, for ``body``."""
+        return self.footholds.plan(
+            leg, body.position, body.yaw, body.linear_velocity, command, remaining, stance
+        )
 
     # -- events --------------------------------------------------------------------------
     def _initialize(self, context, state) -> None:

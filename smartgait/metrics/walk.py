@@ -16,6 +16,7 @@ from smartgait.messages import (
     POSITION,
     RHYTHM_COUNTERS,
     STATION_STATUS_FIELDS,
+    AdaptorStatus,
     BodyState,
     StandUpStatus,
     StationStatus,
@@ -25,7 +26,7 @@ from smartgait.messages import (
     columns,
     rhythm_vector_view,
 )
-from smartgait.metrics.ground_truth import RunRecord, compute_metrics
+from smartgait.metrics.ground_truth import RunRecord, body_trajectory, compute_metrics
 from smartgait.metrics.terrain import trench_metrics
 from smartgait.scenario import Scenario, variant_name
 
@@ -140,9 +141,49 @@ def simulated_walk_metrics(
     metrics["safety"] = safety_metrics(*logs["supervisor_status"])
     metrics["gait_events"] = gait_events(robot.leg_names, record.time, swinging)
     metrics["estimator"] = estimator_errors(record, logs["body_state_estimate"][1][:n], window)
+    metrics["walk"]["tracking_rms"] = tracking_rms(record, logs["command"][1][:n], window)
+    if "adaptor_status" in logs:
+        metrics["adaptor"] = adaptor_metrics(*logs["adaptor_status"])
     if scenario.terrain.trench is not None:
         metrics["trench"] = trench_metrics(plant, robot, record, scenario.terrain.trench)
     return metrics, phases
+
+
+def tracking_rms(record: RunRecord, command: np.ndarray, window: np.ndarray) -> dict:
+    """RMS over the window of the body's velocity (ground truth, heading frame) less the
+    command: horizontal [m/s] and yaw rate [rad/s]."""
+    body = body_trajectory(record)
+    yaw = body["rpy"][:, 2]
+    c, s = np.cos(yaw), np.sin(yaw)
+    v = body["linear_velocity"]
+    forward, left = c * v[:, 0] + s * v[:, 1], -s * v[:, 0] + c * v[:, 1]
+    error = np.stack([forward - command[:, 0], left - command[:, 1]], axis=1)[window]
+    yaw_error = (body["angular_velocity"][:, 2] - command[:, 2])[window]
+    if not len(error):
+        return {"linear_mps": None, "yaw_rate_radps": None}
+    return {
+        "linear_mps": float(np.sqrt(np.mean(np.sum(error**2, axis=1)))),
+        "yaw_rate_radps": float(np.sqrt(np.mean(yaw_error**2))),
+    }
+
+
+def adaptor_metrics(times: np.ndarray, status: np.ndarray) -> dict:
+    """The Gait Adaptor's figures from its logged status: decisions, the decision time
+    (median and p99 over the decisions [ms]), lifts it asked for, invalid inputs."""
+    decisions = column(status, AdaptorStatus, "decisions")
+    # The status holds between decisions: a decision is a sample where the count rose.
+    new = np.flatnonzero(np.diff(decisions, prepend=0.0) > 0)
+    decision_ms = 1e3 * column(status, AdaptorStatus, "decision_time_s")[new]
+    lifts = column(status, AdaptorStatus, "lifts")[new]
+    return {
+        "decisions": int(decisions[-1]) if len(decisions) else 0,
+        "decision_ms": {
+            "median": float(np.median(decision_ms)) if len(new) else None,
+            "p99": float(np.percentile(decision_ms, 99)) if len(new) else None,
+        },
+        "lift_requests": int(np.sum(lifts)),
+        "invalid_inputs": int(column(status, AdaptorStatus, "invalid_inputs")[-1]),
+    }
 
 
 def controller_side_metrics(

@@ -40,6 +40,10 @@ CONTROLLER_LOGS = (
 )
 """The walking controller's outputs every walk logs."""
 
+OPTIONAL_CONTROLLER_LOGS = ("adaptor_status",)
+"""Outputs a walk logs when its controller has them (the Gait Adaptor's, gait.mode
+!Adaptive)."""
+
 HARDWARE_STATION_LOGS = ("station_fault", "station_status")
 """The hardware station's outputs a run on the robot logs (its link's health)."""
 
@@ -85,9 +89,11 @@ def add_walking_controller(
     ports = StationPorts(robot.name)
     controller = builder.AddNamedSystem("controller", MakeController(robot, scenario))
     connect_station_to_controller(builder, station, controller, ports)
+    names = CONTROLLER_LOGS + tuple(
+        name for name in OPTIONAL_CONTROLLER_LOGS if controller.HasOutputPort(name)
+    )
     loggers = {
-        name: LogVectorOutput(controller.GetOutputPort(name), builder, LOG_PERIOD)
-        for name in CONTROLLER_LOGS
+        name: LogVectorOutput(controller.GetOutputPort(name), builder, LOG_PERIOD) for name in names
     }
     return controller, loggers
 

@@ -1,0 +1,101 @@
+"""Where a swinging foot touches down: the scheduler's foothold rule, shared with the Gait
+Adaptor so that it predicts the footholds the scheduler will plan."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from smartgait.gait.foothold_map import FootholdMap
+from smartgait.robot.description import RobotDescription
+
+FOOTHOLD_VELOCITY_GAIN = 0.08
+"""Raibert-style correction [s]: a foothold moves this far per m/s of velocity error."""
+WORKSPACE_MARGIN = 0.01
+"""Planned footholds keep this much [m] inside the leg's reach at both ends of stance."""
+TOUCH_DOWN_DEPTH = 0.005
+"""Swings aim this far below the ground [m], so the foot meets the ground by the end of
+its swing even when it lags its reference, instead of hovering when stance begins."""
+CLAMP_SCALES = (1.0, 0.8, 0.6, 0.4, 0.2, 0.0)
+"""Shares of the stroke-and-correction offset tried, in order, until the foothold is in
+reach (0: the nominal foothold under the hip)."""
+
+
+class FootholdPlanner:
+    """A Raibert-style touch-down: the nominal foothold under the hip's predicted position
+    at touch-down, plus half the stance stroke, plus a correction proportional to the
+    velocity error; then pulled back, if needed, so that the foot stays in the leg's
+    workspace over the whole coming stance. With a ``foothold_map`` (the terrain the
+    controller knows), a touch-down the map forbids moves straight across the forbidden
+    region to the nearest allowed point the leg reaches; if there is none, the plan says
+    it is not allowed (the scheduler then keeps the leg down, or its last plan).
+    """
+
+    def __init__(self, robot: RobotDescription, foothold_map: FootholdMap | None = None):
+        self.robot = robot
+        self.map = foothold_map or FootholdMap()
+
+    def plan(
+        self,
+        leg: str,
+        position: np.ndarray,
+        yaw: float,
+        velocity: np.ndarray,
+        command: np.ndarray,
+        remaining: float,
+        stance: float,
+    ) -> tuple[np.ndarray, bool, bool]:
+        """(foothold, clamped, allowed): the touch-down foot centre (WCS) of ``leg`` for
+        a body at ``position`` (WCS) heading ``yaw`` [rad] moving at ``velocity`` (WCS,
+        estimated), under ``command`` (vx, vy, wz; heading frame), ``remaining`` [s]
+        before touch-down and a coming stance of ``stance`` [s]; whether it had to be
+        clamped into the workspace; whether the foothold map allows it.
+
+        Every vector here is horizontal but the body's position, so the arithmetic is on
+        scalars (it runs for each swinging leg every tick)."""
+        cx, cy, wz = float(command[0]), float(command[1]), float(command[2])
+        yaw_td = yaw + wz * remaining
+        c, s = math.cos(yaw), math.sin(yaw)
+        vcx, vcy = c * cx - s * cy, s * cx + c * cy  # commanded velocity, WCS
+        # The hip's foothold at touch-down (the footprint about the predicted body).
+        fx, fy = self.robot.params.standing.footprint[leg]
+        ct, st = math.cos(yaw_td), math.sin(yaw_td)
+        rx, ry = ct * fx - st * fy, st * fx + ct * fy
+        nominal_x = float(position[0]) + vcx * remaining + rx
+        nominal_y = float(position[1]) + vcy * remaining + ry
+        # The foot's ground velocity over the coming stance, and the velocity error.
+        vfx, vfy = vcx - wz * ry, vcy + wz * rx
+        ox = 0.5 * stance * vfx + FOOTHOLD_VELOCITY_GAIN * (float(velocity[0]) - vcx)
+        oy = 0.5 * stance * vfy + FOOTHOLD_VELOCITY_GAIN * (float(velocity[1]) - vcy)
+        # Keep the foot reachable at touch-down and at the end of its stance stroke (in
+        # the LCS of the body at touch-down, at the nominal height).
+        kin = self.robot.legs[leg]
+        hx, hy, hz = self.robot.hip_positions[leg]
+        foot_z = self.robot.params.foot_radius - self.robot.params.standing.body_height - hz
+        sx = ct * vfx * stance + st * vfy * stance
+        sy = -st * vfx * stance + ct * vfy * stance
+
+        def reachable(a: float, b: float) -> bool:
+            """A foothold (a, b) from the predicted body centre, WCS axes, stays in reach
+            at touch-down and at the end of the stance stroke."""
+            px, py = ct * a + st * b - hx, -st * a + ct * b - hy
+            return kin.in_workspace((px, py, foot_z), WORKSPACE_MARGIN) and kin.in_workspace(
+                (px - sx, py - sy, foot_z), WORKSPACE_MARGIN
+            )
+
+        clamped = False
+        for scale in CLAMP_SCALES:
+            if reachable(rx + scale * ox, ry + scale * oy):
+                break
+            clamped = True
+        x, y = nominal_x + scale * ox, nominal_y + scale * oy
+        allowed = True
+        if self.map and not self.map.allowed(x, y):
+            allowed = False
+            for ex, ey in self.map.nearest_allowed(x, y):
+                if reachable(rx + ex - nominal_x, ry + ey - nominal_y):
+                    x, y, allowed = ex, ey, True
+                    break
+        foothold = np.array([x, y, self.robot.params.foot_radius - TOUCH_DOWN_DEPTH])
+        return foothold, clamped, allowed
