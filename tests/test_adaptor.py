@@ -506,3 +506,17 @@ def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robo
     lift, _, status = decide(mapped, context)
     assert not lift[back].any() and status.lifts == lift.sum()
     assert status.candidates < free_status.candidates
+
+
+def test_a_leg_that_cannot_lift_later_lifts_now_instead_of_waiting():
+    """3 cm inside the reach the adaptor waits (above); if waiting a step would leave the
+    legs no allowed foothold (known terrain ahead), waiting keeps them down for the whole
+    horizon, beyond their reach: it lifts now."""
+    d = decider()
+    v = np.array([0.3, 0.0])
+    feet = NOMINAL - [REACH - 0.03, 0.0]
+    assert not d.decide(state(velocity=v, feet=feet)).lift.any()
+    blocked = np.ones(len(NOMINAL), bool)
+    decision = d.decide(state(velocity=v, feet=feet, blocked_later=blocked))
+    assert decision.lift.any() and decision.cost < decision.cost_wait
+    assert (~decision.lift).sum() >= 3

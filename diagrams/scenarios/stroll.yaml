@@ -5,4 +5,7 @@ random_seed: 3
 command: !Stroll
   segment_time: 2.5
   max_velocity: [0.5, 0.3, 0.6]
-gait: {pattern: tripod}   # period and duty from the module B table
+# The full Smart Gait: module C (the Gait Adaptor) decides which legs lift and when,
+# module B's table gives the period and duty, module A's library the swings.
+# (gait: {mode: !Periodic {}} walks the same stroll with the clocked tripod.)
+gait: {mode: !Adaptive {}}

@@ -224,26 +224,35 @@ class GaitAdaptor(TimedLeafSystem):
         to_heading = H.T
         costs, clamped = self.swing_costs(command[0], command[1], swing_times, duty)
         ready &= ~swinging
-        landing = None
+        landing = blocked_later = None
         if self.footholds.map:
             # Known terrain: where the scheduler would put each ready leg's foot if it
             # lifted now; a leg with no allowed foothold in reach is not ready (the
-            # scheduler would refuse the lift).
+            # scheduler would refuse the lift). And whether one lifted a forecast step
+            # later (the body on by v dt) still has one: if not, waiting keeps it down.
             landing = np.full((len(legs), 2), np.nan)
+            blocked_later = np.zeros(len(legs), bool)
+            step = self.decider.forecast_step(period)
+            later = body.position + step * (H @ v_cmd)
+            stance = duty * period
             for i in np.flatnonzero(ready):
+                leg, t_sw = self._legs[i], float(swing_times[i])
                 foothold, _, allowed = self.footholds.plan(
-                    self._legs[i],
-                    body.position,
-                    yaw,
+                    leg, body.position, yaw, body.linear_velocity, command, t_sw, stance
+                )
+                if not allowed:
+                    ready[i] = False
+                    continue
+                landing[i] = (to_heading @ (foothold - body.position))[:2]
+                blocked_later[i] = not self.footholds.plan(
+                    leg,
+                    later,
+                    yaw + step * float(command[2]),
                     body.linear_velocity,
                     command,
-                    float(swing_times[i]),
-                    duty * period,
-                )
-                if allowed:
-                    landing[i] = (to_heading @ (foothold - body.position))[:2]
-                else:
-                    ready[i] = False
+                    t_sw,
+                    stance,
+                )[2]
         state = LiftState(
             swinging=swinging,
             remaining=remaining,
@@ -259,6 +268,7 @@ class GaitAdaptor(TimedLeafSystem):
             period=period,
             duty=duty,
             landing=landing,
+            blocked_later=blocked_later,
         )
         return state, clamped
 

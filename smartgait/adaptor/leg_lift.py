@@ -137,6 +137,9 @@ class LiftState:
         landing: (legs, 2) where a lift now would land, as the scheduler will plan it
             around known forbidden terrain (NaN rows: the rule of planned_footholds);
             None: the rule for every leg (no terrain known).
+        blocked_later: (legs,) bool, ready legs the terrain leaves no foothold for if
+            they lift a forecast step from now (the foot runs out of allowed ground):
+            waiting keeps them down for the whole horizon. None: no such leg.
     """
 
     swinging: np.ndarray
@@ -153,6 +156,7 @@ class LiftState:
     period: float
     duty: float
     landing: np.ndarray | None = None
+    blocked_later: np.ndarray | None = None
 
 
 @dataclasses.dataclass
@@ -356,10 +360,14 @@ class LegLiftDecider:
         """The integer code of a combination (bit i: leg i swings)."""
         return int(np.asarray(stages, bool) @ self._weights_of_bits)
 
+    def forecast_step(self, period: float) -> float:
+        """The horizon's step for a gait period [s]: also the forecast step of eq. (24)."""
+        return self.horizon_periods * float(period) / self.steps
+
     def time_grid(self, state: LiftState) -> tuple[np.ndarray, np.ndarray]:
         """(sample times, their weights) on [0, T_h] [s]: ``horizon_steps`` equal steps,
         at their midpoints. One step is also the forecast step of eq. (24)."""
-        step = self.horizon_periods * float(state.period) / self.steps
+        step = self.forecast_step(state.period)
         return self._t_unit * step, np.full(self.steps, step)
 
     def planned_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
@@ -404,15 +412,22 @@ class LegLiftDecider:
         end[0] = np.where(swinging, state.remaining, np.inf)
         end[1] = swing_time
         end[2] = swing_time + delta
+        blocked = (
+            np.zeros(self.legs, bool)
+            if state.blocked_later is None
+            else np.asarray(state.blocked_later, bool)
+        )
+        end[2][blocked] = np.inf  # waiting, it cannot lift at all: it stays down
         tt = t[:, None, None]
         landed = tt >= end  # (N, 3, legs)
         air = ~landed
         air[:, 0] &= swinging
-        air[:, 2] &= tt[:, 0] >= delta
+        air[:, 2] &= (tt[:, 0] >= delta) & ~blocked
         feet = self.planar(state.feet)
         landing = np.empty((3, self.legs), complex)
         landing[0] = self.planar(state.touch_down)
-        landing[1:] = self.planned_footholds(state, end[1:])
+        # (A leg that cannot lift later has no landing on branch 2: end is infinite.)
+        landing[1:] = self.planned_footholds(state, np.where(np.isfinite(end[1:]), end[1:], 0.0))
         if state.landing is not None:
             # Footholds the scheduler moves around known terrain: a lift now lands there;
             # one a step later, there shifted by what the rule's foothold moves in a step.
@@ -442,7 +457,8 @@ class LegLiftDecider:
         # landed, T*_sw,i; its excess after that is a later decision's to avoid.
         # Counted over the whole horizon it would make every leg that runs out of reach
         # anywhere in T_h worth lifting at once, with whichever leg must lift now.
-        excess[:, 0][(tt[:, 0] >= swing_time) & ~swinging] = 0.0
+        # Not so for a leg the terrain will not let lift later: down now is down for good.
+        excess[:, 0][(tt[:, 0] >= swing_time) & ~swinging & ~blocked] = 0.0
         squared = (dt @ (excess * excess).reshape(len(t), -1)).reshape(3, self.legs)
         return _Branches(
             dt=dt,

@@ -28,7 +28,7 @@ from smartgait.messages import (
 )
 from smartgait.metrics.ground_truth import RunRecord, body_trajectory, compute_metrics
 from smartgait.metrics.terrain import trench_metrics
-from smartgait.scenario import Scenario, variant_name
+from smartgait.scenario import Adaptive, Scenario, variant_name
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,7 +124,14 @@ def simulated_walk_metrics(
     walking_samples = rhythm_times >= walk_start
     metrics["walk"] = {
         **phases_metrics(phases),
-        "gait": "custom" if scenario.gait.offsets else scenario.gait.pattern,
+        # Who timed the lifts: the Gait Adaptor, or the clock of a pattern.
+        "gait": (
+            "adaptive"
+            if isinstance(scenario.gait.mode, Adaptive)
+            else "custom"
+            if scenario.gait.offsets
+            else scenario.gait.pattern
+        ),
         "period_duty": variant_name(scenario.gait.period_duty),
         # Period and duty in force while walking (the table's change with speed).
         "period_s": _range(column(rhythm, view, "period")[walking_samples]),
