@@ -3,23 +3,30 @@
 with ``gait.mode`` !Periodic and !Adaptive (one adaptor, one set of weights for all).
 
     python diagrams/adaptor_comparison.py --metrics out/adaptor.json
-    python diagrams/adaptor_comparison.py --quick          # fewer kicks and trench widths
+    python diagrams/adaptor_comparison.py --quick     # a shorter stroll, fewer kicks and gaps
 
-- ``stroll.<mode>``: diagrams/scenarios/stroll.yaml (seeded random commands, from lying).
-- ``drag.<mode>``: standing under the walking controller (zero command), the front-right
-  foot pulled outward with 40 N for 0.5 s.
-- ``kick.<stand|walk>.<duration>.<mode>.max_impulse_ns``: sideways kicks of rising
-  impulse on the body, standing (zero command) or walking at 0.3 m/s, lasting 0.05 s or
-  0.2 s: the largest impulse of the ladder the robot took without falling.
-- ``trench.<forward|back>.<mode>``: a 0.25 m trench known to the controller, crossed
-  forward at 0.4 m/s and backing at 0.5 m/s: ``crossed``, ``fell``,
-  ``touchdowns_in_trench``; ``trench.widest_gap_m.<mode>``: the widest of a ladder of
-  widths crossed forward cleanly (crossed, no fall, no touch-down in it).
-- ``decision_ms``: the adaptor's decision time over the stroll (median, p99).
+- ``stroll.<mode>``: 60 s of seeded random commands from lying (diagrams/scenarios/
+  stroll.yaml made longer; ``--quick``: as it is, 16 s).
+- ``drag.<mode>.<force>``: standing under the walking controller (zero command), the
+  front-right foot pulled outward with 30, 60 and 100 N for 0.6 s:
+  ``foot_return_error_m`` (the foot's distance from its nominal place under the body at
+  the end), ``legs_lifted`` (each leg that lifted after the drag began, with its first
+  lift [s]).
+- ``kick.<stand|walk>.<duration>.<mode>.max_impulse_ns``: sideways kicks at the centre of
+  mass in 5 N s steps, standing (zero command) or walking at 0.3 m/s, lasting 0.05 s or
+  0.2 s: the largest impulse of the ladder survived (no fall by the metrics' criteria).
+- ``trench.<forward|back>.<mode>``: a 0.25 m trench known to the controller (0.05 m
+  margins), its near edge 0.6 m beyond the feet, crossed forward at 0.4 m/s and backing
+  at 0.5 m/s: ``crossed``, ``fell``, ``touchdowns_in_trench``;
+  ``trench.widest_gap_m.<forward|back>.<mode>``: the widest gap of a 0.05 m ladder
+  crossed cleanly (crossed, no fall, no touch-down in it).
+- ``decision_ms`` and ``candidates``: the adaptor's decision time and candidates per
+  decision over the adaptive stroll (median, p99 / median, max).
 
 Each run's own figures: ``fell``, ``failed_solves``, ``mean_sq_torque``,
-``tracking_rms_mps``, ``lift_offs``, ``max_tilt_rad``. Runs go to a local process pool
-(``--workers``) or a Dask cluster (``--dask-scheduler``), with a progress bar.
+``tracking_error_mps`` (RMS of the velocity less the command), ``lift_offs``,
+``max_tilt_rad``. Runs go to a local process pool (``--workers``) or a Dask cluster
+(``--dask-scheduler``), with a progress bar.
 """
 
 from __future__ import annotations
@@ -50,35 +57,51 @@ STANDING = "initial_pose: {kind: standing}\ncommand: !Constant {velocity: [0.0, 
 WALKING = "initial_pose: {kind: standing}\ncommand: !Constant {velocity: [0.3, 0.0, 0.0]}\n"
 DISTURBANCE_AT = 2.5
 """[s] Disturbances come after the stand-up, the hand-over and a settled second."""
-KICK_IMPULSES = (6.0, 10.0, 14.0, 18.0, 22.0)
-"""[N s] The kick ladder (``--quick``: the first three)."""
+KICK_IMPULSES = tuple(float(i) for i in range(5, 55, 5))
+"""[N s] The kick ladder (``--quick``: 5, 15, 25)."""
 KICK_DURATIONS = (0.05, 0.2)
-TRENCH_WIDTHS = (0.15, 0.20, 0.25, 0.30)
+DRAG_FORCES = (30.0, 60.0, 100.0)
+"""[N] outward (to the right of the front-right foot)."""
+DRAG_DURATION = 0.6
+TRENCH_WIDTHS = (0.15, 0.20, 0.25, 0.30, 0.35, 0.40)
 """[m] The widest-gap ladder (``--quick``: 0.25 only)."""
-TRENCH = "terrain: {{trench: {{center: [{x}, 0.0], width: {w}, depth: 0.5}}}}\n"
+APPROACH = 0.6
+"""[m] The trench's near edge lies this far beyond the leading feet."""
+STROLL_DURATION = 60.0
 
 
-def trench_text(direction: str, width: float) -> str:
-    speed, x = (0.4, 1.0) if direction == "forward" else (-0.5, -1.0)
+def trench_text(robot: RobotDescription, direction: str, width: float) -> str:
+    speed, sign = (0.4, 1.0) if direction == "forward" else (-0.5, -1.0)
+    feet = max(abs(x) for x, _ in robot.params.standing.footprint.values())
+    centre = sign * (feet + APPROACH + 0.5 * width)
+    # The stand-up, hand-over and settle (about 1.6 s), then the walk to the far edge
+    # plus a body length, with 30% to spare for the speed ramp and a slower crossing.
+    distance = abs(centre) + 0.5 * width + 2 * feet + 0.3
+    duration = round(1.6 + 1.3 * distance / abs(speed), 1)
     return (
-        "initial_pose: {kind: standing}\nduration: 9.1\n"
-        f"command: !Constant {{velocity: [{speed}, 0.0, 0.0]}}\n" + TRENCH.format(x=x, w=width)
+        f"initial_pose: {{kind: standing}}\nduration: {duration}\n"
+        f"command: !Constant {{velocity: [{speed}, 0.0, 0.0]}}\n"
+        f"terrain: {{trench: {{center: [{centre:.4f}, 0.0], width: {width}, depth: 0.5}}}}\n"
     )
 
 
 def tasks(quick: bool) -> list[tuple]:
     """(key, mode, scenario file or None, scenario text) of every run."""
+    robot = RobotDescription.load()
     out = []
+    stroll = "" if quick else f"duration: {STROLL_DURATION}"
     for mode in MODES:
-        out.append((("stroll",), mode, str(SCENARIOS / "stroll.yaml"), ""))
-        drag = (
-            f"duration: {DISTURBANCE_AT + 2.5}\ndisturbances: {{foot_drags: [{{leg: FR, "
-            f"start: {DISTURBANCE_AT}, end: {DISTURBANCE_AT + 0.5}, force: [0.0, -40.0, 0.0]}}]}}"
-        )
-        out.append((("drag",), mode, None, STANDING + drag))
+        out.append((("stroll",), mode, str(SCENARIOS / "stroll.yaml"), stroll))
+        for force in DRAG_FORCES:
+            drag = (
+                f"duration: {DISTURBANCE_AT + DRAG_DURATION + 2.0}\ndisturbances: "
+                f"{{foot_drags: [{{leg: FR, start: {DISTURBANCE_AT}, "
+                f"end: {DISTURBANCE_AT + DRAG_DURATION}, force: [0.0, {-force}, 0.0]}}]}}"
+            )
+            out.append((("drag", force), mode, None, STANDING + drag))
         for situation, base in (("stand", STANDING), ("walk", WALKING)):
             for duration in KICK_DURATIONS:
-                for impulse in KICK_IMPULSES[: 3 if quick else None]:
+                for impulse in KICK_IMPULSES[:5:2] if quick else KICK_IMPULSES:
                     kick = (
                         f"duration: {DISTURBANCE_AT + 2.0}\ndisturbances: {{body_kicks: [{{"
                         f"time: {DISTURBANCE_AT}, direction: [0.0, 1.0, 0.0], "
@@ -87,10 +110,9 @@ def tasks(quick: bool) -> list[tuple]:
                     key = ("kick", situation, str(duration), impulse)
                     out.append((key, mode, None, base + kick))
         for direction in ("forward", "back"):
-            out.append((("trench", direction), mode, None, trench_text(direction, 0.25)))
-        for width in (0.25,) if quick else TRENCH_WIDTHS:
-            if width != 0.25:
-                out.append((("gap", width), mode, None, trench_text("forward", width)))
+            for width in (0.25,) if quick else TRENCH_WIDTHS:
+                text = trench_text(robot, direction, width)
+                out.append((("trench", direction, width), mode, None, text))
     return out
 
 
@@ -106,7 +128,7 @@ def run_trial(task: tuple) -> dict:
         "fell": bool(m["fell"]),
         "failed_solves": int(m["wbc"]["failed_solves"]),
         "mean_sq_torque": m["energy"]["mean_sq_torque"],
-        "tracking_rms_mps": m["walk"]["tracking_rms"]["linear_mps"],
+        "tracking_error_mps": m["walk"]["tracking_rms"]["linear_mps"],
         "lift_offs": m["walk"]["lift_offs"],
         "max_tilt_rad": max(m["max_tilt_rad"].values()),
         "wall_time_s": time.perf_counter() - start,
@@ -115,6 +137,7 @@ def run_trial(task: tuple) -> dict:
         figures.update(m["trench"])
     if "adaptor" in m:
         figures["decision_ms"] = m["adaptor"]["decision_ms"]
+        figures["candidates"] = m["adaptor"]["candidates"]
     if key[0] == "drag":
         figures.update(dragged_foot(scenario, run))
     return figures
@@ -122,7 +145,7 @@ def run_trial(task: tuple) -> dict:
 
 def dragged_foot(scenario, run) -> dict:
     """How far the dragged foot ended from its nominal place under the body (body frame,
-    horizontal) [m], and whether the leg stepped after the drag began."""
+    horizontal) [m], and the legs that lifted after the drag began (first lift [s])."""
     robot = RobotDescription.load(scenario.robot)
     drag = scenario.disturbances.foot_drags[0]
     i = robot.leg_index(drag.leg)
@@ -135,79 +158,100 @@ def dragged_foot(scenario, run) -> dict:
     c, s = math.cos(yaw), math.sin(yaw)
     local = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
     nominal = np.asarray(robot.params.standing.footprint[drag.leg], float)
-    lifts = [t for t in run.metrics["gait_events"][drag.leg]["lift_off_s"] if t >= drag.start]
+    lifted = {}
+    for leg, events in run.metrics["gait_events"].items():
+        after = [t for t in events["lift_off_s"] if t >= drag.start]
+        if after:
+            lifted[leg] = after[0]
     return {
-        "dragged_foot_offset_m": float(np.linalg.norm(local - nominal)),
-        "dragged_leg_stepped": bool(lifts),
+        "foot_return_error_m": float(np.linalg.norm(local - nominal)),
+        "legs_lifted": lifted,
     }
 
 
 def summarize(results: dict) -> dict:
     """The metrics keys of the module docstring from every run's figures."""
-    out: dict = {}
+    out: dict = {"stroll": {}, "drag": {}, "kick": {}, "trench": {"widest_gap_m": {}}}
     kicks: dict = {}
     for (key, mode), figures in results.items():
         kind = key[0]
         if kind == "stroll":
-            out.setdefault("stroll", {})[mode] = figures
+            out["stroll"][mode] = figures
             if "decision_ms" in figures:
                 out["decision_ms"] = figures["decision_ms"]
+                out["candidates"] = figures["candidates"]
         elif kind == "drag":
-            out.setdefault("drag", {})[mode] = figures
+            out["drag"].setdefault(mode, {})[f"{key[1]:g}"] = figures
         elif kind == "kick":
             _, situation, duration, impulse = key
             kicks.setdefault((situation, duration, mode), []).append((impulse, figures["fell"]))
         elif kind == "trench":
-            out.setdefault("trench", {}).setdefault(key[1], {})[mode] = figures
+            _, direction, width = key
+            if width == 0.25:
+                out["trench"].setdefault(direction, {})[mode] = figures
     for (situation, duration, mode), ladder in kicks.items():
         survived = [impulse for impulse, fell in sorted(ladder) if not fell]
-        entry = out.setdefault("kick", {}).setdefault(situation, {}).setdefault(duration, {})
+        entry = out["kick"].setdefault(situation, {}).setdefault(duration, {})
         entry[mode] = {"max_impulse_ns": max(survived) if survived else 0.0}
-    for mode in MODES:
-        clean = [
-            key[1] if key[0] == "gap" else 0.25
-            for (key, m), f in results.items()
-            if m == mode
-            and (key[0] == "gap" or key == ("trench", "forward"))
-            and f["crossed"]
-            and not f["fell"]
-            and f["touchdowns_in_trench"] == 0
-        ]
-        out.setdefault("trench", {}).setdefault("widest_gap_m", {})[mode] = max(clean, default=0.0)
+    for direction in ("forward", "back"):
+        for mode in MODES:
+            clean = [
+                key[2]
+                for (key, m), f in results.items()
+                if key[0] == "trench"
+                and key[1] == direction
+                and m == mode
+                and f["crossed"]
+                and not f["fell"]
+                and f["touchdowns_in_trench"] == 0
+            ]
+            out["trench"]["widest_gap_m"].setdefault(direction, {})[mode] = max(clean, default=0.0)
     return out
 
 
 def print_table(summary: dict) -> None:
-    def row(name, figures):
+    def row(name, figures, other=""):
         print(
             f"| {name} | {figures['fell']} | {figures['failed_solves']} | "
-            f"{figures['mean_sq_torque']:.0f} | {figures['tracking_rms_mps'] or 0:.3f} | "
-            f"{figures['lift_offs']} | {figures['max_tilt_rad']:.2f} |"
+            f"{figures['mean_sq_torque']:.0f} | {figures['tracking_error_mps'] or 0:.3f} | "
+            f"{figures['lift_offs']} | {figures['max_tilt_rad']:.2f} | {other} |"
         )
 
-    print("| run | fell | failed solves | mean sq torque | tracking RMS [m/s] | lifts | max tilt |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
-    for group in ("stroll", "drag"):
-        for mode, figures in summary.get(group, {}).items():
-            row(f"{group}, {mode}", figures)
+    print(
+        "| run | fell | failed solves | mean sq torque | tracking error [m/s] | lifts | "
+        "max tilt [rad] | other |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    for mode, figures in summary["stroll"].items():
+        row(f"stroll, {mode}", figures)
+    for mode, forces in summary["drag"].items():
+        for force, figures in forces.items():
+            other = f"foot back within {figures['foot_return_error_m']:.3f} m; lifted " + (
+                ", ".join(f"{leg} {t:.2f} s" for leg, t in figures["legs_lifted"].items()) or "none"
+            )
+            row(f"drag {force} N, {mode}", figures, other)
     for direction in ("forward", "back"):
         for mode, figures in summary["trench"].get(direction, {}).items():
-            row(f"trench {direction}, {mode}", figures)
-            print(
-                f"|   crossed {figures['crossed']}, touch-downs in the trench "
-                f"{figures['touchdowns_in_trench']} | | | | | | |"
+            other = (
+                f"crossed {figures['crossed']}; touch-downs in the trench "
+                f"{figures['touchdowns_in_trench']}"
             )
-    print("\n| kick | " + " | ".join(MODES) + " |\n| --- |" + " --- |" * len(MODES))
-    for situation, durations in summary.get("kick", {}).items():
+            row(f"trench 0.25 m {direction}, {mode}", figures, other)
+    print("\n| largest kick survived [N s] | " + " | ".join(MODES) + " |")
+    print("| --- |" + " --- |" * len(MODES))
+    for situation, durations in summary["kick"].items():
         for duration, modes in durations.items():
             print(
-                f"| {situation}, {duration} s: largest impulse survived [N s] | "
+                f"| {situation}, {duration} s | "
                 + " | ".join(f"{modes.get(m, {}).get('max_impulse_ns', '-')}" for m in MODES)
                 + " |"
             )
     print(f"\nwidest trench crossed cleanly [m]: {summary['trench']['widest_gap_m']}")
     if "decision_ms" in summary:
-        print(f"adaptor decision time over the stroll [ms]: {summary['decision_ms']}")
+        print(
+            f"adaptor over the stroll: decision {summary['decision_ms']} ms, "
+            f"candidates {summary['candidates']}"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -176,17 +176,23 @@ def tracking_rms(record: RunRecord, command: np.ndarray, window: np.ndarray) -> 
 
 def adaptor_metrics(times: np.ndarray, status: np.ndarray) -> dict:
     """The Gait Adaptor's figures from its logged status: decisions, the decision time
-    (median and p99 over the decisions [ms]), lifts it asked for, invalid inputs."""
+    (median and p99 over the decisions [ms]), the candidates scored per decision
+    (median, max), lifts it asked for, invalid inputs."""
     decisions = column(status, AdaptorStatus, "decisions")
     # The status holds between decisions: a decision is a sample where the count rose.
     new = np.flatnonzero(np.diff(decisions, prepend=0.0) > 0)
     decision_ms = 1e3 * column(status, AdaptorStatus, "decision_time_s")[new]
     lifts = column(status, AdaptorStatus, "lifts")[new]
+    candidates = column(status, AdaptorStatus, "candidates")[new]
     return {
         "decisions": int(decisions[-1]) if len(decisions) else 0,
         "decision_ms": {
             "median": float(np.median(decision_ms)) if len(new) else None,
             "p99": float(np.percentile(decision_ms, 99)) if len(new) else None,
+        },
+        "candidates": {
+            "median": float(np.median(candidates)) if len(new) else None,
+            "max": int(np.max(candidates)) if len(new) else None,
         },
         "lift_requests": int(np.sum(lifts)),
         "invalid_inputs": int(column(status, AdaptorStatus, "invalid_inputs")[-1]),
