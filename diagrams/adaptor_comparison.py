@@ -17,7 +17,8 @@ with ``gait.mode`` !Periodic and !Adaptive (one adaptor, one set of weights for 
   0.2 s: the largest impulse of the ladder survived (no fall by the metrics' criteria).
 - ``trench.<forward|back>.<mode>``: a 0.25 m trench known to the controller (0.05 m
   margins), its near edge 0.6 m beyond the feet, crossed forward at 0.4 m/s and backing
-  at 0.5 m/s: ``crossed``, ``fell``, ``touchdowns_in_trench``;
+  at 0.5 m/s: ``crossed``, ``fell``, ``touchdowns_in_trench`` (inside the virtual
+  trench, margins included), ``touchdowns_in_gap``;
   ``trench.widest_gap_m.<forward|back>.<mode>``: the widest gap of a 0.05 m ladder
   crossed cleanly (crossed, no fall, no touch-down in it).
 - ``decision_ms`` and ``candidates``: the adaptor's decision time and candidates per
@@ -117,7 +118,15 @@ def tasks(quick: bool) -> list[tuple]:
 
 
 def run_trial(task: tuple) -> dict:
-    """One run's figures (in a worker process)."""
+    """One run's figures (in a worker process); a run that raises gives ``error`` (and
+    counts as a fall), so one bad run never loses the others."""
+    try:
+        return _run_trial(task)
+    except Exception as e:  # noqa: BLE001 - reported in the results, per run
+        return {"error": f"{type(e).__name__}: {e}", "fell": True}
+
+
+def _run_trial(task: tuple) -> dict:
     key, mode, scenario_file, text = task
     text = f"{text}\ngait: {{mode: !{mode.capitalize()} {{}}}}"
     scenario = load_scenario(Path(scenario_file) if scenario_file else None, text=text)
@@ -190,9 +199,15 @@ def summarize(results: dict) -> dict:
             if width == 0.25:
                 out["trench"].setdefault(direction, {})[mode] = figures
     for (situation, duration, mode), ladder in kicks.items():
-        survived = [impulse for impulse, fell in sorted(ladder) if not fell]
+        # The largest impulse below the first that felled it (a ladder is not always
+        # monotone: a lucky survival above a fall does not count).
+        largest = 0.0
+        for impulse, fell in sorted(ladder):
+            if fell:
+                break
+            largest = impulse
         entry = out["kick"].setdefault(situation, {}).setdefault(duration, {})
-        entry[mode] = {"max_impulse_ns": max(survived) if survived else 0.0}
+        entry[mode] = {"max_impulse_ns": largest}
     for direction in ("forward", "back"):
         for mode in MODES:
             clean = [
@@ -233,8 +248,8 @@ def print_table(summary: dict) -> None:
     for direction in ("forward", "back"):
         for mode, figures in summary["trench"].get(direction, {}).items():
             other = (
-                f"crossed {figures['crossed']}; touch-downs in the trench "
-                f"{figures['touchdowns_in_trench']}"
+                f"crossed {figures['crossed']}; touch-downs in the virtual trench "
+                f"{figures['touchdowns_in_trench']}, in the gap {figures['touchdowns_in_gap']}"
             )
             row(f"trench 0.25 m {direction}, {mode}", figures, other)
     print("\n| largest kick survived [N s] | " + " | ".join(MODES) + " |")
@@ -271,12 +286,21 @@ def main(argv: list[str] | None = None) -> int:
         results[(task[0], task[1])] = figures
     if hasattr(executor, "close"):
         executor.close()
+    errors = {
+        f"{'.'.join(map(str, k))}.{m}": f["error"] for (k, m), f in results.items() if "error" in f
+    }
+    # A failed run stays in a kick ladder as a fall; elsewhere it has no figures to show.
+    for key, mode in [k for k, f in results.items() if "error" in f and k[0][0] != "kick"]:
+        del results[(key, mode)]
     summary = summarize(results)
-    print_table(summary)
-    if args.metrics:
+    summary["errors"] = errors
+    if args.metrics:  # written first: a table that fails to print loses nothing
         write_metrics(summary, args.metrics)
         print(f"wrote {args.metrics}")
-    return 0
+    print_table(summary)
+    for name, error in errors.items():
+        print(f"run {name} failed: {error}", file=sys.stderr)
+    return 1 if errors else 0
 
 
 if __name__ == "__main__":

@@ -120,14 +120,14 @@ def main(argv: list[str] | None = None) -> int:
     budget = cases[-2]
     cpu = budget["controller"]["station"]["cpu_ms_per_tick"]
     period_ms = 1e3 / load_scenario(SCENARIOS / "hardware_walk.yaml").controller.rate
-    # The diagram's work is per tick (it scales with the robot's clock); the link's thread
-    # wakes on the wall clock (POLL_PERIOD_MS), so its share of a core is its CPU over
-    # the wall time of the tick.
+    # The diagram's work is per tick (it scales with the robot's clock). The link's
+    # thread wakes on each state (robot clock) and at least every POLL_PERIOD_MS (wall
+    # clock): counted per tick too, the upper bound of what it needs at 1x.
     diagram_cores = cpu["diagram_thread"] / period_ms
-    link_cores = cpu["link_thread"] / (period_ms / BUDGET_RATE)
+    link_cores = cpu["link_thread"] / period_ms
     print(
         f"\n| CPU budget (walking at {BUDGET_RATE}x) | controller's diagram thread [ms per "
-        f"{period_ms:.0f} ms tick] | controller's link thread [share of a core] | cores "
+        f"{period_ms:.0f} ms tick] | controller's link thread [cores at 1x, at most] | cores "
         "needed at 1x: controller (one interpreter lock, at most 1) | cores needed at 1x: "
         "simulated robot |"
     )

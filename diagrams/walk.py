@@ -32,6 +32,10 @@ from smartgait.visualization.gait_plot import plot_gait
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 
 
+def _fmt(value, spec: str) -> str:
+    return "-" if value is None else format(value, spec)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = make_argument_parser(__doc__.splitlines()[0], SCENARIOS / "walk_forward.yaml")
     parser.add_argument(
@@ -68,9 +72,12 @@ def main(argv: list[str] | None = None) -> int:
         return 3
     m = run.metrics
     v, c = m["mean_velocity_mps"], m["command"]
+    period, duty = m["walk"]["period_s"]["mean"], m["walk"]["duty"]["mean"]
+    if m["walk"]["walk_start_s"] is None:
+        print("never walked: the stand-up did not hand over within the run", file=sys.stderr)
     print(
-        f"walked {m['walk']['gait']} (T = {m['walk']['period_s']['mean']:.3f} s, duty "
-        f"{m['walk']['duty']['mean']:.3f}, period & duty {m['walk']['period_duty']}, "
+        f"walked {m['walk']['gait']} (T = {_fmt(period, '.3f')} s, duty "
+        f"{_fmt(duty, '.3f')}, period & duty {m['walk']['period_duty']}, "
         f"{m['walk']['swing_trajectory']} swings); fell: {m['fell']}\n"
         f"mean velocity [vx, vy, wz] = [{v[0]:.3f}, {v[1]:.3f}, {v[2]:.3f}] for command "
         f"[{c[0]:.3f}, {c[1]:.3f}, {c[2]:.3f}] (from {m['window_start_s']:.1f} s)\n"

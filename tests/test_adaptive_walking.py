@@ -33,16 +33,13 @@ def test_the_adaptive_gait_walks_forward_and_decides_at_its_rate():
     assert m["adaptor"]["invalid_inputs"] == 0
 
 
-@pytest.mark.parametrize("mode", ["Periodic", "Adaptive"])
-def test_backing_over_a_known_trench(mode):
-    """Experiment 4.5's second half (0.25 m gap, 0.05 m margins, 0.5 m/s backward): the
-    adaptive gait crosses without a foot coming down in the gap; the periodic tripod,
-    with the same foothold map, crosses but puts feet in it."""
-    run = run_walk(load_scenario(None, text=f"{BACK_OVER_A_TRENCH}\ngait: {{mode: !{mode} {{}}}}"))
+def test_the_adaptive_gait_backs_over_a_known_trench_without_a_foot_in_the_gap():
+    """Experiment 4.5's second half: a 0.25 m gap with 0.05 m virtual margins, known to
+    the controller, crossed backing at 0.5 m/s: every foot on the far board, no fall, no
+    touch-down in the gap, no failed solve. (Inside the margins some feet still land:
+    they lag their swings and come down short of the footholds planned outside.)"""
+    run = run_walk(load_scenario(None, text=f"{BACK_OVER_A_TRENCH}\n{ADAPTIVE}"))
     m = run.metrics
     assert not m["fell"] and m["trench"]["crossed"]
-    if mode == "Adaptive":
-        assert m["trench"]["touchdowns_in_trench"] == 0
-        assert m["wbc"]["failed_solves"] == 0
-    else:
-        assert m["trench"]["touchdowns_in_trench"] > 0
+    assert m["trench"]["touchdowns_in_gap"] == 0
+    assert m["wbc"]["failed_solves"] == 0

@@ -106,22 +106,28 @@ class FootholdMap:
         return bool(self.strips)
 
     def allowed(self, x: float, y: float) -> bool:
+        """Whether (x, y) may be a foothold: never a point that is not finite."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return False
         return not any(strip.contains(x, y) for strip in self.strips)
 
     def allowed_xy(self, xy: np.ndarray) -> np.ndarray:
         """Whether each point of ``xy`` (..., 2) may be a foothold: bool array (...)."""
         xy = np.asarray(xy, float)
+        finite = np.isfinite(xy).all(axis=-1)
         if not self.strips:
-            return np.ones(xy.shape[:-1], bool)
+            return finite
         d = xy[..., None, :] - self._centers  # (..., strips, 2)
         across = d[..., 0] * self._axes[:, 0] + d[..., 1] * self._axes[:, 1]
         along = -d[..., 0] * self._axes[:, 1] + d[..., 1] * self._axes[:, 0]
         inside = (np.abs(across) < self._half[:, 0]) & (np.abs(along) < self._half[:, 1])
-        return ~inside.any(axis=-1)
+        return ~inside.any(axis=-1) & finite
 
     def nearest_allowed(self, x: float, y: float) -> list[tuple[float, float]]:
         """Allowed points near (x, y), the nearest first: (x, y) itself if allowed, else
         the exits across every strip that holds it (those that land in no other)."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return []
         if self.allowed(x, y):
             return [(x, y)]
         candidates = [p for strip in self.strips if strip.contains(x, y) for p in strip.exits(x, y)]

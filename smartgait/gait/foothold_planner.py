@@ -90,8 +90,8 @@ class FootholdPlanner:
                 break
             clamped = True
         x, y = nominal_x + scale * ox, nominal_y + scale * oy
-        allowed = True
-        if self.map and not self.map.allowed(x, y):
+        allowed = math.isfinite(x) and math.isfinite(y)  # a NaN estimate plans nothing
+        if allowed and self.map and not self.map.allowed(x, y):
             allowed = False
             for ex, ey in self.map.nearest_allowed(x, y):
                 if reachable(rx + ex - nominal_x, ry + ey - nominal_y):

@@ -12,6 +12,10 @@ from smartgait.metrics.ground_truth import CONTACT_FORCE, RunRecord
 from smartgait.robot.description import RobotDescription
 from smartgait.scenario import Trench
 
+TOUCH_DOWN_GAP = 0.05
+"""[s] A contact counts as a touch-down when the foot was off the ground at least this
+long before (a swing), not when a foot scraping an edge flickers in and out of contact."""
+
 
 def feet_positions(plant: MultibodyPlant, robot: RobotDescription, record: RunRecord) -> np.ndarray:
     """(samples, legs, 3) foot centres, WCS, from the recorded plant states."""
@@ -27,12 +31,19 @@ def feet_positions(plant: MultibodyPlant, robot: RobotDescription, record: RunRe
 
 
 def trench_metrics(
-    plant: MultibodyPlant, robot: RobotDescription, record: RunRecord, trench: Trench
+    plant: MultibodyPlant,
+    robot: RobotDescription,
+    record: RunRecord,
+    trench: Trench,
+    margin: float = 0.0,
 ) -> dict:
     """``crossed``: every foot ended on the other platform from the one it started on;
-    ``touchdowns_in_trench``: foot contacts that began with the foot's centre over the
-    gap (on the trench's floor or walls); ``deepest_foot_m``: the lowest a foot's centre
-    went below the platform tops, less the foot radius (0 if none went below)."""
+    ``touchdowns_in_trench``: touch-downs (contacts that began after at least
+    TOUCH_DOWN_GAP out of contact: a swing's landing, not a scraping foot's flicker) with
+    the foot's centre inside the virtual trench, the gap widened by ``margin`` on each
+    side (the controller's foothold margin); ``touchdowns_in_gap``: those inside the gap
+    itself; ``deepest_foot_m``: how far a foot's lowest
+    point went below the platform tops (0 if none did)."""
     feet = feet_positions(plant, robot, record)
     c, s = math.cos(trench.heading), math.sin(trench.heading)
     across = c * (feet[..., 0] - trench.center[0]) + s * (feet[..., 1] - trench.center[1])
@@ -45,11 +56,19 @@ def trench_metrics(
     )
     forces = record.foot_forces.reshape(len(record.time), -1, 3)
     in_contact = np.linalg.norm(forces, axis=2) > CONTACT_FORCE
-    onsets = in_contact & ~np.vstack([in_contact[:1], in_contact[:-1]])
-    over_gap = np.abs(across) < half_gap
+    in_trench = in_gap = 0
+    for leg in range(in_contact.shape[1]):
+        last_contact = -math.inf
+        for k in np.flatnonzero(in_contact[:, leg]):
+            t = record.time[k]
+            if t - last_contact > TOUCH_DOWN_GAP:
+                in_trench += int(abs(across[k, leg]) < half_gap + margin)
+                in_gap += int(abs(across[k, leg]) < half_gap)
+            last_contact = t
     drop = robot.params.foot_radius - feet[..., 2]
     return {
         "crossed": crossed,
-        "touchdowns_in_trench": int(np.sum(onsets & over_gap)),
+        "touchdowns_in_trench": in_trench,
+        "touchdowns_in_gap": in_gap,
         "deepest_foot_m": float(max(np.max(drop), 0.0)),
     }

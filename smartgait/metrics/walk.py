@@ -152,7 +152,9 @@ def simulated_walk_metrics(
     if "adaptor_status" in logs:
         metrics["adaptor"] = adaptor_metrics(*logs["adaptor_status"])
     if scenario.terrain.trench is not None:
-        metrics["trench"] = trench_metrics(plant, robot, record, scenario.terrain.trench)
+        metrics["trench"] = trench_metrics(
+            plant, robot, record, scenario.terrain.trench, scenario.gait.foothold_margin
+        )
     return metrics, phases
 
 

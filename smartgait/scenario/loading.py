@@ -196,7 +196,8 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
                 hint = RENAMED.get((path, key))
                 if hint:
                     raise ScenarioError(f"{name}.{key}: {hint}")
-                raise ScenarioError(f"{name}: unknown field {key!r} (fields: {', '.join(fields)})")
+                known = f"fields: {', '.join(fields)}" if fields else "it has no fields"
+                raise ScenarioError(f"{name}: unknown field {key!r} ({known})")
             child = getattr(current, key, None) if current is not None else None
             field_path = f"{path}.{key}" if path else key
             checked[key] = check_yaml_against_schema(value, fields[key], field_path, child)

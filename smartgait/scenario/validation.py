@@ -18,7 +18,7 @@ from smartgait.scenario.checks import (
     positive,
     vector,
 )
-from smartgait.scenario.schema import GAIT_PATTERNS, INITIAL_POSE_KINDS, Scenario
+from smartgait.scenario.schema import GAIT_PATTERNS, INITIAL_POSE_KINDS, Adaptive, Scenario
 
 MAX_FOOTHOLD_MARGIN = 0.2
 """[m] The largest virtual safety margin around known forbidden terrain."""
@@ -117,6 +117,11 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
             f"gait.pattern = {gait.pattern!r}: must be one of {', '.join(GAIT_PATTERNS)}"
         )
     gait.mode.validate("gait.mode")
+    if isinstance(gait.mode, Adaptive) and gait.offsets:
+        raise ScenarioError(
+            "gait.offsets: not used with gait.mode !Adaptive (the Gait Adaptor times the "
+            "lifts); remove them or use !Periodic"
+        )
     gait.period_duty.validate("gait.period_duty")
     gait.swing_trajectory.validate("gait.swing_trajectory")
     non_negative(gait.step_height, "gait.step_height")
