@@ -126,3 +126,19 @@ def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
     assert all(swinging[leg].any() for leg in robot.leg_names if leg != "FL")
     final = view(data[-1])
     assert final.blocked_lifts >= 2  # FL's turn came at least twice in 2 s (T = 0.7 s)
+
+
+def test_a_non_finite_foothold_is_never_allowed(robot):
+    footholds = trench_map()
+    assert not footholds.allowed(np.nan, 0.3) and not FootholdMap().allowed(0.3, np.inf)
+    assert not footholds.allowed_xy(np.array([[np.nan, 0.3], [0.5, 0.3]]))[0]
+    assert footholds.nearest_allowed(np.nan, 0.0) == []
+    scheduler = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002)
+    body = BodyState(np.array([np.nan, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
+    assert not scheduler.plan_foothold("FL", body, np.zeros(3), 0.15, 0.2)[2]
+
+
+def test_offsets_with_the_adaptive_gait_are_a_clear_error():
+    offsets = "{BR: 0.0, BL: 0.5, ML: 0.0, FL: 0.5, FR: 0.0, MR: 0.5}"
+    with pytest.raises(ScenarioError, match="gait.offsets: not used with gait.mode !Adaptive"):
+        load_scenario(None, text=f"gait: {{mode: !Adaptive {{}}, offsets: {offsets}}}")
