@@ -21,6 +21,10 @@ ratios inside a run, not the absolute numbers across machines).
   ``ratio_to_physics.<kind>`` the median of each round's ratio to its physics-only
   factor (the figure to compare: the machine's speed drifts within minutes), and
   ``realtime_factor_rounds`` every round's four.
+- ``adaptive``: the same walk with ``gait.mode: !Adaptive``: the Gait Adaptor's
+  ``decision_ms`` (median, p99 over its decisions, from its status), ``candidates`` per
+  decision (median, max), the whole controller's ``tick_ms.controller`` with it, and its
+  failed solves.
 - ``cosimulation``: where the co-simulated walk's wall time went, per tick
   (CosimulationTiming.summary: the controller side's wait for each state, the robot
   side's advance and its wait for each command), ``wall_ms_per_tick``, and
@@ -111,6 +115,18 @@ def main(argv: list[str] | None = None) -> int:
     station = {name: per_tick.pop(name) for name in STATION_SYSTEMS & set(per_tick)}
     per_tick.pop("controller")
     per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
+    # The same walk with the Gait Adaptor timing the lifts: its decisions (every
+    # DECISION_PERIOD, from its status) and the whole controller's tick with it.
+    adaptive_scenario = load_scenario(
+        filename=SCENARIOS / "walk_forward.yaml", text=f"{text}\ngait: {{mode: !Adaptive {{}}}}"
+    )
+    with SystemTimers(period) as timers:
+        adaptive_walk = run_walk(adaptive_scenario)
+    adaptive_tick = timers.per_tick(start_time=adaptive_walk.walk_start)
+    adaptive_tick.pop("controller")
+    for name in STATION_SYSTEMS & set(adaptive_tick):
+        adaptive_tick.pop(name)
+    adaptive_controller = np.sum(list(adaptive_tick.values()), axis=0)
     standing = load_scenario(text=f"initial_pose: {{kind: standing}}\n{text}")
     # The machine's speed drifts within minutes (a shared host): each round measures all
     # four factors back to back, and the ratios are taken within a round.
@@ -153,6 +169,12 @@ def main(argv: list[str] | None = None) -> int:
         "ticks": int(len(per_tick["controller"])),
         "sim_time_s": args.duration,
         "failed_solves": failed_solves,
+        "adaptive": {
+            "decision_ms": adaptive_walk.metrics["adaptor"]["decision_ms"],
+            "candidates": adaptive_walk.metrics["adaptor"]["candidates"],
+            "tick_ms": {"controller": percentiles_ms(adaptive_controller)},
+            "failed_solves": adaptive_walk.metrics["wbc"]["failed_solves"],
+        },
     }
     figures["tick_ms"].update(
         {f"station.{name}": percentiles_ms(times) for name, times in station.items()}
@@ -175,6 +197,15 @@ def main(argv: list[str] | None = None) -> int:
             + (f"{ratio:.2f} |" if ratio is not None else "1 |")
         )
     print(f"failed QP solves, every walk: {failed_solves}")
+    adaptive = figures["adaptive"]
+    print(
+        f"adaptive walk: the Gait Adaptor's decision {adaptive['decision_ms']['median']:.3f} / "
+        f"{adaptive['decision_ms']['p99']:.3f} ms median / p99 (every 10 ms; candidates "
+        f"{adaptive['candidates']['median']:.0f} median, {adaptive['candidates']['max']} max); "
+        f"the whole controller {adaptive['tick_ms']['controller']['median']:.3f} / "
+        f"{adaptive['tick_ms']['controller']['p99']:.3f} ms per tick; failed solves "
+        f"{adaptive['failed_solves']}"
+    )
     cosim = figures["cosimulation"]
     print(
         f"co-simulated, per tick (median): {cosim['wall_ms_per_tick']:.3f} ms of wall; the "
