@@ -105,16 +105,15 @@ assert all(mode == i for i, mode in enumerate(_MODES)), "modes must be numbered 
 the mode is read several times a tick."""
 
 
-def _flag_inputs(x) -> tuple:
-    """Every entry of the supervisor's state the flag outputs depend on (``_flag_reads``
-    in ``Supervisor``): when these are unchanged, so are the flags."""
-    return (
-        x[_I["mode"]],
-        math.isfinite(x[_I["holding_since"]]),
-        x[_I["wbc_failing"]],
-        x[_I["restands"]],
-        x[_I["walking_resets"]],
-    )
+FLAG_NAMES = (
+    "walk_enable",
+    "stand",
+    "wbc_active",
+    "standup_active",
+    "standup_restart",
+    "walking_reset",
+)
+"""The supervisor's flag outputs, in the order of ``Supervisor._flags_of``."""
 
 
 _WBC_SOLVED = WbcStatus.get_fields().index("solved")
@@ -255,24 +254,29 @@ class Supervisor(TimedLeafSystem):
         )
         # The flags for the other systems live in state of their own, written by each
         # update from the mode: outputs Drake copies without calling back into Python.
-        self._flag_reads = {
-            "walk_enable": lambda x: float(x[_I["mode"]] == ControllerMode.WALKING),
-            "stand": lambda x: float(x[_I["mode"]] != ControllerMode.WALKING),
-            "wbc_active": self._wbc_active,
-            "standup_active": self._standup_active,
-            "standup_restart": lambda x: x[_I["restands"]],
-            "walking_reset": lambda x: x[_I["walking_resets"]],
-        }
-        self._flags = {}
-        for name, read in self._flag_reads.items():
-            self._flags[name] = self.DeclareDiscreteState([read(initial)])
-            self.DeclareStateOutputPort(name, self._flags[name])
+        self._flags = []
+        for name, value in zip(FLAG_NAMES, self._flags_of(initial), strict=True):
+            self._flags.append(self.DeclareDiscreteState([value]))
+            self.DeclareStateOutputPort(name, self._flags[-1])
         # The status too is state, written by the update: the loggers read it every tick.
         self._status = self.DeclareDiscreteState(self._status_of(initial, 0.0))
         self.DeclareStateOutputPort("status", self._status)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     # -- outputs ----------------------------------------------------------------------------
+    @classmethod
+    def _flags_of(cls, x) -> tuple[float, ...]:
+        """The flag outputs (FLAG_NAMES) for the mode machine's state ``x``."""
+        walking = x[_I["mode"]] == ControllerMode.WALKING
+        return (
+            float(walking),
+            float(not walking),
+            cls._wbc_active(x),
+            cls._standup_active(x),
+            x[_I["restands"]],
+            x[_I["walking_resets"]],
+        )
+
     @staticmethod
     def _wbc_active(x) -> float:
         """The WBC solves while it has the joints or may get them: in fallback (to know
@@ -469,11 +473,11 @@ class Supervisor(TimedLeafSystem):
         discrete_state.set_value(self._status, self._status_of(x, t))
         # The update starts from the current state: write only the flags that change
         # (most ticks, none: their inputs stay the same).
-        if _flag_inputs(x) != _flag_inputs(x_before):
-            for name, read in self._flag_reads.items():
-                flag = read(x)
-                if flag != read(x_before):
-                    discrete_state.set_value(self._flags[name], [flag])
+        flags, before = self._flags_of(x), self._flags_of(x_before)
+        if flags != before:
+            for index, flag, old in zip(self._flags, flags, before, strict=True):
+                if flag != old:
+                    discrete_state.set_value(index, [flag])
 
     def _still(self, context) -> bool:
         wx, wy, wz = (float(v) for v in self._gyro.Eval(context))
