@@ -33,7 +33,6 @@ Each run's own figures: ``fell``, ``failed_solves``, ``mean_sq_torque``,
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 from pathlib import Path
@@ -45,6 +44,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from build_swing_library import progress  # noqa: E402
 
 from smartgait.control.static_support import make_control_plant  # noqa: E402
+from smartgait.geometry import world_to_heading  # noqa: E402
+from smartgait.messages import BodyState  # noqa: E402
 from smartgait.metrics.ground_truth import write_metrics  # noqa: E402
 from smartgait.metrics.terrain import feet_positions  # noqa: E402
 from smartgait.offline.executor import make_executor  # noqa: E402
@@ -158,14 +159,10 @@ def dragged_foot(scenario, run) -> dict:
     robot = RobotDescription.load(scenario.robot)
     drag = scenario.disturbances.foot_drags[0]
     i = robot.leg_index(drag.leg)
-    record = run.record
-    feet = feet_positions(make_control_plant(robot), robot, record)
-    body = record.state[-1]
-    w, x, y, z = body[:4]
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    offset = feet[-1, i, :2] - body[4:6]
-    c, s = math.cos(yaw), math.sin(yaw)
-    local = np.array([c * offset[0] + s * offset[1], -s * offset[0] + c * offset[1]])
+    last = run.record.state[-1:]
+    foot = feet_positions(make_control_plant(robot), robot, last)[0, i]
+    body = BodyState.from_plant_state(last[0])
+    local = np.array(world_to_heading(body.yaw, *(foot[:2] - body.position[:2])))
     nominal = np.asarray(robot.params.standing.footprint[drag.leg], float)
     lifted = {}
     for leg, events in run.metrics["gait_events"].items():

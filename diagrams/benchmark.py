@@ -87,6 +87,18 @@ def physics_only_realtime_factor(scenario: Scenario) -> float:
     return scenario.duration / (time.perf_counter() - start)
 
 
+def timed_walk(scenario: Scenario) -> tuple:
+    """The walk under SystemTimers: (the run, each controller system's time per tick from
+    walking on, with ``controller`` their sum; the simulated station's timed systems)."""
+    with SystemTimers(1.0 / scenario.controller.rate) as timers:
+        run = run_walk(scenario)
+    per_tick = timers.per_tick(start_time=run.walk_start)
+    per_tick.pop("controller")  # the station's systems are not the controller's
+    station = {name: per_tick.pop(name) for name in STATION_SYSTEMS & set(per_tick)}
+    per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
+    return run, per_tick, station
+
+
 def percentiles_ms(seconds: np.ndarray) -> dict:
     ms = np.asarray(seconds) * 1e3
     return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99))}
@@ -108,25 +120,13 @@ def main(argv: list[str] | None = None) -> int:
 
     text = f"duration: {args.duration}"
     walk_scenario = load_scenario(filename=SCENARIOS / "walk_forward.yaml", text=text)
-    period = 1.0 / walk_scenario.controller.rate
-    with SystemTimers(period) as timers:
-        timed_walk = run_walk(walk_scenario)
-    per_tick = timers.per_tick(start_time=timed_walk.walk_start)
-    station = {name: per_tick.pop(name) for name in STATION_SYSTEMS & set(per_tick)}
-    per_tick.pop("controller")
-    per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
+    _, per_tick, station = timed_walk(walk_scenario)
     # The same walk with the Gait Adaptor timing the lifts: its decisions (every
     # DECISION_PERIOD, from its status) and the whole controller's tick with it.
     adaptive_scenario = load_scenario(
         filename=SCENARIOS / "walk_forward.yaml", text=f"{text}\ngait: {{mode: !Adaptive {{}}}}"
     )
-    with SystemTimers(period) as timers:
-        adaptive_walk = run_walk(adaptive_scenario)
-    adaptive_tick = timers.per_tick(start_time=adaptive_walk.walk_start)
-    adaptive_tick.pop("controller")
-    for name in STATION_SYSTEMS & set(adaptive_tick):
-        adaptive_tick.pop(name)
-    adaptive_controller = np.sum(list(adaptive_tick.values()), axis=0)
+    adaptive_walk, adaptive_tick, _ = timed_walk(adaptive_scenario)
     standing = load_scenario(text=f"initial_pose: {{kind: standing}}\n{text}")
     # The machine's speed drifts within minutes (a shared host): each round measures all
     # four factors back to back, and the ratios are taken within a round.
@@ -172,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
         "adaptive": {
             "decision_ms": adaptive_walk.metrics["adaptor"]["decision_ms"],
             "candidates": adaptive_walk.metrics["adaptor"]["candidates"],
-            "tick_ms": {"controller": percentiles_ms(adaptive_controller)},
+            "tick_ms": {"controller": percentiles_ms(adaptive_tick["controller"])},
             "failed_solves": adaptive_walk.metrics["wbc"]["failed_solves"],
         },
     }

@@ -17,13 +17,16 @@ TOUCH_DOWN_GAP = 0.05
 long before (a swing), not when a foot scraping an edge flickers in and out of contact."""
 
 
-def feet_positions(plant: MultibodyPlant, robot: RobotDescription, record: RunRecord) -> np.ndarray:
-    """(samples, legs, 3) foot centres, WCS, from the recorded plant states."""
+def feet_positions(
+    plant: MultibodyPlant, robot: RobotDescription, states: np.ndarray
+) -> np.ndarray:
+    """(samples, legs, 3) foot centres, WCS, from plant states (samples, nq + nv) such
+    as a RunRecord's."""
     instance = plant.GetModelInstanceByName(robot.name)
     context = plant.CreateDefaultContext()
     frames = [plant.GetFrameByName(f"{leg}_foot", instance) for leg in robot.leg_names]
-    feet = np.empty((len(record.time), len(frames), 3))
-    for k, x in enumerate(record.state):
+    feet = np.empty((len(states), len(frames), 3))
+    for k, x in enumerate(states):
         plant.SetPositionsAndVelocities(context, instance, x)
         for i, frame in enumerate(frames):
             feet[k, i] = frame.CalcPoseInWorld(context).translation()
@@ -44,7 +47,7 @@ def trench_metrics(
     side (the controller's foothold margin); ``touchdowns_in_gap``: those inside the gap
     itself; ``deepest_foot_m``: how far a foot's lowest
     point went below the platform tops (0 if none did)."""
-    feet = feet_positions(plant, robot, record)
+    feet = feet_positions(plant, robot, record.state)
     c, s = math.cos(trench.heading), math.sin(trench.heading)
     across = c * (feet[..., 0] - trench.center[0]) + s * (feet[..., 1] - trench.center[1])
     half_gap = 0.5 * trench.width
