@@ -38,9 +38,11 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
                  | command_source --> body_planner ------------------------+          |
                  |        +----> period_duty_schedule (table) or fixed     |          |
                  |        |                  | T, duty                     v          |
+                 |        |   gait_adaptor (!Adaptive: lift requests, T_sw)|          |
+                 |        |                  v                             |          |
       joint_* -->| state_estimator --> gait_scheduler --> swing_planner --> WBC ---+   |
       imu_*   -->|        ^                  |  rhythm     (swing library)        |   |
-                 |        +------------------+                                    v   |
+                 |        +------------------+ (and to the adaptor)               v   |
                  | joints, IMU --> standup_controller ------------------> supervisor  |--> tau, PD
       fault  --->|   (the one mode machine: stand-up, WBC or damping; gates walking)  |
                  +--------------------------------------------------------------------+
