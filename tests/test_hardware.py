@@ -258,7 +258,21 @@ def test_freeze_while_walking_damps_stands_up_again_and_walks_on(tmp_path):
     robot = bridge.metrics()
     safety = controller["safety"]
     print(json.dumps(safety))
-    after = [(tr["t"], tr["mode"], tr["cause"]) for tr in safety["transitions"] if tr["t"] >= 2.5]
+    # The freeze in the controller's own clock, from its station_fault log: the freeze
+    # is at 2.5 s of the robot's clock, and the controller's may run up to
+    # hardware.max_clock_lag behind it on a busy machine (then CLOCK_LAG), so the robot's
+    # times are no bound on the controller's.
+    times, fault = run.logs["station_fault"]
+    faulted = (fault[:, 0] != LinkFault.OK) & (times > 1.0)
+    fault_seen = times[faulted][0]
+    healthy_again = times[~faulted & (times > fault_seen)][0]
+    lag = scenario.hardware.max_clock_lag
+    assert 2.5 - lag <= fault_seen <= 2.5 + scenario.hardware.state_timeout + 0.05
+    after = [
+        (tr["t"], tr["mode"], tr["cause"])
+        for tr in safety["transitions"]
+        if tr["t"] >= fault_seen - 1e-9
+    ]
     assert [mode for _, mode, _ in after] == [
         "STAND_STILL",
         "DAMPING",
@@ -267,10 +281,11 @@ def test_freeze_while_walking_damps_stands_up_again_and_walks_on(tmp_path):
         "WALKING",
     ]
     (stand_still, _, cause), (damping, _, _), (recovering, _, _) = after[:3]
-    assert cause == "STATION_FAULT"
+    assert cause == "STATION_FAULT" and stand_still == pytest.approx(fault_seen, abs=0.003)
     assert damping - stand_still == pytest.approx(0.1, abs=0.02)
-    # Healthy again from 2.8 s: the re-stand waits for resume_delay (0.5 s) of health.
-    assert recovering >= 2.8 + scenario.safety.resume_delay - 0.01
+    # Healthy again after the 0.3 s freeze: the re-stand waits for resume_delay (0.5 s)
+    # of health.
+    assert recovering >= healthy_again + scenario.safety.resume_delay - 0.01
     assert robot["link"]["damping_after_freeze_robot_ms"] < 50.0
     # Walking only from a re-stand that holds its stance with the body still, then
     # resume_delay of standing still; and then the robot travels on.
