@@ -8,10 +8,12 @@ and the others with ``--joint-noise`` rad of seeded joint noise on the initial p
 
 One deterministic run says little about a gait that decides from the robot's state: a
 small change of the start can change which legs lift, and the walk with them. A run is
-*clean* when the robot did not fall and the WBC never failed a solve (nor fell back).
+*clean* when the robot did not fall and the WBC never failed a solve (nor fell back), and,
+over a trench, when every foot crossed and none touched down in the gap.
 Prints one row per run and, per mode, the clean runs out of all; ``--metrics`` writes
 them as JSON: ``<mode>.clean``, ``<mode>.fell``, ``<mode>.runs`` (each run's ``seed``,
-``joint_noise``, ``fell``, ``failed_solves``, ``fallback_ticks``, ``mean_velocity_mps``).
+``joint_noise``, ``fell``, ``failed_solves``, ``fallback_ticks``, ``mean_velocity_mps``,
+``trench``: the walk's trench metrics or null).
 Runs go to a local process pool (``--workers``) or a Dask cluster (``--dask-scheduler``).
 """
 
@@ -60,11 +62,15 @@ def run_one(task: tuple) -> dict:
         "failed_solves": int(m["wbc"]["failed_solves"]),
         "fallback_ticks": int(m["wbc"]["fallback_ticks"]),
         "mean_velocity_mps": [round(float(v), 4) for v in m["mean_velocity_mps"]],
+        "trench": m.get("trench"),
     }
 
 
 def is_clean(run: dict) -> bool:
-    return not run["fell"] and run["failed_solves"] == 0 and run["fallback_ticks"] == 0
+    """No fall, no failed solve; over a trench, also crossed with no foot in the gap."""
+    trench = run["trench"]
+    crossed = trench is None or (trench["crossed"] and trench["touchdowns_in_gap"] == 0)
+    return not run["fell"] and run["failed_solves"] == 0 and run["fallback_ticks"] == 0 and crossed
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -101,14 +107,22 @@ def main(argv: list[str] | None = None) -> int:
     if hasattr(executor, "close"):
         executor.close()
     figures = {}
-    print("| mode | seed | joint noise [rad] | fell | failed solves | fallback ticks | vx [m/s] |")
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print(
+        "| mode | seed | joint noise [rad] | fell | failed solves | fallback ticks | vx [m/s] "
+        "| trench: crossed, touch-downs in the gap |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for mode in args.modes:
         runs = sorted((r for r in results if r["mode"] == mode), key=lambda r: r["seed"])
         for r in runs:
+            trench = r["trench"]
+            crossing = (
+                "" if trench is None else f"{trench['crossed']}, {trench['touchdowns_in_gap']}"
+            )
             print(
                 f"| {mode} | {r['seed']} | {r['joint_noise']} | {r['fell']} | "
-                f"{r['failed_solves']} | {r['fallback_ticks']} | {r['mean_velocity_mps'][0]:.3f} |"
+                f"{r['failed_solves']} | {r['fallback_ticks']} | {r['mean_velocity_mps'][0]:.3f} "
+                f"| {crossing} |"
             )
         figures[mode] = {
             "clean": sum(map(is_clean, runs)),

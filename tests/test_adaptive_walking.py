@@ -19,19 +19,6 @@ terrain: {trench: {center: [-1.0, 0.0], width: 0.25, depth: 0.5}}
 """
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason=(
-        "issue 13, known defect: from a stand the adaptor's first lifts split the tripods "
-        "into waves in which neighbours hold each other down; a stance leg held down runs "
-        "0.05 m past its reach, its knee to the joint limit, and the WBC's QP fails (here "
-        "22 fallback ticks at 2.5 s). Across seeded starts most adaptive walks do this "
-        "and the periodic tripod none: diagrams/gait_robustness.py --scenario "
-        "diagrams/scenarios/walk_forward.yaml --scenario-text 'duration: 6.1'. Strict: "
-        "remove this mark when it passes."
-    ),
-)
 def test_the_adaptive_gait_walks_forward_and_decides_at_its_rate():
     run = run_walk(
         load_scenario(SCENARIOS / "walk_forward.yaml", text=f"{ADAPTIVE}\nduration: 4.1")

@@ -137,11 +137,15 @@ def test_at_rest_and_level_nothing_lifts():
 def test_walking_forward_lifts_the_legs_that_reach_their_limit():
     d = decider()
     v = np.array([0.3, 0.0])
-    # Fresh footholds: no leg needs to move within the next prediction step: it waits.
+    # Fresh footholds, 10 cm inside the reach: no leg needs to move for a while: it waits.
     assert not d.decide(state(velocity=v)).lift.any()
-    # 3 cm inside the reach: still nothing beyond within the next step (1.8 cm at
-    # 0.3 m/s), so waiting a step costs less than swinging now (eq. 24).
-    assert not d.decide(state(velocity=v, feet=NOMINAL - [REACH - 0.03, 0.0])).lift.any()
+    # 6 cm inside: the legs run out of reach 0.2 s from now, before a swing lifted then
+    # could end (0.24 s): the legs left down would wait beyond their reach. One tripod
+    # lifts now, the legs on the ground hold the body.
+    inside = NOMINAL - [REACH - 0.06, 0.0]
+    decision = d.decide(state(velocity=v, feet=inside))
+    assert decision.lift.sum() == 3 and decision.cost < decision.cost_wait
+    assert inside_margin(inside[~decision.lift], np.zeros(2)) > 0
     # A centimetre beyond: legs lift, three at most, and three stay down around the body.
     back = NOMINAL - [REACH + 0.01, 0.0]
     decision = d.decide(state(velocity=v, feet=back))
@@ -164,81 +168,121 @@ def test_a_push_keeps_the_legs_on_the_side_it_pushes_to_down():
     assert pushed[0] == pytest.approx(level[0])  # with the right legs down it stays inside
 
 
-def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> np.ndarray:
-    """Eq. (21) candidate by candidate, step by step, leg by leg (plain Python): the
-    batch must agree with it."""
+def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> tuple:
+    """Eq. (21) for each candidate, lifting now and a step later, by a plain-Python
+    rollout, step by step and leg by leg: the batch must agree with it."""
     w = d.weights
     t, dt = d.time_grid(s)
     delta = dt[0]
-    feet = s.feet[:, 0] + 1j * s.feet[:, 1]
-    directions = [np.array([u.real, -u.imag]) for u in d.directions(feet)]  # unconjugated
-    landings = [
-        [
-            (lambda z: np.array([z.real, z.imag]))(
-                d.planned_footholds(s, np.array([start + s.swing_time[i]] * 6))[i]
-            )
-            for i in range(6)
-        ]
-        for start in (0.0, delta)
-    ]
     bins = d.reach.shape[1]
-    reach_directions = [
+    units = [
         np.array([math.cos(2 * math.pi * k / bins), math.sin(2 * math.pi * k / bins)])
         for k in range(bins)
     ]
-    h, g = d.height, d.gravity
-    results = []
-    for delay_branch in (1, 2):
-        row_costs = []
-        for row in lift:
-            energy = float(np.dot(row, s.swing_cost))
-            balance = workspace = 0.0
-            velocity = position = 0.0
-            for k, tk in enumerate(t):
-                code, points = 0, []
-                for i in range(6):
-                    if row[i]:
-                        start = 0.0 if delay_branch == 1 else delta
-                        air = start <= tk < start + s.swing_time[i]
-                        landed = tk >= start + s.swing_time[i]
-                        where = landings[delay_branch - 1][i]
+    feet_c = s.feet[:, 0] + 1j * s.feet[:, 1]
+    directions = [np.array([u.real, -u.imag]) for u in d.directions(feet_c)]  # unconjugated
+    blocked = np.zeros(6, bool) if s.blocked_later is None else s.blocked_later
+
+    def as_xy(z):
+        return np.array([z.real, z.imag])
+
+    def rule(i, t_land):
+        return as_xy(d.planned_footholds(s, np.full(6, t_land))[i])
+
+    def beyond(i, foot, tk):
+        """Foot i's excess over its reach with the body at v t, heading w t."""
+        yaw = s.yaw_rate * tk
+        rel = foot - s.velocity * tk
+        x = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1] - NOMINAL[i, 0]
+        y = -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1] - NOMINAL[i, 1]
+        return max(float(u @ [x, y]) - REACH for u in units)
+
+    def in_strip(p, strip):
+        cx, cy, angle, half_width, half_length = strip
+        axis = np.array([math.cos(angle), math.sin(angle)])
+        d_ = p - [cx, cy]
+        across, along = float(axis @ d_), float(-axis[1] * d_[0] + axis[0] * d_[1])
+        return abs(across) < half_width and abs(along) < half_length, across, axis
+
+    def later_foothold(i, t_land):
+        p = rule(i, t_land)
+        for strip in [] if s.forbidden is None else s.forbidden:
+            inside, across, axis = in_strip(p, strip)
+            if not inside:
+                continue
+            edge = strip[3] + 1e-4
+            nearer = edge if across >= 0 else -edge
+            for side in (nearer, -nearer):
+                e = p + (side - across) * axis
+                free = not any(in_strip(e, other)[0] for other in s.forbidden)
+                if free and beyond(i, e, t_land) <= 1e-9:
+                    p = e
+                    break
+            else:
+                return None
+        return p
+
+    def row_cost(row, delay):
+        air = list(s.swinging)
+        land = [s.remaining[i] if s.swinging[i] else math.inf for i in range(6)]
+        target = [s.touch_down[i].copy() for i in range(6)]
+        foot = [s.feet[i].copy() for i in range(6)]
+        energy = balance = workspace = velocity = position = 0.0
+        for k, tk in enumerate(t):
+            for i in range(6):
+                if air[i] and land[i] <= tk:
+                    air[i], foot[i] = False, target[i]
+            if k == delay:
+                for i in np.flatnonzero(row):
+                    if delay == 0 and s.landing is not None and np.isfinite(s.landing[i]).all():
+                        where = s.landing[i]
+                    elif delay == 1 and s.landing is not None and np.isfinite(s.landing[i]).all():
+                        where = (
+                            s.landing[i]
+                            + rule(i, delta + s.swing_time[i])
+                            - rule(i, s.swing_time[i])
+                        )
                     else:
-                        air = bool(s.swinging[i]) and tk < s.remaining[i]
-                        landed = bool(s.swinging[i]) and not air
-                        where = s.touch_down[i]
-                    if air:
-                        code |= 1 << i
+                        where = later_foothold(i, k * delta + s.swing_time[i])
+                    if where is None or (delay == 1 and blocked[i]):
                         continue
-                    foot = where if landed else s.feet[i]
-                    points.append(foot)
-                    # Workspace excess of this stance foot, body at v t, heading w t,
-                    # against the reach polygon {d : u_k . d <= reach}.
-                    yaw = s.yaw_rate * tk
-                    rel = foot - s.velocity * tk
-                    x = math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1] - NOMINAL[i, 0]
-                    y = -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1] - NOMINAL[i, 1]
-                    beyond = max(float(u @ [x, y]) - REACH for u in reach_directions)
-                    # A stance leg left down counts until a lift now would have landed.
-                    committed = row[i] or s.swinging[i] or tk < s.swing_time[i]
-                    if committed:
-                        workspace += w.workspace * max(beyond, 0.0) ** 2 * dt[k]
-                energy += d.support_rate[code] * dt[k]
-                offset = math.sqrt(h / g) * s.velocity_error + h * np.array([s.tilt[1], -s.tilt[0]])
-                needed = s.velocity * tk + math.exp(-tk / max(s.swing_time)) * offset
-                signed = max(
-                    float(u @ needed) - max(float(u @ p) for p in points) for u in directions
-                )
-                acceleration = g / h * min(max(signed, 0.0), h)
-                velocity += acceleration * dt[k]
-                position += velocity * dt[k]
-                balance += (
-                    w.acceleration * acceleration**2
-                    + w.velocity * velocity**2
-                    + w.position * position**2
-                ) * dt[k]
-            row_costs.append(w.energy * energy + balance + workspace)
-        results.append(np.array(row_costs))
-    return results[0], results[1]
+                    air[i], land[i], target[i] = True, k * delta + s.swing_time[i], where
+                    energy += s.swing_cost[i]
+            excess = [beyond(i, foot[i], tk) for i in range(6)]
+            if k >= 1:  # later decisions lift legs beyond their reach, the furthest first
+                for i in sorted(range(6), key=lambda j: -excess[j]):
+                    code = sum(1 << j for j in range(6) if air[j])
+                    if air[i] or excess[i] <= 0 or blocked[i] or d.blocks[code, i]:
+                        continue
+                    where = later_foothold(i, k * delta + s.swing_time[i])
+                    if where is None:
+                        continue
+                    air[i], land[i], target[i] = True, k * delta + s.swing_time[i], where
+                    energy += s.swing_cost[i]
+            code = sum(1 << j for j in range(6) if air[j])
+            energy += d.support_rate[code] * delta
+            points = [foot[i] for i in range(6) if not air[i]]
+            workspace += sum(
+                w.workspace * max(excess[i], 0.0) ** 2 * delta for i in range(6) if not air[i]
+            )
+            h, g = d.height, d.gravity
+            offset = math.sqrt(h / g) * s.velocity_error + h * np.array([s.tilt[1], -s.tilt[0]])
+            needed = s.velocity * tk + math.exp(-tk / max(s.swing_time)) * offset
+            signed = max(float(u @ needed) - max(float(u @ p) for p in points) for u in directions)
+            acceleration = g / h * min(max(signed, 0.0), h)
+            velocity += acceleration * delta
+            position += velocity * delta
+            balance += (
+                w.acceleration * acceleration**2
+                + w.velocity * velocity**2
+                + w.position * position**2
+            ) * delta
+        return w.energy * energy + balance + workspace
+
+    return (
+        np.array([row_cost(row, 0) for row in lift]),
+        np.array([row_cost(row, 1) for row in lift]),
+    )
 
 
 @pytest.mark.parametrize("case", range(4))
@@ -248,7 +292,15 @@ def test_batch_cost_equals_the_per_candidate_loop(case):
     s.velocity_error = np.array([0.1, -0.2]) * case
     s.tilt = np.array([0.05, -0.02]) * case
     s.yaw_rate = 0.3 * (case - 1.5)
+    if case >= 2:  # known terrain: forbidden ground ahead, the scheduler's landings now
+        ahead = d.planned_footholds(s, s.swing_time)[3]  # around the front-left foot's
+        s.forbidden = np.array([[ahead.real + 0.02, ahead.imag, 0.1 * case, 0.06, 1.0]])
+        s.landing = np.where(s.ready[:, None], NOMINAL + [0.03, 0.0], np.nan)
+        s.blocked_later = np.arange(6) == case
     lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
+    if case >= 2:  # the forbidden ground moves some later footholds, or leaves none
+        t_land = d.time_grid(s)[0][:, None] + s.swing_time
+        assert np.any(d.later_footholds(s, t_land) != d.planned_footholds(s, t_land))
     now, wait = d.costs(s, lifts)
     ref_now, ref_wait = reference_costs(d, s, lifts)
     np.testing.assert_allclose(now, ref_now, rtol=1e-9, atol=1e-9)
@@ -488,7 +540,7 @@ def test_the_controller_runs_the_scheduler_on_the_adaptor_when_asked(robot):
 
 
 def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robot, library):
-    """Walking forward with every foot 9 cm back, the free adaptor lifts the back legs;
+    """Walking forward with every foot 9 cm back, the free adaptor lifts a back leg;
     with the ground forbidden around their footholds, wider than they reach across (the
     scheduler could not place them), it lifts no back leg: they leave the allowable set."""
     from smartgait.adaptor.gait_adaptor import GaitAdaptor
@@ -499,7 +551,7 @@ def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robo
     lift, _, free_status = decide(
         free, fixed_context(robot, free, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
     )
-    assert lift[back].all() and not lift[~back].any()
+    assert lift[back].any()
     behind = ForbiddenStrip(center=(-0.2, 0.0), heading=0.0, half_width=0.2, half_length=0.5)
     mapped = GaitAdaptor(robot, library, foothold_map=FootholdMap((behind,)))
     context = fixed_context(robot, mapped, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
@@ -509,12 +561,12 @@ def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robo
 
 
 def test_a_leg_that_cannot_lift_later_lifts_now_instead_of_waiting():
-    """3 cm inside the reach the adaptor waits (above); if waiting a step would leave the
+    """On fresh footholds the adaptor waits (above); if waiting a step would leave the
     legs no allowed foothold (known terrain ahead), waiting keeps them down for the whole
     horizon, beyond their reach: it lifts now."""
     d = decider()
     v = np.array([0.3, 0.0])
-    feet = NOMINAL - [REACH - 0.03, 0.0]
+    feet = NOMINAL.copy()
     assert not d.decide(state(velocity=v, feet=feet)).lift.any()
     blocked = np.ones(len(NOMINAL), bool)
     decision = d.decide(state(velocity=v, feet=feet, blocked_later=blocked))

@@ -253,6 +253,20 @@ class GaitAdaptor(TimedLeafSystem):
                     t_sw,
                     stance,
                 )[2]
+        forbidden = None
+        if self.footholds.map:
+            # The known forbidden ground in the heading frame, for the rollout's later lifts.
+            forbidden = np.array(
+                [
+                    (
+                        *(to_heading @ (*np.subtract(strip.center, body.position[:2]), 0.0))[:2],
+                        strip.heading - yaw,
+                        strip.half_width,
+                        strip.half_length,
+                    )
+                    for strip in self.footholds.map.strips
+                ]
+            )
         state = LiftState(
             swinging=swinging,
             remaining=remaining,
@@ -269,6 +283,7 @@ class GaitAdaptor(TimedLeafSystem):
             duty=duty,
             landing=landing,
             blocked_later=blocked_later,
+            forbidden=forbidden,
         )
         return state, clamped
 

@@ -17,14 +17,32 @@ the same swing, and they differ by what waiting a step really changes: the lifte
 stance (and their excess over reach) in the first step, the landing a step later.
 
 The predicted contact sequence of a candidate, on ``horizon_steps`` midpoints of
-[0, T_h], T_h = ``horizon_periods`` x T >= T_sw + T_c (the paper's rule): a leg now in
-swing lands after its remaining swing time on its planned foothold; a leg the candidate
-lifts swings for its T*_sw,i (eqs. 17-20) and lands on the foothold the scheduler would
-plan (the nominal one about the body at touch-down, half a stance stroke ahead, plus the
-velocity-error correction); every other leg stays where it stands. The body's centre
-moves on at the commanded velocity (and yaw rate). Uniform steps suffice: every term is
-smooth in time but the contact switches, and those are resolved to one step (T_h / 10
-by default, 0.06 s for a 0.6 s period, a quarter of a swing).
+[0, T_h], T_h = ``horizon_periods`` x T >= T_sw + T_c (the paper's rule), is a rollout:
+a leg now in swing lands after its remaining swing time on its planned foothold; a leg
+the candidate lifts swings for its T*_sw,i (eqs. 17-20) and lands on the foothold the
+scheduler plans for it now (``landing``; without known terrain, the scheduler's rule:
+the nominal foothold about the body at touch-down, half a stance stroke ahead, plus the
+velocity-error correction). The legs left down are not left down for good: from the
+next step on, the later decisions are played by a reflex, at each step lifting every
+stance leg that is out of its reach, the furthest out first, unless the legs already in
+the air hold it down (``blocking_table``: the support rule) or it would find no foothold
+(``later_footholds``); it swings for its T*_sw,i and lands by the scheduler's rule. The
+body's centre moves on at the commanded velocity (and yaw rate). Uniform steps suffice:
+every term is smooth in time but the contact switches, and those are resolved to one
+step (T_h / 10 by default, 0.06 s for a 0.6 s period, a quarter of a swing).
+
+Why a rollout. Scored with the legs left down kept down, every leg that would run out of
+reach within the horizon rode along with whichever leg had to lift (in closed loop legs
+lifted again 0.06 s after landing, and the walk cost 45% more torque than the tripod);
+counted only until a lift now would have landed (T*_sw,i), a candidate looked free of
+what it did to the legs it held down: lifting a leg's neighbour holds that leg down for
+the neighbour's whole swing. From a stand the first lifts then split the tripods into
+waves, a back leg held down by its neighbours' swings ran 0.05 m and more past its
+reach, its knee to the joint limit, and the WBC's QP failed: walking forward at 0.3 m/s
+from eight seeded starts, 2 walks were clean and 2 fell. With the rollout a candidate
+pays for the legs it holds down, and lifting a tripod before the other one runs out of
+reach (a whole swing before) is what the costs ask for: 8 clean of 8
+(``diagrams/gait_robustness.py``).
 
 The three terms (where the paper is silent, the choices are said here):
 
@@ -48,16 +66,10 @@ The three terms (where the paper is silent, the choices are said here):
   polygon of the feet now is such a pair); outside, it is the distance to the farthest
   edge line, at most the true distance. Feet that have moved (landed swings) shift the
   edges a little off these normals; a few millimetres for strides of a few centimetres.
-  It is one masked max over a (legs, candidates, steps, directions) array: no hull, no
-  loop.
+  It is one masked max per step over a (candidates, legs, directions) array: no hull.
 * Workspace: each stance foot's excess over its leg's reach about the nominal foothold,
   in the direction it is displaced (``reach``, from the leg's kinematics), as the body
-  moves on: squared, weighted, integrated. A leg the candidate leaves down counts only
-  until a lift now would have landed (T*_sw,i): later decisions may still lift it, so
-  its excess after that is not this decision's. (Counted over all of T_h, as "stance
-  legs stay" reads literally, every leg that would run out of reach within the horizon
-  rode along with whichever leg had to lift: in closed loop legs lifted again 0.06 s
-  after landing, and the walk cost 45% more torque than the tripod.)
+  moves on: squared, weighted, integrated over the rollout.
 
 The allowable set of eq. (22): legs in swing stay in swing; stance legs marked ready (the
 caller's rule, e.g. a minimum stance time) may lift or hold; others hold; at least
@@ -66,8 +78,9 @@ and where it will be when the first swing of the candidate ends lies in their su
 polygon by ``min_support_margin``. The current stages (no new lift) are always allowed:
 holding is always possible, even when the polygon is already poor.
 
-Pure numpy, no Drake: constants are built once in the constructor; a decision is about
-ten array expressions over the candidates.
+Pure numpy, no Drake: constants are built once in the constructor; a decision is one
+rollout of every candidate, lifting now and a step later, as arrays over the candidates
+(a loop over the horizon's steps, not over candidates or legs).
 """
 
 from __future__ import annotations
@@ -78,6 +91,9 @@ import math
 import numpy as np
 
 STANDARD_GRAVITY = 9.81
+EDGE_CLEARANCE = 1e-4
+"""[m] A foothold moved off forbidden ground lands this far past the edge (as the
+scheduler's, smartgait.gait.foothold_map)."""
 _FAR = 1e3
 """[m] A leg in the air projects this far behind every direction: out of the support
 polygon's max (a finite stand-in for -inf, so no inf - inf arises)."""
@@ -140,6 +156,10 @@ class LiftState:
         blocked_later: (legs,) bool, ready legs the terrain leaves no foothold for if
             they lift a forecast step from now (the foot runs out of allowed ground):
             waiting keeps them down for the whole horizon. None: no such leg.
+        forbidden: (strips, 5) the known forbidden ground, each strip as (centre x,
+            centre y, the direction it is crossed in [rad], half width, half length),
+            heading frame (FootholdMap's strips); None: none known. The rollout's later
+            lifts land off it (see ``LegLiftDecider.later_footholds``).
     """
 
     swinging: np.ndarray
@@ -157,18 +177,7 @@ class LiftState:
     duty: float
     landing: np.ndarray | None = None
     blocked_later: np.ndarray | None = None
-
-
-@dataclasses.dataclass
-class _Branches:
-    """The per-decision arrays every row of a batch shares (LegLiftDecider.branch_data)."""
-
-    dt: np.ndarray  # (N,) step weights [s]
-    proj: np.ndarray  # (3, legs, N, P) support function of each branch's foot
-    needed: np.ndarray  # (N, P) the needed centre of pressure, projected
-    workspace: np.ndarray  # (3, legs) weighted integrated squared excess per branch
-    bits: np.ndarray  # (N, 3, legs) leg i's bit where it is in the air
-    swing_cost: np.ndarray  # (legs,) J_sw
+    forbidden: np.ndarray | None = None
 
 
 @dataclasses.dataclass
@@ -302,6 +311,9 @@ class LegLiftDecider:
         bins = reach.shape[1]
         self._reach_directions = np.conj(np.exp(2j * np.pi * np.arange(bins) / bins))
         self._t_unit = np.arange(self.steps) + 0.5  # step midpoints, in steps
+        self.blocks = self.blocking_table()
+        """(2^legs, legs) bool: row c, column i: with the legs of code c in the air, leg i
+        cannot lift as well (``blocking_table``)."""
 
     # -- pieces ----------------------------------------------------------------------
     @staticmethod
@@ -396,128 +408,193 @@ class LegLiftDecider:
         along = (displaced[..., None] * self._reach_directions).real - self.reach
         return np.maximum(along.max(axis=-1), 0.0)
 
-    def branch_data(self, state: LiftState, directions: np.ndarray | None = None) -> _Branches:
-        """Every leg's course over the horizon on its three branches, once per decision:
-        0 not lifted (a swinging leg lands on its planned touch-down, a stance leg
-        stays), 1 lifted now, 2 lifted at the forecast step (stance until then); a
-        lifted swing lasts T*_sw,i and lands on the foothold the scheduler plans.
-        Everything here is (steps, 3, legs) or smaller; ``score`` picks per row."""
+    def blocking_table(self) -> np.ndarray:
+        """(2^legs, legs) bool: True where leg i, down, cannot lift while the legs of
+        code c are in the air: fewer than ``min_stance_legs`` would stay down, or the
+        body's centre would be less than ``min_support_margin`` inside the polygon of
+        the nominal footholds left down (the support rule of ``allowed``, at the nominal
+        stand: which legs' swings hold which others down). A leg of c is marked too."""
+        feet = self._nominal
+        directions = self.directions(feet)
+        projections = (feet[:, None] * directions).real  # (legs, P)
+        up = self.combinations[:, None, :] | np.eye(self.legs, dtype=bool)  # (c, i, legs)
+        support = np.where(up[..., None], -_FAR, projections).max(axis=2)  # (c, i, P)
+        held = (-support).max(axis=2) <= -self.min_support_margin
+        held &= (self.legs - up.sum(axis=2)) >= self.min_stance_legs
+        return ~held | self.combinations
+
+    def reachable(self, points: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
+        """Whether each foothold of ``points`` ((..., legs) complex, heading frame now) is
+        inside its leg's reach polygon about the nominal foothold with the body where it
+        is at ``t`` (same shape) [s]."""
+        v = complex(state.velocity[0], state.velocity[1])
+        displaced = (points - t * v) * np.exp(-1j * float(state.yaw_rate) * t) - self._nominal
+        along = (displaced[..., None] * self._reach_directions).real - self.reach
+        return along.max(axis=-1) <= 1e-9
+
+    def later_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
+        """Where lifts of later decisions land ((..., legs) complex, heading frame now),
+        landing at ``t_land`` ((..., legs) [s]): the scheduler's rule
+        (``planned_footholds``); one on known forbidden ground moves straight across the
+        strip to its nearer edge, else the farther, whichever the leg reaches first (as
+        the scheduler's planner does, with the reach polygon for the leg's workspace);
+        NaN where neither: no lift then."""
+        points = self.planned_footholds(state, t_land)
+        if state.forbidden is None:
+            return points
+        strips = np.asarray(state.forbidden, float).reshape(-1, 5)
+        for cx, cy, angle, half_width, half_length in strips:
+            axis = complex(math.cos(angle), math.sin(angle))
+            local = (points - complex(cx, cy)) * axis.conjugate()  # across + i along
+            inside = (np.abs(local.real) < half_width) & (np.abs(local.imag) < half_length)
+            if not inside.any():
+                continue
+            edge = half_width + EDGE_CLEARANCE
+            nearer = np.where(local.real >= 0.0, edge, -edge)
+            exits = [points + (side - local.real) * axis for side in (nearer, -nearer)]
+            moved = np.full(points.shape, complex(np.nan, np.nan))
+            stance_end = t_land + float(state.duty) * float(state.period)
+            for exit_point in exits[::-1]:  # the nearer last: it wins where both reach
+                ok = (
+                    self.reachable(exit_point, t_land, state)
+                    & self.reachable(exit_point, stance_end, state)
+                    & self._off(exit_point, strips)
+                )
+                moved = np.where(ok, exit_point, moved)
+            points = np.where(inside, moved, points)
+        return points
+
+    @staticmethod
+    def _off(points: np.ndarray, strips: np.ndarray) -> np.ndarray:
+        """Whether each point is outside every strip (and finite)."""
+        free = np.isfinite(points)
+        for cx, cy, angle, half_width, half_length in strips:
+            local = (points - complex(cx, cy)) * complex(math.cos(angle), -math.sin(angle))
+            free &= ~((np.abs(local.real) < half_width) & (np.abs(local.imag) < half_length))
+        return free
+
+    def rollout(self, state: LiftState, lift: np.ndarray, delay: np.ndarray) -> np.ndarray:
+        """J_s of eq. (21) for every row of ``lift`` ((rows, legs) bool: the stance legs
+        the row lifts), lifted ``delay`` ((rows,), 0 or 1) forecast steps from now, with
+        the legs' future on the horizon simulated under the reflex of later decisions
+        (see the module's docstring), all rows at once: (rows,)."""
         w = self.weights
-        swinging = np.asarray(state.swinging, bool)
-        swing_time = np.asarray(state.swing_time, float)
+        legs = self.legs
         t, dt = self.time_grid(state)
-        delta = dt[0]  # the forecast step of eq. (24)
-        # Branch windows (3, legs): in the air from start to end, landed after end.
-        end = np.empty((3, self.legs))
-        end[0] = np.where(swinging, state.remaining, np.inf)
-        end[1] = swing_time
-        end[2] = swing_time + delta
+        delta, steps = float(dt[0]), len(t)
+        swinging = np.asarray(state.swinging, bool)
         blocked = (
-            np.zeros(self.legs, bool)
+            np.zeros(legs, bool)
             if state.blocked_later is None
             else np.asarray(state.blocked_later, bool)
         )
-        end[2][blocked] = np.inf  # waiting, it cannot lift at all: it stays down
-        tt = t[:, None, None]
-        landed = tt >= end  # (N, 3, legs)
-        air = ~landed
-        air[:, 0] &= swinging
-        air[:, 2] &= (tt[:, 0] >= delta) & ~blocked
+        swing_time = np.asarray(state.swing_time, float)
+        swing_cost = np.asarray(state.swing_cost, float)
         feet = self.planar(state.feet)
-        landing = np.empty((3, self.legs), complex)
-        landing[0] = self.planar(state.touch_down)
-        # (A leg that cannot lift later has no landing on branch 2: end is infinite.)
-        landing[1:] = self.planned_footholds(state, np.where(np.isfinite(end[1:]), end[1:], 0.0))
+        directions = self.directions(feet)
+        # Where a lift at each step lands (later decisions' lifts), and this decision's:
+        # on the scheduler's own footholds (``landing``) now; a step later those moved on
+        # by what the rule's moves in a step (a leg the terrain blocks then: none).
+        t_land = np.arange(steps)[:, None] * delta + swing_time  # (N, legs)
+        footholds = self.later_footholds(state, t_land)
+        now, later = footholds[0], footholds[1]
         if state.landing is not None:
-            # Footholds the scheduler moves around known terrain: a lift now lands there;
-            # one a step later, there shifted by what the rule's foothold moves in a step.
             given = self.planar(state.landing)
             known = np.isfinite(given)
-            landing[2] = np.where(known, given + landing[2] - landing[1], landing[2])
-            landing[1] = np.where(known, given, landing[1])
-        positions = np.where(landed, landing, feet)  # (N, 3, legs)
-        # Support function of every branch's foot, legs first: (3, legs, N, P).
-        if directions is None:
-            directions = self.directions(feet)
-        proj = (positions[..., None] * directions).real
-        proj[air] = -_FAR
-        proj = proj.transpose(1, 2, 0, 3)
-        # The needed centre of pressure, projected: (N, P).
+            rule = self.planned_footholds(state, t_land[:2])
+            now = np.where(known, given, now)
+            later = np.where(known, given + rule[1] - rule[0], later)
+        later = np.where(blocked, complex(np.nan, np.nan), later)
+        # The needed centre of pressure on the support directions, per step: (N, P).
         h, g = self.height, self.gravity
         offset = math.sqrt(h / g) * complex(
             state.velocity_error[0], state.velocity_error[1]
         ) + h * complex(state.tilt[1], -state.tilt[0])
         v = complex(state.velocity[0], state.velocity[1])
         needed = t * v + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
-        # Workspace: each branch's stance feet beyond reach, integrated per leg.
-        excess = self.excess(positions, t, state)
-        excess[air] = 0.0
-        # A leg left down now is not kept down: a later decision may lift it. What not
-        # lifting it now commits to is its stance until a lift from now would have
-        # landed, T*_sw,i; its excess after that is a later decision's to avoid.
-        # Counted over the whole horizon it would make every leg that runs out of reach
-        # anywhere in T_h worth lifting at once, with whichever leg must lift now.
-        # Not so for a leg the terrain will not let lift later: down now is down for good.
-        excess[:, 0][(tt[:, 0] >= swing_time) & ~swinging & ~blocked] = 0.0
-        squared = (dt @ (excess * excess).reshape(len(t), -1)).reshape(3, self.legs)
-        return _Branches(
-            dt=dt,
-            proj=proj,
-            needed=(needed[:, None] * directions).real,
-            workspace=w.workspace * squared,
-            bits=air * self._weights_of_bits,
-            swing_cost=np.asarray(state.swing_cost, float),
+        needed = (needed[:, None] * directions).real
+        # Every place a foot can stand on the horizon, per leg: where it stands now, a
+        # swing's planned touch-down, this decision's landing now or a step later, and a
+        # later decision's landing at each step: (S, legs). Rows keep indices into it,
+        # and each place's reach excess at every step and support projections are
+        # computed once: (N, S, legs) and (S, legs, P).
+        places = np.concatenate(
+            [feet[None], self.planar(state.touch_down)[None], now[None], later[None], footholds]
         )
-
-    def score(self, data: _Branches, branch: np.ndarray) -> np.ndarray:
-        """J_s of eq. (21) for every row of ``branch`` ((rows, legs) ints, each leg's
-        branch 0, 1 or 2: see ``branch_data``), in one batch. The one array of the rows'
-        size is the support polygon's selection over the legs some row moves off branch
-        0; the others' share is one max."""
-        w = self.weights
-        dt, proj = data.dt, data.proj
-        rows = len(branch)
-        moved = branch.any(axis=0)
-        free = np.flatnonzero(moved)
-        if len(free):
-            support = proj[branch[:, free].T, free[:, None]].max(axis=0)  # (R, N, P)
-            if len(free) < self.legs:
-                np.maximum(support, proj[0, ~moved].max(axis=0), out=support)
-        else:
-            support = np.broadcast_to(proj[0].max(axis=0), (rows, *proj.shape[2:]))
-        # Body balance: the needed centre of pressure against the polygon.
-        h, g = self.height, self.gravity
-        signed = (data.needed - support).max(axis=2)  # (R, N)
-        acceleration = np.clip(signed, 0.0, h) * (g / h)  # a fallen body goes no farther
-        velocity = np.cumsum(acceleration * dt, axis=1)
-        position = np.cumsum(velocity * dt, axis=1)
-        balance = (
-            (acceleration * acceleration) @ (w.acceleration * dt)
-            + (velocity * velocity) @ (w.velocity * dt)
-            + (position * position) @ (w.position * dt)
+        first_later = 4  # places[4 + k]: a lift at step k
+        with np.errstate(invalid="ignore"):  # the NaN places: no foothold, never stood on
+            excess_at = self.excess(np.broadcast_to(places, (steps, *places.shape)), t, state)
+        projections_at = (places[..., None] * directions).real
+        columns = np.arange(legs)
+        lift = np.asarray(lift, bool)
+        delay = np.asarray(delay, int)
+        rows = len(lift)
+        air = np.repeat(swinging[None], rows, axis=0)
+        land = np.repeat(np.where(swinging, state.remaining, np.inf)[None], rows, axis=0)
+        stands = np.zeros((rows, legs), int)  # each leg's place: where it stands
+        lands = np.ones((rows, legs), int)  # and where it lands
+        energy = np.zeros(rows)  # the swings'; the stance sets' after the loop
+        codes = np.empty((steps, rows), int)  # each step's legs in the air
+        signed = np.empty((steps, rows))  # the needed centre of pressure's shortfall
+        beyond = np.empty((steps, rows, legs))  # the stance feet's excess over reach
+        index = np.arange(rows)
+        bits = self._weights_of_bits
+        has_foothold = np.isfinite(footholds)
+        for k in range(steps):
+            landed = air & (land <= t[k])
+            if landed.any():
+                stands = np.where(landed, lands, stands)
+                air &= ~landed
+            if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
+                target = now if k == 0 else later
+                starts = lift & (delay == k)[:, None] & np.isfinite(target)
+                if starts.any():
+                    air |= starts
+                    land = np.where(starts, k * delta + swing_time, land)
+                    lands = np.where(starts, 2 + k, lands)
+                    energy += starts @ swing_cost
+            excess = excess_at[k][stands, columns]  # (rows, legs)
+            if k >= 1:  # later decisions: the reflex
+                due = (excess > 0.0) & ~air & has_foothold[k] & ~blocked
+                while due.any():
+                    free = due & ~self.blocks[air @ bits]
+                    some = free.any(axis=1)
+                    if not some.any():
+                        break
+                    leg = np.where(free, excess, -1.0).argmax(axis=1)[some]
+                    row = index[some]
+                    air[row, leg] = True
+                    land[row, leg] = k * delta + swing_time[leg]
+                    lands[row, leg] = first_later + k
+                    energy[row] += swing_cost[leg]
+                    due[row, leg] = False
+            codes[k] = air @ bits
+            projections = projections_at[stands, columns]  # (rows, legs, P)
+            projections[air] = -_FAR
+            signed[k] = (needed[k] - projections.max(axis=1)).max(axis=1)
+            np.multiply(excess, ~air, out=beyond[k])
+        energy += self.support_rate[codes].sum(axis=0) * delta
+        # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
+        # a fallen body goes no farther), integrated twice.
+        acceleration = np.minimum(np.maximum(signed, 0.0), h) * (g / h)
+        velocity = np.cumsum(acceleration, axis=0) * delta
+        error = np.cumsum(velocity, axis=0) * delta
+        balance = delta * (
+            w.acceleration * np.einsum("kr,kr->r", acceleration, acceleration)
+            + w.velocity * np.einsum("kr,kr->r", velocity, velocity)
+            + w.position * np.einsum("kr,kr->r", error, error)
         )
-        one = (branch == 1).astype(float)
-        two = (branch == 2).astype(float)
-        base = data.workspace[0]
-        workspace = base.sum() + one @ (data.workspace[1] - base) + two @ (data.workspace[2] - base)
-        # J*_st: the support rate of each step's stance set (its code: the legs in the
-        # air), plus the lifted legs' swings.
-        bits = data.bits
-        codes = bits[:, 0].sum(axis=1) + (
-            one @ (bits[:, 1] - bits[:, 0]).T + two @ (bits[:, 2] - bits[:, 0]).T
-        ).astype(int)  # (R, N)
-        energy = self.support_rate[codes] @ dt + (one + two) @ data.swing_cost
+        workspace = (w.workspace * delta) * np.einsum("krl,krl->r", beyond, beyond)
         return w.energy * energy + balance + workspace
 
-    def costs(
-        self, state: LiftState, lift: np.ndarray, directions: np.ndarray | None = None
-    ) -> tuple[np.ndarray, np.ndarray]:
+    def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
-        lifted), lifting now, and J+_s of eq. (24), the same lifts at the next decision:
-        ((candidates,), (candidates,)). (``decide`` scores J+ of the best only.)"""
-        lift = np.asarray(lift, bool).astype(int)
-        data = self.branch_data(state, directions)
-        return self.score(data, lift), self.score(data, 2 * lift)
+        lifted), lifting now, and J+_s of eq. (24), the same lifts a forecast step
+        later: ((candidates,), (candidates,)), from one rollout of both."""
+        lift = np.asarray(lift, bool)
+        rows = len(lift)
+        both = self.rollout(state, np.concatenate([lift, lift]), np.repeat(np.array([0, 1]), rows))
+        return both[:rows], both[rows:]
 
     # -- the decision ------------------------------------------------------------------
     def decide(self, state: LiftState) -> LiftDecision:
@@ -539,16 +616,15 @@ class LegLiftDecider:
                 cost_wait=math.nan,
                 candidates=1,
             )
-        lifts = (candidates & ~swinging).astype(int)
-        data = self.branch_data(state, directions)
-        costs = self.score(data, lifts)
+        lifts = candidates & ~swinging
+        costs = self.rollout(state, lifts, np.zeros(len(lifts), int))
         best = int(np.argmin(costs))
         cost = float(costs[best])
-        lifted = lifts[best].astype(bool)
-        if lifted.any():
-            cost_wait = float(self.score(data, 2 * lifts[best : best + 1])[0])
-        else:
-            cost_wait = cost
+        lifted = lifts[best]
+        # J+ of the best only (eq. 24): a second rollout of one row.
+        cost_wait = (
+            float(self.rollout(state, lifted[None], np.ones(1, int))[0]) if lifted.any() else cost
+        )
         lift = lifted if cost < cost_wait else np.zeros(self.legs, bool)
         return LiftDecision(
             lift=lift,
