@@ -127,6 +127,17 @@ def test_the_support_condition_refuses_lifting_a_tripod_that_leaves_the_centre_o
 # -- eqs. (21), (23), (24): the decision -------------------------------------------------
 
 
+def test_the_blocking_table_is_the_support_rule_at_the_nominal_stand():
+    """Leg i is held down by the legs of code c exactly when lifting it too would leave
+    fewer than three down or the centre within 2 cm of their polygon's edge."""
+    d = decider()
+    for code, up in enumerate(all_combinations(6)):
+        for i in range(6):
+            down = ~up & (np.arange(6) != i)
+            holds = down.sum() >= 3 and inside_margin(NOMINAL[down], np.zeros(2)) >= 0.02
+            assert d.blocks[code, i] == (up[i] or not holds), (code, i)
+
+
 def test_at_rest_and_level_nothing_lifts():
     decision = decider().decide(state())
     assert decision.candidates > 1
@@ -215,7 +226,8 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> tuple:
             for side in (nearer, -nearer):
                 e = p + (side - across) * axis
                 free = not any(in_strip(e, other)[0] for other in s.forbidden)
-                if free and beyond(i, e, t_land) <= 1e-9:
+                stance_end = t_land + s.duty * s.period
+                if free and beyond(i, e, t_land) <= 1e-9 and beyond(i, e, stance_end) <= 1e-9:
                     p = e
                     break
             else:
@@ -292,16 +304,26 @@ def test_batch_cost_equals_the_per_candidate_loop(case):
     s.velocity_error = np.array([0.1, -0.2]) * case
     s.tilt = np.array([0.05, -0.02]) * case
     s.yaw_rate = 0.3 * (case - 1.5)
-    if case >= 2:  # known terrain: forbidden ground ahead, the scheduler's landings now
-        ahead = d.planned_footholds(s, s.swing_time)[3]  # around the front-left foot's
-        s.forbidden = np.array([[ahead.real + 0.02, ahead.imag, 0.1 * case, 0.06, 1.0]])
-        s.landing = np.where(s.ready[:, None], NOMINAL + [0.03, 0.0], np.nan)
-        s.blocked_later = np.arange(6) == case
-    lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
-    if case >= 2:  # the forbidden ground moves some later footholds, or leaves none
+    if case >= 2:
+        # Known terrain where it matters: a stance leg nearly out of reach (the reflex
+        # lifts it within the horizon) would land on forbidden ground by the rule; the
+        # scheduler's landings now for the ready legs; another leg blocked later.
+        s.velocity = np.array([0.3, 0.0])
+        leg = int(np.flatnonzero(~s.swinging)[0])
+        s.feet[leg] = NOMINAL[leg] - [REACH - 0.02, 0.0]
         t_land = d.time_grid(s)[0][:, None] + s.swing_time
-        assert np.any(d.later_footholds(s, t_land) != d.planned_footholds(s, t_land))
+        ahead = d.planned_footholds(s, t_land)[2, leg]
+        s.forbidden = np.array([[ahead.real + 0.01 * case, ahead.imag, 0.1 * case, 0.05, 1.0]])
+        s.landing = np.where(s.ready[:, None], NOMINAL + [0.03, 0.0], np.nan)
+        s.blocked_later = np.arange(6) == (leg + 1)
+        moved = d.later_footholds(s, t_land)[:, leg]
+        rule = d.planned_footholds(s, t_land)[:, leg]
+        assert np.any(np.isfinite(moved) & (moved != rule)), "no foothold moved off the strip"
+    lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
     now, wait = d.costs(s, lifts)
+    if case >= 2:  # and the terrain changes what the candidates cost
+        free_ground = LiftState(**{**vars(s), "forbidden": None})
+        assert not np.allclose(now, d.costs(free_ground, lifts)[0])
     ref_now, ref_wait = reference_costs(d, s, lifts)
     np.testing.assert_allclose(now, ref_now, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(wait, ref_wait, rtol=1e-9, atol=1e-9)
@@ -558,6 +580,22 @@ def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robo
     lift, _, status = decide(mapped, context)
     assert not lift[back].any() and status.lifts == lift.sum()
     assert status.candidates < free_status.candidates
+
+
+def test_a_lift_with_nowhere_to_land_is_never_chosen():
+    """Forbidden ground all around the back-right leg's footholds and no scheduler
+    landing given: every candidate lifting it costs infinitely much, and it stays down
+    even when it is beyond its reach."""
+    d = decider()
+    v = np.array([0.3, 0.0])
+    feet = NOMINAL - [REACH + 0.02, 0.0]
+    everywhere = np.array([[NOMINAL[0, 0], NOMINAL[0, 1], 0.0, 0.3, 0.15]])
+    s = state(velocity=v, feet=feet, forbidden=everywhere)
+    lifts = all_combinations(6)[d.allowed(s)]
+    now, _ = d.costs(s, lifts)
+    assert np.all(np.isinf(now[lifts[:, 0]])) and np.all(np.isfinite(now[~lifts[:, 0]]))
+    decision = d.decide(s)
+    assert decision.lift.any() and not decision.lift[0]
 
 
 def test_a_leg_that_cannot_lift_later_lifts_now_instead_of_waiting():

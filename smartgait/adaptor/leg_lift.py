@@ -438,7 +438,9 @@ class LegLiftDecider:
         (``planned_footholds``); one on known forbidden ground moves straight across the
         strip to its nearer edge, else the farther, whichever the leg reaches first (as
         the scheduler's planner does, with the reach polygon for the leg's workspace);
-        NaN where neither: no lift then."""
+        NaN where neither: no lift then. Strips are taken in turn (the map has one per
+        known trench); a foothold no exit of one strip frees is dropped, where the
+        scheduler would also try the exits of other strips that overlap it."""
         points = self.planned_footholds(state, t_land)
         if state.forbidden is None:
             return points
@@ -529,6 +531,10 @@ class LegLiftDecider:
         lift = np.asarray(lift, bool)
         delay = np.asarray(delay, int)
         rows = len(lift)
+        # A row that lifts a leg now with nowhere to land is no candidate: infinite cost
+        # (never chosen; holding is always finite). A step later such a leg stays down:
+        # that is what waiting costs.
+        unlandable = (lift & ~np.isfinite(now)).any(axis=1) & (delay == 0)
         air = np.repeat(swinging[None], rows, axis=0)
         land = np.repeat(np.where(swinging, state.remaining, np.inf)[None], rows, axis=0)
         stands = np.zeros((rows, legs), int)  # each leg's place: where it stands
@@ -585,7 +591,9 @@ class LegLiftDecider:
             + w.position * np.einsum("kr,kr->r", error, error)
         )
         workspace = (w.workspace * delta) * np.einsum("krl,krl->r", beyond, beyond)
-        return w.energy * energy + balance + workspace
+        total = w.energy * energy + balance + workspace
+        total[unlandable] = np.inf
+        return total
 
     def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
