@@ -181,6 +181,21 @@ class LiftState:
 
 
 @dataclasses.dataclass
+class _Horizon:
+    """The arrays every rollout of one decision shares (LegLiftDecider.horizon)."""
+
+    t: np.ndarray  # (N,) step midpoints [s]
+    delta: float  # the step [s]
+    blocked: np.ndarray  # (legs,) bool: no lift later (blocked_later)
+    now: np.ndarray  # (legs,) complex: where a lift now lands (NaN: nowhere)
+    later: np.ndarray  # (legs,) complex: where a lift a step later lands
+    has_foothold: np.ndarray  # (N, legs) bool: a lift at step k lands somewhere
+    needed: np.ndarray  # (N, P) the needed centre of pressure, projected
+    excess_at: np.ndarray  # (N, S, legs) each place's reach excess at each step
+    projections_at: np.ndarray  # (S, legs, P) each place's support projections
+
+
+@dataclasses.dataclass
 class LiftDecision:
     """One decision's outcome.
 
@@ -475,25 +490,23 @@ class LegLiftDecider:
             free &= ~((np.abs(local.real) < half_width) & (np.abs(local.imag) < half_length))
         return free
 
-    def rollout(self, state: LiftState, lift: np.ndarray, delay: np.ndarray) -> np.ndarray:
-        """J_s of eq. (21) for every row of ``lift`` ((rows, legs) bool: the stance legs
-        the row lifts), lifted ``delay`` ((rows,), 0 or 1) forecast steps from now, with
-        the legs' future on the horizon simulated under the reflex of later decisions
-        (see the module's docstring), all rows at once: (rows,)."""
-        w = self.weights
+    def horizon(self, state: LiftState, directions: np.ndarray | None = None) -> _Horizon:
+        """What every rollout of one decision shares (``rollout``): the time grid, where
+        lifts land, the needed centre of pressure, and every place a foot can stand with
+        its reach excess at each step and its support projections. ``directions``:
+        ``self.directions`` of the feet now, if already at hand."""
         legs = self.legs
         t, dt = self.time_grid(state)
         delta, steps = float(dt[0]), len(t)
-        swinging = np.asarray(state.swinging, bool)
         blocked = (
             np.zeros(legs, bool)
             if state.blocked_later is None
             else np.asarray(state.blocked_later, bool)
         )
         swing_time = np.asarray(state.swing_time, float)
-        swing_cost = np.asarray(state.swing_cost, float)
         feet = self.planar(state.feet)
-        directions = self.directions(feet)
+        if directions is None:
+            directions = self.directions(feet)
         # Where a lift at each step lands (later decisions' lifts), and this decision's:
         # on the scheduler's own footholds (``landing``) now; a step later those moved on
         # by what the rule's moves in a step (a leg the terrain blocks then: none).
@@ -514,7 +527,6 @@ class LegLiftDecider:
         ) + h * complex(state.tilt[1], -state.tilt[0])
         v = complex(state.velocity[0], state.velocity[1])
         needed = t * v + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
-        needed = (needed[:, None] * directions).real
         # Every place a foot can stand on the horizon, per leg: where it stands now, a
         # swing's planned touch-down, this decision's landing now or a step later, and a
         # later decision's landing at each step: (S, legs). Rows keep indices into it,
@@ -523,10 +535,45 @@ class LegLiftDecider:
         places = np.concatenate(
             [feet[None], self.planar(state.touch_down)[None], now[None], later[None], footholds]
         )
-        first_later = 4  # places[4 + k]: a lift at step k
         with np.errstate(invalid="ignore"):  # the NaN places: no foothold, never stood on
             excess_at = self.excess(np.broadcast_to(places, (steps, *places.shape)), t, state)
-        projections_at = (places[..., None] * directions).real
+        return _Horizon(
+            t=t,
+            delta=delta,
+            blocked=blocked,
+            now=now,
+            later=later,
+            has_foothold=np.isfinite(footholds),
+            needed=(needed[:, None] * directions).real,
+            excess_at=excess_at,
+            projections_at=(places[..., None] * directions).real,
+        )
+
+    def rollout(
+        self,
+        state: LiftState,
+        lift: np.ndarray,
+        delay: np.ndarray,
+        horizon: _Horizon | None = None,
+    ) -> np.ndarray:
+        """J_s of eq. (21) for every row of ``lift`` ((rows, legs) bool: the stance legs
+        the row lifts), lifted ``delay`` ((rows,), 0 or 1) forecast steps from now, with
+        the legs' future on the horizon simulated under the reflex of later decisions
+        (see the module's docstring), all rows at once: (rows,). ``horizon``: this
+        state's ``horizon``, if already at hand."""
+        if horizon is None:
+            horizon = self.horizon(state)
+        w = self.weights
+        legs = self.legs
+        t, delta, steps = horizon.t, horizon.delta, len(horizon.t)
+        blocked, now, later = horizon.blocked, horizon.now, horizon.later
+        needed, excess_at = horizon.needed, horizon.excess_at
+        projections_at, has_foothold = horizon.projections_at, horizon.has_foothold
+        swinging = np.asarray(state.swinging, bool)
+        swing_time = np.asarray(state.swing_time, float)
+        swing_cost = np.asarray(state.swing_cost, float)
+        h, g = self.height, self.gravity
+        first_later = 4  # places[4 + k]: a lift at step k
         columns = np.arange(legs)
         lift = np.asarray(lift, bool)
         delay = np.asarray(delay, int)
@@ -545,7 +592,6 @@ class LegLiftDecider:
         beyond = np.empty((steps, rows, legs))  # the stance feet's excess over reach
         index = np.arange(rows)
         bits = self._weights_of_bits
-        has_foothold = np.isfinite(footholds)
         for k in range(steps):
             landed = air & (land <= t[k])
             if landed.any():
@@ -625,13 +671,16 @@ class LegLiftDecider:
                 candidates=1,
             )
         lifts = candidates & ~swinging
-        costs = self.rollout(state, lifts, np.zeros(len(lifts), int))
+        horizon = self.horizon(state, directions)
+        costs = self.rollout(state, lifts, np.zeros(len(lifts), int), horizon)
         best = int(np.argmin(costs))
         cost = float(costs[best])
         lifted = lifts[best]
         # J+ of the best only (eq. 24): a second rollout of one row.
         cost_wait = (
-            float(self.rollout(state, lifted[None], np.ones(1, int))[0]) if lifted.any() else cost
+            float(self.rollout(state, lifted[None], np.ones(1, int), horizon)[0])
+            if lifted.any()
+            else cost
         )
         lift = lifted if cost < cost_wait else np.zeros(self.legs, bool)
         return LiftDecision(
