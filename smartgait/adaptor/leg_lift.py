@@ -416,12 +416,17 @@ class LegLiftDecider:
         v t, heading w t. The reach is the polygon {d : u_k . d <= reach_k} of the K
         directions, so the excess is max_k (u_k . d - reach_k), clipped at 0: the
         distance beyond along the worst direction (conservative between directions)."""
-        v = complex(state.velocity[0], state.velocity[1])
         shape = (-1,) + (1,) * (positions.ndim - 1)
-        heading = np.exp(-1j * float(state.yaw_rate) * t).reshape(shape)
-        displaced = (positions - (t * v).reshape(shape)) * heading - self._nominal
+        return np.maximum(self._beyond_reach(positions, np.reshape(t, shape), state), 0.0)
+
+    def _beyond_reach(self, points: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
+        """max_k (u_k . d - reach_k) of each foot at ``points`` ((..., legs) complex,
+        heading frame now), the body at v t, heading w t, ``t`` broadcast with
+        ``points``: signed, > 0 beyond the reach polygon."""
+        v = complex(state.velocity[0], state.velocity[1])
+        displaced = (points - t * v) * np.exp(-1j * float(state.yaw_rate) * t) - self._nominal
         along = (displaced[..., None] * self._reach_directions).real - self.reach
-        return np.maximum(along.max(axis=-1), 0.0)
+        return along.max(axis=-1)
 
     def blocking_table(self) -> np.ndarray:
         """(2^legs, legs) bool: True where leg i, down, cannot lift while the legs of
@@ -442,10 +447,7 @@ class LegLiftDecider:
         """Whether each foothold of ``points`` ((..., legs) complex, heading frame now) is
         inside its leg's reach polygon about the nominal foothold with the body where it
         is at ``t`` (same shape) [s]."""
-        v = complex(state.velocity[0], state.velocity[1])
-        displaced = (points - t * v) * np.exp(-1j * float(state.yaw_rate) * t) - self._nominal
-        along = (displaced[..., None] * self._reach_directions).real - self.reach
-        return along.max(axis=-1) <= 1e-9
+        return self._beyond_reach(points, t, state) <= 1e-9
 
     def later_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
         """Where lifts of later decisions land ((..., legs) complex, heading frame now),
@@ -456,21 +458,22 @@ class LegLiftDecider:
         NaN where neither: no lift then. Strips are taken in turn (the map has one per
         known trench); a foothold no exit of one strip frees is dropped, where the
         scheduler would also try the exits of other strips that overlap it."""
-        points = self.planned_footholds(state, t_land)
+        return self._off_forbidden(self.planned_footholds(state, t_land), t_land, state)
+
+    def _off_forbidden(self, points: np.ndarray, t_land: np.ndarray, state: LiftState):
+        """``later_footholds`` from the rule's footholds ``points``."""
         if state.forbidden is None:
             return points
         strips = np.asarray(state.forbidden, float).reshape(-1, 5)
-        for cx, cy, angle, half_width, half_length in strips:
-            axis = complex(math.cos(angle), math.sin(angle))
-            local = (points - complex(cx, cy)) * axis.conjugate()  # across + i along
-            inside = (np.abs(local.real) < half_width) & (np.abs(local.imag) < half_length)
+        stance_end = t_land + float(state.duty) * float(state.period)
+        for strip in strips:
+            local, inside, axis = self._in_strip(points, strip)
             if not inside.any():
                 continue
-            edge = half_width + EDGE_CLEARANCE
+            edge = strip[3] + EDGE_CLEARANCE
             nearer = np.where(local.real >= 0.0, edge, -edge)
             exits = [points + (side - local.real) * axis for side in (nearer, -nearer)]
             moved = np.full(points.shape, complex(np.nan, np.nan))
-            stance_end = t_land + float(state.duty) * float(state.period)
             for exit_point in exits[::-1]:  # the nearer last: it wins where both reach
                 ok = (
                     self.reachable(exit_point, t_land, state)
@@ -482,12 +485,21 @@ class LegLiftDecider:
         return points
 
     @staticmethod
-    def _off(points: np.ndarray, strips: np.ndarray) -> np.ndarray:
+    def _in_strip(points: np.ndarray, strip: np.ndarray):
+        """(local, inside, axis): the points in the strip's frame (across + i along),
+        whether each is inside it, and its crossing direction (complex unit)."""
+        cx, cy, angle, half_width, half_length = strip
+        axis = complex(math.cos(angle), math.sin(angle))
+        local = (points - complex(cx, cy)) * axis.conjugate()
+        inside = (np.abs(local.real) < half_width) & (np.abs(local.imag) < half_length)
+        return local, inside, axis
+
+    @classmethod
+    def _off(cls, points: np.ndarray, strips: np.ndarray) -> np.ndarray:
         """Whether each point is outside every strip (and finite)."""
         free = np.isfinite(points)
-        for cx, cy, angle, half_width, half_length in strips:
-            local = (points - complex(cx, cy)) * complex(math.cos(angle), -math.sin(angle))
-            free &= ~((np.abs(local.real) < half_width) & (np.abs(local.imag) < half_length))
+        for strip in strips:
+            free &= ~cls._in_strip(points, strip)[1]
         return free
 
     def horizon(self, state: LiftState, directions: np.ndarray | None = None) -> _Horizon:
@@ -511,12 +523,12 @@ class LegLiftDecider:
         # on the scheduler's own footholds (``landing``) now; a step later those moved on
         # by what the rule's moves in a step (a leg the terrain blocks then: none).
         t_land = np.arange(steps)[:, None] * delta + swing_time  # (N, legs)
-        footholds = self.later_footholds(state, t_land)
+        rule = self.planned_footholds(state, t_land)
+        footholds = self._off_forbidden(rule, t_land, state)
         now, later = footholds[0], footholds[1]
         if state.landing is not None:
             given = self.planar(state.landing)
             known = np.isfinite(given)
-            rule = self.planned_footholds(state, t_land[:2])
             now = np.where(known, given, now)
             later = np.where(known, given + rule[1] - rule[0], later)
         later = np.where(blocked, complex(np.nan, np.nan), later)
