@@ -120,9 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     budget = cases[-2]
     cpu = budget["controller"]["station"]["cpu_ms_per_tick"]
     period_ms = 1e3 / load_scenario(SCENARIOS / "hardware_walk.yaml").controller.rate
-    # The diagram's work is per tick (it scales with the robot's clock). The link's
-    # thread wakes on each state (robot clock) and at least every POLL_PERIOD_MS (wall
-    # clock): counted per tick too, the upper bound of what it needs at 1x.
+    # The diagram's work is per tick (it scales with the robot's clock), and so is the
+    # link's watchdog thread's (it wakes every WATCHDOG_PERIOD of the robot's clock).
     diagram_cores = cpu["diagram_thread"] / period_ms
     link_cores = cpu["link_thread"] / period_ms
     print(

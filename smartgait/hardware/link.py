@@ -1,13 +1,19 @@
-"""The controller's end of the robot link: ZeroMQ sockets, a receiver thread, a watchdog.
+"""The controller's end of the robot link: ZeroMQ sockets and a watchdog thread.
 
-The thread drains the robot's state stream as it arrives, keeps the newest good state,
-counts what it rejects, and is the watchdog: when the state is older than
-``state_timeout``, a malformed message arrived, or the diagram has sent no command for
-``controller_timeout`` (it is stuck), the thread itself sends the damping command every
-control period, so the safe command goes out whatever the diagram does. Commands from
-the diagram pass through ``send_command`` (a torque and optionally a PD law for the
-drives), which refuses NaN, out-of-limit torques and gains, and sends damping instead
-while the link is at fault.
+The diagram drains the robot's state stream itself, at each read (``snapshot``, just
+before a control tick): it keeps the newest good state and counts what it rejects. The
+thread is the watchdog: every WATCHDOG_PERIOD it drains the stream too (states may wait
+unread while the diagram is busy, and they are not stale for that) and judges the link:
+when the state is older than ``state_timeout``, a malformed message arrived, or the
+diagram has sent no command for ``controller_timeout`` (it is stuck), the thread itself
+sends the damping command every control period, so the safe command goes out whatever
+the diagram does. The thread does not wake on every state: the controller's two threads
+share one interpreter lock, and every wake-up of the watchdog is time the diagram waits
+(with a thread woken by each state, and at least every millisecond, the diagram's own
+systems ran up to twice as long as in one thread). Commands from the diagram pass
+through ``send_command`` (a torque and optionally a PD law for the drives), which
+refuses NaN, out-of-limit torques and gains, and sends damping instead while the link is
+at fault.
 
 Durations are robot-clock seconds: wall seconds times ``real_time_rate``
 (HardwareConfig).
@@ -44,22 +50,17 @@ LIMIT_TOLERANCE = 1e-3
 optimizer's tolerance) it is clipped to the limit."""
 CLOSE_LINGER_MS = 100
 """How long closing waits for the last damping command to leave [ms]."""
-POLL_PERIOD_MS = 1
-"""The thread wakes at least this often to check the state's age."""
+WATCHDOG_PERIOD = 0.005
+"""The watchdog thread wakes this often [robot-clock s] to drain the state stream and
+judge the link: a fault's damping goes out at most this much after its timeout."""
 RESPONSE_HISTORY = 100_000
 """The link keeps the newest this many response times (read to command, response_times)."""
 FAULT_LOG_SIZE = 1000
 """The link keeps this many fault records (the newest); the count of faults is kept in full."""
-THREAD_OVERDUE_MS = 3
-"""The link's thread runs at least every POLL_PERIOD_MS; when it has not for this long
-[wall ms] (a busy machine, a long call holding the interpreter), states may be waiting
-unread in its socket, so the diagram lets it run before believing a stale state..."""
-THREAD_CATCH_UP_MS = 5
-"""...for at most this long [wall ms]."""
 GIL_SWITCH_INTERVAL = 0.0005
 """[s] Python hands the interpreter lock between threads this often (default 5 ms):
-the watchdog thread must get to run within a few milliseconds of a timeout while the
-controller computes."""
+the watchdog thread must get to run within a fraction of a millisecond of waking while
+the controller computes. It costs the diagram nothing while the watchdog sleeps."""
 
 
 class LinkFault(enum.IntEnum):
@@ -189,6 +190,7 @@ class RobotLink:
         self._tolerated = self._limits * (1.0 + LIMIT_TOLERANCE)
         self._gain_max = np.r_[np.full(num_joints, MAX_KP), np.full(num_joints, MAX_KD)]
         self._rate = config.real_time_rate
+        self._watchdog_period_wall = WATCHDOG_PERIOD / self._rate
         self._control_period = control_period
         self._damping_period = control_period / self._rate  # wall seconds
         # Wall time of the diagram's last read of the link, and the robot-clock seconds
@@ -198,9 +200,11 @@ class RobotLink:
         # _lock guards the link's figures; _send_lock serializes the command socket (the
         # diagram's thread and the watchdog both send) and every send decision, so a
         # torque can never overtake a damping command decided at the same moment.
-        # Order: _send_lock before _lock.
+        # _recv_lock serializes the state socket (the diagram and the watchdog both
+        # drain it). Order: _send_lock, then _recv_lock, then _lock.
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
+        self._recv_lock = threading.Lock()
         self._stop = threading.Event()
         self._first_state = threading.Event()
         self._thread: threading.Thread | None = None
@@ -296,9 +300,10 @@ class RobotLink:
 
     # -- what the diagram calls ---------------------------------------------------------
     def snapshot(self, timed: bool = True) -> LinkSnapshot:
-        """The link now. ``timed``: the diagram's read before a tick, from which the
-        next command's response time counts (not the reads while it initializes)."""
-        self._wait_for_overdue_thread()
+        """The link now, after draining the state stream. ``timed``: the diagram's read
+        before a tick, from which the next command's response time counts (not the reads
+        while it initializes)."""
+        self._drain_states()
         with self._lock:
             self._read_wall = time.monotonic() if timed else None
             age = self._age()
@@ -345,7 +350,7 @@ class RobotLink:
         bad = bool(error)
         if not bad:  # within the tolerance (a QP solver's): clipped, not refused
             tau = np.clip(tau, -self._limits, self._limits)
-        self._wait_for_overdue_thread()
+        self._drain_states()  # judged on the newest state, not the one the tick read
         with self._send_lock:
             with self._lock:
                 self._last_diagram_wall = time.monotonic()
@@ -460,12 +465,9 @@ class RobotLink:
 
     # -- the thread -----------------------------------------------------------------------
     def _run(self) -> None:
-        poller = zmq.Poller()
-        poller.register(self._state_socket, zmq.POLLIN)
         try:
-            while not self._stop.is_set():
+            while not self._stop.wait(self._watchdog_period_wall):
                 try:
-                    poller.poll(POLL_PERIOD_MS)
                     self._watch()
                 except Exception as e:  # noqa: BLE001 - the watchdog must outlive any bug
                     with self._lock:
@@ -495,23 +497,14 @@ class RobotLink:
                 if time.monotonic() - self._last_damping_wall >= self._damping_period:
                     self._send_damping_locked()
 
-    def _wait_for_overdue_thread(self) -> None:
-        """Called by the diagram (no lock held) before it judges the link: when the state
-        looks stale but the link's thread is overdue (it has not run for
-        THREAD_OVERDUE_MS, so states may be waiting unread in its socket), let it run one
-        round first, for at most THREAD_CATCH_UP_MS. A state that is really stale stays
-        stale; one the thread could not read is not reported as a fault."""
-        with self._lock:
-            if self._verdict() != LinkFault.STALE_STATE:
-                return
-            ran = self._thread_ran_wall
-        if time.monotonic() - ran < THREAD_OVERDUE_MS * 1e-3 or self._thread is None:
-            return
-        deadline = time.monotonic() + THREAD_CATCH_UP_MS * 1e-3
-        while self._thread_ran_wall == ran and time.monotonic() < deadline:
-            time.sleep(0.0001)  # releases the interpreter lock to the link's thread
-
     def _drain_states(self) -> None:
+        """Reads every state waiting in the socket (either thread; no lock held). A
+        state's age counts from its read: from its arrival to the next drain, at most a
+        control period while the diagram runs (WATCHDOG_PERIOD while it does not)."""
+        with self._recv_lock:
+            self._drain_states_locked()
+
+    def _drain_states_locked(self) -> None:
         while True:
             try:
                 data = self._state_socket.recv(zmq.NOBLOCK)
