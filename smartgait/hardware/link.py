@@ -99,7 +99,11 @@ class LinkCounters:
     state they answer: ticks the controller did not finish in time."""
 
     def as_list(self) -> list[float]:
-        return [float(v) for v in dataclasses.astuple(self)]
+        # Every tick: field by field (dataclasses.astuple deep-copies, ten times slower).
+        return [float(getattr(self, name)) for name in _COUNTER_FIELDS]
+
+
+_COUNTER_FIELDS = tuple(field.name for field in dataclasses.fields(LinkCounters))
 
 
 @dataclasses.dataclass
