@@ -10,7 +10,9 @@ same with the state stream frozen for 0.2 s at 4 s (the watchdog's damping laten
 clock at BUDGET_RATE (slow enough to keep on any machine), with the CPU time per control
 tick of the controller's two Python threads (the diagram's and the link's; they share
 one interpreter lock, so at 1x their sum must fit in a control period) and the cores the
-simulated robot takes at 1x; (4) the walking controller at 1x, a 10 s walk at 0.3 m/s.
+simulated robot takes at 1x; (4) the walking controller at 1x, a 10 s walk at 0.3 m/s;
+(5) the same walk beside a CPU-bound process (on two cores, three processes that each
+want a core: the reason tests/test_hardware.py runs on a slowed clock).
 Loop latency: wall time from a state message leaving the bridge to the arrival of the
 first command that answers it (`state_seq`), so it includes the controller's tick and
 the bridge's 2 ms (robot-clock) polling. Jitter: |interval between commands - nominal|.
@@ -75,6 +77,14 @@ def main(argv: list[str] | None = None) -> int:
     def walk(scenario):
         return run_walk_on_hardware(scenario).metrics
 
+    def walk_beside_a_busy_process(scenario):
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        try:
+            return walk(scenario)
+        finally:
+            busy.kill()
+            busy.wait()
+
     # 10 s of walking after the 0.6 s stand-up and the hand-over (walking from 1.3 s).
     walk_text = loopback_hardware_text("real_time_rate: 1.0") + "\nduration: 11.3"
 
@@ -101,6 +111,13 @@ def main(argv: list[str] | None = None) -> int:
             walk,
             ("--window-start", "2.3"),
         ),
+        run_case(
+            "walking controller, 1x, 10 s at 0.3 m/s, beside a CPU-bound process",
+            SCENARIOS / "hardware_walk.yaml",
+            loopback_hardware_text("real_time_rate: 1.0") + "\nduration: 11.3",
+            walk_beside_a_busy_process,
+            ("--window-start", "2.3"),
+        ),
     ]
     print(
         "| run | loop latency median / p99 [ms] | command jitter median / p99 [ms] | "
@@ -117,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
             f"{_fmt(link['damping_after_freeze_wall_ms'])} | "
             f"{case['robot']['realtime_factor']:.2f} of {link['real_time_rate']} |"
         )
-    budget = cases[-2]
+    budget = cases[2]
     cpu = budget["controller"]["station"]["cpu_ms_per_tick"]
     period_ms = 1e3 / load_scenario(SCENARIOS / "hardware_walk.yaml").controller.rate
     # The diagram's work is per tick (it scales with the robot's clock), and so is the
@@ -135,23 +152,24 @@ def main(argv: list[str] | None = None) -> int:
         f"| {budget['name']} | {cpu['diagram_thread']:.2f} | {link_cores:.2f} | "
         f"{diagram_cores + link_cores:.2f} | {budget['robot']['cpu_per_robot_second']:.2f} |"
     )
-    walked = cases[-1]
-    station, robot = walked["controller"]["station"], walked["robot"]
-    response = station["response_ms"]
     print(
         "\n| walk at 1x | response median / p99 / max [ms] | deadline misses (of ticks) | "
         "faults | safety events | failed solves | mean velocity [m/s] | fell |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
-    print(
-        f"| {walked['name']} | {_fmt(response['median'])} / {_fmt(response['p99'])} / "
-        f"{_fmt(response['max'])} | {int(station['deadline_misses'])} "
-        f"(of {response['count']}) | "
-        f"{', '.join(r['code'] for r in station['fault_log']) or 'none'} | "
-        f"{walked['controller']['safety']['events']} | "
-        f"{walked['controller']['wbc']['failed_solves']} | "
-        f"{robot['mean_velocity_mps'][0]:.3f} | {robot['fell']} |"
-    )
+    for walked in cases[3:]:
+        station, robot = walked["controller"]["station"], walked["robot"]
+        response = station["response_ms"]
+        faults = sorted({r["code"] for r in station["fault_log"]})
+        print(
+            f"| {walked['name']} | {_fmt(response['median'])} / {_fmt(response['p99'])} / "
+            f"{_fmt(response['max'])} | {int(station['deadline_misses'])} "
+            f"(of {response['count']}) | "
+            f"{', '.join(faults) or 'none'} | "
+            f"{walked['controller']['safety']['events']} | "
+            f"{walked['controller']['wbc']['failed_solves']} | "
+            f"{robot['mean_velocity_mps'][0]:.3f} | {robot['fell']} |"
+        )
     if args.metrics:
         args.metrics.parent.mkdir(parents=True, exist_ok=True)
         args.metrics.write_text(json.dumps(cases, indent=2) + "\n")

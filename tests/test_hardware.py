@@ -1,11 +1,8 @@
 """The hardware path end to end: the controller on the hardware station in this process,
 smartgait-bridge (the simulated robot behind the link) in a second one, over loopback.
 
-Everything runs on a slowed robot clock (hardware.real_time_rate; every limit is in
-robot-clock seconds): walking at 0.2x (the controller is not real-time on a small
-machine), the link tests with the cheap stand-up controller at 0.25x, because on a
-2-core machine the simulated robot itself falls behind 1x with a controller beside it
-(its real-time factor measured 0.66-0.82 here).
+Everything runs on a robot clock at LINK_TEST_RATE (hardware.real_time_rate; every limit
+is in robot-clock seconds). diagrams/link_benchmark.py walks at 1x, as on the robot.
 """
 
 from __future__ import annotations
@@ -36,6 +33,22 @@ ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "diagrams" / "scenarios" / "hardware_walk.yaml"
 WALK_WINDOW_START = 2.3  # robot time: stance held 0.6 s, walk from 1.3 s, ramp and a period
 
+LINK_TEST_RATE = 0.4
+"""The tests' robot clock, 0.4x the wall clock. At 1x the controller needs 0.4-0.85 of a
+core and the simulated robot 0.35-0.7 on this 2-core machine as its speed changes over
+an hour (diagrams/link_benchmark.py): on a slow stretch the two together do not keep 1x
+and the walk faults (CLOCK_LAG) in most runs, beside a CPU-bound process in every run.
+At 0.4x both keep their clock with room, also beside two CPU-bound processes (0.5x did
+not, once). On the robot the simulated robot's core is free for the controller."""
+
+
+def link_text(extra: str = "") -> str:
+    """The hardware overlay every test here runs with: loopback endpoints, the robot's
+    clock at LINK_TEST_RATE, and ``extra`` fields."""
+    return loopback_hardware_text(
+        f"real_time_rate: {LINK_TEST_RATE}" + (f", {extra}" if extra else "")
+    )
+
 
 class Bridge:
     """smartgait-bridge in a subprocess; ``metrics`` after it ends."""
@@ -61,7 +74,7 @@ class Bridge:
 
 
 def test_sim_and_hardware_stations_have_the_same_ports():
-    scenario = load_scenario(text=loopback_hardware_text())
+    scenario = load_scenario(text=link_text())
     ports = StationPorts("littlestrong")
 
     def names(station):
@@ -76,16 +89,14 @@ def test_sim_and_hardware_stations_have_the_same_ports():
 
 
 def test_no_robot_is_a_clear_error():
-    scenario = load_scenario(
-        text=loopback_hardware_text("connect_timeout: 0.3") + "\nduration: 0.1"
-    )
+    scenario = load_scenario(text=link_text("connect_timeout: 0.3") + "\nduration: 0.1")
     with pytest.raises(ConnectionError, match=r"no robot state at tcp://127\.0\.0\.1:\d+ within"):
         run_stand_on_hardware(scenario)
 
 
 def walk_through_the_bridge(tmp_path):
     """0.3 m/s for 4 s through two processes; (controller metrics, bridge metrics)."""
-    text = loopback_hardware_text()
+    text = link_text()
     scenario = load_scenario(WALK, text=text)
     with Bridge(tmp_path, WALK, text, "--window-start", str(WALK_WINDOW_START)) as bridge:
         controller = run_walk_on_hardware(scenario).metrics
@@ -115,7 +126,7 @@ def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
     # The CPU budget link_benchmark.py reports: each of the controller's threads has its
     # CPU per tick measured, the watchdog's far below the diagram's, and one thread's no
     # more than the wall time of a tick on the robot's clock.
-    scenario = load_scenario(WALK, text=loopback_hardware_text())
+    scenario = load_scenario(WALK, text=link_text())
     wall_per_tick_ms = 1e3 / scenario.controller.rate / scenario.hardware.real_time_rate
     cpu = controller["station"]["cpu_ms_per_tick"]
     assert 0 < cpu["link_thread"] < cpu["diagram_thread"] <= wall_per_tick_ms, cpu
@@ -135,7 +146,7 @@ def test_walks_through_the_bridge_beside_a_busy_process(tmp_path):
 
 
 def test_walks_with_five_percent_of_states_dropped(tmp_path):
-    text = loopback_hardware_text()
+    text = link_text()
     scenario = load_scenario(WALK, text=text)
     args = ("--window-start", str(WALK_WINDOW_START), "--drop", "0.05", "--seed", "3")
     with Bridge(tmp_path, WALK, text, *args) as bridge:
@@ -152,15 +163,10 @@ def test_walks_with_five_percent_of_states_dropped(tmp_path):
     assert robot["mean_velocity_mps"][0] == pytest.approx(0.3, rel=0.15)
 
 
-LINK_TEST_RATE = 0.25
-
-
 def stand_on_hardware(tmp_path, *bridge_args):
     """2 s (robot clock) of the stand-up controller on the hardware station, against a
     standing robot in the bridge; (controller-side logs, the bridge's metrics)."""
-    text = "initial_pose: {kind: standing}\nduration: 2.0\n" + loopback_hardware_text(
-        f"real_time_rate: {LINK_TEST_RATE}"
-    )
+    text = "initial_pose: {kind: standing}\nduration: 2.0\n" + link_text()
     with Bridge(tmp_path, None, text, *bridge_args) as bridge:
         logs = run_stand_on_hardware(load_scenario(text=text))
     return logs, bridge.metrics()
@@ -212,7 +218,7 @@ def publish_velocity(endpoint: str, velocity, until: float, stop: threading.Even
 def test_stale_remote_command_stops_the_robot(tmp_path):
     """Teleop sends 0.3 m/s, then goes silent: the command goes stale (0.5 s robot time)
     and the robot comes to a stop, standing."""
-    text = loopback_hardware_text() + "\ncommand: !Remote {}\nduration: 6.0"
+    text = link_text() + "\ncommand: !Remote {}\nduration: 6.0"
     scenario = load_scenario(WALK, text=text)
     stop = threading.Event()
     rate = scenario.hardware.real_time_rate
@@ -249,7 +255,7 @@ def test_freeze_while_walking_damps_stands_up_again_and_walks_on(tmp_path):
     stops, collapses in damping, stands up again once the link is healthy (its PD on the
     drives, so the link's delay cannot rock it) and walks on (robot-clock figures)."""
     duration = 11.0
-    text = loopback_hardware_text() + f"\nduration: {duration}"
+    text = link_text() + f"\nduration: {duration}"
     scenario = load_scenario(WALK, text=text)
     args = ("--duration", str(duration), "--freeze-at", "2.5", "--freeze-duration", "0.3")
     with Bridge(tmp_path, WALK, text, *args) as bridge:
@@ -258,16 +264,19 @@ def test_freeze_while_walking_damps_stands_up_again_and_walks_on(tmp_path):
     robot = bridge.metrics()
     safety = controller["safety"]
     print(json.dumps(safety))
-    # The freeze in the controller's own clock, from its station_fault log: the freeze
-    # is at 2.5 s of the robot's clock, and the controller's may run up to
-    # hardware.max_clock_lag behind it on a busy machine (then CLOCK_LAG), so the robot's
-    # times are no bound on the controller's.
+    # The freeze on the robot's clock: the link stamps each fault's onset with the
+    # robot's time (extrapolated from the newest state), which compares with the
+    # freeze's 2.5 s whatever the offset between the two processes' clocks (the
+    # controller's may run behind the robot's by up to max_clock_lag, or ahead of a
+    # simulated robot that fell a little behind its own schedule).
+    (freeze, *_) = [f for f in controller["station"]["fault_log"] if f["onset_s"] > 1.0]
+    assert freeze["code"] == "STALE_STATE", freeze
+    assert 2.5 < freeze["onset_s"] <= 2.5 + scenario.hardware.state_timeout + 0.05, freeze
+    # The rest in the controller's own clock, from its station_fault log.
     times, fault = run.logs["station_fault"]
     faulted = (fault[:, 0] != LinkFault.OK) & (times > 1.0)
     fault_seen = times[faulted][0]
     healthy_again = times[~faulted & (times > fault_seen)][0]
-    lag = scenario.hardware.max_clock_lag
-    assert 2.5 - lag <= fault_seen <= 2.5 + scenario.hardware.state_timeout + 0.05
     after = [
         (tr["t"], tr["mode"], tr["cause"])
         for tr in safety["transitions"]
@@ -305,7 +314,7 @@ def test_hand_over_waits_for_a_stance_that_holds_however_long_the_stand_up_takes
     robot in fact lies on its belly (a 4.4 s stand-up). The walking controller takes the
     joints only once the stand-up reports that it holds its stance, the body still."""
     duration = 7.0
-    text = loopback_hardware_text() + f"\nduration: {duration}"
+    text = link_text() + f"\nduration: {duration}"
     scenario = load_scenario(WALK, text=text)
     assert scenario.initial_pose.kind == "standing"
     robot_text = text + "\ninitial_pose: {kind: lying}"
