@@ -51,12 +51,17 @@ optimizer's tolerance) it is clipped to the limit."""
 CLOSE_LINGER_MS = 100
 """How long closing waits for the last damping command to leave [ms]."""
 WATCHDOG_PERIOD = 0.005
-"""The watchdog thread wakes this often [robot-clock s] to drain the state stream and
-judge the link: a fault's damping goes out at most this much after its timeout."""
+"""While the link is healthy the watchdog thread wakes this often [robot-clock s] to
+drain the state stream and judge the link, so a fault it must act on (the diagram stuck)
+is seen at most about this much after its timeout; while such a fault lasts it wakes
+every control period, the damping's own rate. A stale state is also seen by the diagram,
+at its next read."""
 RESPONSE_HISTORY = 100_000
 """The link keeps the newest this many response times (read to command, response_times)."""
 FAULT_LOG_SIZE = 1000
 """The link keeps this many fault records (the newest); the count of faults is kept in full."""
+FIRST_STATE_POLL = 0.001
+"""[wall s] How often ``wait_for_first_state`` drains the socket while it waits."""
 GIL_SWITCH_INTERVAL = 0.0005
 """[s] Python hands the interpreter lock between threads this often (default 5 ms):
 the watchdog thread must get to run within a fraction of a millisecond of waking while
@@ -149,7 +154,9 @@ class LinkSnapshot:
     state: RobotState | None
     fault: LinkFault
     age: float
-    """Robot-clock seconds since the newest good state arrived (inf before the first)."""
+    """Robot-clock seconds since the newest good state was read off the socket (inf
+    before the first): from its arrival to the next drain, up to a control period (while
+    the diagram runs) or WATCHDOG_PERIOD (while it does not) less than its real age."""
     robot_time: float
     """The robot's clock now, extrapolated from the newest state's stamp (nan before)."""
     counters: LinkCounters
@@ -274,7 +281,9 @@ class RobotLink:
         self._thread.join(timeout=1.0)
         with self._send_lock:
             self._send_damping_locked()
-        self._state_socket.close(linger=0)
+        with self._recv_lock:  # the diagram's thread may be draining it
+            self._state_socket.close(linger=0)
+            self._state_socket = None
         # Give the last damping command time to leave (linger 0 would discard it).
         self._command_socket.close(linger=CLOSE_LINGER_MS)
         self._zmq.term()
@@ -290,7 +299,13 @@ class RobotLink:
         """The first good state; ConnectionError if none arrives within ``timeout``
         (default ``connect_timeout``) wall seconds."""
         timeout = self.config.connect_timeout if timeout is None else timeout
-        if not self._first_state.wait(timeout):
+        # Drained here too: the watchdog alone would read it only at its next wake-up,
+        # WATCHDOG_PERIOD of the robot's clock later (long, on a slow robot clock).
+        deadline = time.monotonic() + timeout
+        while not self._first_state.is_set() and time.monotonic() < deadline:
+            self._drain_states()
+            self._first_state.wait(min(FIRST_STATE_POLL, max(deadline - time.monotonic(), 0)))
+        if not self._first_state.is_set():
             with self._lock:
                 detail = f"; last error: {self._last_error}" if self._last_error else ""
                 malformed = self._counters.states_malformed
@@ -470,9 +485,11 @@ class RobotLink:
     # -- the thread -----------------------------------------------------------------------
     def _run(self) -> None:
         try:
-            while not self._stop.wait(self._watchdog_period_wall):
+            period = self._watchdog_period_wall
+            while not self._stop.wait(period):
                 try:
-                    self._watch()
+                    acting = self._watch()
+                    period = self._damping_period if acting else self._watchdog_period_wall
                 except Exception as e:  # noqa: BLE001 - the watchdog must outlive any bug
                     with self._lock:
                         self._last_error = f"link thread: {type(e).__name__}: {e}"
@@ -480,14 +497,15 @@ class RobotLink:
             # This thread's own CPU time (the share of a core the link costs at its rate).
             self._thread_cpu_s += time.thread_time()
 
-    def _watch(self) -> None:
+    def _watch(self) -> bool:
         """The thread's own safe command: the state cannot be trusted (so neither can the
         diagram's torques, which are replaced by damping too), or the diagram is stuck.
 
         Every judgement follows a drain of the state socket: when this thread could not
         run for a while (the process held by a long call, or a busy machine), states wait
         in the socket, and the link is not stale for that. A stale verdict is checked
-        once more after another drain, in case the thread was held between the two."""
+        once more after another drain, in case the thread was held between the two.
+        True while it acts on a fault (then it wakes every control period)."""
         self._drain_states()
         with self._send_lock:
             with self._lock:
@@ -500,13 +518,17 @@ class RobotLink:
             if fault in WATCHDOG_FAULTS:
                 if time.monotonic() - self._last_damping_wall >= self._damping_period:
                     self._send_damping_locked()
+                return True
+        return False
 
     def _drain_states(self) -> None:
         """Reads every state waiting in the socket (either thread; no lock held). A
         state's age counts from its read: from its arrival to the next drain, at most a
-        control period while the diagram runs (WATCHDOG_PERIOD while it does not)."""
+        control period while the diagram runs (WATCHDOG_PERIOD while it does not).
+        Nothing to read before ``start`` and after ``close``."""
         with self._recv_lock:
-            self._drain_states_locked()
+            if self._state_socket is not None:
+                self._drain_states_locked()
 
     def _drain_states_locked(self) -> None:
         while True:
