@@ -33,13 +33,14 @@ ROOT = Path(__file__).resolve().parents[1]
 WALK = ROOT / "diagrams" / "scenarios" / "hardware_walk.yaml"
 WALK_WINDOW_START = 2.3  # robot time: stance held 0.6 s, walk from 1.3 s, ramp and a period
 
-LINK_TEST_RATE = 0.4
-"""The tests' robot clock, 0.4x the wall clock. At 1x the controller needs 0.4-0.85 of a
-core and the simulated robot 0.35-0.7 on this 2-core machine as its speed changes over
-an hour (diagrams/link_benchmark.py): on a slow stretch the two together do not keep 1x
-and the walk faults (CLOCK_LAG) in most runs, beside a CPU-bound process in every run.
-At 0.4x both keep their clock with room, also beside two CPU-bound processes (0.5x did
-not, once). On the robot the simulated robot's core is free for the controller."""
+LINK_TEST_RATE = 0.25
+"""The tests' robot clock, a quarter of the wall clock. At 1x the controller needs
+0.4-0.85 of a core and the simulated robot 0.35-0.7 on this 2-core machine as its speed
+changes over an hour (diagrams/link_benchmark.py): on a slow stretch the two together do
+not keep 1x and the walk faults (CLOCK_LAG) in most runs, beside a CPU-bound process in
+every run. At 0.4x a CPU-bound process beside the tests still broke two of them (a
+slowdown of the whole machine for half a second put the controller 0.18 s behind), at
+0.25x none. On the robot the simulated robot's core is free for the controller."""
 
 
 def link_text(extra: str = "") -> str:
