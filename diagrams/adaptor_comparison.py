@@ -4,6 +4,14 @@ with ``gait.mode`` !Periodic and !Adaptive (one adaptor, one set of weights for 
 
     python diagrams/adaptor_comparison.py --metrics out/adaptor.json
     python diagrams/adaptor_comparison.py --quick     # a shorter stroll, fewer kicks and gaps
+    python diagrams/adaptor_comparison.py --only drag.60 --replays out/replays
+
+``--only TEXT`` runs only the runs whose name contains TEXT (names as in the metrics,
+``<experiment>.<figures...>.<mode>``: ``drag.60.adaptive``, ``kick.stand.0.05.40.periodic``,
+``trench.back.0.25.adaptive``, ``stroll.periodic``; a kick ladder or trench ladder cut
+short this way reports the largest of the impulses or widths it ran); ``--replays DIR``
+writes each run's Meshcat replay to ``DIR/<name>.html`` (about 3-5 MB a run: pick the
+runs with ``--only``).
 
 - ``stroll.<mode>``: 60 s of seeded random commands from lying (diagrams/scenarios/
   stroll.yaml made longer; ``--quick``: as it is, 16 s).
@@ -127,12 +135,18 @@ def run_trial(task: tuple) -> dict:
         return {"error": f"{type(e).__name__}: {e}", "fell": True}
 
 
+def run_name(task: tuple) -> str:
+    """The run's name in the metrics and on the command line: its key, then its mode."""
+    key, mode = task[0], task[1]
+    return ".".join(f"{k:g}" if isinstance(k, float) else str(k) for k in (*key, mode))
+
+
 def _run_trial(task: tuple) -> dict:
-    key, mode, scenario_file, text = task
+    key, mode, scenario_file, text, *replay = task
     text = f"{text}\ngait: {{mode: !{mode.capitalize()} {{}}}}"
     scenario = load_scenario(Path(scenario_file) if scenario_file else None, text=text)
     start = time.perf_counter()
-    run = run_walk(scenario)
+    run = run_walk(scenario, replay_path=Path(replay[0]) if replay else None)
     m = run.metrics
     figures = {
         "fell": bool(m["fell"]),
@@ -207,15 +221,17 @@ def summarize(results: dict) -> dict:
         entry[mode] = {"max_impulse_ns": largest}
     for direction in ("forward", "back"):
         for mode in MODES:
+            ladder = [
+                (key, f)
+                for (key, m), f in results.items()
+                if key[0] == "trench" and key[1] == direction and m == mode
+            ]
+            if not ladder:  # not run (--only): no figure, rather than a 0 that reads failed
+                continue
             clean = [
                 key[2]
-                for (key, m), f in results.items()
-                if key[0] == "trench"
-                and key[1] == direction
-                and m == mode
-                and f["crossed"]
-                and not f["fell"]
-                and f["touchdowns_in_trench"] == 0
+                for key, f in ladder
+                if f["crossed"] and not f["fell"] and f["touchdowns_in_trench"] == 0
             ]
             out["trench"]["widest_gap_m"].setdefault(direction, {})[mode] = max(clean, default=0.0)
     return out
@@ -249,8 +265,9 @@ def print_table(summary: dict) -> None:
                 f"{figures['touchdowns_in_trench']}, in the gap {figures['touchdowns_in_gap']}"
             )
             row(f"trench 0.25 m {direction}, {mode}", figures, other)
-    print("\n| largest kick survived [N s] | " + " | ".join(MODES) + " |")
-    print("| --- |" + " --- |" * len(MODES))
+    if summary["kick"]:
+        print("\n| largest kick survived [N s] | " + " | ".join(MODES) + " |")
+        print("| --- |" + " --- |" * len(MODES))
     for situation, durations in summary["kick"].items():
         for duration, modes in durations.items():
             print(
@@ -258,7 +275,8 @@ def print_table(summary: dict) -> None:
                 + " | ".join(f"{modes.get(m, {}).get('max_impulse_ns', '-')}" for m in MODES)
                 + " |"
             )
-    print(f"\nwidest trench crossed cleanly [m]: {summary['trench']['widest_gap_m']}")
+    if summary["trench"]["widest_gap_m"]:
+        print(f"\nwidest trench crossed cleanly [m]: {summary['trench']['widest_gap_m']}")
     if "decision_ms" in summary:
         print(
             f"adaptor over the stroll: decision {summary['decision_ms']} ms, "
@@ -272,10 +290,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer kicks and trench widths")
     parser.add_argument("--workers", type=int, help="local processes (default: all cores)")
     parser.add_argument("--dask-scheduler", help="a Dask scheduler's address instead")
+    parser.add_argument("--only", metavar="TEXT", help="only the runs whose name has TEXT")
+    parser.add_argument("--replays", type=Path, metavar="DIR", help="a replay per run here")
     args = parser.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         parser.error(f"--workers {args.workers}: must be at least 1")
     todo = tasks(args.quick)
+    if args.only:
+        todo = [task for task in todo if args.only in run_name(task)]
+        if not todo:
+            parser.error(
+                f"--only {args.only!r}: no run's name contains it (names look like "
+                "drag.60.adaptive, kick.stand.0.05.40.periodic, trench.back.0.25.adaptive)"
+            )
+    if args.replays:
+        args.replays.mkdir(parents=True, exist_ok=True)
+        todo = [(*task, str(args.replays / f"{run_name(task)}.html")) for task in todo]
     executor = make_executor(args.dask_scheduler, args.workers)
     results = {}
     stream = progress(executor.map_unordered(run_trial, todo), len(todo), "runs")
@@ -283,9 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         results[(task[0], task[1])] = figures
     if hasattr(executor, "close"):
         executor.close()
-    errors = {
-        f"{'.'.join(map(str, k))}.{m}": f["error"] for (k, m), f in results.items() if "error" in f
-    }
+    errors = {run_name((k, m)): f["error"] for (k, m), f in results.items() if "error" in f}
     # A failed run stays in a kick ladder as a fall; elsewhere it has no figures to show.
     for key, mode in [k for k, f in results.items() if "error" in f and k[0][0] != "kick"]:
         del results[(key, mode)]
