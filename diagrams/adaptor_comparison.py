@@ -11,7 +11,9 @@ with ``gait.mode`` !Periodic and !Adaptive (one adaptor, one set of weights for 
 ``trench.back.0.25.adaptive``, ``stroll.periodic``; a kick ladder or trench ladder cut
 short this way reports the largest of the impulses or widths it ran); ``--replays DIR``
 writes each run's Meshcat replay to ``DIR/<name>.html`` (about 3-5 MB a run: pick the
-runs with ``--only``).
+runs with ``--only``), ``--gait-plots DIR`` its gait diagram to ``DIR/<name>.png`` (which
+legs stand when, from the hand-over on: the paper's Figs. 14, 18 and 19 for the stroll,
+the recoveries and the trench).
 
 - ``stroll.<mode>``: 60 s of seeded random commands from lying (diagrams/scenarios/
   stroll.yaml made longer; ``--quick``: as it is, 16 s).
@@ -56,10 +58,12 @@ from smartgait.geometry import world_to_heading  # noqa: E402
 from smartgait.messages import BodyState  # noqa: E402
 from smartgait.metrics.ground_truth import write_metrics  # noqa: E402
 from smartgait.metrics.terrain import feet_positions  # noqa: E402
+from smartgait.metrics.walk import swing_mask  # noqa: E402
 from smartgait.offline.executor import make_executor  # noqa: E402
 from smartgait.robot.description import RobotDescription  # noqa: E402
 from smartgait.runs import run_walk  # noqa: E402
 from smartgait.scenario import load_scenario  # noqa: E402
+from smartgait.visualization.gait_plot import plot_gait  # noqa: E402
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 MODES = ("periodic", "adaptive")
@@ -142,11 +146,19 @@ def run_name(task: tuple) -> str:
 
 
 def _run_trial(task: tuple) -> dict:
-    key, mode, scenario_file, text, *replay = task
+    key, mode, scenario_file, text, *extra = task
+    outputs = extra[0] if extra else {}  # "replay", "gait_plot": where to write them
     text = f"{text}\ngait: {{mode: !{mode.capitalize()} {{}}}}"
     scenario = load_scenario(Path(scenario_file) if scenario_file else None, text=text)
     start = time.perf_counter()
-    run = run_walk(scenario, replay_path=Path(replay[0]) if replay else None)
+    run = run_walk(scenario, replay_path=outputs.get("replay"))
+    if outputs.get("gait_plot"):
+        robot = RobotDescription.load(scenario.robot)
+        times, _ = run.logs["rhythm_vector"]
+        mask = swing_mask(run.logs, robot.leg_names)
+        plot_gait(
+            robot, times, mask, outputs["gait_plot"], title=run_name(task), start=run.walk_start
+        )
     m = run.metrics
     figures = {
         "fell": bool(m["fell"]),
@@ -292,6 +304,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--dask-scheduler", help="a Dask scheduler's address instead")
     parser.add_argument("--only", metavar="TEXT", help="only the runs whose name has TEXT")
     parser.add_argument("--replays", type=Path, metavar="DIR", help="a replay per run here")
+    parser.add_argument("--gait-plots", type=Path, metavar="DIR", help="a gait diagram per run")
     args = parser.parse_args(argv)
     if args.workers is not None and args.workers < 1:
         parser.error(f"--workers {args.workers}: must be at least 1")
@@ -303,9 +316,18 @@ def main(argv: list[str] | None = None) -> int:
                 f"--only {args.only!r}: no run's name contains it (names look like "
                 "drag.60.adaptive, kick.stand.0.05.40.periodic, trench.back.0.25.adaptive)"
             )
-    if args.replays:
-        args.replays.mkdir(parents=True, exist_ok=True)
-        todo = [(*task, str(args.replays / f"{run_name(task)}.html")) for task in todo]
+    for directory in (args.replays, args.gait_plots):
+        if directory:
+            directory.mkdir(parents=True, exist_ok=True)
+
+    def outputs(task):
+        name = run_name(task)
+        return {
+            "replay": args.replays / f"{name}.html" if args.replays else None,
+            "gait_plot": args.gait_plots / f"{name}.png" if args.gait_plots else None,
+        }
+
+    todo = [(*task, outputs(task)) for task in todo]
     executor = make_executor(args.dask_scheduler, args.workers)
     results = {}
     stream = progress(executor.map_unordered(run_trial, todo), len(todo), "runs")
