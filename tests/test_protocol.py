@@ -15,6 +15,7 @@ from smartgait.hardware.protocol import (
     encode_command,
     encode_state,
     encode_velocity_command,
+    max_message_size,
 )
 
 N = 18
@@ -129,3 +130,47 @@ def test_wrong_value_types_are_protocol_errors(value, message):
     message_map["q"] = value
     with pytest.raises(ProtocolError, match=message):
         decode_state(msgpack.packb(message_map), N)
+
+
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda m: m.update(extra=1), "unknown field"),
+        (lambda m: m["imu"].update(magnetometer=[0.0, 0.0, 0.0]), "unknown field.*'imu'"),
+    ],
+)
+def test_states_with_unknown_fields_are_refused(edit, message):
+    """A field this side does not know is refused, not ignored (a 100 MB map of unknown
+    keys once decoded)."""
+    message_map = msgpack.unpackb(encode_state(state(), N))
+    edit(message_map)
+    with pytest.raises(ProtocolError, match=message):
+        decode_state(msgpack.packb(message_map), N)
+
+
+@pytest.mark.parametrize(
+    "name, value, message",
+    [
+        ("kd", -100.0, r"kd = -100.0: must be in \[0, 50.0\]"),
+        ("kp", 1e308, r"kp = 1e\+308: must be in \[0, 1000.0\]"),
+        ("extra", 1.0, "unknown field"),
+    ],
+)
+def test_the_drives_refuse_gains_that_add_energy_or_overflow(name, value, message):
+    """kd < 0 pumps energy in; kp = 1e308 made the drive's PD law NaN."""
+    message_map = msgpack.unpackb(encode_command(command(), N))
+    message_map[name] = [value] * N
+    with pytest.raises(ProtocolError, match=message):
+        decode_command(msgpack.packb(message_map), N)
+
+
+def test_the_size_limit_admits_every_valid_message_and_little_more():
+    limit = max_message_size(N)
+    big = 2**64 - 1
+    widest = [
+        encode_state(state(big), N),
+        encode_command(command(), N),
+        encode_velocity_command(VelocityCommand(big, -1e300, [1e300, -1e300, 1e300])),
+    ]
+    assert all(len(data) <= limit / 2 for data in widest)
+    assert limit < 4096  # a 100 MB message is refused by ZeroMQ before any decoding

@@ -12,6 +12,7 @@ from pydrake.systems.analysis import Simulator
 
 from smartgait.hardware.link import LinkFault, RobotLink
 from smartgait.hardware.protocol import (
+    MAX_MESSAGES_PER_READ,
     RobotState,
     VelocityCommand,
     decode_command,
@@ -189,3 +190,46 @@ def test_link_logs_every_fault_with_the_figure_that_tripped_it():
     for record in log:
         assert record.duration_s == pytest.approx(0.2, abs=0.03)
     assert stale.as_dict()["code"] == "STALE_STATE"
+
+
+def test_a_flood_of_states_is_read_a_bounded_batch_at_a_time_and_is_a_fault():
+    """Hundreds of states at once (a flood, or a foreign sender): each read takes at most
+    MAX_MESSAGES_PER_READ of them, so a tick's read stays short (a 265,500-message flood
+    once held one read for 2.2 s), and the link reports the flood (a fault: damping)
+    until the stream is a normal one again."""
+    config = HardwareConfig(**loopback_endpoints(), state_timeout=0.5)
+    context = zmq.Context()
+    robot_state = context.socket(zmq.PUB)
+    robot_state.setsockopt(zmq.SNDHWM, 0)
+    robot_state.bind(config.state_endpoint)
+    state = RobotState(0, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
+
+    def send(count):
+        for _ in range(count):
+            state.seq += 1
+            state.stamp += 0.002
+            robot_state.send(encode_state(state, N))
+
+    try:
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            deadline = time.monotonic() + 5.0
+            while link.snapshot().state is None and time.monotonic() < deadline:
+                send(1)
+                time.sleep(0.005)
+            with link._recv_lock:  # hold the watchdog off while the flood queues up
+                send(900)
+                time.sleep(0.3)
+            flooded = link.snapshot()
+            received = flooded.counters.states_received
+            for _ in range(100):  # a normal stream again: the backlog goes, health returns
+                send(1)
+                time.sleep(0.002)
+                healthy = link.snapshot()
+    finally:
+        robot_state.close(linger=0)
+        context.term()
+    assert flooded.fault == LinkFault.MALFORMED_STATE
+    assert f"more than {MAX_MESSAGES_PER_READ} states waiting" in flooded.last_error
+    # This read's batch and at most a couple of the watchdog's (before it), of 900.
+    assert received <= 1 + 3 * MAX_MESSAGES_PER_READ
+    assert healthy.fault == LinkFault.OK and healthy.counters.states_received > 900

@@ -34,6 +34,7 @@ import zmq
 
 from smartgait.hardware.protocol import (
     DAMPING,
+    MAX_MESSAGES_PER_READ,
     PD,
     TORQUE,
     JointCommand,
@@ -41,6 +42,7 @@ from smartgait.hardware.protocol import (
     RobotState,
     decode_state,
     encode_command,
+    max_message_size,
 )
 from smartgait.joint_command import MAX_KD, MAX_KP, PD_BLOCKS, split_pd
 from smartgait.scenario import HardwareConfig
@@ -264,6 +266,7 @@ class RobotLink:
         self._state_socket = self._zmq.socket(zmq.SUB)
         self._state_socket.setsockopt(zmq.SUBSCRIBE, b"")
         self._state_socket.setsockopt(zmq.RCVHWM, 1000)
+        self._state_socket.setsockopt(zmq.MAXMSGSIZE, max_message_size(self._n))
         self._state_socket.setsockopt(zmq.LINGER, 0)
         self._state_socket.connect(self.config.state_endpoint)
         self._command_socket = self._zmq.socket(zmq.PUB)
@@ -531,7 +534,7 @@ class RobotLink:
                 self._drain_states_locked()
 
     def _drain_states_locked(self) -> None:
-        while True:
+        for _ in range(MAX_MESSAGES_PER_READ):
             try:
                 data = self._state_socket.recv(zmq.NOBLOCK)
             except zmq.Again:
@@ -564,6 +567,12 @@ class RobotLink:
                 if self._good_streak >= self.config.healthy_messages_to_clear:
                     self._malformed_pending = False
             self._first_state.set()
+        if self._state_socket.poll(0):
+            # More than a read's worth waiting: a flood (or this process held for over
+            # MAX_MESSAGES_PER_READ state periods). Not read on: the read's time stays
+            # bounded, and the stream is not trusted until it has been healthy again.
+            with self._lock:
+                self._reject(f"more than {MAX_MESSAGES_PER_READ} states waiting at one read")
 
     def _reject(self, why: str) -> None:
         """Caller holds _lock."""

@@ -16,12 +16,28 @@ import numbers
 import msgpack
 import numpy as np
 
+from smartgait.joint_command import MAX_KD, MAX_KP
+
 PROTOCOL_VERSION = 1
 STATE = "state"
 COMMAND = "command"
 VELOCITY_COMMAND = "velocity_command"
 MODES = ("torque", "pd", "damping")
 TORQUE, PD, DAMPING = MODES
+MAX_MESSAGES_PER_READ = 64
+"""A receiver takes at most this many messages off its socket per read (a control tick,
+a watchdog round): the read's time is bounded, and more waiting than that is a flood
+(the robot sends one state per 2 ms)."""
+
+_FIELDS = {
+    STATE: frozenset(("version", "type", "seq", "stamp", "q", "v", "tau", "imu")),
+    COMMAND: frozenset(
+        ("version", "type", "seq", "stamp", "mode", "state_seq", "tau_ff", "q", "qd", "kp", "kd")
+    ),
+    VELOCITY_COMMAND: frozenset(("version", "type", "seq", "stamp", "velocity")),
+}
+"""Every field a message of each type has: one with any other is refused."""
+_IMU_FIELDS = frozenset(("orientation", "angular_velocity", "linear_acceleration"))
 
 
 class ProtocolError(ValueError):
@@ -165,12 +181,20 @@ def _unpack(data: bytes, kind: str) -> dict:
         )
     if message.get("type") != kind:
         raise ProtocolError(f"type {message.get('type')!r}, expected {kind!r}")
+    _known_fields(message, _FIELDS[kind], f"a {kind} message")
     seq, stamp = message.get("seq"), message.get("stamp")
     if not isinstance(seq, int) or isinstance(seq, bool) or seq < 0:
         raise ProtocolError(f"seq {seq!r}: must be a non-negative integer")
     if not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
         raise ProtocolError(f"stamp {stamp!r}: must be a finite number")
     return message
+
+
+def _known_fields(message: dict, known: frozenset, where: str) -> None:
+    unknown = [key for key in message if key not in known]
+    if unknown:
+        names = ", ".join(repr(key) for key in unknown[:5])
+        raise ProtocolError(f"unknown field(s) {names} in {where} (known: {sorted(known)})")
 
 
 def _field(message: dict, key: str, size: int, name: str | None = None) -> np.ndarray:
@@ -184,6 +208,7 @@ def decode_state(data: bytes, num_joints: int) -> RobotState:
     imu = message.get("imu")
     if not isinstance(imu, dict):
         raise ProtocolError("missing field 'imu'")
+    _known_fields(imu, _IMU_FIELDS, "a state's 'imu'")
     return RobotState(
         seq=message["seq"],
         stamp=float(message["stamp"]),
@@ -204,12 +229,39 @@ def decode_command(data: bytes, num_joints: int) -> JointCommand:
     state_seq = message.get("state_seq")
     if not isinstance(state_seq, int) or isinstance(state_seq, bool) or state_seq < -1:
         raise ProtocolError(f"state_seq {state_seq!r}: must be an integer >= -1")
-    return JointCommand(
+    command = JointCommand(
         seq=message["seq"],
         stamp=float(message["stamp"]),
         mode=mode,
         state_seq=state_seq,
         **{name: _field(message, name, num_joints) for name in ("tau_ff", "q", "qd", "kp", "kd")},
+    )
+    # A negative gain adds energy; a huge one overflows the drive's PD law (1e308 made
+    # it NaN): the drives take neither.
+    for name, limit in (("kp", MAX_KP), ("kd", MAX_KD)):
+        gains = getattr(command, name)
+        if not ((gains >= 0.0).all() and (gains <= limit).all()):
+            bad = next(float(g) for g in gains if not 0.0 <= g <= limit)
+            raise ProtocolError(f"{name} = {bad}: must be in [0, {limit}]")
+    return command
+
+
+def max_message_size(num_joints: int) -> int:
+    """[bytes] A receiving socket's ZMQ_MAXMSGSIZE: twice the largest valid message for
+    ``num_joints`` joints (every number at its widest encoding). A bigger message is
+    no message of this protocol; ZeroMQ drops the connection that sent it."""
+    n, big = num_joints, 2**64 - 1
+
+    def wide(size: int) -> np.ndarray:
+        return np.full(size, -1.0e300)
+
+    state = RobotState(big, -1.0e300, wide(n), wide(n), wide(n), wide(4), wide(3), wide(3))
+    command = JointCommand(big, -1.0e300, DAMPING, big >> 1, *(wide(n) for _ in range(5)))
+    velocity = VelocityCommand(big, -1.0e300, wide(3))
+    return 2 * max(
+        len(encode_state(state, n)),
+        len(encode_command(command, n)),
+        len(encode_velocity_command(velocity)),
     )
 
 

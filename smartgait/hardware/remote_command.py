@@ -8,7 +8,12 @@ import numpy as np
 import zmq
 from pydrake.systems.framework import BasicVector
 
-from smartgait.hardware.protocol import ProtocolError, decode_velocity_command
+from smartgait.hardware.protocol import (
+    MAX_MESSAGES_PER_READ,
+    ProtocolError,
+    decode_velocity_command,
+    max_message_size,
+)
 from smartgait.scenario import CommandLimits, HardwareConfig, ScenarioError
 from smartgait.scenario import validate_velocity_command as validate
 from smartgait.timing import TimedLeafSystem
@@ -86,6 +91,7 @@ class RemoteCommandReceiver(TimedLeafSystem):
             self._socket = self._zmq.socket(zmq.SUB)
             self._socket.setsockopt(zmq.SUBSCRIBE, b"")
             self._socket.setsockopt(zmq.LINGER, 0)
+            self._socket.setsockopt(zmq.MAXMSGSIZE, max_message_size(0))
             self._socket.bind(self._hardware.remote_command_endpoint)
 
     def close(self) -> None:
@@ -95,12 +101,14 @@ class RemoteCommandReceiver(TimedLeafSystem):
             self._socket = None
 
     def _receive(self, newest, received, rejected):
+        """The newest valid command of at most MAX_MESSAGES_PER_READ waiting (a flood's
+        rest waits for the next ticks)."""
         self.open()
-        while True:
+        for _ in range(MAX_MESSAGES_PER_READ):
             try:
                 data = self._socket.recv(zmq.NOBLOCK)
             except zmq.Again:
-                return newest, received, rejected
+                break
             try:
                 message = decode_velocity_command(data)
                 validate(message.velocity, self._limits, "remote velocity command")
@@ -109,6 +117,7 @@ class RemoteCommandReceiver(TimedLeafSystem):
                 continue
             newest = (message.velocity, time.monotonic())
             received += 1
+        return newest, received, rejected
 
     # -- the system -----------------------------------------------------------------------
     def _age(self, context) -> float:

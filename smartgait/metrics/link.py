@@ -32,6 +32,7 @@ def link_metrics(log, config: HardwareConfig, control_period: float) -> dict:
         "command_jitter_ms": _percentiles(jitter),
         "commands_by_mode": dict(log.commands_by_mode),
         "commands_rejected": log.commands_rejected,
+        "nonfinite_torques": log.nonfinite_torques,
         "robot_side_damping_ticks": log.robot_side_damping_ticks,
         "states_sent": log.states_sent,
         "states_dropped": log.states_dropped,

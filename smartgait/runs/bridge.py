@@ -30,6 +30,7 @@ from pathlib import Path
 import zmq
 from pydrake.systems.framework import DiagramBuilder
 
+from smartgait.hardware.protocol import max_message_size
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics, link_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.runs.assembly import LOG_PERIOD
@@ -66,6 +67,7 @@ def run_bridge(
         state_socket.bind(config.state_endpoint)
         command_socket.setsockopt(zmq.SUBSCRIBE, b"")
         command_socket.setsockopt(zmq.LINGER, 0)
+        command_socket.setsockopt(zmq.MAXMSGSIZE, max_message_size(robot.num_joints))
         command_socket.bind(config.command_endpoint)
         builder = DiagramBuilder()
         replay = MeshcatReplay() if replay_path else None

@@ -22,6 +22,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from smartgait.hardware.protocol import (
     DAMPING,
+    MAX_MESSAGES_PER_READ,
     MODES,
     PD,
     PROTOCOL_VERSION,
@@ -83,6 +84,8 @@ class LinkLog:
     """Wall seconds between consecutive torque or PD commands (the controller's rhythm)."""
     commands_by_mode: dict = dataclasses.field(default_factory=lambda: dict.fromkeys(MODES, 0))
     commands_rejected: int = 0
+    nonfinite_torques: int = 0
+    """Drive updates whose torque came out non-finite (damping applied instead)."""
     robot_side_damping_ticks: int = 0
     states_sent: int = 0
     states_dropped: int = 0
@@ -178,17 +181,23 @@ class RobotSideBridge(LeafSystem):
             tau = drive_torque(command.tau_ff, command.q, command.qd, command.kp, command.kd, q, v)
         else:
             tau = command.tau_ff
+        if not np.isfinite(tau).all():
+            # The drives re-check what their own PD law made (np.clip keeps a NaN):
+            # damping instead, counted.
+            self.log.nonfinite_torques += 1
+            tau = -self._safe_damping * v
         output.SetFromVector(np.clip(tau, -self._limits, self._limits))
 
     # -- the link -------------------------------------------------------------------------
     def take_commands(self, robot_time: float, current):
-        """The newest valid command off the socket (or ``current``), logged."""
+        """The newest valid command of at most MAX_MESSAGES_PER_READ waiting on the socket
+        (or ``current``), logged; a flood's rest waits for the next ticks."""
         newest = current
-        while True:
+        for _ in range(MAX_MESSAGES_PER_READ):
             try:
                 data = self._command_socket.recv(zmq.NOBLOCK)
             except zmq.Again:
-                return newest
+                break
             now = time.monotonic()
             try:
                 command = decode_command(data, self._n)
@@ -215,6 +224,7 @@ class RobotSideBridge(LeafSystem):
                     robot_time - log.freeze_started_robot,
                 )
             newest = (command, robot_time)
+        return newest
 
     def publish_state(self, context) -> None:
         t = context.get_time()
