@@ -233,3 +233,39 @@ def test_a_flood_of_states_is_read_a_bounded_batch_at_a_time_and_is_a_fault():
     # This read's batch and at most a couple of the watchdog's (before it), of 900.
     assert received <= 1 + 3 * MAX_MESSAGES_PER_READ
     assert healthy.fault == LinkFault.OK and healthy.counters.states_received > 900
+
+
+def test_an_oversized_state_is_refused_and_the_stream_goes_on():
+    """One 10 kB message on the state stream (no state is that big) is refused; the states
+    after it still arrive. (A ZMQ_MAXMSGSIZE on this connecting socket would drop the
+    connection for good.)"""
+    config = HardwareConfig(**loopback_endpoints())
+    context = zmq.Context()
+    robot_state = context.socket(zmq.PUB)
+    robot_state.bind(config.state_endpoint)
+    state = RobotState(0, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
+
+    def send():
+        state.seq += 1
+        state.stamp += 0.002
+        robot_state.send(encode_state(state, N))
+
+    try:
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            deadline = time.monotonic() + 5.0
+            while link.snapshot().state is None and time.monotonic() < deadline:
+                send()
+                time.sleep(0.005)
+            robot_state.send(b"\x80" * 10_000)
+            before = state.seq
+            for _ in range(200):
+                send()
+                time.sleep(0.002)
+                snapshot = link.snapshot()
+                if snapshot.state.seq > before + 20:
+                    break
+    finally:
+        robot_state.close(linger=0)
+        context.term()
+    assert snapshot.counters.states_malformed == 1
+    assert snapshot.state.seq > before + 20, "no state after the oversized message"

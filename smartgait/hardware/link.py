@@ -42,7 +42,6 @@ from smartgait.hardware.protocol import (
     RobotState,
     decode_state,
     encode_command,
-    max_message_size,
 )
 from smartgait.joint_command import MAX_KD, MAX_KP, PD_BLOCKS, split_pd
 from smartgait.scenario import HardwareConfig
@@ -266,7 +265,9 @@ class RobotLink:
         self._state_socket = self._zmq.socket(zmq.SUB)
         self._state_socket.setsockopt(zmq.SUBSCRIBE, b"")
         self._state_socket.setsockopt(zmq.RCVHWM, 1000)
-        self._state_socket.setsockopt(zmq.MAXMSGSIZE, max_message_size(self._n))
+        # No ZMQ_MAXMSGSIZE here: on a connecting SUB (libzmq 4.3.5) one message over it
+        # drops the connection for good (measured: no state again within 15 s), so a
+        # single bad message would end the link. An oversized one fails to decode.
         self._state_socket.setsockopt(zmq.LINGER, 0)
         self._state_socket.connect(self.config.state_endpoint)
         self._command_socket = self._zmq.socket(zmq.PUB)
