@@ -269,3 +269,70 @@ def test_an_oversized_state_is_refused_and_the_stream_goes_on():
         context.term()
     assert snapshot.counters.states_malformed == 1
     assert snapshot.state.seq > before + 20, "no state after the oversized message"
+
+
+def stream_into_link(config, script):
+    """Runs ``script(send, link)`` against a RobotLink fed by a robot PUB here;
+    ``send(seq, stamp)`` publishes one state. Returns the link's last snapshot."""
+    context = zmq.Context()
+    robot_state = context.socket(zmq.PUB)
+    robot_state.bind(config.state_endpoint)
+
+    def send(seq, stamp):
+        state = RobotState(seq, stamp, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
+        robot_state.send(encode_state(state, N))
+        time.sleep(0.002)
+
+    try:
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            deadline = time.monotonic() + 5.0
+            seq = 0
+            while link.snapshot().state is None and time.monotonic() < deadline:
+                seq += 1
+                send(seq, 0.002 * seq)
+            script(send, link, seq)
+            time.sleep(0.01)
+            return link.snapshot()
+    finally:
+        robot_state.close(linger=0)
+        context.term()
+
+
+def test_one_forged_state_cannot_latch_the_link():
+    """A well-formed state with seq 2^64-1 and stamp -1e300 among the robot's: refused
+    (a fault until the stream has been healthy again), and the robot's states after it
+    are taken as before."""
+    config = HardwareConfig(**loopback_endpoints())
+
+    def script(send, link, seq):
+        for k in range(1, 20):
+            send(seq + k, 0.002 * (seq + k))
+        send(2**64 - 1, -1e300)
+        for k in range(20, 60):
+            send(seq + k, 0.002 * (seq + k))
+
+    snapshot = stream_into_link(config, script)
+    assert snapshot.state.stamp > 0.0 and snapshot.state.seq < 2**63
+    assert snapshot.counters.states_malformed == 1 and snapshot.counters.robot_restarts == 0
+    assert snapshot.fault == LinkFault.OK  # healthy again after the forged one
+    assert "does not continue" in snapshot.last_error
+
+
+@pytest.mark.parametrize("stamp_after", ["from zero", "still increasing"])
+def test_a_restarted_robot_is_taken_back_once_its_new_stream_holds(stamp_after):
+    """The robot restarts its sequence (and its clock, or not): after a few states that
+    continue one another the link takes the new stream, counted as a restart."""
+    config = HardwareConfig(**loopback_endpoints())
+
+    def script(send, link, seq):
+        t = 0.002 * seq
+        for k in range(1, 20):
+            send(seq + k, t + 0.002 * k)
+        t0 = 0.0 if stamp_after == "from zero" else t + 1.0
+        for k in range(1, 40):
+            send(k, t0 + 0.002 * k)
+
+    snapshot = stream_into_link(config, script)
+    assert snapshot.counters.robot_restarts == 1
+    assert snapshot.state.seq == 39
+    assert snapshot.fault == LinkFault.OK

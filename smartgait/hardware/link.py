@@ -61,6 +61,14 @@ RESPONSE_HISTORY = 100_000
 """The link keeps the newest this many response times (read to command, response_times)."""
 FAULT_LOG_SIZE = 1000
 """The link keeps this many fault records (the newest); the count of faults is kept in full."""
+MAX_SEQUENCE_GAP = 1000
+"""A state continues the stream if its seq is above the last one's by at most this (two
+seconds of the robot's 500 states a second lost on the way)..."""
+MAX_STAMP_GAP = 2.0
+"""...and its stamp above the last one's by at most this [s]. Anything else (an old or a
+forged message, a restarted robot) is a candidate stream..."""
+RESTART_CONFIRMATIONS = 3
+"""...taken as the robot's new stream only once this many more messages continue it."""
 FIRST_STATE_POLL = 0.001
 """[wall s] How often ``wait_for_first_state`` drains the socket while it waits."""
 GIL_SWITCH_INTERVAL = 0.0005
@@ -227,6 +235,7 @@ class RobotLink:
         self._state: RobotState | None = None
         self._received_wall = -np.inf
         self._good_streak = 0
+        self._restart_candidates: list[RobotState] = []
         self._malformed_pending = False
         self._command_fault = False
         self._clock_lag_fault = False
@@ -548,25 +557,7 @@ class RobotLink:
                     self._reject(f"malformed state: {e}")
                 continue
             with self._lock:
-                previous = self._state
-                if previous is not None and state.seq <= previous.seq:
-                    if state.stamp < previous.stamp:
-                        # The robot started again (its sequence and clock): take the new
-                        # stream, as a fault until it has proved itself.
-                        self._counters.robot_restarts += 1
-                        self._reject(f"the robot restarted (seq {state.seq} after {previous.seq})")
-                        previous = None
-                    else:
-                        self._reject(f"state seq {state.seq} after {previous.seq}")
-                        continue
-                if previous is not None:
-                    self._counters.states_missed += state.seq - previous.seq - 1
-                self._counters.states_received += 1
-                self._state = state
-                self._received_wall = now
-                self._good_streak += 1
-                if self._good_streak >= self.config.healthy_messages_to_clear:
-                    self._malformed_pending = False
+                self._take_state(state, now)
             self._first_state.set()
         if self._state_socket.poll(0):
             # More than a read's worth waiting: a flood (or this process held for over
@@ -574,6 +565,40 @@ class RobotLink:
             # bounded, and the stream is not trusted until it has been healthy again.
             with self._lock:
                 self._reject(f"more than {MAX_MESSAGES_PER_READ} states waiting at one read")
+
+    def _take_state(self, state: RobotState, now: float) -> None:
+        """Caller holds _lock. ``state`` continues the stream (taken), or it does not: a
+        stale or forged message, or the first of a restarted robot's. One message never
+        moves the stream on its own: it waits as a candidate, and a stream that
+        continues it for RESTART_CONFIRMATIONS more messages is taken as the robot's
+        new one (a restart, as a fault until it has proved itself); meanwhile the old
+        stream goes on being taken."""
+        previous = self._state
+        if previous is not None and not _continues(previous, state):
+            candidates = self._restart_candidates
+            if candidates and _continues(candidates[-1], state):
+                candidates.append(state)
+            else:
+                self._restart_candidates = [state]
+                self._reject(
+                    f"state seq {state.seq} (stamp {state.stamp:.6g}) does not continue "
+                    f"seq {previous.seq} (stamp {previous.stamp:.6g})"
+                )
+                return
+            if len(candidates) <= RESTART_CONFIRMATIONS:
+                return
+            self._counters.robot_restarts += 1
+            self._reject(f"the robot restarted (seq {candidates[0].seq} after {previous.seq})")
+            self._restart_candidates = []
+            previous = None
+        if previous is not None:
+            self._counters.states_missed += state.seq - previous.seq - 1
+        self._counters.states_received += 1
+        self._state = state
+        self._received_wall = now
+        self._good_streak += 1
+        if self._good_streak >= self.config.healthy_messages_to_clear:
+            self._malformed_pending = False
 
     def _reject(self, why: str) -> None:
         """Caller holds _lock."""
@@ -621,6 +646,16 @@ class RobotLink:
             kd=kd if mode != TORQUE else zeros,
         )
         self._command_socket.send(encode_command(command, self._n))
+
+
+def _continues(previous: RobotState, state: RobotState) -> bool:
+    """``state`` can follow ``previous`` in one stream: a later sequence number by at most
+    MAX_SEQUENCE_GAP, and a stamp no earlier and later by at most MAX_STAMP_GAP (a clock
+    of coarse resolution may repeat a stamp)."""
+    return (
+        0 < state.seq - previous.seq <= MAX_SEQUENCE_GAP
+        and 0.0 <= state.stamp - previous.stamp <= MAX_STAMP_GAP
+    )
 
 
 WATCHDOG_FAULTS = (
