@@ -112,7 +112,9 @@ def test_commands_need_the_state_they_answer_and_finite_velocities():
     with pytest.raises(ProtocolError, match="velocity: not finite"):
         encode_velocity_command(VelocityCommand(0, 0.0, [np.nan, 0, 0]))
     with pytest.raises(ProtocolError, match="type 'state', expected 'velocity_command'"):
-        decode_velocity_command(encode_state(state(), N))
+        decode_velocity_command(msgpack.packb({"version": 1, "type": "state"}))
+    with pytest.raises(ProtocolError, match="691 bytes: larger than any message"):
+        decode_velocity_command(encode_state(state(), N))  # a state is no velocity command
 
 
 @pytest.mark.parametrize(
@@ -140,8 +142,8 @@ def test_wrong_value_types_are_protocol_errors(value, message):
     ],
 )
 def test_states_with_unknown_fields_are_refused(edit, message):
-    """A field this side does not know is refused, not ignored (a 100 MB map of unknown
-    keys once decoded)."""
+    """A field this side does not know is refused, not ignored (a 4-million-key map
+    once took 5.5 s to decode; it is now refused by its size first)."""
     message_map = msgpack.unpackb(encode_state(state(), N))
     edit(message_map)
     with pytest.raises(ProtocolError, match=message):
@@ -174,3 +176,30 @@ def test_the_size_limit_admits_every_valid_message_and_little_more():
     ]
     assert all(len(data) <= limit / 2 for data in widest)
     assert limit < 4096  # a 100 MB message is refused by ZeroMQ before any decoding
+
+
+@pytest.mark.parametrize(
+    "data, message",
+    [
+        # Nested 1000 deep (1010 bytes): msgpack decodes it, Python cannot repr it (it
+        # raised RecursionError); refused by its size where that is below it, else
+        # shown cut short.
+        (b"\x81" + msgpack.packb("version") + b"\x91" * 1000 + b"\x00", "bytes: larger|version"),
+        (
+            b"\x81" + msgpack.packb("version") + b"\x91" * 300 + b"\x00",
+            r"version \[+\.\.\.\]+, this side",
+        ),
+        (msgpack.packb({"version": True, "type": "state"}), "version True"),
+        (msgpack.packb({"version": 1.0, "type": "state"}), "version 1.0"),
+        (b"\x80" * 5000, "5000 bytes: larger than any message"),
+    ],
+)
+def test_every_bad_message_is_a_protocol_error_whatever_its_shape(data, message):
+    """Only ProtocolError may leave a decoder (receivers catch that and nothing else)."""
+    for decode in (
+        lambda d: decode_state(d, N),
+        lambda d: decode_command(d, N),
+        decode_velocity_command,
+    ):
+        with pytest.raises(ProtocolError, match=message):
+            decode(data)

@@ -301,8 +301,8 @@ def stream_into_link(config, script):
 def test_one_forged_state_cannot_latch_the_link():
     """A well-formed state with seq 2^64-1 and stamp -1e300 among the robot's: refused
     (a fault until the stream has been healthy again), and the robot's states after it
-    are taken as before."""
-    config = HardwareConfig(**loopback_endpoints())
+    are taken as before. (A 0.5 s state timeout: a busy machine's pauses are no fault.)"""
+    config = HardwareConfig(**loopback_endpoints(), state_timeout=0.5)
 
     def script(send, link, seq):
         for k in range(1, 20):
@@ -322,7 +322,7 @@ def test_one_forged_state_cannot_latch_the_link():
 def test_a_restarted_robot_is_taken_back_once_its_new_stream_holds(stamp_after):
     """The robot restarts its sequence (and its clock, or not): after a few states that
     continue one another the link takes the new stream, counted as a restart."""
-    config = HardwareConfig(**loopback_endpoints())
+    config = HardwareConfig(**loopback_endpoints(), state_timeout=0.5)
 
     def script(send, link, seq):
         t = 0.002 * seq

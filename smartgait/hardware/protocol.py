@@ -10,8 +10,10 @@ than apply it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import numbers
+import reprlib
 
 import msgpack
 import numpy as np
@@ -117,11 +119,21 @@ def _vector(value, size: int, name: str) -> list[float]:
     return _checked(value, name)
 
 
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlevel, _SHOWN.maxstring, _SHOWN.maxother = 2, 40, 40
+
+
+def _shown(value) -> str:
+    """A received value in an error message: cut short and shallow (a value nested a
+    thousand deep has no ``repr`` Python can make: RecursionError)."""
+    return _SHOWN.repr(value)
+
+
 def _checked(value, name: str) -> list[float]:
     """``value``'s entries as floats, each checked to be a finite real number."""
     for v in value:
         if isinstance(v, bool) or not isinstance(v, numbers.Real):
-            raise ProtocolError(f"{name}: {v!r} is not a number")
+            raise ProtocolError(f"{name}: {_shown(v)} is not a number")
     array = [float(v) for v in value]
     if not all(math.isfinite(v) for v in array):
         raise ProtocolError(f"{name}: not finite ({array})")
@@ -168,32 +180,34 @@ def encode_command(command: JointCommand, num_joints: int) -> bytes:
     )
 
 
-def _unpack(data: bytes, kind: str) -> dict:
+def _unpack(data: bytes, kind: str, num_joints: int) -> dict:
+    limit = max_message_size(num_joints)
+    if len(data) > limit:  # refused before any decoding: its cost is its size
+        raise ProtocolError(f"{len(data)} bytes: larger than any message ({limit})")
     try:
         message = msgpack.unpackb(data, raw=False, strict_map_key=True)
     except Exception as e:  # msgpack raises several types for garbage
         raise ProtocolError(f"not a MessagePack message ({type(e).__name__})") from None
     if not isinstance(message, dict):
         raise ProtocolError(f"expected a map, got {type(message).__name__}")
-    if message.get("version") != PROTOCOL_VERSION:
-        raise ProtocolError(
-            f"version {message.get('version')!r}, this side speaks {PROTOCOL_VERSION}"
-        )
+    version = message.get("version")
+    if type(version) is not int or version != PROTOCOL_VERSION:  # not True, not 1.0
+        raise ProtocolError(f"version {_shown(version)}, this side speaks {PROTOCOL_VERSION}")
     if message.get("type") != kind:
-        raise ProtocolError(f"type {message.get('type')!r}, expected {kind!r}")
+        raise ProtocolError(f"type {_shown(message.get('type'))}, expected {kind!r}")
     _known_fields(message, _FIELDS[kind], f"a {kind} message")
     seq, stamp = message.get("seq"), message.get("stamp")
     if not isinstance(seq, int) or isinstance(seq, bool) or seq < 0:
-        raise ProtocolError(f"seq {seq!r}: must be a non-negative integer")
-    if not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
-        raise ProtocolError(f"stamp {stamp!r}: must be a finite number")
+        raise ProtocolError(f"seq {_shown(seq)}: must be a non-negative integer")
+    if isinstance(stamp, bool) or not isinstance(stamp, (int, float)) or not math.isfinite(stamp):
+        raise ProtocolError(f"stamp {_shown(stamp)}: must be a finite number")
     return message
 
 
 def _known_fields(message: dict, known: frozenset, where: str) -> None:
     unknown = [key for key in message if key not in known]
     if unknown:
-        names = ", ".join(repr(key) for key in unknown[:5])
+        names = ", ".join(_shown(key) for key in unknown[:5])
         raise ProtocolError(f"unknown field(s) {names} in {where} (known: {sorted(known)})")
 
 
@@ -204,7 +218,7 @@ def _field(message: dict, key: str, size: int, name: str | None = None) -> np.nd
 
 
 def decode_state(data: bytes, num_joints: int) -> RobotState:
-    message = _unpack(data, STATE)
+    message = _unpack(data, STATE, num_joints)
     imu = message.get("imu")
     if not isinstance(imu, dict):
         raise ProtocolError("missing field 'imu'")
@@ -222,13 +236,13 @@ def decode_state(data: bytes, num_joints: int) -> RobotState:
 
 
 def decode_command(data: bytes, num_joints: int) -> JointCommand:
-    message = _unpack(data, COMMAND)
+    message = _unpack(data, COMMAND, num_joints)
     mode = message.get("mode")
     if mode not in MODES:
-        raise ProtocolError(f"mode {mode!r}: must be one of {', '.join(MODES)}")
+        raise ProtocolError(f"mode {_shown(mode)}: must be one of {', '.join(MODES)}")
     state_seq = message.get("state_seq")
     if not isinstance(state_seq, int) or isinstance(state_seq, bool) or state_seq < -1:
-        raise ProtocolError(f"state_seq {state_seq!r}: must be an integer >= -1")
+        raise ProtocolError(f"state_seq {_shown(state_seq)}: must be an integer >= -1")
     command = JointCommand(
         seq=message["seq"],
         stamp=float(message["stamp"]),
@@ -246,6 +260,7 @@ def decode_command(data: bytes, num_joints: int) -> JointCommand:
     return command
 
 
+@functools.lru_cache(maxsize=8)
 def max_message_size(num_joints: int) -> int:
     """[bytes] A receiving socket's ZMQ_MAXMSGSIZE: twice the largest valid message for
     ``num_joints`` joints (every number at its widest encoding). A bigger message is
@@ -292,7 +307,7 @@ def encode_velocity_command(command: VelocityCommand) -> bytes:
 
 
 def decode_velocity_command(data: bytes) -> VelocityCommand:
-    message = _unpack(data, VELOCITY_COMMAND)
+    message = _unpack(data, VELOCITY_COMMAND, 0)
     return VelocityCommand(
         seq=message["seq"],
         stamp=float(message["stamp"]),
