@@ -3,6 +3,7 @@ and the remote command receiver's validation (the supervisor: test_supervisor.py
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 import numpy as np
@@ -192,42 +193,57 @@ def test_link_logs_every_fault_with_the_figure_that_tripped_it():
     assert stale.as_dict()["code"] == "STALE_STATE"
 
 
+class FakeRobot:
+    """A robot's state publisher, here: ``send()`` the next state of its stream (or
+    ``send(seq, stamp)`` any), ``socket`` the PUB itself."""
+
+    def __init__(self, context, config):
+        self.socket = context.socket(zmq.PUB)
+        self.socket.setsockopt(zmq.SNDHWM, 0)
+        self.socket.bind(config.state_endpoint)
+        self.seq, self.stamp = 0, 0.0
+
+    def send(self, seq=None, stamp=None):
+        if seq is None:
+            self.seq, self.stamp = self.seq + 1, self.stamp + 0.002
+            seq, stamp = self.seq, self.stamp
+        state = RobotState(seq, stamp, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
+        self.socket.send(encode_state(state, N))
+
+
+@contextlib.contextmanager
+def link_and_robot(config):
+    """A RobotLink fed by a FakeRobot, once its first state is in: (link, robot)."""
+    context = zmq.Context()
+    robot = FakeRobot(context, config)
+    try:
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            deadline = time.monotonic() + 5.0
+            while link.snapshot().state is None and time.monotonic() < deadline:
+                robot.send()
+                time.sleep(0.005)
+            yield link, robot
+    finally:
+        robot.socket.close(linger=0)
+        context.term()
+
+
 def test_a_flood_of_states_is_read_a_bounded_batch_at_a_time_and_is_a_fault():
     """Hundreds of states at once (a flood, or a foreign sender): each read takes at most
     MAX_MESSAGES_PER_READ of them, so a tick's read stays short (a 265,500-message flood
     once held one read for 2.2 s), and the link reports the flood (a fault: damping)
     until the stream is a normal one again."""
-    config = HardwareConfig(**loopback_endpoints(), state_timeout=0.5)
-    context = zmq.Context()
-    robot_state = context.socket(zmq.PUB)
-    robot_state.setsockopt(zmq.SNDHWM, 0)
-    robot_state.bind(config.state_endpoint)
-    state = RobotState(0, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
-
-    def send(count):
-        for _ in range(count):
-            state.seq += 1
-            state.stamp += 0.002
-            robot_state.send(encode_state(state, N))
-
-    try:
-        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
-            deadline = time.monotonic() + 5.0
-            while link.snapshot().state is None and time.monotonic() < deadline:
-                send(1)
-                time.sleep(0.005)
-            with link._recv_lock:  # hold the watchdog off while the flood queues up
-                send(900)
-                time.sleep(0.3)
-            flooded = link.snapshot()
-            received = flooded.counters.states_received
-            for _ in range(100):  # a normal stream again: the backlog goes, health returns
-                send(1)
-                time.sleep(0.002)
-                healthy = link.snapshot()
-    finally:
-        robot_state.close(linger=0)
-        context.term()
+    with link_and_robot(HardwareConfig(**loopback_endpoints(), state_timeout=0.5)) as (link, robot):
+        with link._recv_lock:  # hold the watchdog off while the flood queues up
+            for _ in range(900):
+                robot.send()
+            time.sleep(0.3)
+        flooded = link.snapshot()
+        received = flooded.counters.states_received
+        for _ in range(100):  # a normal stream again: the backlog goes, health returns
+            robot.send()
+            time.sleep(0.002)
+            healthy = link.snapshot()
     assert flooded.fault == LinkFault.MALFORMED_STATE
     assert f"more than {MAX_MESSAGES_PER_READ} states waiting" in flooded.last_error
     # This read's batch and at most a couple of the watchdog's (before it), of 900.
@@ -239,63 +255,32 @@ def test_an_oversized_state_is_refused_and_the_stream_goes_on():
     """One 10 kB message on the state stream (no state is that big) is refused; the states
     after it still arrive. (A ZMQ_MAXMSGSIZE on this connecting socket would drop the
     connection for good.)"""
-    config = HardwareConfig(**loopback_endpoints())
-    context = zmq.Context()
-    robot_state = context.socket(zmq.PUB)
-    robot_state.bind(config.state_endpoint)
-    state = RobotState(0, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
-
-    def send():
-        state.seq += 1
-        state.stamp += 0.002
-        robot_state.send(encode_state(state, N))
-
-    try:
-        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
-            deadline = time.monotonic() + 5.0
-            while link.snapshot().state is None and time.monotonic() < deadline:
-                send()
-                time.sleep(0.005)
-            robot_state.send(b"\x80" * 10_000)
-            before = state.seq
-            for _ in range(200):
-                send()
-                time.sleep(0.002)
-                snapshot = link.snapshot()
-                if snapshot.state.seq > before + 20:
-                    break
-    finally:
-        robot_state.close(linger=0)
-        context.term()
+    with link_and_robot(HardwareConfig(**loopback_endpoints())) as (link, robot):
+        robot.socket.send(b"\x80" * 10_000)
+        before = robot.seq
+        for _ in range(200):
+            robot.send()
+            time.sleep(0.002)
+            snapshot = link.snapshot()
+            if snapshot.state.seq > before + 20:
+                break
     assert snapshot.counters.states_malformed == 1
     assert snapshot.state.seq > before + 20, "no state after the oversized message"
 
 
 def stream_into_link(config, script):
-    """Runs ``script(send, link)`` against a RobotLink fed by a robot PUB here;
-    ``send(seq, stamp)`` publishes one state. Returns the link's last snapshot."""
-    context = zmq.Context()
-    robot_state = context.socket(zmq.PUB)
-    robot_state.bind(config.state_endpoint)
+    """Runs ``script(send, seq)`` against a RobotLink fed by a FakeRobot whose last state
+    was ``seq``; ``send(seq, stamp)`` publishes one state (2 ms apart). The link's
+    snapshot after."""
+    with link_and_robot(config) as (link, robot):
 
-    def send(seq, stamp):
-        state = RobotState(seq, stamp, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
-        robot_state.send(encode_state(state, N))
-        time.sleep(0.002)
+        def send(seq, stamp):
+            robot.send(seq, stamp)
+            time.sleep(0.002)
 
-    try:
-        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
-            deadline = time.monotonic() + 5.0
-            seq = 0
-            while link.snapshot().state is None and time.monotonic() < deadline:
-                seq += 1
-                send(seq, 0.002 * seq)
-            script(send, link, seq)
-            time.sleep(0.01)
-            return link.snapshot()
-    finally:
-        robot_state.close(linger=0)
-        context.term()
+        script(send, robot.seq)
+        time.sleep(0.01)
+        return link.snapshot()
 
 
 def test_one_forged_state_cannot_latch_the_link():
@@ -304,7 +289,7 @@ def test_one_forged_state_cannot_latch_the_link():
     are taken as before. (A 0.5 s state timeout: a busy machine's pauses are no fault.)"""
     config = HardwareConfig(**loopback_endpoints(), state_timeout=0.5)
 
-    def script(send, link, seq):
+    def script(send, seq):
         for k in range(1, 20):
             send(seq + k, 0.002 * (seq + k))
         send(2**64 - 1, -1e300)
@@ -324,7 +309,7 @@ def test_a_restarted_robot_is_taken_back_once_its_new_stream_holds(stamp_after):
     continue one another the link takes the new stream, counted as a restart."""
     config = HardwareConfig(**loopback_endpoints(), state_timeout=0.5)
 
-    def script(send, link, seq):
+    def script(send, seq):
         t = 0.002 * seq
         for k in range(1, 20):
             send(seq + k, t + 0.002 * k)
