@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
             busy.wait()
 
     # 10 s of walking after the 0.6 s stand-up and the hand-over (walking from 1.3 s).
-    walk_text = loopback_hardware_text("real_time_rate: 1.0") + "\nduration: 11.3"
+    def walk_text():  # fresh endpoints for each run
+        return loopback_hardware_text("real_time_rate: 1.0") + "\nduration: 11.3"
 
     cases = [
         run_case("stand-up controller, 1x", None, STAND + loopback_hardware_text(), stand),
@@ -107,14 +108,14 @@ def main(argv: list[str] | None = None) -> int:
         run_case(
             "walking controller, 1x, 10 s at 0.3 m/s",
             SCENARIOS / "hardware_walk.yaml",
-            walk_text,
+            walk_text(),
             walk,
             ("--window-start", "2.3"),
         ),
         run_case(
             "walking controller, 1x, 10 s at 0.3 m/s, beside a CPU-bound process",
             SCENARIOS / "hardware_walk.yaml",
-            loopback_hardware_text("real_time_rate: 1.0") + "\nduration: 11.3",
+            walk_text(),
             walk_beside_a_busy_process,
             ("--window-start", "2.3"),
         ),

@@ -276,7 +276,8 @@ class RobotLink:
         self._state_socket.setsockopt(zmq.RCVHWM, 1000)
         # No ZMQ_MAXMSGSIZE here: on a connecting SUB (libzmq 4.3.5) one message over it
         # drops the connection for good (measured: no state again within 15 s), so a
-        # single bad message would end the link. An oversized one fails to decode.
+        # single bad message would end the link. The decoder refuses one by its length
+        # (protocol.max_message_size) before unpacking it.
         self._state_socket.setsockopt(zmq.LINGER, 0)
         self._state_socket.connect(self.config.state_endpoint)
         self._command_socket = self._zmq.socket(zmq.PUB)

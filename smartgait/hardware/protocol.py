@@ -262,9 +262,10 @@ def decode_command(data: bytes, num_joints: int) -> JointCommand:
 
 @functools.lru_cache(maxsize=8)
 def max_message_size(num_joints: int) -> int:
-    """[bytes] A receiving socket's ZMQ_MAXMSGSIZE: twice the largest valid message for
-    ``num_joints`` joints (every number at its widest encoding). A bigger message is
-    no message of this protocol; ZeroMQ drops the connection that sent it."""
+    """[bytes] Twice the largest valid message for ``num_joints`` joints (every number at
+    its widest encoding): a bigger one is no message of this protocol. Every decoder
+    refuses one by its length before unpacking it, and the binding receivers set it as
+    their ZMQ_MAXMSGSIZE (ZeroMQ drops the connection that sends more)."""
     n, big = num_joints, 2**64 - 1
 
     def wide(size: int) -> np.ndarray:

@@ -262,10 +262,10 @@ def run_realtime(simulator: Simulator, station: HardwareStation, duration: float
     before the clock starts, so the wait is not time the diagram must catch up on."""
     # Python's cyclic collector walks every object it tracks: with the plants, libraries
     # and contexts built, a full collection holds the interpreter for tens to hundreds of
-    # milliseconds, during which the link's thread can read no state. Collect and freeze
-    # what exists now (never collected again) before the link opens (when it is not open
-    # yet: run_realtime opens it), so no state stream is running, and collections during
-    # the run only see the run's own garbage.
+    # milliseconds, during which neither of the link's readers can read a state. Collect
+    # and freeze what exists now (never collected again) before the link opens (when it
+    # is not open yet: run_realtime opens it), so no state stream is running, and
+    # collections during the run only see the run's own garbage.
     gc.collect()
     gc.freeze()
     with contextlib.ExitStack() as stack:
