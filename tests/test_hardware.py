@@ -21,6 +21,7 @@ import zmq
 from smartgait.control.supervisor import HOLD_BEFORE_WALKING
 from smartgait.hardware.link import LinkFault
 from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
+from smartgait.hardware.security import generate_keys
 from smartgait.messages import POSITION, STATION_STATUS_FIELDS
 from smartgait.metrics import write_metrics
 from smartgait.runs import run_stand_on_hardware, run_walk_on_hardware
@@ -95,9 +96,17 @@ def test_no_robot_is_a_clear_error():
         run_stand_on_hardware(scenario)
 
 
-def walk_through_the_bridge(tmp_path):
-    """0.3 m/s for 4 s through two processes; (controller metrics, bridge metrics)."""
-    text = link_text()
+def walk_through_the_bridge(tmp_path, keys: bool = False):
+    """0.3 m/s for 4 s through two processes; (controller metrics, bridge metrics).
+    ``keys``: over CurveZMQ, with certificates made by smartgait-keys."""
+    extra = ""
+    if keys:
+        generate_keys(tmp_path / "keys")
+        extra = (
+            f"keys: {{robot: '{tmp_path / 'keys' / 'robot.key_secret'}', "
+            f"controller: '{tmp_path / 'keys' / 'controller.key_secret'}'}}"
+        )
+    text = link_text(extra)
     scenario = load_scenario(WALK, text=text)
     with Bridge(tmp_path, WALK, text, "--window-start", str(WALK_WINDOW_START)) as bridge:
         controller = run_walk_on_hardware(scenario).metrics
@@ -117,13 +126,18 @@ def assert_walked_cleanly(controller, robot):
     assert controller["station"]["fault_log"] == []
     assert controller["safety"]["events"] == 0
     assert controller["wbc"]["failed_solves"] == 0
-    # At most one damping command: the link's last, when the controller shuts down.
-    assert robot["link"]["commands_by_mode"]["damping"] <= 1
+    # Damping before the controller's first torque command (the link damps the robot
+    # until it runs), and after it at most one: the link's last, when it shuts down.
+    link = robot["link"]
+    assert link["commands_by_mode"]["damping"] - link["damping_before_control"] <= 1
 
 
-def test_walks_through_the_hardware_station_and_the_bridge(tmp_path):
-    controller, robot = walk_through_the_bridge(tmp_path)
+def test_walks_through_the_hardware_station_and_the_bridge_with_keys(tmp_path, capfd):
+    """Over CurveZMQ, as on a robot across a network (the other tests here run in the
+    clear on loopback)."""
+    controller, robot = walk_through_the_bridge(tmp_path, keys=True)
     assert_walked_cleanly(controller, robot)
+    assert "running without CurveZMQ keys" not in capfd.readouterr().err
     # The CPU budget link_benchmark.py reports: each of the controller's threads has its
     # CPU per tick measured, the watchdog's far below the diagram's, and one thread's no
     # more than the wall time of a tick on the robot's clock.
@@ -182,7 +196,7 @@ def test_frozen_state_stream_gets_damping_within_50_ms_and_control_resumes(tmp_p
         f"({link['damping_after_freeze_wall_ms']:.1f} ms wall)"
     )
     assert link["damping_after_freeze_robot_ms"] < 50.0
-    assert link["commands_by_mode"]["damping"] >= 1
+    assert link["commands_by_mode"]["damping"] - link["damping_before_control"] >= 1
     times, fault = logs["station_fault"]
     assert np.any(fault[:, 0] == LinkFault.STALE_STATE)
     assert fault[-1, 0] == LinkFault.OK  # healthy again: torque commands resumed

@@ -23,6 +23,7 @@ from smartgait.hardware.protocol import (
 from smartgait.hardware.remote_command import RemoteCommandReceiver
 from smartgait.scenario import HardwareConfig, Remote
 from smartgait.testing.endpoints import loopback_endpoints
+from smartgait.testing.message_attack import attack_receiver
 
 N = 18
 PERIOD = 0.002
@@ -147,7 +148,7 @@ def test_link_logs_every_fault_with_the_figure_that_tripped_it():
     robot_state = context.socket(zmq.PUB)
     robot_state.bind(config.state_endpoint)
     state = RobotState(0, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
-    start = time.monotonic()
+    start = None  # the robot's clock starts once the link is up (its guard started)
 
     def run(seconds, robot=True, diagram=True):
         """Every 2 ms: a state from the robot (stamped on its clock, here the wall's),
@@ -164,6 +165,7 @@ def test_link_logs_every_fault_with_the_figure_that_tripped_it():
 
     try:
         with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            start = time.monotonic()
             run(0.3)
             assert link.fault_log() == []  # the link coming up is not a fault
             run(0.3, robot=False)  # no state for 0.3 s
@@ -321,3 +323,21 @@ def test_a_restarted_robot_is_taken_back_once_its_new_stream_holds(stamp_after):
     assert snapshot.counters.robot_restarts == 1
     assert snapshot.state.seq == 39
     assert snapshot.fault == LinkFault.OK
+
+
+def test_huge_messages_and_a_flood_leave_a_receiver_small_and_working():
+    """Twenty 100 MB messages, then 100,000 small ones, from a stranger at the remote
+    command socket (a binding receiver, as the robot's command socket is), while a teleop
+    sends a command per tick: the receiver never holds a huge message (ZMQ_MAXMSGSIZE
+    drops the sender's connection at its header: once it grew from 135 MB to 2 GB), takes
+    the flood a bounded batch per update, and the teleop's commands still get through.
+    (Update times under the attack: diagrams/link_benchmark.py.)"""
+    result = attack_receiver()
+    print(result)
+    assert result["attacker_exit"] == 0
+    assert result["memory_growth_mb"] < 50.0
+    # The flood did arrive (what the socket's high-water mark of 1000 let through).
+    assert result["attack_messages_taken"] >= 10_000
+    # After it, the teleop's one command per update over 100 updates (one may land a
+    # tick late), and nothing else: a flood still draining adds up to 64 an update.
+    assert 90 <= result["legitimate_commands_after"] <= 110 and result["fresh_after"]

@@ -1,19 +1,25 @@
-"""The controller's end of the robot link: ZeroMQ sockets and a watchdog thread.
+"""The controller's end of the robot link: ZeroMQ sockets, a watchdog thread and a guard
+process.
 
 The diagram drains the robot's state stream itself, at each read (``snapshot``, just
 before a control tick): it keeps the newest good state and counts what it rejects. The
 thread is the watchdog: every WATCHDOG_PERIOD it drains the stream too (states may wait
 unread while the diagram is busy, and they are not stale for that) and judges the link:
-when the state is older than ``state_timeout``, a malformed message arrived, or the
-diagram has sent no command for ``controller_timeout`` (it is stuck), the thread itself
-sends the damping command every control period, so the safe command goes out whatever
-the diagram does. The thread does not wake on every state: the controller's two threads
-share one interpreter lock, and every wake-up of the watchdog is time the diagram waits
-(with a thread woken by each state, and at least every millisecond, the diagram's own
-systems ran up to twice as long as in one thread). Commands from the diagram pass
-through ``send_command`` (a torque and optionally a PD law for the drives), which
-refuses NaN, out-of-limit torques and gains, and sends damping instead while the link is
-at fault.
+before the first state, when the state is older than ``state_timeout``, a malformed
+message arrived, or the diagram has sent no command for ``controller_timeout`` (it is
+stuck), the thread itself sends the damping command every control period, so the safe
+command goes out whatever the diagram does. The thread does not wake on every state: the
+controller's two threads share one interpreter lock, and every wake-up of the watchdog
+is time the diagram waits (with a thread woken by each state, and at least every
+millisecond, the diagram's own systems ran up to twice as long as in one thread).
+
+Sharing the lock, the thread also stops while a call holds it: the guard process
+(smartgait.hardware.guard) sends the damping command when no command at all has left
+the process for ``controller_timeout``. An exception in the watchdog, or the guard gone,
+fails the link for good (LinkFault.LINK_FAILED: damping, and the diagram's next read or
+command raises LinkFailure). Commands from the diagram pass through ``send_command`` (a
+torque and optionally a PD law for the drives), which refuses NaN, out-of-limit torques
+and gains, and sends damping instead while the link is at fault.
 
 Durations are robot-clock seconds: wall seconds times ``real_time_rate``
 (HardwareConfig).
@@ -25,24 +31,32 @@ import collections
 import dataclasses
 import enum
 import math
+import os
+import shutil
+import subprocess
 import sys
+import tempfile
 import threading
 import time
+import traceback
+from pathlib import Path
 
 import numpy as np
 import zmq
 
+from smartgait.hardware.guard import READY, START_TIMEOUT, STOP, GuardConfig, Heartbeat
 from smartgait.hardware.protocol import (
-    DAMPING,
     MAX_MESSAGES_PER_READ,
     PD,
     TORQUE,
     JointCommand,
     ProtocolError,
     RobotState,
+    damping_command,
     decode_state,
     encode_command,
 )
+from smartgait.hardware.security import LinkKeys, announce_clear_link, connect_securely
 from smartgait.joint_command import MAX_KD, MAX_KP, PD_BLOCKS, split_pd
 from smartgait.scenario import HardwareConfig
 
@@ -94,6 +108,14 @@ class LinkFault(enum.IntEnum):
     """The controller's clock fell more than ``max_clock_lag`` behind the robot's."""
     CONTROLLER_STALLED = 6
     """The diagram sent no command for ``controller_timeout``."""
+    LINK_FAILED = 7
+    """The link's watchdog thread raised, or its guard process is gone: the link cannot
+    keep its guarantee, so it sends damping and the diagram's next call raises
+    LinkFailure (for good: a new RobotLink, or a restart, is the way back)."""
+
+
+class LinkFailure(RuntimeError):
+    """The link failed for good (LinkFault.LINK_FAILED); the message says why."""
 
 
 @dataclasses.dataclass
@@ -195,9 +217,20 @@ class RobotLink:
         joint_names: tuple[str, ...] | None = None,
         *,
         safe_damping: float,
+        guard: bool = True,
     ):
+        """``guard``: start the guard process with the link (off only to test what the
+        watchdog thread does alone)."""
         if not (math.isfinite(safe_damping) and safe_damping > 0):
             raise ValueError(f"safe_damping = {safe_damping}: must be > 0 [N m s/rad]")
+        self._keys = LinkKeys.from_config(config)
+        if self._keys is not None:
+            self._keys.controller.require_secret("the controller")
+        self._use_guard = guard
+        self._guard: subprocess.Popen | None = None
+        self._heartbeat: Heartbeat | None = None
+        self._guard_dir: str | None = None
+        self._fatal = ""
         self._safe_damping = float(safe_damping)
         self.config = config
         self._n = num_joints
@@ -270,6 +303,8 @@ class RobotLink:
         self._read_wall = None
         self._thread_ran_wall = time.monotonic()
         self._open_fault = None
+        if self._keys is None:
+            announce_clear_link("robot link", self.config)
         self._zmq = zmq.Context()
         self._state_socket = self._zmq.socket(zmq.SUB)
         self._state_socket.setsockopt(zmq.SUBSCRIBE, b"")
@@ -279,10 +314,17 @@ class RobotLink:
         # single bad message would end the link. The decoder refuses one by its length
         # (protocol.max_message_size) before unpacking it.
         self._state_socket.setsockopt(zmq.LINGER, 0)
-        self._state_socket.connect(self.config.state_endpoint)
         self._command_socket = self._zmq.socket(zmq.PUB)
         self._command_socket.setsockopt(zmq.SNDHWM, 10)
+        if self._keys is not None:
+            # States only from the robot's key; commands only to it (CurveZMQ checks
+            # the server's key), from the controller's (the robot's allow-list).
+            for socket in (self._state_socket, self._command_socket):
+                connect_securely(socket, self._keys.controller, self._keys.robot, "the controller")
+        self._state_socket.connect(self.config.state_endpoint)
         self._command_socket.connect(self.config.command_endpoint)
+        if self._use_guard:
+            self._start_guard()
         self._thread = threading.Thread(target=self._run, name="robot-link", daemon=True)
         self._thread.start()
         return self
@@ -295,6 +337,7 @@ class RobotLink:
         self._thread.join(timeout=1.0)
         with self._send_lock:
             self._send_damping_locked()
+        self._stop_guard()
         with self._recv_lock:  # the diagram's thread may be draining it
             self._state_socket.close(linger=0)
             self._state_socket = None
@@ -302,6 +345,52 @@ class RobotLink:
         self._command_socket.close(linger=CLOSE_LINGER_MS)
         self._zmq.term()
         self._thread = None
+
+    def _start_guard(self) -> None:
+        """Starts the guard process and waits until it has connected."""
+        self._guard_dir = tempfile.mkdtemp(prefix="smartgait-guard-")
+        path = str(Path(self._guard_dir) / "heartbeat")
+        self._heartbeat = Heartbeat(path)
+        keys = self._keys
+        config = GuardConfig(
+            heartbeat_path=path,
+            command_endpoint=self.config.command_endpoint,
+            num_joints=self._n,
+            safe_damping=self._safe_damping,
+            silence_timeout=self.config.controller_timeout,
+            damping_period=self._control_period,
+            real_time_rate=self._rate,
+            parent_pid=os.getpid(),
+            controller_key=keys.controller.path if keys else "",
+            robot_key=keys.robot.path if keys else "",
+        )
+        self._guard = subprocess.Popen(
+            [sys.executable, "-m", "smartgait.hardware.guard", config.to_json()]
+        )
+        deadline = time.monotonic() + START_TIMEOUT
+        while self._heartbeat.values[READY] == 0.0:
+            code = self._guard.poll()
+            if code is not None or time.monotonic() > deadline:
+                self._stop_guard()
+                why = f"exited with code {code}" if code is not None else "did not start"
+                raise LinkFailure(f"the link's guard process {why} (its stderr says why)")
+            time.sleep(0.005)
+
+    def _stop_guard(self) -> None:
+        if self._guard is not None:
+            self._heartbeat.values[STOP] = 1.0
+            try:
+                self._guard.wait(timeout=1.0)
+            except subprocess.TimeoutExpired:
+                self._guard.kill()
+                self._guard.wait()
+            self._guard = None
+        if self._heartbeat is not None:
+            self._heartbeat.close()
+            self._heartbeat = None
+        if self._guard_dir is not None:
+            shutil.rmtree(self._guard_dir, ignore_errors=True)
+            self._guard_dir = None
 
     def __enter__(self) -> RobotLink:
         return self.start()
@@ -335,7 +424,9 @@ class RobotLink:
     def snapshot(self, timed: bool = True) -> LinkSnapshot:
         """The link now, after draining the state stream. ``timed``: the diagram's read
         before a tick, from which the next command's response time counts (not the reads
-        while it initializes)."""
+        while it initializes). Raises LinkFailure once the link has failed."""
+        if self._fatal:
+            raise LinkFailure(self._fatal)
         self._drain_states()
         with self._lock:
             self._read_wall = time.monotonic() if timed else None
@@ -375,7 +466,8 @@ class RobotLink:
         and the PD law ``pd`` for the drives if it has a gain (smartgait.joint_command;
         the protocol's ``pd`` mode). Damping goes instead if the command is not finite,
         a torque is beyond its joint's limit, a gain is negative or beyond MAX_KP /
-        MAX_KD, or the link is at fault. True if the command went out."""
+        MAX_KD, or the link is at fault. True if the command went out. Raises
+        LinkFailure, after a damping command, once the link has failed."""
         tau = np.asarray(tau, float)
         pd = np.zeros(PD_BLOCKS * self._n) if pd is None else np.asarray(pd, float)
         ok = self._command_ok(tau, pd)
@@ -395,6 +487,8 @@ class RobotLink:
                 fault = self._fault()
             if fault != LinkFault.OK:
                 self._send_damping_locked()
+                if fault == LinkFault.LINK_FAILED:
+                    raise LinkFailure(self._fatal)
                 return False
             self._send_locked(tau, state_seq, pd)
             with self._lock:
@@ -454,7 +548,9 @@ class RobotLink:
 
     def _verdict(self) -> LinkFault:
         """Caller holds _lock. The fault now, without logging it."""
-        if self._state is None:
+        if self._fatal:
+            fault = LinkFault.LINK_FAILED
+        elif self._state is None:
             fault = LinkFault.NO_STATE
         elif self._age() > self.config.state_timeout:
             fault = LinkFault.STALE_STATE
@@ -501,15 +597,28 @@ class RobotLink:
         try:
             period = self._watchdog_period_wall
             while not self._stop.wait(period):
-                try:
-                    acting = self._watch()
-                    period = self._damping_period if acting else self._watchdog_period_wall
-                except Exception as e:  # noqa: BLE001 - the watchdog must outlive any bug
-                    with self._lock:
-                        self._last_error = f"link thread: {type(e).__name__}: {e}"
+                acting = self._watch()
+                period = self._damping_period if acting else self._watchdog_period_wall
+        except Exception as e:  # noqa: BLE001 - reported, and the link fails for good
+            self._fail(
+                f"the link's watchdog thread raised {type(e).__name__}: {e}",
+                traceback.format_exc(),
+            )
         finally:
             # This thread's own CPU time (the share of a core the link costs at its rate).
             self._thread_cpu_s += time.thread_time()
+
+    def _fail(self, why: str, details: str = "") -> None:
+        """The link fails for good: LINK_FAILED from now on, the reason on stderr and
+        in the fault log, and a damping command at once."""
+        with self._send_lock:
+            with self._lock:
+                if not self._fatal:
+                    self._fatal = why
+                    self._last_error = why
+                    self._fault()
+            print(f"robot link failed: {why}\n{details}", file=sys.stderr, flush=True)
+            self._send_damping_locked()
 
     def _watch(self) -> bool:
         """The thread's own safe command: the state cannot be trusted (so neither can the
@@ -520,6 +629,10 @@ class RobotLink:
         in the socket, and the link is not stale for that. A stale verdict is checked
         once more after another drain, in case the thread was held between the two.
         True while it acts on a fault (then it wakes every control period)."""
+        if self._guard is not None and not self._fatal:
+            code = self._guard.poll()
+            if code is not None:
+                self._fail(f"the link's guard process exited with code {code}")
         self._drain_states()
         with self._send_lock:
             with self._lock:
@@ -616,37 +729,34 @@ class RobotLink:
 
     def _send_locked(self, tau: np.ndarray | None, state_seq: int | None, pd) -> None:
         """Caller holds _send_lock. ``tau`` None: the damping command. Stamps are on the
-        robot's clock (extrapolated)."""
+        robot's clock (extrapolated). Each command is a heartbeat for the guard."""
         with self._lock:
             if state_seq is None:
                 state_seq = self._state.seq if self._state is not None else -1
             stamp = self._robot_time() if self._state is not None else 0.0
-        zeros = np.zeros(self._n)
+        self._command_seq += 1
         if tau is None:
-            mode, q, qd, kp, kd = (
-                DAMPING,
-                zeros,
-                zeros,
-                zeros,
-                np.full(self._n, self._safe_damping),
+            command = damping_command(
+                self._command_seq, stamp, state_seq, self._n, self._safe_damping
             )
-            tau = zeros
         else:
+            zeros = np.zeros(self._n)
             q, qd, kp, kd = split_pd(pd, self._n)
             mode = PD if np.any(kp) or np.any(kd) else TORQUE
-        self._command_seq += 1
-        command = JointCommand(
-            seq=self._command_seq,
-            stamp=float(stamp),
-            mode=mode,
-            state_seq=int(state_seq),
-            tau_ff=tau,
-            q=q if mode == PD else zeros,
-            qd=qd if mode == PD else zeros,
-            kp=kp if mode == PD else zeros,
-            kd=kd if mode != TORQUE else zeros,
-        )
+            command = JointCommand(
+                seq=self._command_seq,
+                stamp=float(stamp),
+                mode=mode,
+                state_seq=int(state_seq),
+                tau_ff=tau,
+                q=q if mode == PD else zeros,
+                qd=qd if mode == PD else zeros,
+                kp=kp if mode == PD else zeros,
+                kd=kd if mode == PD else zeros,
+            )
         self._command_socket.send(encode_command(command, self._n))
+        if self._heartbeat is not None:
+            self._heartbeat.beat(time.monotonic(), state_seq, stamp)
 
 
 def _continues(previous: RobotState, state: RobotState) -> bool:
@@ -660,11 +770,14 @@ def _continues(previous: RobotState, state: RobotState) -> bool:
 
 
 WATCHDOG_FAULTS = (
+    LinkFault.NO_STATE,
+    LinkFault.LINK_FAILED,
     LinkFault.STALE_STATE,
     LinkFault.MALFORMED_STATE,
     LinkFault.CONTROLLER_STALLED,
 )
-"""Faults on which the link thread sends damping by itself."""
+"""Faults on which the link thread sends damping by itself (before the first state too:
+the robot damped until the controller has something to act on)."""
 
 
 def _command_error(tau: np.ndarray, pd: np.ndarray, limits: np.ndarray, names) -> str:

@@ -161,6 +161,24 @@ def encode_state(state: RobotState, num_joints: int) -> bytes:
     )
 
 
+def damping_command(
+    seq: int, stamp: float, state_seq: int, num_joints: int, damping: float
+) -> JointCommand:
+    """The safe command: every joint damped by ``damping`` [N m s/rad], nothing else."""
+    zeros = np.zeros(num_joints)
+    return JointCommand(
+        seq=seq,
+        stamp=float(stamp),
+        mode=DAMPING,
+        state_seq=int(state_seq),
+        tau_ff=zeros,
+        q=zeros,
+        qd=zeros,
+        kp=zeros,
+        kd=np.full(num_joints, float(damping)),
+    )
+
+
 def encode_command(command: JointCommand, num_joints: int) -> bytes:
     if command.mode not in MODES:
         raise ProtocolError(f"mode {command.mode!r}: must be one of {', '.join(MODES)}")

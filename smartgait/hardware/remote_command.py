@@ -14,6 +14,7 @@ from smartgait.hardware.protocol import (
     decode_velocity_command,
     max_message_size,
 )
+from smartgait.hardware.security import AllowList, LinkKeys, serve_securely
 from smartgait.scenario import CommandLimits, HardwareConfig, ScenarioError
 from smartgait.scenario import validate_velocity_command as validate
 from smartgait.timing import TimedLeafSystem
@@ -45,7 +46,9 @@ class RemoteCommandReceiver(TimedLeafSystem):
                            +-----------------------+--> command_status (4)
 
     ``open`` binds the socket (else the first update does) and ``close`` releases it
-    (``smartgait.runs.execution.remote_commands`` does both around a run).
+    (``smartgait.runs.execution.remote_commands`` does both around a run). With
+    ``hardware.keys`` the socket is a CurveZMQ server with the controller's keys, and
+    only the teleops' keys (``keys.teleops``) get in.
     """
 
     def __init__(
@@ -59,8 +62,12 @@ class RemoteCommandReceiver(TimedLeafSystem):
         self._limits = np.asarray(command.max_velocity, float)
         self._step = np.asarray(command.max_acceleration, float) * period
         self._hardware = hardware
+        self._keys = LinkKeys.from_config(hardware)
+        if self._keys is not None:
+            self._keys.controller.require_secret("the remote command receiver")
         self._zmq = None
         self._socket = None
+        self._allow_list = None
         self._enable = self.DeclareVectorInputPort("enable", 1)
         # [command (3), target (3), received wall time, received, rejected]
         self._state = self.DeclareDiscreteState(np.r_[np.zeros(6), -np.inf, 0.0, 0.0])
@@ -92,11 +99,22 @@ class RemoteCommandReceiver(TimedLeafSystem):
             self._socket.setsockopt(zmq.SUBSCRIBE, b"")
             self._socket.setsockopt(zmq.LINGER, 0)
             self._socket.setsockopt(zmq.MAXMSGSIZE, max_message_size(0))
+            if self._keys is not None:
+                self._allow_list = AllowList(self._zmq, self._keys.teleops).start()
+                serve_securely(self._socket, self._keys.controller, "the remote receiver")
             self._socket.bind(self._hardware.remote_command_endpoint)
+
+    @property
+    def teleops_refused(self) -> int:
+        """Connection attempts the allow-list refused (0 without keys)."""
+        return self._allow_list.refused if self._allow_list is not None else 0
 
     def close(self) -> None:
         if self._socket is not None:
             self._socket.close()
+            if self._allow_list is not None:
+                self._allow_list.stop()
+                self._allow_list = None
             self._zmq.term()
             self._socket = None
 

@@ -1,6 +1,12 @@
 """smartgait-teleop: drive the robot from a terminal keyboard.
 
-    smartgait-teleop --endpoint tcp://ROBOT:5603
+    smartgait-teleop --endpoint tcp://ROBOT:5603 \
+        --key keys/teleop.key_secret --controller-key keys/controller.key
+
+With ``--key`` (this teleop's secret certificate, whose public half is in the
+controller's ``hardware.keys.teleops``) and ``--controller-key`` (the controller's public
+certificate) the messages go over CurveZMQ; without them in the clear, which a
+controller with keys refuses.
 
 Keys: w/s forward/back, a/d left/right, q/e turn left/right, space stop, x quit. Each key
 press steps the command by the step sizes; the command goes out 20 times a second as a
@@ -22,7 +28,8 @@ import numpy as np
 import zmq
 
 from smartgait.hardware.protocol import VelocityCommand, encode_velocity_command
-from smartgait.scenario import HardwareConfig
+from smartgait.hardware.security import connect_securely, load_certificate
+from smartgait.scenario import HardwareConfig, ScenarioError
 
 SEND_RATE = 20.0
 """Messages per second: well inside the default 0.5 s staleness limit."""
@@ -56,14 +63,32 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--limit", type=float, nargs=3, default=[0.6, 0.3, 0.6], help="|vx| |vy| |wz| at most"
     )
+    parser.add_argument("--key", help="this teleop's secret certificate (smartgait-keys)")
+    parser.add_argument("--controller-key", help="the controller's public certificate")
     args = parser.parse_args(argv)
+    if bool(args.key) != bool(args.controller_key):
+        print("error: --key and --controller-key go together", file=sys.stderr)
+        return 2
     steps, limits = np.asarray(args.step), np.asarray(args.limit)
     if not sys.stdin.isatty():
         print("error: smartgait-teleop needs a terminal for its keys", file=sys.stderr)
         return 2
+    keys = None
+    if args.key:
+        try:
+            keys = (
+                load_certificate(args.key, "--key"),
+                load_certificate(args.controller_key, "--controller-key"),
+            )
+            keys[0].require_secret("smartgait-teleop")
+        except ScenarioError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
     context = zmq.Context()
     sock = context.socket(zmq.PUB)
     sock.setsockopt(zmq.LINGER, 0)
+    if keys:
+        connect_securely(sock, *keys, "smartgait-teleop")
     sock.connect(args.endpoint)
     velocity, seq = np.zeros(3), 0
     saved = termios.tcgetattr(sys.stdin)

@@ -31,6 +31,7 @@ def link_metrics(log, config: HardwareConfig, control_period: float) -> dict:
         "command_interval_ms": _percentiles(log.command_intervals),
         "command_jitter_ms": _percentiles(jitter),
         "commands_by_mode": dict(log.commands_by_mode),
+        "damping_before_control": log.damping_before_control,
         "commands_rejected": log.commands_rejected,
         "nonfinite_torques": log.nonfinite_torques,
         "robot_side_damping_ticks": log.robot_side_damping_ticks,

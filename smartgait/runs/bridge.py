@@ -12,9 +12,14 @@ commands by mode, the damping latency after a freeze).
     smartgait-bridge --drop 0.05 --freeze-at 2.0 --freeze-duration 0.2 --duration 6
 
 Like a real robot's drives, the bridge applies damping when no command came for
-``hardware.robot_command_timeout``. Until the first command arrives the simulated robot
-waits at its initial pose with its clock stopped (a real robot is at rest too), so the
+``hardware.robot_command_timeout``. Until the first torque or PD command arrives the
+simulated robot waits at its initial pose with its clock stopped (a real robot is at
+rest, its drives damping, as the link's damping commands before it ask), so the
 controller's start-up does not count against the robot.
+
+With ``hardware.keys`` the bridge serves both sockets with CurveZMQ as the robot
+(``keys.robot``, its secret certificate) and lets only the controller's key
+(``keys.controller``) subscribe to its states and send it commands.
 """
 
 from __future__ import annotations
@@ -30,7 +35,13 @@ from pathlib import Path
 import zmq
 from pydrake.systems.framework import DiagramBuilder
 
-from smartgait.hardware.protocol import max_message_size
+from smartgait.hardware.protocol import DAMPING, max_message_size
+from smartgait.hardware.security import (
+    AllowList,
+    LinkKeys,
+    announce_clear_link,
+    serve_securely,
+)
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics, link_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.runs.assembly import LOG_PERIOD
@@ -57,10 +68,20 @@ def run_bridge(
     config = scenario.hardware
     robot = RobotDescription.load(scenario.robot)
     ports = StationPorts(robot.name)
+    keys = LinkKeys.from_config(config)
     context = zmq.Context()
+    allow_list = None
+    if keys is not None:
+        # The ZAP handler first: libzmq refuses a client no handler answers for.
+        allow_list = AllowList(context, (keys.controller,)).start()
+    else:
+        announce_clear_link("bridge", config)
     state_socket = context.socket(zmq.PUB)
     command_socket = context.socket(zmq.SUB)
     try:
+        if keys is not None:
+            for socket in (state_socket, command_socket):
+                serve_securely(socket, keys.robot, "the robot side (smartgait-bridge)")
         # Bound inside the try: a bad second endpoint must not leave the first bound.
         state_socket.setsockopt(zmq.SNDHWM, 100)
         state_socket.setsockopt(zmq.LINGER, 0)
@@ -98,7 +119,7 @@ def run_bridge(
             # The robot waits at rest, its clock stopped, publishing its state.
             while (stop is None or not stop()) and time.perf_counter() - wall_start < 600:
                 first = bridge.take_commands(0.0, (None, -math.inf))
-                if first[0] is not None:
+                if first[0] is not None and first[0].mode != DAMPING:
                     bridge_context.get_mutable_abstract_state(
                         bridge.command_state_index()
                     ).set_value(first)
@@ -127,6 +148,8 @@ def run_bridge(
     finally:
         state_socket.close()
         command_socket.close()
+        if allow_list is not None:
+            allow_list.stop()
         context.term()
     record = RunRecord.from_loggers(loggers, diagram, root).until(duration)
     plant = station.GetSubsystemByName("plant")

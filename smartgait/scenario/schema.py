@@ -397,6 +397,27 @@ class ControllerConfig:
 
 
 @dataclasses.dataclass
+class LinkKeyFiles:
+    """CurveZMQ certificates of the robot link (``smartgait-keys DIR`` makes them; paths
+    from the working directory). Empty: the link runs unauthenticated and in the clear,
+    which only loopback endpoints allow (docs/hardware_protocol.md, "Security").
+
+    Each side needs its own secret certificate and the others' public ones: on the
+    controller ``robot: keys/robot.key`` and ``controller: keys/controller.key_secret``,
+    on the robot the other way round (one machine running both may name both secrets)."""
+
+    robot: str = ""
+    """The robot's certificate: the controller takes states only from it and sends
+    commands only to it; the robot side needs its secret one."""
+    controller: str = ""
+    """The controller's certificate: the robot serves states to it and takes joint
+    commands from it only; the controller needs its secret one."""
+    teleops: list[str] = dataclasses.field(default_factory=list)
+    """Public certificates of the remotes (smartgait-teleop) allowed to send velocity
+    commands; none: no remote gets in."""
+
+
+@dataclasses.dataclass
 class HardwareConfig:
     """The link to the robot (``MakeStation(hardware=True)``, docs/hardware_protocol.md).
 
@@ -428,6 +449,8 @@ class HardwareConfig:
     max_clock_lag: float = 0.1
     """The controller is at fault when its clock falls this far behind its real-time
     schedule (the wall clock times real_time_rate, from the best it has kept) [s]."""
+    keys: LinkKeyFiles = dataclasses.field(default_factory=LinkKeyFiles)
+    """CurveZMQ certificates; required when an endpoint is not loopback."""
 
 
 @dataclasses.dataclass

@@ -143,12 +143,19 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         positive(getattr(control, name), f"controller.{name}")
     non_negative(control.min_normal_force, "controller.min_normal_force")
     hardware = scenario.hardware
+    _check_keys(hardware)
     for name in ("state_endpoint", "command_endpoint", "remote_command_endpoint"):
         endpoint = getattr(hardware, name)
         if "://" not in endpoint:
             raise ScenarioError(
                 f"hardware.{name} = {endpoint!r}: must be a ZeroMQ endpoint such as "
                 "tcp://127.0.0.1:5601"
+            )
+        if not hardware.keys.robot and not is_loopback(endpoint):
+            raise ScenarioError(
+                f"hardware.{name} = {endpoint!r} is not a loopback endpoint: the link "
+                "leaves this machine, so it needs CurveZMQ keys (hardware.keys.robot, "
+                "hardware.keys.controller; make them with smartgait-keys DIR)"
             )
     for name in (
         "state_timeout",
@@ -182,3 +189,63 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
     vector(pose.position, 2, "initial_pose.position")
     finite(pose.yaw, "initial_pose.yaw")
     non_negative(pose.joint_noise, "initial_pose.joint_noise")
+
+
+LOOPBACK_HOSTS = ("localhost", "::1", "[::1]")
+"""Hosts of a tcp endpoint that stay on this machine (besides 127.x.x.x)."""
+
+
+def is_loopback(endpoint: str) -> bool:
+    """The endpoint cannot be reached from another machine: ipc, inproc, or tcp on a
+    loopback address. ``tcp://*:PORT``, an interface name or any other host is not."""
+    transport, _, address = endpoint.partition("://")
+    if transport in ("ipc", "inproc"):
+        return True
+    if transport != "tcp" or ";" in address:
+        return False
+    host = address.rpartition(":")[0]
+    if host in LOOPBACK_HOSTS:
+        return True
+    parts = host.split(".")
+    return len(parts) == 4 and parts[0] == "127" and all(p.isdigit() for p in parts)
+
+
+def _check_keys(hardware) -> None:
+    """hardware.keys: the robot's and the controller's certificates both or neither,
+    every file a readable certificate."""
+    keys = hardware.keys
+    if bool(keys.robot) != bool(keys.controller):
+        given, missing = ("robot", "controller") if keys.robot else ("controller", "robot")
+        raise ScenarioError(
+            f"hardware.keys.{given} is set but hardware.keys.{missing} is not: CurveZMQ "
+            "needs both certificates (smartgait-keys DIR makes them)"
+        )
+    if keys.teleops and not keys.robot:
+        raise ScenarioError(
+            "hardware.keys.teleops is set without hardware.keys.robot and .controller: "
+            "the teleops' keys only count on a link with keys"
+        )
+    named = [("robot", keys.robot), ("controller", keys.controller)]
+    named += [(f"teleops[{i}]", path) for i, path in enumerate(keys.teleops)]
+    for name, path in named:
+        if path:
+            read_certificate(path, f"hardware.keys.{name}")
+        elif name.startswith("teleops"):
+            raise ScenarioError(f"hardware.keys.{name} is empty: name a .key file")
+
+
+def read_certificate(path: str, field: str) -> tuple[bytes, bytes | None]:
+    """(public key, secret key or None) of a CurveZMQ certificate file; ScenarioError
+    naming ``field`` if it is missing or not a certificate."""
+    import zmq.auth  # here, not at the top: the scenario package loads without ZeroMQ
+
+    try:
+        public, secret = zmq.auth.load_certificate(path)
+    except (OSError, ValueError) as e:
+        raise ScenarioError(
+            f"{field} = {path!r}: not a readable CurveZMQ certificate ({e}); make one "
+            "with smartgait-keys"
+        ) from None
+    if public is None:
+        raise ScenarioError(f"{field} = {path!r}: no public-key in it")
+    return public, secret

@@ -83,6 +83,11 @@ class LinkLog:
     command_intervals: list = dataclasses.field(default_factory=list)
     """Wall seconds between consecutive torque or PD commands (the controller's rhythm)."""
     commands_by_mode: dict = dataclasses.field(default_factory=lambda: dict.fromkeys(MODES, 0))
+    """Every command taken, by mode (the damping before the first torque or PD command
+    among them)."""
+    damping_before_control: int = 0
+    """Damping commands before the first torque or PD command (the link damps the robot
+    until the controller runs)."""
     commands_rejected: int = 0
     nonfinite_torques: int = 0
     """Drive updates whose torque came out non-finite (damping applied instead)."""
@@ -206,6 +211,8 @@ class RobotSideBridge(LeafSystem):
                 continue
             log = self.log
             log.commands_by_mode[command.mode] += 1
+            if command.mode == DAMPING and log.last_command_wall is None:
+                log.damping_before_control += 1
             if command.mode != DAMPING:  # the controller's own rhythm (not the watchdog's)
                 if log.last_command_wall is not None:
                     log.command_intervals.append(now - log.last_command_wall)
