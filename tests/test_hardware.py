@@ -354,7 +354,7 @@ def test_hand_over_waits_for_a_stance_that_holds_however_long_the_stand_up_takes
 
 def test_command_line_entry_points_are_installed():
     scripts = Path(sys.executable).parent
-    for name in ("smartgait-bridge", "smartgait-teleop"):
+    for name in ("smartgait-bridge", "smartgait-teleop", "smartgait-keys"):
         assert (scripts / name).exists(), f"{name}: reinstall with pip install -e ."
     result = subprocess.run(
         [str(scripts / "smartgait-teleop")], stdin=subprocess.DEVNULL, capture_output=True

@@ -50,6 +50,9 @@ def test_a_diagram_holding_the_interpreter_for_1_s_gets_damping_within_50_ms():
     after = [t for t, mode, _ in received if mode == TORQUE and t >= end]
     assert len(after) >= 0.5 * 0.3 / PERIOD, f"{len(after)} torques after the stall"
     assert report["counters"]["commands_sent"] > 0
+    # Every damping command while the lock was held was the guard's (the watchdog
+    # thread's come once the stall is over, before the diagram's next torque).
+    assert report["guard_damping_sent"] >= np.count_nonzero(damping < start + 1.0)
 
     stall = 1.0
     run = stall_the_controller(guard=False, stall=stall, rate=RATE)

@@ -42,8 +42,8 @@ this often it may send): the damping follows the controller's silence by at most
 ``controller_timeout`` plus this, plus the guard's own scheduling delay."""
 HEARTBEAT_SIZE = 64
 """Bytes of the heartbeat file: float64 [writes, last command wall s (monotonic), its
-state seq, its robot-clock stamp, stop, ready]."""
-WRITES, BEAT_WALL, STATE_SEQ, STAMP, STOP, READY = range(6)
+state seq, its robot-clock stamp, stop, ready, damping commands the guard sent]."""
+WRITES, BEAT_WALL, STATE_SEQ, STAMP, STOP, READY, DAMPING_SENT = range(7)
 START_TIMEOUT = 10.0
 """[wall s] How long the link waits for the guard to connect to the robot's socket."""
 
@@ -147,6 +147,7 @@ def run_guard(config: GuardConfig) -> int:
                 )
                 socket.send(encode_command(command, config.num_joints))
                 last_damping = now
+                values[DAMPING_SENT] = seq
             if parent_gone:
                 return 0
             # Acting: wake at the damping's rate; else at the guard's (or at the moment

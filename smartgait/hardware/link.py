@@ -44,7 +44,14 @@ from pathlib import Path
 import numpy as np
 import zmq
 
-from smartgait.hardware.guard import READY, START_TIMEOUT, STOP, GuardConfig, Heartbeat
+from smartgait.hardware.guard import (
+    DAMPING_SENT,
+    READY,
+    START_TIMEOUT,
+    STOP,
+    GuardConfig,
+    Heartbeat,
+)
 from smartgait.hardware.protocol import (
     MAX_MESSAGES_PER_READ,
     PD,
@@ -231,6 +238,7 @@ class RobotLink:
         self._heartbeat: Heartbeat | None = None
         self._guard_dir: str | None = None
         self._fatal = ""
+        self._guard_damping_sent = 0
         self._safe_damping = float(safe_damping)
         self.config = config
         self._n = num_joints
@@ -286,6 +294,12 @@ class RobotLink:
     @property
     def running(self) -> bool:
         return self._thread is not None
+
+    @property
+    def guard_damping_sent(self) -> int:
+        """Damping commands the guard process sent, over every start so far (read when it
+        stops: after ``close``)."""
+        return self._guard_damping_sent
 
     @property
     def thread_cpu_s(self) -> float:
@@ -385,6 +399,7 @@ class RobotLink:
                 self._guard.kill()
                 self._guard.wait()
             self._guard = None
+            self._guard_damping_sent += int(self._heartbeat.values[DAMPING_SENT])
         if self._heartbeat is not None:
             self._heartbeat.close()
             self._heartbeat = None

@@ -102,4 +102,7 @@ def run_walk_on_hardware(scenario: Scenario) -> HardwareWalkRun:
         "diagram_thread": 1e3 * built.station.diagram_cpu_s / ticks,
         "link_thread": 1e3 * link.thread_cpu_s / ticks,
     }
+    # The guard process's own damping (the controller process silent for
+    # controller_timeout: before its first command, or held).
+    metrics["station"]["guard_damping_sent"] = link.guard_damping_sent
     return HardwareWalkRun(metrics, logs, phases)

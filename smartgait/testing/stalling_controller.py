@@ -78,7 +78,11 @@ def run(config: dict) -> dict:
         control(config["after"])
         counters = link.snapshot().counters
         log = [record.as_dict() for record in link.fault_log()]
-    return {"counters": dataclasses.asdict(counters), "fault_log": log}
+    return {
+        "counters": dataclasses.asdict(counters),
+        "fault_log": log,
+        "guard_damping_sent": link.guard_damping_sent,
+    }
 
 
 class RecordingRobot:
