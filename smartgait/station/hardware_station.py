@@ -212,8 +212,9 @@ class HardwareStation(Diagram):
     Every name is prefixed with ``{robot}.``, as in MakeStation (StationPorts).
 
     A context manager: ``with MakeStation(scenario, hardware=True) as station:`` opens the
-    link (sockets and the watchdog thread) and closes it after, sending a last damping
-    command. Run it with ``run_realtime`` so the diagram keeps the robot's clock.
+    link (sockets, the watchdog thread and the guard process) and closes it after,
+    sending a last damping command. Run it with ``run_realtime`` so the diagram keeps the
+    robot's clock.
     """
 
     def __init__(self, scenario: Scenario):
