@@ -12,7 +12,13 @@ tick of the controller's two Python threads (the diagram's and the link's; they 
 one interpreter lock, so at 1x their sum must fit in a control period) and the cores the
 simulated robot takes at 1x; (4) the walking controller at 1x, a 10 s walk at 0.3 m/s;
 (5) the same walk beside a CPU-bound process (on two cores, three processes that each
-want a core: the reason tests/test_hardware.py runs on a slowed clock).
+want a core: the reason tests/test_hardware.py runs on a slowed clock); (6) the 1x walk
+over CurveZMQ (hardware.keys, certificates made for the run); (7) the guard at 1x: a
+controller whose diagram holds the interpreter lock for 1 s (the damping's latency and
+its largest gap at the robot, the guard's, with no other thread of the controller
+running); (8) a stranger's twenty 100 MB messages and 100,000-message flood at a
+receiving socket (the remote command receiver, ticked every 2 ms): its update times
+before and during the attack and its memory growth.
 Loop latency: wall time from a state message leaving the bridge to the arrival of the
 first command that answers it (`state_seq`), so it includes the controller's tick and
 the bridge's 2 ms (robot-clock) polling. Jitter: |interval between commands - nominal|.
@@ -32,10 +38,16 @@ import sys
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
+from smartgait.hardware.protocol import DAMPING
+from smartgait.hardware.security import generate_keys
 from smartgait.runs import run_stand_on_hardware, run_walk_on_hardware
 from smartgait.scenario import load_scenario
 from smartgait.testing.bridge_process import bridge_command
 from smartgait.testing.endpoints import loopback_hardware_text
+from smartgait.testing.message_attack import attack_receiver
+from smartgait.testing.stalling_controller import stall_the_controller
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
 BUDGET_RATE = 0.4
@@ -86,8 +98,16 @@ def main(argv: list[str] | None = None) -> int:
             busy.wait()
 
     # 10 s of walking after the 0.6 s stand-up and the hand-over (walking from 1.3 s).
-    def walk_text():  # fresh endpoints for each run
-        return loopback_hardware_text("real_time_rate: 1.0") + "\nduration: 11.3"
+    def walk_text(extra=""):  # fresh endpoints for each run
+        rate = "real_time_rate: 1.0" + (f", {extra}" if extra else "")
+        return loopback_hardware_text(rate) + "\nduration: 11.3"
+
+    keys_directory = tempfile.TemporaryDirectory(prefix="smartgait-keys-")
+    keys = Path(keys_directory.name)
+    generate_keys(keys)
+    keyed = (
+        f"keys: {{robot: '{keys}/robot.key_secret', controller: '{keys}/controller.key_secret'}}"
+    )
 
     cases = [
         run_case("stand-up controller, 1x", None, STAND + loopback_hardware_text(), stand),
@@ -119,7 +139,17 @@ def main(argv: list[str] | None = None) -> int:
             walk_beside_a_busy_process,
             ("--window-start", "2.3"),
         ),
+        run_case(
+            "walking controller, 1x, 10 s at 0.3 m/s, over CurveZMQ",
+            SCENARIOS / "hardware_walk.yaml",
+            walk_text(keyed),
+            walk,
+            ("--window-start", "2.3"),
+        ),
     ]
+    keys_directory.cleanup()
+    stall = stall_the_controller(guard=True, stall=1.0, rate=1.0)
+    attack = attack_receiver()
     print(
         "| run | loop latency median / p99 [ms] | command jitter median / p99 [ms] | "
         "commands | damping after freeze [ms] | robot's real-time factor |"
@@ -171,9 +201,42 @@ def main(argv: list[str] | None = None) -> int:
             f"{walked['controller']['wbc']['failed_solves']} | "
             f"{robot['mean_velocity_mps'][0]:.3f} | {robot['fell']} |"
         )
+    damping = np.array(
+        [t for t, mode, _ in stall.received if mode == DAMPING and stall.start < t < stall.end]
+    )
+    guard = {
+        "first_damping_ms": 1e3 * (damping[0] - stall.start) if damping.size else None,
+        "largest_gap_ms": 1e3 * float(np.diff(np.r_[damping, stall.end]).max())
+        if damping.size
+        else None,
+        "damping_in_stall": int(damping.size),
+        "guard_damping_sent": stall.report["guard_damping_sent"],
+    }
+    print(
+        "\n| guard, 1 s stall holding the interpreter lock, 1x | first damping after the "
+        "stall [ms] | largest gap between damping commands [ms] | damping commands in it |"
+    )
+    print("| --- | --- | --- | --- |")
+    print(
+        f"| the guard process | {_fmt(guard['first_damping_ms'])} | "
+        f"{_fmt(guard['largest_gap_ms'])} | {guard['damping_in_stall']} |"
+    )
+    print(
+        "\n| 20 x 100 MB + 100,000-message flood | update median / max before [ms] | "
+        "update median / max during [ms] | memory growth [MB] | messages taken | "
+        "teleop's commands after (of 100) |"
+    )
+    print("| --- | --- | --- | --- | --- | --- |")
+    print(
+        f"| remote command receiver | {attack['update_ms_normal_median']:.2f} / "
+        f"{attack['update_ms_normal_max']:.2f} | {attack['update_ms_attacked_median']:.2f} / "
+        f"{attack['update_ms_attacked_max']:.2f} | {attack['memory_growth_mb']:.1f} | "
+        f"{attack['attack_messages_taken']} | {attack['legitimate_commands_after']} |"
+    )
     if args.metrics:
         args.metrics.parent.mkdir(parents=True, exist_ok=True)
-        args.metrics.write_text(json.dumps(cases, indent=2) + "\n")
+        figures = {"cases": cases, "guard": guard, "attack": attack}
+        args.metrics.write_text(json.dumps(figures, indent=2) + "\n")
         print(f"wrote metrics {args.metrics}")
     return 0
 

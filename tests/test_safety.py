@@ -301,7 +301,8 @@ def test_one_forged_state_cannot_latch_the_link():
     snapshot = stream_into_link(config, script)
     assert snapshot.state.stamp > 0.0 and snapshot.state.seq < 2**63
     assert snapshot.counters.states_malformed == 1 and snapshot.counters.robot_restarts == 0
-    assert snapshot.fault == LinkFault.OK  # healthy again after the forged one
+    # Healthy again 40 real states (80 ms of the robot's clock) after the forged one.
+    assert snapshot.fault == LinkFault.OK
     assert "does not continue" in snapshot.last_error
 
 
