@@ -21,6 +21,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from smartgait.hardware.link import LinkFailure
 from smartgait.metrics.walk import swing_mask
 from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_walk, run_walk_on_hardware
@@ -110,7 +111,10 @@ def walk_on_hardware(args, scenario) -> int:
         return 2
     try:
         m = run_walk_on_hardware(scenario).metrics
-    except ConnectionError as e:
+    except ScenarioError as e:  # a key file that does not fit this side, say
+        print(f"error: bad scenario: {e}", file=sys.stderr)
+        return 2
+    except (ConnectionError, LinkFailure) as e:
         print(f"error: {e}", file=sys.stderr)
         return 3
     v, c, s = m["estimated_velocity_mps"], m["command"], m["station"]

@@ -4,12 +4,13 @@ state, and a watchdog that raises or a guard that dies fails the link for good."
 
 from __future__ import annotations
 
+import signal
 import time
 
 import numpy as np
 import pytest
 
-from smartgait.hardware.guard import GUARD_PERIOD
+from smartgait.hardware.guard import GUARD_PERIOD, GUARD_SILENCE_LIMIT
 from smartgait.hardware.link import LinkFailure, LinkFault, RobotLink
 from smartgait.hardware.protocol import (
     DAMPING,
@@ -98,6 +99,7 @@ def test_a_broken_watchdog_or_guard_fails_the_link_after_damping(failure, capfd)
                 link._watch = broken
             else:
                 link._guard.kill()
+            time.sleep(0.05)  # the torques on their way arrive first
             before = len(robot.received)
             deadline = time.monotonic() + 2.0
             while not link._fatal and time.monotonic() < deadline:
@@ -112,3 +114,40 @@ def test_a_broken_watchdog_or_guard_fails_the_link_after_damping(failure, capfd)
     assert log[-1].code == LinkFault.LINK_FAILED
     assert after and all(mode == DAMPING for _, mode, _ in after)
     assert "robot link failed" in capfd.readouterr().err
+
+
+def test_the_link_starts_without_a_fault_beside_a_robot_already_publishing():
+    """The guard starts before the state socket connects: its start-up (hundreds of ms)
+    leaves no pile of unread states behind (a flood fault at every start, before)."""
+    config = HardwareConfig(**loopback_endpoints())
+    with RecordingRobot(config, 1.0):
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            link.wait_for_first_state()
+            for _ in range(100):
+                link.send_command(np.zeros(N), link.snapshot().state.seq)
+                time.sleep(PERIOD)
+            log = link.fault_log()
+    assert log == []
+
+
+def test_the_guard_outlives_a_ctrl_c_and_a_stopped_guard_fails_the_link():
+    """A Ctrl-C at the terminal reaches the whole process group: the guard goes on (the
+    controller stands the robot down through it). A guard that stops running (stopped,
+    or starved) for GUARD_SILENCE_LIMIT is a guard gone: the link fails."""
+    config = HardwareConfig(**loopback_endpoints())
+    with RecordingRobot(config, 1.0):
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            link.wait_for_first_state()
+            guard = link._guard
+            guard.send_signal(signal.SIGINT)
+            time.sleep(0.3)
+            assert guard.poll() is None and not link._fatal
+            guard.send_signal(signal.SIGSTOP)
+            try:
+                deadline = time.monotonic() + GUARD_SILENCE_LIMIT + 2.0
+                with pytest.raises(LinkFailure, match="guard process has not run"):
+                    while time.monotonic() < deadline:
+                        link.send_command(np.zeros(N), link.snapshot().state.seq)
+                        time.sleep(PERIOD)
+            finally:
+                guard.send_signal(signal.SIGCONT)

@@ -268,3 +268,37 @@ def test_without_keys_the_link_says_it_runs_in_the_clear(capfd):
         pass
     err = capfd.readouterr().err
     assert "running without CurveZMQ keys" in err and "loopback" in err
+
+
+def test_a_served_socket_without_its_allow_list_refuses_everyone(keys):
+    """Fail closed: a robot side whose ZAP handler is not running (never started, or its
+    thread gone) lets nobody in, the controller's own key included (without
+    ZMQ_ZAP_ENFORCE_DOMAIN libzmq would let in anyone knowing the robot's public key)."""
+    config = keyed_config(keys, connect_timeout=0.5)
+    robot = SecureRobot(config)
+    robot.allow_list.stop()
+    with robot:
+        with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
+            with pytest.raises(ConnectionError, match="no robot state"):
+                link.wait_for_first_state()
+            time.sleep(0.1)
+    assert robot.modes == []
+
+
+def test_bad_certificates_are_named_at_load(keys, tmp_path):
+    robot = keys / "robot.key"
+    short = tmp_path / "short.key"
+    short.write_text(robot.read_text().replace(robot.read_text().split('"')[1], "short"))
+    loose = tmp_path / "loose.key_secret"
+    loose.write_text((keys / "controller.key_secret").read_text())
+    loose.chmod(0o644)
+    for path, message in ((short, "not a CurveZMQ key"), (loose, "readable by others")):
+        with pytest.raises(ScenarioError, match=f"hardware.keys.controller = .*{message}"):
+            load_scenario(None, text=f"hardware: {{keys: {{robot: {robot}, controller: {path}}}}}")
+
+
+@pytest.mark.parametrize("name", ["../escaped", "", "a b"])
+def test_smartgait_keys_refuses_names_that_are_not_plain_file_names(name, tmp_path, capsys):
+    assert keygen([str(tmp_path), "--name", name]) == 2
+    assert "letters, digits" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == [] and not (tmp_path.parent / "escaped.key").exists()

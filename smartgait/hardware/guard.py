@@ -23,12 +23,15 @@ guard ends it with a traceback on its stderr; the link sees it gone and fails th
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import mmap
 import os
+import signal
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import zmq
@@ -42,8 +45,16 @@ this often it may send): the damping follows the controller's silence by at most
 ``controller_timeout`` plus this, plus the guard's own scheduling delay."""
 HEARTBEAT_SIZE = 64
 """Bytes of the heartbeat file: float64 [writes, last command wall s (monotonic), its
-state seq, its robot-clock stamp, stop, ready, damping commands the guard sent]."""
-WRITES, BEAT_WALL, STATE_SEQ, STAMP, STOP, READY, DAMPING_SENT = range(7)
+state seq, its robot-clock stamp, stop, ready, damping commands the guard sent, the
+guard's last look (wall s, monotonic)]."""
+WRITES, BEAT_WALL, STATE_SEQ, STAMP, STOP, READY, DAMPING_SENT, GUARD_WALL = range(8)
+MAX_SLEEP = 0.05
+"""[wall s] The guard looks at least this often, whatever the robot's clock rate: at the
+stop flag, its parent, and (for the link) the sign that it runs."""
+GUARD_SILENCE_LIMIT = 1.0
+"""[wall s] The link takes a guard that has not looked for this long as gone (stopped,
+or starved): the link fails. Twenty of its longest sleeps: no scheduling delay of a
+working machine comes near it."""
 START_TIMEOUT = 10.0
 """[wall s] How long the link waits for the guard to connect to the robot's socket."""
 
@@ -128,10 +139,12 @@ def run_guard(config: GuardConfig) -> int:
     beat = (time.monotonic(), -1, 0.0)  # silent since the start (until the first command)
     silent_since = beat[0]
     last_damping, seq = -np.inf, 0
+    values[GUARD_WALL] = time.monotonic()
     values[READY] = 1.0
     try:
         while values[STOP] == 0.0:
             now = time.monotonic()
+            values[GUARD_WALL] = now
             parent_gone = os.getppid() != config.parent_pid
             read = read_heartbeat(values)
             if read is not None and read[0] > beat[0]:
@@ -149,12 +162,17 @@ def run_guard(config: GuardConfig) -> int:
                 last_damping = now
                 values[DAMPING_SENT] = seq
             if parent_gone:
+                # Nobody else will: the link made the file's directory for this guard.
+                heartbeat = Path(config.heartbeat_path)
+                heartbeat.unlink(missing_ok=True)
+                with contextlib.suppress(OSError):
+                    heartbeat.parent.rmdir()
                 return 0
             # Acting: wake at the damping's rate; else at the guard's (or at the moment
             # the silence would begin, if that is sooner).
             acting = now - last > silence
             wait = min(period, damping_period) if acting else min(period, last + silence - now)
-            time.sleep(max(wait, 0.0))
+            time.sleep(min(max(wait, 0.0), MAX_SLEEP))
     finally:
         socket.close()
         context.term()
@@ -168,6 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     if len(argv) != 1:
         print("usage: python -m smartgait.hardware.guard CONFIG_JSON", file=sys.stderr)
         return 2
+    # A Ctrl-C at the terminal goes to the whole process group: the controller stands
+    # the robot down, and the guard goes on until the link stops it (or its parent is
+    # gone).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     return run_guard(GuardConfig.from_json(argv[0]))
 
 

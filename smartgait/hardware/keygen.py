@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
     names = tuple(args.name) if args.name else ROLES
     try:
         made = generate_keys(args.directory, names)
-    except (FileExistsError, OSError) as e:
+    except (OSError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     for path in made:

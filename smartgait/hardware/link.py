@@ -46,6 +46,8 @@ import zmq
 
 from smartgait.hardware.guard import (
     DAMPING_SENT,
+    GUARD_SILENCE_LIMIT,
+    GUARD_WALL,
     READY,
     START_TIMEOUT,
     STOP,
@@ -319,6 +321,21 @@ class RobotLink:
         self._open_fault = None
         if self._keys is None:
             announce_clear_link("robot link", self.config)
+        # The guard first: its start-up (a Python process, a few hundred ms) must not
+        # happen with the state socket connected and nobody reading it (the states
+        # would pile up past a read's worth: a flood fault at every start).
+        if self._use_guard:
+            self._start_guard()
+        try:
+            self._open_sockets()
+        except BaseException:
+            self._stop_guard()
+            raise
+        self._thread = threading.Thread(target=self._run, name="robot-link", daemon=True)
+        self._thread.start()
+        return self
+
+    def _open_sockets(self) -> None:
         self._zmq = zmq.Context()
         self._state_socket = self._zmq.socket(zmq.SUB)
         self._state_socket.setsockopt(zmq.SUBSCRIBE, b"")
@@ -335,13 +352,13 @@ class RobotLink:
             # the server's key), from the controller's (the robot's allow-list).
             for socket in (self._state_socket, self._command_socket):
                 connect_securely(socket, self._keys.controller, self._keys.robot, "the controller")
-        self._state_socket.connect(self.config.state_endpoint)
-        self._command_socket.connect(self.config.command_endpoint)
-        if self._use_guard:
-            self._start_guard()
-        self._thread = threading.Thread(target=self._run, name="robot-link", daemon=True)
-        self._thread.start()
-        return self
+        try:
+            self._state_socket.connect(self.config.state_endpoint)
+            self._command_socket.connect(self.config.command_endpoint)
+        except zmq.ZMQError:
+            self._zmq.destroy(linger=0)
+            self._state_socket = self._command_socket = self._zmq = None
+            raise
 
     def close(self) -> None:
         """Stops the thread, sends a last damping command and closes the sockets."""
@@ -351,7 +368,7 @@ class RobotLink:
         self._thread.join(timeout=1.0)
         with self._send_lock:
             self._send_damping_locked()
-        self._stop_guard()
+            self._stop_guard()  # under the lock: a command may not beat into a closed file
         with self._recv_lock:  # the diagram's thread may be draining it
             self._state_socket.close(linger=0)
             self._state_socket = None
@@ -646,8 +663,11 @@ class RobotLink:
         True while it acts on a fault (then it wakes every control period)."""
         if self._guard is not None and not self._fatal:
             code = self._guard.poll()
+            silent = time.monotonic() - self._heartbeat.values[GUARD_WALL]
             if code is not None:
                 self._fail(f"the link's guard process exited with code {code}")
+            elif silent > GUARD_SILENCE_LIMIT:
+                self._fail(f"the link's guard process has not run for {silent:.2f} s")
         self._drain_states()
         with self._send_lock:
             with self._lock:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import re
 import sys
 import threading
 from pathlib import Path
@@ -39,6 +40,8 @@ ZAP_POLL_MS = 100
 """How often the handler's thread looks whether it should stop [ms]."""
 ROLES = ("robot", "controller", "teleop")
 """The certificates ``smartgait-keys`` makes by default."""
+KEY_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]*")
+"""A certificate's name: a file name in the keys directory, nothing else."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,11 +97,14 @@ class LinkKeys:
 
 def serve_securely(socket: zmq.Socket, own: Certificate, who: str) -> None:
     """Makes ``socket`` (before its bind) a CurveZMQ server with ``own`` keys; its clients
-    are checked by the AllowList of its context."""
+    are checked by the AllowList of its context. Fail closed: with no handler answering
+    (none started, or its thread gone) every client is refused (ZMQ_ZAP_ENFORCE_DOMAIN;
+    without it libzmq 4.3 lets in any client that knows the server's public key)."""
     socket.curve_secretkey = own.require_secret(who)
     socket.curve_publickey = own.public
     socket.curve_server = True
     socket.zap_domain = ZAP_DOMAIN
+    socket.setsockopt(zmq.ZAP_ENFORCE_DOMAIN, 1)
 
 
 def connect_securely(socket: zmq.Socket, own: Certificate, server: Certificate, who: str):
@@ -125,9 +131,10 @@ class AllowList:
     in, every other client (and every other mechanism on a served socket) is refused.
 
     A thread answers libzmq's requests (one per connection attempt, not per message).
-    Start it before binding the served sockets (libzmq refuses a client when no handler
-    answers), stop it after closing them. Counts what it refused (``refused``) and keeps
-    the last refused key (``last_refused``) for the logs.
+    Start it before binding the served sockets and stop it after closing them; while no
+    handler answers, serve_securely's sockets refuse every client. Counts what it
+    accepted and refused (``accepted``, ``refused``) and keeps the last refused key
+    (``last_refused``) for the logs; ``alive`` is False once its thread has ended.
     """
 
     def __init__(self, context: zmq.Context, allowed: tuple[Certificate, ...]):
@@ -144,10 +151,16 @@ class AllowList:
     def start(self) -> AllowList:
         self._thread = threading.Thread(target=self._run, name="zap-allow-list", daemon=True)
         self._thread.start()
-        self._ready.wait(5.0)
+        if not self._ready.wait(5.0):
+            self.stop()
+            raise RuntimeError("the ZAP handler did not start within 5 s")
         if self._error is not None:
             raise RuntimeError(f"the ZAP handler could not start: {self._error}")
         return self
+
+    @property
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
 
     def stop(self) -> None:
         if self._thread is not None:
@@ -174,7 +187,20 @@ class AllowList:
         try:
             while not self._stop.is_set():
                 if handler.poll(ZAP_POLL_MS):
-                    handler.send_multipart(self._answer(handler.recv_multipart()))
+                    request = handler.recv_multipart()
+                    try:
+                        answer = self._answer(request)
+                    except Exception:  # noqa: BLE001 - a request it cannot read is refused
+                        self.refused += 1
+                        answer = [
+                            b"1.0",
+                            request[1] if len(request) > 1 else b"",
+                            b"400",
+                            b"malformed ZAP request",
+                            b"",
+                            b"",
+                        ]
+                    handler.send_multipart(answer)
         finally:
             handler.close()
 
@@ -194,16 +220,25 @@ class AllowList:
 def generate_keys(directory: Path, names: tuple[str, ...] = ROLES) -> list[Path]:
     """Makes ``NAME.key`` (public) and ``NAME.key_secret`` (secret, readable by its owner
     only) in ``directory`` for each name; refuses to overwrite a certificate."""
+    for name in names:
+        if not KEY_NAME.fullmatch(name):
+            raise ValueError(f"key name {name!r}: letters, digits, '-' and '_' only")
+    if len(set(names)) != len(names):
+        raise ValueError(f"key names {', '.join(names)}: each once")
     directory.mkdir(parents=True, exist_ok=True)
     for name in names:
         for path in (directory / f"{name}.key", directory / f"{name}.key_secret"):
             if path.exists():
                 raise FileExistsError(f"{path} exists: remove it first to make a new key")
     made = []
-    for name in names:
-        public, secret = zmq.auth.create_certificates(str(directory), name)
-        os.chmod(secret, 0o600)
-        made += [Path(public), Path(secret)]
+    umask = os.umask(0o077)  # the secret is never readable by others, not even briefly
+    try:
+        for name in names:
+            public, secret = zmq.auth.create_certificates(str(directory), name)
+            os.chmod(public, 0o644)
+            made += [Path(public), Path(secret)]
+    finally:
+        os.umask(umask)
     return made
 
 

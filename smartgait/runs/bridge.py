@@ -47,7 +47,7 @@ from smartgait.robot.description import RobotDescription
 from smartgait.runs.assembly import LOG_PERIOD
 from smartgait.runs.cli import make_argument_parser, scenario_from_args, write_outputs
 from smartgait.runs.execution import make_simulator
-from smartgait.scenario import Scenario
+from smartgait.scenario import Scenario, ScenarioError
 from smartgait.station import MakeStation, StationPorts
 from smartgait.station.robot_side_bridge import STATE_RATE, FaultInjection, RobotSideBridge
 from smartgait.visualization.replay import MeshcatReplay
@@ -72,7 +72,7 @@ def run_bridge(
     context = zmq.Context()
     allow_list = None
     if keys is not None:
-        # The ZAP handler first: libzmq refuses a client no handler answers for.
+        # The ZAP handler first: until it answers, the served sockets refuse everyone.
         allow_list = AllowList(context, (keys.controller,)).start()
     else:
         announce_clear_link("bridge", config)
@@ -229,6 +229,9 @@ def main(argv: list[str] | None = None) -> int:
         )
     except KeyboardInterrupt:
         return 130
+    except ScenarioError as e:  # a key file that does not fit the robot's side, say
+        print(f"error: bad scenario: {e}", file=sys.stderr)
+        return 2
     link = metrics["link"]
     latency = link["loop_latency_ms"]
     print(

@@ -8,6 +8,7 @@ limit.
 from __future__ import annotations
 
 import math
+import os
 import typing
 
 from smartgait.scenario.checks import (
@@ -238,6 +239,7 @@ def read_certificate(path: str, field: str) -> tuple[bytes, bytes | None]:
     """(public key, secret key or None) of a CurveZMQ certificate file; ScenarioError
     naming ``field`` if it is missing or not a certificate."""
     import zmq.auth  # here, not at the top: the scenario package loads without ZeroMQ
+    from zmq.utils import z85
 
     try:
         public, secret = zmq.auth.load_certificate(path)
@@ -246,6 +248,22 @@ def read_certificate(path: str, field: str) -> tuple[bytes, bytes | None]:
             f"{field} = {path!r}: not a readable CurveZMQ certificate ({e}); make one "
             "with smartgait-keys"
         ) from None
+    for name, key in (("public-key", public), ("secret-key", secret)):
+        if key is None:
+            continue
+        try:
+            valid = len(key) == 40 and len(z85.decode(key)) == 32
+        except (ValueError, KeyError, IndexError):
+            valid = False
+        if not valid:
+            raise ScenarioError(
+                f"{field} = {path!r}: its {name} is not a CurveZMQ key (40 Z85 characters)"
+            )
     if public is None:
         raise ScenarioError(f"{field} = {path!r}: no public-key in it")
+    if secret is not None and os.stat(path).st_mode & 0o077:
+        raise ScenarioError(
+            f"{field} = {path!r}: a secret certificate readable by others (mode "
+            f"{oct(os.stat(path).st_mode & 0o777)}): chmod 600 it"
+        )
     return public, secret
