@@ -151,3 +151,21 @@ def test_the_guard_outlives_a_ctrl_c_and_a_stopped_guard_fails_the_link():
                         time.sleep(PERIOD)
             finally:
                 guard.send_signal(signal.SIGCONT)
+
+
+def test_the_guard_waits_for_the_controllers_first_command():
+    """Before the controller's first torque or PD command the guard does not act (the
+    robot is not the controller's yet, and a damping of the guard's could land just
+    after that first command): 0.3 s with a state and no command, no damping from it.
+    (From the first command on: the freeze test above.)"""
+    config = HardwareConfig(**loopback_endpoints())
+    with RecordingRobot(config, 1.0) as robot:
+        link = RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING)
+        with link:
+            link.wait_for_first_state()
+            time.sleep(0.05)  # the watchdog's damping before the first state arrives
+            first_state = len(robot.received)
+            time.sleep(0.3)  # no command: longer than controller_timeout
+            received = robot.received[first_state:]
+    assert link.guard_damping_sent == 0
+    assert received == []

@@ -41,7 +41,12 @@ def test_link_refuses_nan_and_out_of_limit_commands_and_sends_damping():
     limits = np.full(N, 10.0)
     names = tuple(f"j{i}" for i in range(N))
     try:
-        with RobotLink(config, N, limits, PERIOD, names, safe_damping=SAFE_DAMPING) as link:
+        # Without the guard: this "controller" sits between its calls for longer than a
+        # control period, and a guard's damping may land just after a command (the
+        # newest is the answer here). The guard: tests/test_link_guard.py.
+        with RobotLink(
+            config, N, limits, PERIOD, names, safe_damping=SAFE_DAMPING, guard=False
+        ) as link:
             state = RobotState(1, 0.0, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3))
             deadline = time.monotonic() + 5.0
             while link.snapshot().state is None and time.monotonic() < deadline:

@@ -9,8 +9,10 @@ diagram's and its watchdog's: wall time, the state the command answered, the rob
 clock); the guard reads it every GUARD_PERIOD, and when no command has gone out for
 ``controller_timeout`` it sends the damping command itself, on its own connection to
 the robot's command socket (with the controller's keys), every control period until
-commands go out again. It also damps before the link's first command, and when the
-controller's process is gone it sends one last damping command and exits. It sends
+commands go out again. It acts once the controller has taken the robot (its first
+torque or PD command; before it the link's watchdog damps until the first state, and the
+drives' own timeout after it), and when the controller's process is gone it sends one
+last damping command and exits. It sends
 nothing else; what it does not see (a stale or malformed state while the controller
 still runs) is the link's watchdog's to act on.
 
@@ -43,11 +45,12 @@ GUARD_PERIOD = 0.005
 """[robot-clock s] How often the guard reads the heartbeat (and, while it acts, at least
 this often it may send): the damping follows the controller's silence by at most
 ``controller_timeout`` plus this, plus the guard's own scheduling delay."""
-HEARTBEAT_SIZE = 64
+HEARTBEAT_SIZE = 128
 """Bytes of the heartbeat file: float64 [writes, last command wall s (monotonic), its
 state seq, its robot-clock stamp, stop, ready, damping commands the guard sent, the
-guard's last look (wall s, monotonic)]."""
-WRITES, BEAT_WALL, STATE_SEQ, STAMP, STOP, READY, DAMPING_SENT, GUARD_WALL = range(8)
+guard's last look (wall s, monotonic), armed (the controller has sent a torque or PD
+command)]."""
+WRITES, BEAT_WALL, STATE_SEQ, STAMP, STOP, READY, DAMPING_SENT, GUARD_WALL, ARMED = range(9)
 MAX_SLEEP = 0.05
 """[wall s] The guard looks at least this often, whatever the robot's clock rate: at the
 stop flag, its parent, and (for the link) the sign that it runs."""
@@ -97,8 +100,11 @@ class Heartbeat:
             self._map = mmap.mmap(f.fileno(), HEARTBEAT_SIZE)
         self.values = np.frombuffer(self._map, dtype=np.float64)
 
-    def beat(self, wall: float, state_seq: int, stamp: float) -> None:
+    def beat(self, wall: float, state_seq: int, stamp: float, control: bool) -> None:
+        """A command went out; ``control``: a torque or PD command (arms the guard)."""
         values = self.values
+        if control:
+            values[ARMED] = 1.0
         values[WRITES] += 1.0
         values[BEAT_WALL] = wall
         values[STATE_SEQ] = state_seq
@@ -136,8 +142,7 @@ def run_guard(config: GuardConfig) -> int:
     period = GUARD_PERIOD / rate
     silence = config.silence_timeout / rate
     damping_period = config.damping_period / rate
-    beat = (time.monotonic(), -1, 0.0)  # silent since the start (until the first command)
-    silent_since = beat[0]
+    beat = (time.monotonic(), -1, 0.0)
     last_damping, seq = -np.inf, 0
     values[GUARD_WALL] = time.monotonic()
     values[READY] = 1.0
@@ -149,8 +154,15 @@ def run_guard(config: GuardConfig) -> int:
             read = read_heartbeat(values)
             if read is not None and read[0] > beat[0]:
                 beat = read
-            last = max(beat[0], silent_since)
-            if parent_gone or (now - last > silence and now - last_damping >= damping_period):
+            last = beat[0]
+            armed = values[ARMED] != 0.0
+            due = armed and now - last > silence and now - last_damping >= damping_period
+            if due:
+                # Once more, just before sending: a command that left meanwhile ends
+                # the silence (a damping sent after it would override it at the robot).
+                read = read_heartbeat(values)
+                due = read is None or read[0] <= beat[0]
+            if parent_gone or due:
                 seq += 1
                 state_seq = beat[1]
                 # The robot's clock now, from the last command's stamp (0 before any).
@@ -168,10 +180,14 @@ def run_guard(config: GuardConfig) -> int:
                 with contextlib.suppress(OSError):
                     heartbeat.parent.rmdir()
                 return 0
-            # Acting: wake at the damping's rate; else at the guard's (or at the moment
-            # the silence would begin, if that is sooner).
-            acting = now - last > silence
-            wait = min(period, damping_period) if acting else min(period, last + silence - now)
+            # Acting: wake at the damping's rate; else at the guard's (or, armed, at the
+            # moment the silence would begin, if that is sooner).
+            if armed and now - last > silence:
+                wait = min(period, damping_period)
+            elif armed:
+                wait = min(period, last + silence - now)
+            else:
+                wait = period
             time.sleep(min(max(wait, 0.0), MAX_SLEEP))
     finally:
         socket.close()

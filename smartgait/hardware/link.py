@@ -791,7 +791,7 @@ class RobotLink:
             )
         self._command_socket.send(encode_command(command, self._n))
         if self._heartbeat is not None:
-            self._heartbeat.beat(time.monotonic(), state_seq, stamp)
+            self._heartbeat.beat(time.monotonic(), state_seq, stamp, tau is not None)
 
 
 def _continues(previous: RobotState, state: RobotState) -> bool:
