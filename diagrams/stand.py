@@ -16,7 +16,12 @@ from pathlib import Path
 from smartgait.control.standup_plan import planned_standup_duration
 from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_stand
-from smartgait.runs.cli import make_argument_parser, scenario_from_args, write_outputs
+from smartgait.runs.cli import (
+    make_argument_parser,
+    reports_user_errors,
+    scenario_from_args,
+    write_outputs,
+)
 from smartgait.scenario import BodyKick
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
@@ -24,6 +29,7 @@ KICK_DELAY = 1.0
 """A --kick lands this long after the stand-up has finished (on flat ground) [s]."""
 
 
+@reports_user_errors
 def main(argv: list[str] | None = None) -> int:
     parser = make_argument_parser(__doc__.splitlines()[0], SCENARIOS / "stand.yaml")
     parser.add_argument(

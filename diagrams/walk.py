@@ -25,7 +25,12 @@ from smartgait.hardware.link import LinkFailure
 from smartgait.metrics.walk import swing_mask
 from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_walk, run_walk_on_hardware
-from smartgait.runs.cli import make_argument_parser, scenario_from_args, write_outputs
+from smartgait.runs.cli import (
+    make_argument_parser,
+    reports_user_errors,
+    scenario_from_args,
+    write_outputs,
+)
 from smartgait.runs.lockstep import CosimulationError
 from smartgait.scenario import ScenarioError
 from smartgait.visualization.gait_plot import plot_gait
@@ -37,6 +42,7 @@ def _fmt(value, spec: str) -> str:
     return "-" if value is None else format(value, spec)
 
 
+@reports_user_errors
 def main(argv: list[str] | None = None) -> int:
     parser = make_argument_parser(__doc__.splitlines()[0], SCENARIOS / "walk_forward.yaml")
     parser.add_argument(

@@ -45,7 +45,12 @@ from smartgait.hardware.security import (
 from smartgait.metrics import RunLoggers, RunRecord, compute_metrics, link_metrics
 from smartgait.robot.description import RobotDescription
 from smartgait.runs.assembly import LOG_PERIOD
-from smartgait.runs.cli import make_argument_parser, scenario_from_args, write_outputs
+from smartgait.runs.cli import (
+    make_argument_parser,
+    reports_user_errors,
+    scenario_from_args,
+    write_outputs,
+)
 from smartgait.runs.execution import make_simulator
 from smartgait.scenario import Scenario, ScenarioError
 from smartgait.station import MakeStation, StationPorts
@@ -191,6 +196,7 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@reports_user_errors
 def main(argv: list[str] | None = None) -> int:
     args = make_parser().parse_args(argv)
     scenario = scenario_from_args(args)

@@ -3,11 +3,36 @@
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
+import traceback
 from pathlib import Path
 
+from smartgait.cycle.table import StaleTableError
 from smartgait.metrics import write_metrics
 from smartgait.scenario import Scenario, ScenarioError, load_scenario
+from smartgait.swing.library import StaleLibraryError
+
+USER_ERRORS = (ScenarioError, StaleLibraryError, StaleTableError, FileNotFoundError)
+"""What a user fixes (a scenario, an offline library to build or rebuild): one line."""
+
+
+def reports_user_errors(main):
+    """Wraps a script's ``main(argv)``: a user error (USER_ERRORS) ends it with one line
+    that names the fix, and status 2; ``--debug`` shows the traceback too."""
+
+    @functools.wraps(main)
+    def wrapped(argv: list[str] | None = None) -> int:
+        try:
+            return main(argv)
+        except USER_ERRORS as e:
+            if "--debug" in (sys.argv[1:] if argv is None else argv):
+                traceback.print_exc()
+            kind = "bad scenario" if isinstance(e, ScenarioError) else type(e).__name__
+            print(f"error: {kind}: {e}", file=sys.stderr)
+            return 2
+
+    return wrapped
 
 
 def make_argument_parser(
@@ -34,6 +59,9 @@ def make_argument_parser(
     )
     parser.add_argument(
         "--metrics", type=Path, metavar="FILE.json", help="write the run's metrics here"
+    )
+    parser.add_argument(
+        "--debug", action="store_true", help="show the traceback of a user error too"
     )
     return parser
 

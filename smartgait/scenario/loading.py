@@ -23,6 +23,7 @@ from pathlib import Path
 
 import yaml
 from pydrake.common.yaml import yaml_load_typed
+from pydrake.geometry import Rgba
 
 from smartgait.robot.description import resolve_robot_directory
 from smartgait.robot.parameters import ParameterError, load_robot_parameters
@@ -126,6 +127,9 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
     mapping). Returns ``data`` with each variant's tag made explicit, for Drake.
     """
     name = path or "scenario"
+    if schema is Rgba:  # before the fields: Drake's Rgba has one (rgba) of no plain type
+        _check_rgba(data, name)
+        return data
     options = _union_options(schema)
     if options is not None:
         variants = [o for o in options if dataclasses.is_dataclass(o)]
@@ -211,10 +215,28 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
     elif schema is str:
         ok = isinstance(data, str)
     else:
-        ok = True  # Drake-specific leaf types (e.g. Rgba): Drake checks them.
+        ok = True  # other Drake-specific leaf types: Drake checks them.
     if not ok:
         raise ScenarioError(f"{name}: expected {_type_name(schema)}, got {data!r}")
     return data
+
+
+def _check_rgba(data, name: str) -> None:
+    """A colour: ``{rgba: [r, g, b]}`` or ``[r, g, b, a]``, each in [0, 1] (Drake's own
+    reader fails on anything else with a TypeError that names no field)."""
+    values = data.get("rgba") if isinstance(data, dict) and set(data) == {"rgba"} else None
+    if not (
+        isinstance(values, list)
+        and len(values) in (3, 4)
+        and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and 0.0 <= v <= 1.0
+            for v in values
+        )
+    ):
+        raise ScenarioError(
+            f"{name} = {data!r}: a colour is {{rgba: [r, g, b]}} or {{rgba: [r, g, b, a]}}, "
+            "each in [0, 1]"
+        )
 
 
 def _as_yaml(value):
@@ -235,9 +257,14 @@ def _overlay(scenario: Scenario, text: str, source: str) -> Scenario:
         raise ScenarioError(f"{source}: not valid YAML: {e}") from None
     except ScenarioError as e:
         raise ScenarioError(f"{source}: {e}") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: nested too deep to be a scenario") from None
     if data is None:
         return scenario
-    checked = check_yaml_against_schema(data, Scenario, current=scenario)
+    try:
+        checked = check_yaml_against_schema(data, Scenario, current=scenario)
+    except RecursionError:
+        raise ScenarioError(f"{source}: nested too deep to be a scenario") from None
     try:
         return yaml_load_typed(
             schema=Scenario, data=yaml.dump(checked, Dumper=_Dumper), defaults=scenario
@@ -266,7 +293,15 @@ def load_scenario(
         path = Path(filename)
         if not path.exists():
             raise ScenarioError(f"scenario file {path} does not exist")
-        scenario = _overlay(scenario, path.read_text(), str(path))
+        try:
+            text_of_file = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError as e:
+            raise ScenarioError(
+                f"scenario file {path}: not UTF-8 text (byte {e.start}: {e.reason})"
+            ) from None
+        except OSError as e:
+            raise ScenarioError(f"scenario file {path}: {e.strerror}") from None
+        scenario = _overlay(scenario, text_of_file, str(path))
     if text:
         scenario = _overlay(scenario, text, "--scenario-text")
     if validate:

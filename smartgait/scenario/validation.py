@@ -19,10 +19,41 @@ from smartgait.scenario.checks import (
     positive,
     vector,
 )
-from smartgait.scenario.schema import GAIT_PATTERNS, INITIAL_POSE_KINDS, Adaptive, Scenario
+from smartgait.scenario.schema import (
+    GAIT_PATTERNS,
+    INITIAL_POSE_KINDS,
+    Adaptive,
+    Scenario,
+    Stroll,
+)
 
 MAX_FOOTHOLD_MARGIN = 0.2
 """[m] The largest virtual safety margin around known forbidden terrain."""
+MAX_DURATION = 86_400.0
+"""[s] The longest run (a day of the robot's clock)."""
+TIME_STEP_RANGE = (1e-5, 0.01)
+"""[s] The plant's time step: stiff foot contact needs 10 ms or less; below 10 us a
+second of the robot takes 100,000 steps or more."""
+MAX_CONTROL_RATE = 2000.0
+"""[Hz] The fastest controller (and its period no shorter than the plant's step)."""
+MAX_BOXES = 1000
+"""The most terrain boxes (each is a collision geometry the contact solver checks)."""
+MAX_STROLL_SEGMENTS = 100_000
+"""A stroll's targets over the run (duration / segment_time) at most."""
+MAX_SEED = 2**32 - 1
+"""Drake's random generator takes a 32-bit seed."""
+MAX_LINK_TIMEOUT = 60.0
+"""[s] The link's timeouts at most (and at least a control period each)."""
+MAX_CONNECT_TIMEOUT = 3600.0
+"""[s] The longest wait for the robot's first state."""
+REAL_TIME_RATE_RANGE = (0.001, 10.0)
+"""The robot's clock against the wall's (1 on the robot)."""
+MAX_PENETRATION_ALLOWANCE = 0.1
+"""[m] Drake's contact compliance; the robot's feet sink by about this much."""
+MAX_STICTION_TOLERANCE = 1.0
+"""[m/s] Drake's slip speed still taken as sticking."""
+CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
+CONTACT_SURFACES = ("triangle", "polygon")
 
 
 def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> None:
@@ -33,15 +64,19 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         ScenarioError: naming the field, its value and the limit.
     """
     positive(scenario.duration, "duration")
-    positive(scenario.plant_config.time_step, "plant_config.time_step")
+    if scenario.duration > MAX_DURATION:
+        raise ScenarioError(f"duration = {scenario.duration}: at most {MAX_DURATION:.0f} s (a day)")
+    _check_drake_configs(scenario)
     approximation = scenario.plant_config.discrete_contact_approximation
     if approximation not in ("sap", "similar", "lagged"):
         raise ScenarioError(
             f"plant_config.discrete_contact_approximation = {approximation!r}: the station "
             "needs a convex approximation (sap, similar or lagged) for stiff foot contact"
         )
-    if scenario.random_seed < 0:
-        raise ScenarioError(f"random_seed = {scenario.random_seed}: must be >= 0")
+    if not 0 <= scenario.random_seed <= MAX_SEED:
+        raise ScenarioError(
+            f"random_seed = {scenario.random_seed}: must be in [0, {MAX_SEED}] (32 bits)"
+        )
     terrain = scenario.terrain
     positive(terrain.friction, "terrain.friction")
     if terrain.trench is not None:
@@ -67,6 +102,11 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
             )
         finite(slope.downhill_heading, "terrain.slope.downhill_heading")
         vector(slope.origin, 2, "terrain.slope.origin")
+    if len(terrain.boxes) > MAX_BOXES:
+        raise ScenarioError(
+            f"terrain.boxes: {len(terrain.boxes)} boxes, at most {MAX_BOXES} (each is a "
+            "collision geometry of every contact query)"
+        )
     for i, box in enumerate(terrain.boxes):
         vector(box.center, 3, f"terrain.boxes[{i}].center")
         vector(box.size, 3, f"terrain.boxes[{i}].size")
@@ -101,6 +141,14 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         if not 1 <= fault.code <= 6:
             raise ScenarioError(f"{field}.code = {fault.code}: must be a LinkFault code, 1..6")
     scenario.command.validate("command")
+    if isinstance(scenario.command, Stroll):
+        segments = scenario.duration / scenario.command.segment_time
+        if segments > MAX_STROLL_SEGMENTS:
+            raise ScenarioError(
+                f"command.segment_time = {scenario.command.segment_time}: {segments:.3g} "
+                f"targets over the duration {scenario.duration} s, at most "
+                f"{MAX_STROLL_SEGMENTS}"
+            )
     gait = scenario.gait
     for leg, offset in gait.offsets.items():
         if not 0.0 <= finite(offset, f"gait.offsets.{leg}") < 1.0:
@@ -134,6 +182,12 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         )
     control = scenario.controller
     positive(control.rate, "controller.rate")
+    if control.rate > MAX_CONTROL_RATE or 1.0 / control.rate < scenario.plant_config.time_step:
+        raise ScenarioError(
+            f"controller.rate = {control.rate} Hz: at most {MAX_CONTROL_RATE:.0f} Hz and "
+            f"its period no shorter than plant_config.time_step = "
+            f"{scenario.plant_config.time_step} s"
+        )
     for name in ("body_kp", "body_kd"):
         vector(getattr(control, name), 3, f"controller.{name}")
         for i, gain in enumerate(getattr(control, name)):
@@ -168,6 +222,31 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         "max_clock_lag",
     ):
         positive(getattr(hardware, name), f"hardware.{name}")
+    control_period = 1.0 / control.rate
+    for name in (
+        "state_timeout",
+        "remote_command_timeout",
+        "robot_command_timeout",
+        "controller_timeout",
+        "max_clock_lag",
+    ):
+        value = getattr(hardware, name)
+        if not control_period - 1e-12 <= value <= MAX_LINK_TIMEOUT:
+            raise ScenarioError(
+                f"hardware.{name} = {value}: must be in [{control_period}, "
+                f"{MAX_LINK_TIMEOUT:.0f}] s (at least a control period: controller.rate "
+                f"{control.rate} Hz)"
+            )
+    if hardware.connect_timeout > MAX_CONNECT_TIMEOUT:
+        raise ScenarioError(
+            f"hardware.connect_timeout = {hardware.connect_timeout}: at most "
+            f"{MAX_CONNECT_TIMEOUT:.0f} s"
+        )
+    low, high = REAL_TIME_RATE_RANGE
+    if not low <= hardware.real_time_rate <= high:
+        raise ScenarioError(
+            f"hardware.real_time_rate = {hardware.real_time_rate}: must be in [{low}, {high}]"
+        )
     if hardware.healthy_messages_to_clear < 1:
         raise ScenarioError(
             f"hardware.healthy_messages_to_clear = {hardware.healthy_messages_to_clear}: "
@@ -267,3 +346,49 @@ def read_certificate(path: str, field: str) -> tuple[bytes, bytes | None]:
             f"{oct(os.stat(path).st_mode & 0o777)}): chmod 600 it"
         )
     return public, secret
+
+
+def _check_drake_configs(scenario: Scenario) -> None:
+    """Drake's plant and simulator fields, which Drake itself checks late (an abort, or a
+    run that never ends) or not at all."""
+    plant = scenario.plant_config
+    low, high = TIME_STEP_RANGE
+    if not low <= finite(plant.time_step, "plant_config.time_step") <= high:
+        raise ScenarioError(
+            f"plant_config.time_step = {plant.time_step}: must be in [{low}, {high}] s"
+        )
+    for name, limit in (
+        ("penetration_allowance", MAX_PENETRATION_ALLOWANCE),
+        ("stiction_tolerance", MAX_STICTION_TOLERANCE),
+    ):
+        value = getattr(plant, name)
+        positive(value, f"plant_config.{name}")
+        if value > limit:
+            raise ScenarioError(f"plant_config.{name} = {value}: at most {limit}")
+    non_negative(plant.sap_near_rigid_threshold, "plant_config.sap_near_rigid_threshold")
+    for name, allowed in (
+        ("contact_model", CONTACT_MODELS),
+        ("contact_surface_representation", CONTACT_SURFACES),
+    ):
+        value = getattr(plant, name)
+        if value not in allowed:
+            raise ScenarioError(
+                f"plant_config.{name} = {value!r}: must be one of {', '.join(allowed)}"
+            )
+    simulator = scenario.simulator_config
+    from pydrake.systems.analysis import GetIntegrationSchemes
+
+    schemes = GetIntegrationSchemes()
+    if simulator.integration_scheme not in schemes:
+        raise ScenarioError(
+            f"simulator_config.integration_scheme = {simulator.integration_scheme!r}: must "
+            f"be one of {', '.join(schemes)}"
+        )
+    if finite(simulator.start_time, "simulator_config.start_time") != 0.0:
+        raise ScenarioError(
+            f"simulator_config.start_time = {simulator.start_time}: must be 0 (the "
+            "scenario's times, kicks and command segments, count from the run's start)"
+        )
+    positive(simulator.max_step_size, "simulator_config.max_step_size")
+    positive(simulator.accuracy, "simulator_config.accuracy")
+    non_negative(simulator.target_realtime_rate, "simulator_config.target_realtime_rate")
