@@ -18,7 +18,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import Diagram, DiagramBuilder, TriggerType
 from pydrake.systems.primitives import LogVectorOutput, VectorLogSink
 
-from smartgait.geometry import STANDARD_GRAVITY, world_to_heading
+from smartgait.geometry import STANDARD_GRAVITY
 from smartgait.robot.description import RobotDescription
 
 FALL_HEIGHT_FRACTION = 0.6
@@ -96,6 +96,14 @@ class RunRecord:
 def _roll_pitch_yaw(quaternion_wxyz: np.ndarray) -> np.ndarray:
     q = np.asarray(quaternion_wxyz, float)
     return RollPitchYaw(Quaternion(q / np.linalg.norm(q))).vector()
+
+
+def _time_mean(t: np.ndarray, values: np.ndarray) -> float:
+    """The time average of samples at times ``t`` (trapezoidal; one sample: itself)."""
+    if len(t) < 2:
+        return float(values[0])
+    area = np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(t))  # numpy 1.x too
+    return float(area / (t[-1] - t[0]))
 
 
 def body_trajectory(record: RunRecord) -> dict[str, np.ndarray]:
@@ -180,11 +188,17 @@ def compute_metrics(
     duration = max(float(tw[-1] - tw[0]), 1e-9)
     position = body["position"][window]
     yaw = np.unwrap(rpy[window, 2])
-    # Mean velocity in the body's heading frame (what a velocity command means).
-    forward, left = world_to_heading(yaw[0], *(position[-1, :2] - position[0, :2]))
+    # Mean velocity in the body's heading frame (what a velocity command means): each
+    # sample's velocity in the heading frame of its moment, averaged over time. (The
+    # displacement in the window's first heading frame is that only for a straight
+    # walk: turning while walking, it rotates and shortens with the turn.)
+    velocity = body["linear_velocity"][window]
+    c, s = np.cos(yaw), np.sin(yaw)
+    forward = c * velocity[:, 0] + s * velocity[:, 1]
+    left = -s * velocity[:, 0] + c * velocity[:, 1]
     mean_velocity = [
-        float(forward / duration),
-        float(left / duration),
+        float(_time_mean(tw, forward)),
+        float(_time_mean(tw, left)),
         float((yaw[-1] - yaw[0]) / duration),
     ]
     torque = record.torque[window]
