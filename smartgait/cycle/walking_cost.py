@@ -35,6 +35,15 @@ STANCE_MARGIN = 0.02
 straight, the leg singular, and a walking controller cannot hold it there."""
 BALANCE_TOLERANCE = 1e-3
 """A support solution must balance the weight to this share of it."""
+MIN_HANDOVER = 0.015
+"""[s] At every hand-over the legs that lift stay down this long after the others touch
+down (double support): a pair with less is infeasible. The walking controller needs it
+(a touch-down a few ticks late, with the others already lifting, leaves the body on too
+few legs): at 0.7-0.9 m/s the table's duty 0.5 (no overlap, T 0.35-0.45 s) gave 131-389
+failed QP solves and falls, duty 0.55 at the same periods (17-22 ms) walked cleanly
+(diagrams/envelope.py). 15 ms is 7 control ticks."""
+HANDOVER_SAMPLES = 400
+"""Times per cycle at which the double-support rule is checked."""
 
 
 @dataclasses.dataclass
@@ -78,6 +87,10 @@ class WalkingCost:
             if cost is None:
                 return self._infeasible(f"{leg} swing: {why}")
             swing_total += float(cost)
+        if not self._hands_over(period, duty):
+            return self._infeasible(
+                f"less than {MIN_HANDOVER * 1e3:.0f} ms of double support at a hand-over"
+            )
         v = np.array([vx, vy, 0.0])
         nominal = robot.standing_feet_lcs()
         for leg in robot.leg_names:  # both ends of every stance stroke must be in reach
@@ -119,6 +132,16 @@ class WalkingCost:
                 torque_sq += float(tau @ tau) * dt
         total = swing_total + stance_total
         return CycleCost(True, "", total / period, swing_total, stance_total, torque_sq / period)
+
+    def _hands_over(self, period: float, duty: float) -> bool:
+        """Three legs down at every moment even with each touch-down MIN_HANDOVER late."""
+        t = np.arange(HANDOVER_SAMPLES) * (period / HANDOVER_SAMPLES)
+        late = MIN_HANDOVER / period
+        down = np.zeros(HANDOVER_SAMPLES, dtype=int)
+        for leg in self.robot.leg_names:
+            phase = (t / period - self.offsets[leg]) % 1.0
+            down += phase >= 1.0 - duty + late
+        return bool(down.min() >= 3)
 
     @staticmethod
     def _infeasible(reason: str) -> CycleCost:
