@@ -35,13 +35,14 @@ STANCE_MARGIN = 0.02
 straight, the leg singular, and a walking controller cannot hold it there."""
 BALANCE_TOLERANCE = 1e-3
 """A support solution must balance the weight to this share of it."""
-MIN_HANDOVER = 0.015
+MIN_HANDOVER = 0.012
 """[s] At every hand-over the legs that lift stay down this long after the others touch
 down (double support): a pair with less is infeasible. The walking controller needs it
 (a touch-down a few ticks late, with the others already lifting, leaves the body on too
 few legs): at 0.7-0.9 m/s the table's duty 0.5 (no overlap, T 0.35-0.45 s) gave 131-389
 failed QP solves and falls, duty 0.55 at the same periods (17-22 ms) walked cleanly
-(diagrams/envelope.py). 15 ms is 7 control ticks."""
+(diagrams/envelope.py); the paper's fixed pair, T 0.7 s and duty 0.52 (14 ms), walks
+cleanly too. 12 ms is 6 control ticks."""
 HANDOVER_SAMPLES = 400
 """Times per cycle at which the double-support rule is checked."""
 
