@@ -6,7 +6,7 @@
 
 Sweeps constant commands (vx -1..1 by 0.1, vy -0.5..0.5 by 0.1, yaw rate -1..1 by 0.25,
 and combinations of the three on a coarser grid) for each period & duty mode (``fixed``:
-the scenario's fixed period and duty; ``table``: module B's table; ``adaptive``: the Gait
+T 0.7 s and duty 0.55, as walk_forward.yaml; ``table``: module B's table; ``adaptive``: the Gait
 Adaptor with the table), with module A's optimized swings, each a seeded simulation of
 ``--duration`` from walk_forward.yaml, on the offline executors (a process pool, or Dask
 with ``--dask-scheduler``) with a progress bar. Per cell: whether the robot fell, the
@@ -34,7 +34,7 @@ from build_swing_library import progress  # noqa: E402
 
 from smartgait.offline.executor import make_executor  # noqa: E402
 from smartgait.runs import run_walk  # noqa: E402
-from smartgait.scenario import load_scenario  # noqa: E402
+from smartgait.scenario import ScenarioError, load_scenario  # noqa: E402
 
 BASE = DIAGRAMS / "scenarios" / "walk_forward.yaml"
 AXES = ("vx", "vy", "yaw_rate")
@@ -188,9 +188,15 @@ def main(argv: list[str] | None = None) -> int:
     axes = tuple(a.strip() for a in args.axes.split(",") if a.strip())
     for name, given, known in (("mode", modes, MODES), ("axis", axes, AXES)):
         unknown = [g for g in given if g not in known]
-        if unknown:
-            print(f"error: unknown {name} {unknown[0]!r} (one of {', '.join(known)})")
+        if unknown or not given:
+            what = f"unknown {name} {unknown[0]!r}" if unknown else f"no {name}"
+            print(f"error: {what} (one of {', '.join(known)})", file=sys.stderr)
             return 2
+    try:  # the settings once, before a hundred runs fail on them
+        load_scenario(BASE, text=f"duration: {args.duration}\nrandom_seed: {args.seed}")
+    except ScenarioError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     tasks = [
         (mode, command, args.duration, args.seed)
         for mode in modes

@@ -148,7 +148,7 @@ def test_a_script_reports_a_user_error_in_one_line():
     result = subprocess.run(command, capture_output=True, text=True, timeout=300)
     assert result.returncode == 2
     assert result.stderr.strip().splitlines() == [
-        "error: FileNotFoundError: no swing library at /nonexistent/swings.npz: build it "
+        "error: MissingLibraryError: no swing library at /nonexistent/swings.npz: build it "
         "with python diagrams/build_swing_library.py"
     ]
     debug = subprocess.run([*command, "--debug"], capture_output=True, text=True, timeout=300)

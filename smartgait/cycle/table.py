@@ -23,7 +23,7 @@ from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
 
 from smartgait.cycle.walking_cost import WalkingCost
 from smartgait.robot.description import RobotDescription
-from smartgait.swing.library import SwingLibrary, leg_model_hash
+from smartgait.swing.library import MissingLibraryError, SwingLibrary, leg_model_hash
 
 TABLE_FILE = "period_duty_table.json"
 FORMAT_VERSION = 2
@@ -236,7 +236,7 @@ class PeriodDutyTable:
     ) -> PeriodDutyTable:
         path = Path(path) if path else PeriodDutyTable.default_path(robot)
         if not path.exists():
-            raise FileNotFoundError(
+            raise MissingLibraryError(
                 f"no period & duty table at {path}: build it with {BUILD_COMMAND}"
             )
         data = json.loads(path.read_text())

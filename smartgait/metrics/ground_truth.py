@@ -100,8 +100,8 @@ def _roll_pitch_yaw(quaternion_wxyz: np.ndarray) -> np.ndarray:
 
 def _time_mean(t: np.ndarray, values: np.ndarray) -> float:
     """The time average of samples at times ``t`` (trapezoidal; one sample: itself)."""
-    if len(t) < 2:
-        return float(values[0])
+    if len(t) < 2 or t[-1] - t[0] < 1e-9:
+        return float(np.mean(values))
     area = np.sum(0.5 * (values[1:] + values[:-1]) * np.diff(t))  # numpy 1.x too
     return float(area / (t[-1] - t[0]))
 

@@ -52,7 +52,8 @@ from smartgait.runs.cli import (
     write_outputs,
 )
 from smartgait.runs.execution import make_simulator
-from smartgait.scenario import Scenario, ScenarioError
+from smartgait.scenario import Scenario, ScenarioError, validate_scenario
+from smartgait.scenario.loading import robot_leg_names
 from smartgait.station import MakeStation, StationPorts
 from smartgait.station.robot_side_bridge import STATE_RATE, FaultInjection, RobotSideBridge
 from smartgait.visualization.replay import MeshcatReplay
@@ -202,6 +203,10 @@ def main(argv: list[str] | None = None) -> int:
     scenario = scenario_from_args(args)
     if args.real_time_rate is not None:
         scenario.hardware.real_time_rate = args.real_time_rate
+    if args.duration is not None:
+        scenario.duration = args.duration
+    # The command line's values are checked as the file's are (ScenarioError: one line).
+    validate_scenario(scenario, robot_leg_names(scenario))
     try:
         faults = FaultInjection(
             drop_fraction=args.drop,
@@ -227,7 +232,7 @@ def main(argv: list[str] | None = None) -> int:
         metrics = run_bridge(
             scenario,
             faults,
-            args.duration or scenario.duration,
+            scenario.duration,
             window_start=args.window_start,
             wait_for_controller=not args.no_wait,
             stop=lambda: bool(stopping),

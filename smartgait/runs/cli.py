@@ -11,9 +11,9 @@ from pathlib import Path
 from smartgait.cycle.table import StaleTableError
 from smartgait.metrics import write_metrics
 from smartgait.scenario import Scenario, ScenarioError, load_scenario
-from smartgait.swing.library import StaleLibraryError
+from smartgait.swing.library import MissingLibraryError, StaleLibraryError
 
-USER_ERRORS = (ScenarioError, StaleLibraryError, StaleTableError, FileNotFoundError)
+USER_ERRORS = (ScenarioError, StaleLibraryError, StaleTableError, MissingLibraryError)
 """What a user fixes (a scenario, an offline library to build or rebuild): one line."""
 
 
@@ -26,7 +26,7 @@ def reports_user_errors(main):
         try:
             return main(argv)
         except USER_ERRORS as e:
-            if "--debug" in (sys.argv[1:] if argv is None else argv):
+            if "--debug" in (sys.argv[1:] if argv is None else argv):  # allow_abbrev off
                 traceback.print_exc()
             kind = "bad scenario" if isinstance(e, ScenarioError) else type(e).__name__
             print(f"error: {kind}: {e}", file=sys.stderr)
@@ -39,7 +39,8 @@ def make_argument_parser(
     description: str, default_scenario: Path | None
 ) -> argparse.ArgumentParser:
     """The arguments every diagram script takes: scenario, overrides, replay, metrics."""
-    parser = argparse.ArgumentParser(description=description)
+    # No abbreviations: reports_user_errors looks for --debug itself.
+    parser = argparse.ArgumentParser(description=description, allow_abbrev=False)
     parser.add_argument(
         "--scenario",
         type=Path,
@@ -67,12 +68,9 @@ def make_argument_parser(
 
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
-    """Loads the scenario; on a bad scenario, prints the reason and exits with status 2."""
-    try:
-        return load_scenario(filename=args.scenario, text=args.scenario_text)
-    except ScenarioError as e:
-        print(f"error: bad scenario: {e}", file=sys.stderr)
-        raise SystemExit(2) from None
+    """Loads the scenario (a bad one raises ScenarioError: reports_user_errors says it in
+    one line, with status 2)."""
+    return load_scenario(filename=args.scenario, text=args.scenario_text)
 
 
 def write_outputs(args: argparse.Namespace, metrics: dict) -> None:

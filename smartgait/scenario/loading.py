@@ -44,6 +44,10 @@ RENAMED = {
     "actuator.safe_damping in the robot's parameter file",
 }
 """(field path, old key) -> how to write it now."""
+MAX_SCENARIO_BYTES = 1_000_000
+"""A scenario file or text is at most this long (a scenario is a page of YAML)."""
+MAX_LIST_ENTRIES = 1000
+"""Any list of a scenario (boxes, kicks, profile segments, ...) at most this long."""
 
 
 class _TaggedMapping(dict):
@@ -186,6 +190,11 @@ def check_yaml_against_schema(data, schema, path: str = "", current=None):
     if origin is list:
         if not isinstance(data, list):
             raise ScenarioError(f"{name}: expected a list, got {data!r}")
+        if len(data) > MAX_LIST_ENTRIES:
+            raise ScenarioError(
+                f"{name}: {len(data)} entries, at most {MAX_LIST_ENTRIES} (checked before "
+                "the rest is read: a long list takes long to read)"
+            )
         (item,) = typing.get_args(schema)
         return [check_yaml_against_schema(v, item, f"{path}[{i}]") for i, v in enumerate(data)]
     fields = _schema_fields(schema)
@@ -277,7 +286,7 @@ def robot_leg_names(scenario: Scenario) -> tuple[str, ...]:
     """The leg names of the scenario's robot (from its parameter file)."""
     try:
         return tuple(load_robot_parameters(resolve_robot_directory(scenario.robot)).leg_names)
-    except (ParameterError, FileNotFoundError, OSError) as e:
+    except (ParameterError, OSError, ValueError) as e:  # ValueError: a NUL in the path
         raise ScenarioError(f"robot = {scenario.robot!r}: {e}") from None
 
 
@@ -293,6 +302,13 @@ def load_scenario(
         path = Path(filename)
         if not path.exists():
             raise ScenarioError(f"scenario file {path} does not exist")
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {path}: not a regular file")
+        if path.stat().st_size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(
+                f"scenario file {path}: {path.stat().st_size} bytes, at most "
+                f"{MAX_SCENARIO_BYTES} (a scenario is a page of YAML)"
+            )
         try:
             text_of_file = path.read_text(encoding="utf-8")
         except UnicodeDecodeError as e:
@@ -303,6 +319,10 @@ def load_scenario(
             raise ScenarioError(f"scenario file {path}: {e.strerror}") from None
         scenario = _overlay(scenario, text_of_file, str(path))
     if text:
+        if len(text) > MAX_SCENARIO_BYTES:
+            raise ScenarioError(
+                f"--scenario-text: {len(text)} characters, at most {MAX_SCENARIO_BYTES}"
+            )
         scenario = _overlay(scenario, text, "--scenario-text")
     if validate:
         validate_scenario(scenario, robot_leg_names(scenario))

@@ -42,8 +42,10 @@ MAX_STROLL_SEGMENTS = 100_000
 """A stroll's targets over the run (duration / segment_time) at most."""
 MAX_SEED = 2**32 - 1
 """Drake's random generator takes a 32-bit seed."""
+MIN_LINK_TIMEOUT = 0.001
 MAX_LINK_TIMEOUT = 60.0
-"""[s] The link's timeouts at most (and at least a control period each)."""
+"""[s] The link's timeouts in [MIN_LINK_TIMEOUT, MAX_LINK_TIMEOUT] (below a control period
+the link is at fault at every tick: the safe way round, so not refused)."""
 MAX_CONNECT_TIMEOUT = 3600.0
 """[s] The longest wait for the robot's first state."""
 REAL_TIME_RATE_RANGE = (0.001, 10.0)
@@ -222,7 +224,6 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         "max_clock_lag",
     ):
         positive(getattr(hardware, name), f"hardware.{name}")
-    control_period = 1.0 / control.rate
     for name in (
         "state_timeout",
         "remote_command_timeout",
@@ -231,11 +232,10 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         "max_clock_lag",
     ):
         value = getattr(hardware, name)
-        if not control_period - 1e-12 <= value <= MAX_LINK_TIMEOUT:
+        if not MIN_LINK_TIMEOUT <= value <= MAX_LINK_TIMEOUT:
             raise ScenarioError(
-                f"hardware.{name} = {value}: must be in [{control_period}, "
-                f"{MAX_LINK_TIMEOUT:.0f}] s (at least a control period: controller.rate "
-                f"{control.rate} Hz)"
+                f"hardware.{name} = {value}: must be in [{MIN_LINK_TIMEOUT}, "
+                f"{MAX_LINK_TIMEOUT:.0f}] s"
             )
     if hardware.connect_timeout > MAX_CONNECT_TIMEOUT:
         raise ScenarioError(

@@ -37,6 +37,10 @@ MIN_COVERED_WEIGHT = 0.5
 """A lookup needs this share of its interpolation weight on cells with solutions."""
 
 
+class MissingLibraryError(FileNotFoundError):
+    """An offline library (or table) is not where the scenario says: build it."""
+
+
 class StaleLibraryError(RuntimeError):
     """The stored library was built for another robot model or settings."""
 
@@ -300,7 +304,7 @@ class SwingLibrary:
         """Reads the library and refuses it if it was built for another model."""
         path = Path(path) if path else SwingLibrary.default_path(robot)
         if not path.exists():
-            raise FileNotFoundError(f"no swing library at {path}: build it with {BUILD_COMMAND}")
+            raise MissingLibraryError(f"no swing library at {path}: build it with {BUILD_COMMAND}")
         with np.load(path, allow_pickle=False) as stored:
             data = {k: stored[k] for k in stored.files}
         data["metadata"] = json.loads(str(data["metadata"]))
