@@ -266,6 +266,10 @@ class Table:
         pass
 
 
+MAX_FIXED_PERIOD = 10.0
+"""[s] A fixed step period at most (module B's grid ends at 1.2 s)."""
+
+
 @dataclasses.dataclass
 class Fixed:
     """``!Fixed``: one period and duty throughout."""
@@ -277,6 +281,8 @@ class Fixed:
 
     def validate(self, field: str) -> None:
         positive(self.period, f"{field}.period")
+        if self.period > MAX_FIXED_PERIOD:
+            raise ScenarioError(f"{field}.period = {self.period}: at most {MAX_FIXED_PERIOD} s")
         fraction(self.duty, f"{field}.duty")
 
 

@@ -54,6 +54,17 @@ MAX_PENETRATION_ALLOWANCE = 0.1
 """[m] Drake's contact compliance; the robot's feet sink by about this much."""
 MAX_STICTION_TOLERANCE = 1.0
 """[m/s] Drake's slip speed still taken as sticking."""
+MAX_WORLD_EXTENT = 1000.0
+"""[m] Terrain and disturbances stay within this of the origin (sizes too)."""
+MAX_FRICTION = 10.0
+MAX_STEP_HEIGHT = 0.5
+"""[m] A swing's apex above the ground at most (the legs are about 0.3 m long)."""
+MAX_KICK_IMPULSE = 1000.0
+"""[N s] A kick at most (the robot's 23 kg at 43 m/s)."""
+MAX_DRAG_FORCE = 10_000.0
+"""[N] A foot drag's force at most."""
+MAX_DISTURBANCE_DURATION = 10.0
+"""[s] A kick's pulse at most."""
 CONTACT_MODELS = ("point", "hydroelastic", "hydroelastic_with_fallback")
 CONTACT_SURFACES = ("triangle", "polygon")
 
@@ -109,11 +120,20 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
             f"terrain.boxes: {len(terrain.boxes)} boxes, at most {MAX_BOXES} (each is a "
             "collision geometry of every contact query)"
         )
+    at_most(terrain.friction, MAX_FRICTION, "terrain.friction")
+    if terrain.trench is not None:
+        for name in ("width", "depth", "extent"):
+            at_most(getattr(terrain.trench, name), MAX_WORLD_EXTENT, f"terrain.trench.{name}")
+        for j, c in enumerate(terrain.trench.center):
+            at_most(abs(c), MAX_WORLD_EXTENT, f"terrain.trench.center[{j}] (its size)")
     for i, box in enumerate(terrain.boxes):
         vector(box.center, 3, f"terrain.boxes[{i}].center")
         vector(box.size, 3, f"terrain.boxes[{i}].size")
         for j, s in enumerate(box.size):
             positive(s, f"terrain.boxes[{i}].size[{j}]")
+            at_most(s, MAX_WORLD_EXTENT, f"terrain.boxes[{i}].size[{j}]")
+        for j, c in enumerate(box.center):
+            at_most(abs(c), MAX_WORLD_EXTENT, f"terrain.boxes[{i}].center[{j}] (its size)")
         finite(box.yaw, f"terrain.boxes[{i}].yaw")
     dt = scenario.plant_config.time_step
     for i, kick in enumerate(scenario.disturbances.body_kicks):
@@ -124,6 +144,9 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
             raise ScenarioError(f"{field}.direction = {kick.direction}: must not be zero")
         positive(kick.impulse, f"{field}.impulse")
         positive(kick.duration, f"{field}.duration")
+        at_most(kick.time, scenario.duration, f"{field}.time (the run's duration)")
+        at_most(kick.impulse, MAX_KICK_IMPULSE, f"{field}.impulse")
+        at_most(kick.duration, MAX_DISTURBANCE_DURATION, f"{field}.duration")
         if kick.duration < dt - 1e-12:
             raise ScenarioError(
                 f"{field}.duration = {kick.duration}: must be at least the plant time step {dt}"
@@ -132,6 +155,8 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
         field = f"disturbances.foot_drags[{i}]"
         interval(drag.start, drag.end, field)
         vector(drag.force, 3, f"{field}.force")
+        at_most(drag.start, scenario.duration, f"{field}.start (the run's duration)")
+        at_most(math.hypot(*drag.force), MAX_DRAG_FORCE, f"{field}.force (its magnitude)")
         if drag.leg not in leg_names:
             raise ScenarioError(
                 f"{field}.leg = {drag.leg!r}: not a leg of this robot "
@@ -176,6 +201,7 @@ def validate_scenario(scenario: Scenario, leg_names: typing.Sequence[str]) -> No
     gait.period_duty.validate("gait.period_duty")
     gait.swing_trajectory.validate("gait.swing_trajectory")
     non_negative(gait.step_height, "gait.step_height")
+    at_most(gait.step_height, MAX_STEP_HEIGHT, "gait.step_height")
     non_negative(gait.foothold_margin, "gait.foothold_margin")
     if gait.foothold_margin > MAX_FOOTHOLD_MARGIN:
         raise ScenarioError(
@@ -392,3 +418,10 @@ def _check_drake_configs(scenario: Scenario) -> None:
     positive(simulator.max_step_size, "simulator_config.max_step_size")
     positive(simulator.accuracy, "simulator_config.accuracy")
     non_negative(simulator.target_realtime_rate, "simulator_config.target_realtime_rate")
+
+
+def at_most(value, limit: float, field: str) -> None:
+    """``value`` (finite, checked before) no more than ``limit``; ``field`` may say what
+    the limit is."""
+    if value > limit:
+        raise ScenarioError(f"{field} = {value}: at most {limit}")
