@@ -29,6 +29,8 @@ from smartgait.scenario import HardwareConfig, Remote
 
 PERIOD = 0.002
 """The receiver's update period [s] (the controller's 500 Hz)."""
+FLOOD_CONNECT_WAIT = 0.5
+"""[s] The flood's connection is given this long to come up (loopback: about 1 ms)."""
 
 
 def resident_mb() -> float:
@@ -54,10 +56,20 @@ def send_attack(endpoint: str, huge_count: int, huge_mb: float, flood_count: int
     for _ in range(huge_count):
         socket.send(huge, copy=False)
         time.sleep(0.05)  # each after a reconnect (the receiver drops the connection)
+    socket.close()
+    # The flood on a connection of its own: the receiver dropped the first one at the
+    # last huge message, and a PUB sends nothing while it reconnects (the flood once
+    # left entirely in that gap). A fresh connection is up, its subscription passed on,
+    # well within FLOOD_CONNECT_WAIT.
+    flood = context.socket(zmq.PUB)
+    flood.setsockopt(zmq.SNDHWM, 0)
+    flood.setsockopt(zmq.LINGER, 2000)
+    flood.connect(endpoint)
+    time.sleep(FLOOD_CONNECT_WAIT)
     small = encode_velocity_command(VelocityCommand(1, 0.0, [0.1, 0.0, 0.0]))
     for _ in range(flood_count):
-        socket.send(small)
-    socket.close()
+        flood.send(small)
+    flood.close()
     context.term()
 
 
