@@ -5,7 +5,6 @@ only loopback endpoints load, and the link says at start-up that it runs in the 
 from __future__ import annotations
 
 import stat
-import threading
 import time
 from pathlib import Path
 
@@ -17,25 +16,21 @@ from pydrake.systems.analysis import Simulator
 from smartgait.hardware.keygen import main as keygen
 from smartgait.hardware.link import RobotLink
 from smartgait.hardware.protocol import (
-    RobotState,
     VelocityCommand,
-    decode_command,
     encode_command,
-    encode_state,
     encode_velocity_command,
 )
 from smartgait.hardware.remote_command import RemoteCommandReceiver
 from smartgait.hardware.security import (
-    AllowList,
     LinkKeys,
     connect_securely,
     load_certificate,
-    serve_securely,
 )
 from smartgait.joint_command import PD_BLOCKS
 from smartgait.scenario import HardwareConfig, LinkKeyFiles, Remote, ScenarioError, load_scenario
 from smartgait.scenario.validation import is_loopback
 from smartgait.testing.endpoints import loopback_endpoints
+from smartgait.testing.stalling_controller import RecordingRobot
 
 N = 18
 PERIOD = 0.002
@@ -61,52 +56,6 @@ def keyed_config(keys: Path, **fields) -> HardwareConfig:
         teleops=[str(keys / "teleop.key")],
     )
     return HardwareConfig(**loopback_endpoints(), keys=key_files, **fields)
-
-
-class SecureRobot:
-    """The robot's side with CurveZMQ, as smartgait-bridge serves it: states every 2 ms
-    to the controller's key only, commands from the controller's key only (counted)."""
-
-    def __init__(self, config: HardwareConfig, certificate_field: str = "robot"):
-        keys = LinkKeys.from_config(config)
-        own = getattr(keys, certificate_field)
-        self.context = zmq.Context()
-        self.allow_list = AllowList(self.context, (keys.controller,)).start()
-        self.states = self.context.socket(zmq.PUB)
-        self.commands = self.context.socket(zmq.SUB)
-        self.commands.setsockopt(zmq.SUBSCRIBE, b"")
-        for socket in (self.states, self.commands):
-            socket.setsockopt(zmq.LINGER, 0)
-            serve_securely(socket, own, "the test robot")
-        self.states.bind(config.state_endpoint)
-        self.commands.bind(config.command_endpoint)
-        self.modes: list[str] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-
-    def _run(self) -> None:
-        seq = 0
-        while not self._stop.is_set():
-            seq += 1
-            state = RobotState(
-                seq, 0.002 * seq, *(np.zeros(N),) * 3, [1, 0, 0, 0], np.zeros(3), np.zeros(3)
-            )
-            self.states.send(encode_state(state, N))
-            while self.commands.poll(0):
-                self.modes.append(decode_command(self.commands.recv(), N).mode)
-            time.sleep(0.002)
-
-    def __enter__(self) -> SecureRobot:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.states.close()
-        self.commands.close()
-        self.allow_list.stop()
-        self.context.term()
 
 
 def torque_command(seq: int) -> bytes:
@@ -161,7 +110,7 @@ def test_with_keys_the_controller_drives_the_robot_and_nobody_else_can(keys, cap
     config = keyed_config(keys)
     stranger_keys = load_certificate(str(keys / "stranger.key_secret"), "stranger")
     robot_public = load_certificate(str(keys / "robot.key"), "robot")
-    with SecureRobot(config) as robot:
+    with RecordingRobot(config, 1.0, LinkKeys.from_config(config)) as robot:
         with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
             state = link.wait_for_first_state()
             for _ in range(50):
@@ -171,7 +120,7 @@ def test_with_keys_the_controller_drives_the_robot_and_nobody_else_can(keys, cap
         time.sleep(0.05)
         assert state.seq >= 1 and robot.modes.count("torque") >= 40
         refused_before = robot.allow_list.refused
-        robot.modes.clear()
+        robot.received.clear()
 
         context = zmq.Context()
         try:
@@ -214,7 +163,7 @@ def test_with_keys_the_link_takes_no_state_from_an_impostor_robot(keys):
             robot=str(keys / "stranger.key_secret"), controller=str(keys / "controller.key")
         ),
     )
-    with SecureRobot(impostor):
+    with RecordingRobot(impostor, 1.0, LinkKeys.from_config(impostor)):
         with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:
             with pytest.raises(ConnectionError, match="no robot state"):
                 link.wait_for_first_state()
@@ -275,7 +224,7 @@ def test_a_served_socket_without_its_allow_list_refuses_everyone(keys):
     thread gone) lets nobody in, the controller's own key included (without
     ZMQ_ZAP_ENFORCE_DOMAIN libzmq would let in anyone knowing the robot's public key)."""
     config = keyed_config(keys, connect_timeout=0.5)
-    robot = SecureRobot(config)
+    robot = RecordingRobot(config, 1.0, LinkKeys.from_config(config))
     robot.allow_list.stop()
     with robot:
         with RobotLink(config, N, np.full(N, 10.0), PERIOD, safe_damping=SAFE_DAMPING) as link:

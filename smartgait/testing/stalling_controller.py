@@ -29,6 +29,7 @@ import zmq
 
 from smartgait.hardware.link import RobotLink
 from smartgait.hardware.protocol import TORQUE, RobotState, decode_command, encode_state
+from smartgait.hardware.security import AllowList, LinkKeys, serve_securely
 from smartgait.scenario import HardwareConfig
 from smartgait.testing.endpoints import loopback_endpoints
 
@@ -88,15 +89,23 @@ def run(config: dict) -> dict:
 class RecordingRobot:
     """A robot side in a thread of the caller's process: publishes states every 2 ms of
     its clock (``rate`` times the wall's) unless ``publish`` is off, and records every
-    command's arrival (robot clock), mode and seq in ``received``."""
+    command's arrival (robot clock), mode and seq in ``received``. With ``keys`` it serves
+    both sockets with CurveZMQ as smartgait-bridge does (``keys.robot`` its own, an
+    AllowList of ``keys.controller``, started here: ``allow_list``)."""
 
-    def __init__(self, config: HardwareConfig, rate: float):
+    def __init__(self, config: HardwareConfig, rate: float, keys: LinkKeys | None = None):
         self.rate = rate
         self.context = zmq.Context()
+        self.allow_list = None
         self.states = self.context.socket(zmq.PUB)
-        self.states.bind(config.state_endpoint)
         self.commands = self.context.socket(zmq.SUB)
         self.commands.setsockopt(zmq.SUBSCRIBE, b"")
+        if keys is not None:
+            self.allow_list = AllowList(self.context, (keys.controller,)).start()
+            for socket in (self.states, self.commands):
+                socket.setsockopt(zmq.LINGER, 0)
+                serve_securely(socket, keys.robot, "the test robot")
+        self.states.bind(config.state_endpoint)
         self.commands.bind(config.command_endpoint)
         self.received: list[tuple[float, str, int]] = []
         self.publish = True
@@ -106,6 +115,11 @@ class RecordingRobot:
 
     def clock(self) -> float:
         return (time.monotonic() - self._start) * self.rate
+
+    @property
+    def modes(self) -> list[str]:
+        """The received commands' modes, in order."""
+        return [mode for _, mode, _ in self.received]
 
     def _run(self) -> None:
         n, seq, next_state = NUM_JOINTS, 0, 0.0
@@ -131,6 +145,8 @@ class RecordingRobot:
         self._thread.join()
         self.states.close(linger=0)
         self.commands.close(linger=0)
+        if self.allow_list is not None:
+            self.allow_list.stop()
         self.context.term()
 
 
