@@ -604,11 +604,16 @@ class LegLiftDecider:
         beyond = np.empty((steps, rows, legs))  # the stance feet's excess over reach
         index = np.arange(rows)
         bits = self._weights_of_bits
+        support = None  # (rows, P): the support function of the legs down, while unchanged
         for k in range(steps):
+            # The legs' places and stages change at few steps: what depends on them only
+            # is recomputed when they do (``changed``).
+            changed = support is None
             landed = air & (land <= t[k])
             if landed.any():
                 stands = np.where(landed, lands, stands)
                 air &= ~landed
+                changed = True
             if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
                 target = now if k == 0 else later
                 starts = lift & (delay == k)[:, None] & np.isfinite(target)
@@ -617,6 +622,7 @@ class LegLiftDecider:
                     land = np.where(starts, k * delta + swing_time, land)
                     lands = np.where(starts, 2 + k, lands)
                     energy += starts @ swing_cost
+                    changed = True
             excess = excess_at[k][stands, columns]  # (rows, legs)
             if k >= 1:  # later decisions: the reflex
                 due = (excess > 0.0) & ~air & has_foothold[k] & ~blocked
@@ -632,11 +638,17 @@ class LegLiftDecider:
                     lands[row, leg] = first_later + k
                     energy[row] += swing_cost[leg]
                     due[row, leg] = False
-            codes[k] = air @ bits
-            projections = projections_at[stands, columns]  # (rows, legs, P)
-            projections[air] = -_FAR
-            signed[k] = (needed[k] - projections.max(axis=1)).max(axis=1)
-            np.multiply(excess, ~air, out=beyond[k])
+                    changed = True
+            if changed:
+                codes[k] = air @ bits
+                projections = projections_at[stands, columns]  # (rows, legs, P)
+                projections[air] = -_FAR
+                support = projections.max(axis=1)
+                down = ~air
+            else:
+                codes[k] = codes[k - 1]
+            signed[k] = (needed[k] - support).max(axis=1)
+            np.multiply(excess, down, out=beyond[k])
         energy += self.support_rate[codes].sum(axis=0) * delta
         # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
         # a fallen body goes no farther), integrated twice.
