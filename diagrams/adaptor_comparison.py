@@ -47,17 +47,12 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from build_swing_library import progress  # noqa: E402
 
-from smartgait.control.static_support import make_control_plant  # noqa: E402
-from smartgait.geometry import world_to_heading  # noqa: E402
-from smartgait.messages import BodyState  # noqa: E402
+from smartgait.metrics.disturbance import dragged_foot_metrics  # noqa: E402
 from smartgait.metrics.ground_truth import write_metrics  # noqa: E402
-from smartgait.metrics.terrain import feet_positions  # noqa: E402
 from smartgait.metrics.walk import swing_mask  # noqa: E402
 from smartgait.offline.executor import make_executor  # noqa: E402
 from smartgait.robot.description import RobotDescription  # noqa: E402
@@ -175,30 +170,10 @@ def _run_trial(task: tuple) -> dict:
         figures["decision_ms"] = m["adaptor"]["decision_ms"]
         figures["candidates"] = m["adaptor"]["candidates"]
     if key[0] == "drag":
-        figures.update(dragged_foot(scenario, run))
+        robot = RobotDescription.load(scenario.robot)
+        drag = scenario.disturbances.foot_drags[0]
+        figures.update(dragged_foot_metrics(robot, drag, run.record, run.metrics["gait_events"]))
     return figures
-
-
-def dragged_foot(scenario, run) -> dict:
-    """How far the dragged foot ended from its nominal place under the body (body frame,
-    horizontal) [m], and the legs that lifted after the drag began (first lift [s])."""
-    robot = RobotDescription.load(scenario.robot)
-    drag = scenario.disturbances.foot_drags[0]
-    i = robot.leg_index(drag.leg)
-    last = run.record.state[-1:]
-    foot = feet_positions(make_control_plant(robot), robot, last)[0, i]
-    body = BodyState.from_plant_state(last[0])
-    local = np.array(world_to_heading(body.yaw, *(foot[:2] - body.position[:2])))
-    nominal = np.asarray(robot.params.standing.footprint[drag.leg], float)
-    lifted = {}
-    for leg, events in run.metrics["gait_events"].items():
-        after = [t for t in events["lift_off_s"] if t >= drag.start]
-        if after:
-            lifted[leg] = after[0]
-    return {
-        "foot_return_error_m": float(np.linalg.norm(local - nominal)),
-        "legs_lifted": lifted,
-    }
 
 
 def summarize(results: dict) -> dict:

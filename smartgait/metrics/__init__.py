@@ -6,6 +6,7 @@ the README's "Metrics").
 * :mod:`.walk`: a walk's phases, safety modes, WBC solves, gait events and estimator
   errors, from the controller's logs.
 * :mod:`.link`: what smartgait-bridge saw of the robot link.
+* :mod:`.terrain` and :mod:`.disturbance`: a trench crossing, a dragged foot's return.
 """
 
 from smartgait.metrics.ground_truth import (
