@@ -6,11 +6,19 @@ from pathlib import Path
 import pytest
 from test_walking import assert_balanced
 
+from smartgait.metrics.disturbance import dragged_foot_metrics
+from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_walk
 from smartgait.scenario import load_scenario
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "diagrams" / "scenarios"
 ADAPTIVE = "gait: {mode: !Adaptive {}}"
+DRAGGED_WHILE_STANDING = """
+initial_pose: {kind: standing}
+duration: 5.1
+command: !Constant {velocity: [0.0, 0.0, 0.0]}
+disturbances: {foot_drags: [{leg: FR, start: 2.5, end: 3.1, force: [0.0, -60.0, 0.0]}]}
+"""
 BACK_OVER_A_TRENCH = """
 initial_pose: {kind: standing}
 duration: 9.1
@@ -31,6 +39,8 @@ def test_the_adaptive_gait_walks_forward_and_decides_at_its_rate():
     # Decisions every 10 ms from the start: at least 50 a second (issue 13).
     assert m["adaptor"]["decisions"] >= 50 * m["sim_time_s"]
     assert m["adaptor"]["invalid_inputs"] == 0
+    # No stance foot of a walk on flat ground is mistaken for a slipping one.
+    assert m["wbc"]["slipping_samples"] == 0
 
 
 def test_the_adaptive_gait_backs_over_a_known_trench_without_a_foot_in_the_gap():
@@ -43,3 +53,22 @@ def test_the_adaptive_gait_backs_over_a_known_trench_without_a_foot_in_the_gap()
     assert not m["fell"] and m["trench"]["crossed"]
     assert m["trench"]["touchdowns_in_gap"] == 0
     assert m["wbc"]["failed_solves"] == 0
+
+
+def test_a_foot_dragged_with_60_n_while_standing_comes_back_within_2_cm():
+    """Experiment 4.4's drag: the front-right foot pulled outward with 60 N for 0.6 s
+    while the robot stands under the walking controller. The foot slides at once (it
+    cannot hold against friction); the WBC takes it out of its rigid contacts while it
+    slips and holds it instead, so every QP solves, the robot stays up, and the foot ends
+    within 2 cm of its nominal place under the body (issue 13)."""
+    scenario = load_scenario(None, text=f"{DRAGGED_WHILE_STANDING}\n{ADAPTIVE}")
+    run = run_walk(scenario)
+    m = run.metrics
+    robot = RobotDescription.load(scenario.robot)
+    foot = dragged_foot_metrics(
+        robot, scenario.disturbances.foot_drags[0], run.record, m["gait_events"]
+    )
+    assert not m["fell"]
+    assert m["wbc"]["failed_solves"] == 0
+    assert m["wbc"]["slipping_samples"] > 0  # the drag made the foot slip: the hold acted
+    assert foot["foot_return_error_m"] <= 0.02

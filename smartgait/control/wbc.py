@@ -27,14 +27,36 @@ MAX_FORCE_PER_WEIGHT = 2.0
 """A foot's normal force is bounded by this many times the robot's weight."""
 TOUCH_DOWN_RAMP = 0.03
 """A foot's force bound ramps up over this long after touch-down [s]."""
+SLIP_SPEED = 0.3
+"""[m/s] A stance foot moving horizontally faster than this (the estimate: body twist and
+joint speeds) is slipping: a foot dragged over the ground, not one the ground holds.
+Walking's stance feet stay below 0.05 m/s; a foot pulled with 60 N moves at 1-3 m/s."""
+SLIP_END_SPEED = 0.05
+"""[m/s] A slipping foot counts as held by the ground again once slower than this."""
+SLIP_SETTLE_TIME = 0.05
+"""[s] A foot that touched down less than this long ago is not judged: it is still
+settling from its swing."""
+HOLD_STIFFNESS = 1500.0
+"""[N/m] A slipping foot's hold: the force pulling it back to its foothold per metre
+away (60 N at 4 cm). Stiffer (6000 N/m) tipped the robot over under a 60 N drag."""
+HOLD_DAMPING = 60.0
+"""[N s/m] The hold's damping on the foot's velocity."""
+MIN_HELD_STANCE = 3
+"""A slipping foot leaves the stance set only while at least this many others stand."""
 CONTACT_DAMPING = 20.0
 """Stance feet: commanded foot acceleration = -this x foot velocity [1/s]."""
 
 # The status vector's entries, by position: looked up by name once, written directly (the
 # namedview's attribute access cost more than the rest of the status handling).
-_SOLVED, _FAILED_SOLVES, _CONSECUTIVE_FAILURES, _SOLVE_TIME = (
+_SOLVED, _FAILED_SOLVES, _CONSECUTIVE_FAILURES, _SOLVE_TIME, _SLIPPING_FEET = (
     WbcStatus.get_fields().index(name)
-    for name in ("solved", "failed_solves", "consecutive_failures", "solve_time_s")
+    for name in (
+        "solved",
+        "failed_solves",
+        "consecutive_failures",
+        "solve_time_s",
+        "slipping_feet",
+    )
 )
 
 
@@ -61,6 +83,13 @@ class WholeBodyController(TimedLeafSystem):
     per k are allocated at construction and written in place every tick; DAQP (a dense
     dual active-set solver, qp_workspace.DaqpWorkspace) solves it, starting from the
     active set of the last solve of the same size.
+
+    A stance foot that slips (SLIP_SPEED: a dragged foot) is no rigid contact: while
+    MIN_HELD_STANCE others stand it leaves the stance set for the tick, and its leg's
+    joints hold it, pulling it back to its foothold (HOLD_STIFFNESS, HOLD_DAMPING; the
+    pull's reaction on the body enters the floating-base rows), with the hold's torques
+    added to the QP's within the motors' limits. Whether a foot slips is discrete state
+    (hysteresis between SLIP_SPEED and SLIP_END_SPEED); ``status`` counts the held feet.
 
     A failed solve never raises: the torque output holds the last good torques, and the
     ``status`` (WbcStatus) says the solve failed and how many times in a row; what to do
@@ -165,6 +194,8 @@ class WholeBodyController(TimedLeafSystem):
             for qp in self.qp.by_count
         ]
         self.problem_log: list[WbcProblem] | None = None
+        self._slipping = np.zeros(nl, bool)  # this tick's, from the context's (_update)
+        self._hold_torques = np.zeros(nj)
 
         # Scratch space, written in place each tick (see the class docstring).
         self._plant_context = plant.CreateDefaultContext()
@@ -240,6 +271,7 @@ class WholeBodyController(TimedLeafSystem):
         self._active = self.DeclareVectorInputPort("active", 1)
         self._torque = self.DeclareDiscreteState(nj)
         self._status = self.DeclareDiscreteState(len(WbcStatus.get_fields()))
+        self._slip_state = self.DeclareDiscreteState(nl)  # 1.0: the foot is slipping
         self.DeclareStateOutputPort("joint_torque_commanded", self._torque)
         self.DeclareStateOutputPort("status", self._status)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
@@ -253,6 +285,8 @@ class WholeBodyController(TimedLeafSystem):
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
             status[_SOLVE_TIME] = 0.0
             return
+        slip_state = discrete_state.get_mutable_vector(self._slip_state).get_mutable_value()
+        self._slipping[:] = slip_state > 0.5
         try:
             torques = self._solve(context)
         except (RuntimeError, ValueError, np.linalg.LinAlgError):
@@ -266,6 +300,8 @@ class WholeBodyController(TimedLeafSystem):
             status[_SOLVED] = 0.0
             status[_FAILED_SOLVES] += 1.0
             status[_CONSECUTIVE_FAILURES] += 1.0
+        slip_state[:] = self._slipping
+        status[_SLIPPING_FEET] = float(np.count_nonzero(self._slipping))
         status[_SOLVE_TIME] = time.perf_counter() - start
 
     def _solve(self, context) -> np.ndarray | None:
@@ -281,11 +317,18 @@ class WholeBodyController(TimedLeafSystem):
         problem = self._problem
         self._set_dynamics_and_feet(problem, self._rhythm.Eval(context), context.get_time())
         self._set_foot_targets(problem)
+        self._set_holds(problem)
         self._set_body_target(problem)
         if self.problem_log is not None:
             self.problem_log.append(problem.copy())
         x = self._solvers[self.qp.build(problem).k].solve()
-        return None if x is None else self.qp.torques(x)
+        if x is None:
+            return None
+        torques = self.qp.torques(x)
+        if self._slipping.any():  # the holds' torques, within the motors' limits
+            torques += self._hold_torques
+            np.clip(torques, -self.robot.effort_limits, self.robot.effort_limits, out=torques)
+        return torques
 
     def _take_inputs(self, body, q_joint, v_joint, body_reference, foot_reference) -> bool:
         """Copies the inputs into the input vector and sets the control plant at the
@@ -318,13 +361,15 @@ class WholeBodyController(TimedLeafSystem):
         np.subtract(plant.CalcBiasTerm(pc), tau_g, out=problem.bias)
         f_min = self.config.min_normal_force
         f_range = self._max_force - f_min
-        stance, bounds = [], []
+        stance, bounds, settled = [], [], []
         for leg_rhythm in map(rhythm.legs.get, self.robot.leg_names):
             if leg_rhythm is not None and leg_rhythm.swinging:
                 stance.append(False)
                 bounds.append(0.0)
+                settled.append(False)
             else:
                 since = t - leg_rhythm.touch_down_time if leg_rhythm is not None else math.inf
+                settled.append(since > SLIP_SETTLE_TIME)
                 stance.append(True)
                 bounds.append(f_min + min(max(since / TOUCH_DOWN_RAMP, 0.1), 1.0) * f_range)
         problem.stance[:] = stance
@@ -332,6 +377,23 @@ class WholeBodyController(TimedLeafSystem):
         # At the plant state; into problem.foot_jacobian and the foot task's terms; a
         # stance foot's point is offset to the contact.
         self._feet.update(problem.stance)
+        # A slipping stance foot (SLIP_SPEED, with hysteresis) is no rigid contact: its
+        # no-slip equality cannot hold, and with it in the QP there was no solution
+        # within the torque limits (a 60 N drag). It leaves the stance set and is held
+        # instead (_set_holds), if MIN_HELD_STANCE others stay down to carry the body.
+        velocity = self._foot_terms[:, 4]
+        speed = np.hypot(velocity[:, 0], velocity[:, 1])
+        stance = problem.stance
+        slipping = stance & np.where(
+            self._slipping, speed > SLIP_END_SPEED, np.array(settled) & (speed > SLIP_SPEED)
+        )
+        if slipping.any() and np.count_nonzero(stance & ~slipping) >= MIN_HELD_STANCE:
+            problem.stance[slipping] = False
+            problem.normal_force_max[slipping] = 0.0
+            self._feet.update(problem.stance)
+        else:
+            slipping[:] = False
+        self._slipping[:] = slipping
 
     def _set_foot_targets(self, problem: WbcProblem) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a
@@ -343,6 +405,22 @@ class WholeBodyController(TimedLeafSystem):
         np.add(self._feet.centres, self._base_position, out=terms[:, 3])
         weights = self._foot_weights[problem.stance.tobytes()]
         np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
+
+    def _set_holds(self, problem: WbcProblem) -> None:
+        """A slipping foot's hold: a spring-damper force pulling it to its foothold,
+        applied by its leg's joints (``_hold_torques``, added to the QP's); the QP's
+        floating-base rows get its reaction on the body."""
+        self._hold_torques[:] = 0.0
+        if not self._slipping.any():
+            return
+        terms = self._foot_terms
+        for i in np.flatnonzero(self._slipping):
+            rows = problem.foot_jacobian[3 * i : 3 * i + 3]
+            force = HOLD_STIFFNESS * (terms[i, 0] - terms[i, 3]) - HOLD_DAMPING * terms[i, 4]
+            self._hold_torques += rows[:, 6:].T @ force
+            # The joints' torques J_j^T f act on the body as -J_b^T f (the foot held
+            # still by the ground and the pull): known to the QP's dynamics.
+            problem.bias[:6] += rows[:, :6].T @ force
 
     def _set_body_target(self, problem: WbcProblem) -> None:
         """PD on pose and twist in the floating base's coordinates (angular then linear

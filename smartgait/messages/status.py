@@ -21,6 +21,9 @@ WbcStatus = namedview(
         # failed solves since the last success
         "solve_time_s",
         # time the last tick's QP took [s]; 0 while inactive
+        "slipping_feet",
+        # stance feet the last tick found slipping and held instead of taking them as
+        # rigid contacts (smartgait.control.wbc.SLIP_SPEED)
     ],
 )
 """The whole-body controller's ``status`` output."""

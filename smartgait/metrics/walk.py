@@ -271,7 +271,8 @@ def phases_metrics(phases: Phases) -> dict:
 
 
 def wbc_metrics(logs: dict, phases: Phases) -> dict:
-    """Failed solves, and control ticks the stand-up's hold drove after the hand-over."""
+    """Failed solves, control ticks the stand-up's hold drove after the hand-over, and
+    logged samples in which the WBC held a slipping foot."""
     _, wbc = logs["wbc_status"]
     times, status = logs["supervisor_status"]
     modes = column(status, SupervisorStatus, "mode").astype(int)
@@ -279,6 +280,9 @@ def wbc_metrics(logs: dict, phases: Phases) -> dict:
     return {
         "failed_solves": int(WbcStatus(wbc[-1]).failed_solves) if len(wbc) else 0,
         "fallback_ticks": int(np.count_nonzero(after & (modes == ControllerMode.WBC_FALLBACK))),
+        "slipping_samples": int(np.count_nonzero(column(wbc, WbcStatus, "slipping_feet") > 0))
+        if len(wbc)
+        else 0,
     }
 
 
