@@ -16,7 +16,7 @@ from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import LogVectorOutput
 
 from smartgait.control.controller import MakeController
-from smartgait.messages import StationPorts
+from smartgait.messages import StationPorts, WbcStatus
 from smartgait.metrics import RunLoggers, RunRecord
 from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_walk
@@ -140,8 +140,9 @@ def _same_logs(record, logs, other_record, other_logs):
     for name, (times, samples) in logs.items():
         other_times, other = other_logs[name]
         np.testing.assert_array_equal(times, other_times)
-        if name == "wbc_status":
-            samples, other = samples[:, :3], other[:, :3]  # solve_time_s is wall time
+        if name == "wbc_status":  # but solve_time_s, wall time
+            keep = [i for i, f in enumerate(WbcStatus.get_fields()) if f != "solve_time_s"]
+            samples, other = samples[:, keep], other[:, keep]
         np.testing.assert_array_equal(samples, other, err_msg=name)
 
 

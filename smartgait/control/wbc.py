@@ -86,10 +86,13 @@ class WholeBodyController(TimedLeafSystem):
 
     A stance foot that slips (SLIP_SPEED: a dragged foot) is no rigid contact: while
     MIN_HELD_STANCE others stand it leaves the stance set for the tick, and its leg's
-    joints hold it, pulling it back to its foothold (HOLD_STIFFNESS, HOLD_DAMPING; the
-    pull's reaction on the body enters the floating-base rows), with the hold's torques
-    added to the QP's within the motors' limits. Whether a foot slips is discrete state
-    (hysteresis between SLIP_SPEED and SLIP_END_SPEED); ``status`` counts the held feet.
+    joints hold it, pulling it back across the ground to its foothold (HOLD_STIFFNESS,
+    HOLD_DAMPING; the pull's reaction on the body enters the floating-base rows), with
+    the hold's torques added to the QP's within the motors' limits. Whether a foot slips
+    is discrete state (hysteresis between SLIP_SPEED and SLIP_END_SPEED); ``status``
+    counts the held feet. The holds' torques are added after the solve, so the QP's
+    torque limits do not see them: where the sum passes a motor's limit the clip weakens
+    the hold below the reaction the QP planned for.
 
     A failed solve never raises: the torque output holds the last good torques, and the
     ``status`` (WbcStatus) says the solve failed and how many times in a row; what to do
@@ -282,10 +285,13 @@ class WholeBodyController(TimedLeafSystem):
         # The update's values start as the current ones (Drake copies them in): the
         # status is changed in place, the torques hold unless a solve replaces them.
         status = discrete_state.get_mutable_vector(self._status).get_mutable_value()
+        slip_state = discrete_state.get_mutable_vector(self._slip_state).get_mutable_value()
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
+            # Someone else has the joints: no foot is held, none carries over.
+            slip_state[:] = 0.0
+            status[_SLIPPING_FEET] = 0.0
             status[_SOLVE_TIME] = 0.0
             return
-        slip_state = discrete_state.get_mutable_vector(self._slip_state).get_mutable_value()
         self._slipping[:] = slip_state > 0.5
         try:
             torques = self._solve(context)
@@ -403,13 +409,19 @@ class WholeBodyController(TimedLeafSystem):
         # velocity and Jdot v are there from FloatingBaseFeet.update).
         np.copyto(terms[:, 0:3], self._foot_reference_values)
         np.add(self._feet.centres, self._base_position, out=terms[:, 3])
+        if self._slipping.any():
+            # A held foot is pulled back across the ground to its foothold, not up or
+            # down to the plan's height (flat ground's: on a slope or a box it is not
+            # where the foot stands).
+            terms[self._slipping, 0, 2] = terms[self._slipping, 3, 2]
         weights = self._foot_weights[problem.stance.tobytes()]
         np.matmul(weights, terms, out=problem.foot_target.reshape(nl, 1, 3))
 
     def _set_holds(self, problem: WbcProblem) -> None:
-        """A slipping foot's hold: a spring-damper force pulling it to its foothold,
-        applied by its leg's joints (``_hold_torques``, added to the QP's); the QP's
-        floating-base rows get its reaction on the body."""
+        """A slipping foot's hold: a spring-damper force pulling it back to its foothold
+        across the ground (its target in the foot task, _set_foot_targets), applied by
+        its leg's joints (``_hold_torques``, added to the QP's); the QP's floating-base rows get
+        its reaction on the body."""
         self._hold_torques[:] = 0.0
         if not self._slipping.any():
             return
