@@ -147,8 +147,8 @@ def _run_trial(task: tuple) -> dict:
     scenario = load_scenario(Path(scenario_file) if scenario_file else None, text=text)
     start = time.perf_counter()
     run = run_walk(scenario, replay_path=outputs.get("replay"))
+    robot = RobotDescription.load(scenario.robot)
     if outputs.get("gait_plot"):
-        robot = RobotDescription.load(scenario.robot)
         times, _ = run.logs["rhythm_vector"]
         mask = swing_mask(run.logs, robot.leg_names)
         plot_gait(
@@ -170,7 +170,6 @@ def _run_trial(task: tuple) -> dict:
         figures["decision_ms"] = m["adaptor"]["decision_ms"]
         figures["candidates"] = m["adaptor"]["candidates"]
     if key[0] == "drag":
-        robot = RobotDescription.load(scenario.robot)
         drag = scenario.disturbances.foot_drags[0]
         figures.update(dragged_foot_metrics(robot, drag, run.record, run.metrics["gait_events"]))
     return figures

@@ -420,8 +420,8 @@ class WholeBodyController(TimedLeafSystem):
     def _set_holds(self, problem: WbcProblem) -> None:
         """A slipping foot's hold: a spring-damper force pulling it back to its foothold
         across the ground (its target in the foot task, _set_foot_targets), applied by
-        its leg's joints (``_hold_torques``, added to the QP's); the QP's floating-base rows get
-        its reaction on the body."""
+        its leg's joints (``_hold_torques``, added to the QP's); the QP's floating-base
+        rows get its reaction on the body."""
         self._hold_torques[:] = 0.0
         if not self._slipping.any():
             return
