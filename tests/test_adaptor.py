@@ -127,15 +127,35 @@ def test_the_support_condition_refuses_lifting_a_tripod_that_leaves_the_centre_o
 # -- eqs. (21), (23), (24): the decision -------------------------------------------------
 
 
-def test_the_blocking_table_is_the_support_rule_at_the_nominal_stand():
-    """Leg i is held down by the legs of code c exactly when lifting it too would leave
-    fewer than three down or the centre within 2 cm of their polygon's edge."""
+@pytest.mark.parametrize("seed", range(3))
+def test_the_rollouts_support_rule_is_the_allowable_sets(seed):
+    """The rollout's later lifts obey eq. (22)'s support rule as the decisions apply it:
+    for one leg lifted now, ``liftable`` agrees with ``allowed`` on every state, and it
+    is an independent hull check of the legs left down, now and when the first swing
+    ends."""
     d = decider()
-    for code, up in enumerate(all_combinations(6)):
-        for i in range(6):
-            down = ~up & (np.arange(6) != i)
-            holds = down.sum() >= 3 and inside_margin(NOMINAL[down], np.zeros(2)) >= 0.02
-            assert d.blocks[code, i] == (up[i] or not holds), (code, i)
+    for s in random_states(6, seed=seed):
+        s.velocity = np.array([0.3, -0.1]) * seed
+        s.ready = ~s.swinging
+        feet = d.planar(s.feet)
+        directions = d.directions(feet)
+        projections = (feet[:, None] * directions).real
+        air = np.asarray(s.swinging, bool)
+        land = np.where(air, s.remaining, np.inf)
+        velocity = (complex(*s.velocity) * directions).real
+        got = d.liftable(projections[None], air[None], land[None], 0.0, s.swing_time, velocity)[0]
+        allowed = d.allowed(s, directions)
+        for i in np.flatnonzero(~air):
+            code = d.code(air) | (1 << i)
+            assert got[i] == allowed[code], (i, code)
+            down = ~air & (np.arange(6) != i)
+            first_end = min([s.swing_time[i], *s.remaining[air]])
+            holds = down.sum() >= 3 and all(
+                inside_margin(s.feet[down], s.velocity * t) >= 0.02 - 1e-9 for t in (0.0, first_end)
+            )
+            # The support function's directions are the edge normals of the feet now:
+            # exact for the polygon of any subset of them.
+            assert got[i] == holds, (i, code)
 
 
 def test_at_rest_and_level_nothing_lifts():
@@ -234,6 +254,27 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> tuple:
                 return None
         return p
 
+    def holds_after(air, land, foot, i, t0, t1, also=None):
+        """Eq. (22)'s support rule for lifting leg i (and the row's lifts ``also``) at
+        t0 with the legs of ``air`` in the air: three down, and the centre at t0 and when
+        the first swing ends inside the polygon of the feet down by the margin, on the
+        decision's directions."""
+        up = [air[j] or j == i or (also is not None and also[j]) for j in range(6)]
+        if sum(not u for u in up) < d.min_stance_legs:
+            return False
+        ends = [land[j] for j in range(6) if air[j]]
+        ends += [t0 + s.swing_time[j] for j in range(6) if up[j] and not air[j]]
+        first_end = min(ends)
+        points = [foot[j] for j in range(6) if not up[j]]
+        for tc in (t0, first_end):
+            centre = s.velocity * tc
+            distance = max(
+                float(u @ centre) - max(float(u @ p) for p in points) for u in directions
+            )
+            if distance > -d.min_support_margin:
+                return False
+        return True
+
     def row_cost(row, delay):
         air = list(s.swinging)
         land = [s.remaining[i] if s.swinging[i] else math.inf for i in range(6)]
@@ -258,13 +299,18 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> tuple:
                         where = later_foothold(i, k * delta + s.swing_time[i])
                     if where is None or (delay == 1 and blocked[i]):
                         continue
+                    if delay == 1 and not holds_after(
+                        air, land, foot, i, delta, delta + s.swing_time[i], also=row
+                    ):
+                        continue
                     air[i], land[i], target[i] = True, k * delta + s.swing_time[i], where
                     energy += s.swing_cost[i]
             excess = [beyond(i, foot[i], tk) for i in range(6)]
             if k >= 1:  # later decisions lift legs beyond their reach, the furthest first
                 for i in sorted(range(6), key=lambda j: -excess[j]):
-                    code = sum(1 << j for j in range(6) if air[j])
-                    if air[i] or excess[i] <= 0 or blocked[i] or d.blocks[code, i]:
+                    if air[i] or excess[i] <= 0 or blocked[i]:
+                        continue
+                    if not holds_after(air, land, foot, i, k * delta, k * delta + s.swing_time[i]):
                         continue
                     where = later_foothold(i, k * delta + s.swing_time[i])
                     if where is None:
@@ -610,3 +656,18 @@ def test_a_leg_that_cannot_lift_later_lifts_now_instead_of_waiting():
     decision = d.decide(state(velocity=v, feet=feet, blocked_later=blocked))
     assert decision.lift.any() and decision.cost < decision.cost_wait
     assert (~decision.lift).sum() >= 3
+
+
+@pytest.mark.parametrize("seed, case", [(2, 1), (2, 3), (3, 1)])
+def test_a_lift_a_step_too_late_for_the_support_rule_is_scored_as_none(seed, case):
+    """At 0.5 m/s the centre moves 3 cm in a forecast step: the same lifts a step later
+    can leave it outside the polygon of the legs left down, and a decision then would
+    not allow them. J+ of eq. (24) plays them as no lift, as the plain loop does."""
+    d = decider()
+    s = list(random_states(4, seed=seed))[case]
+    s.velocity = np.array([0.5, 0.0])
+    lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
+    now, wait = d.costs(s, lifts)
+    ref_now, ref_wait = reference_costs(d, s, lifts)
+    np.testing.assert_allclose(now, ref_now, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(wait, ref_wait, rtol=1e-9, atol=1e-9)

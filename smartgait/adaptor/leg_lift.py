@@ -24,10 +24,13 @@ scheduler plans for it now (``landing``; without known terrain, the scheduler's 
 the nominal foothold about the body at touch-down, half a stance stroke ahead, plus the
 velocity-error correction). The legs left down are not left down for good: from the
 next step on, the later decisions are played by a reflex, at each step lifting every
-stance leg that is out of its reach, the furthest out first, unless the legs already in
-the air hold it down (``blocking_table``: the support rule) or it would find no foothold
-(``later_footholds``); it swings for its T*_sw,i and lands by the scheduler's rule. The
-body's centre moves on at the commanded velocity (and yaw rate). Uniform steps suffice:
+stance leg that is out of its reach, the furthest out first, unless it would find no
+foothold (``later_footholds``) or lifting it would break the support rule of eq. (22)
+that a decision then would apply (``allowed``): on the feet where the rollout has them
+then, the centre at the lift and when the first swing ends inside the polygon of the
+legs left down; it swings for its T*_sw,i and lands by the scheduler's rule. A row's own
+lift a forecast step later (J+ of eq. 24) obeys the same rule. The body's centre moves
+on at the commanded velocity (and yaw rate). Uniform steps suffice:
 every term is smooth in time but the contact switches, and those are resolved to one
 step (T_h / 10 by default, 0.06 s for a 0.6 s period, a quarter of a swing).
 
@@ -43,6 +46,16 @@ from eight seeded starts, 2 walks were clean and 2 fell. With the rollout a cand
 pays for the legs it holds down, and lifting a tripod before the other one runs out of
 reach (a whole swing before) is what the costs ask for: 8 clean of 8
 (``diagrams/gait_robustness.py``).
+
+Why the support rule on the rollout's own feet. With a table of which legs' swings hold
+which others down at the nominal stand, the rollout let a leg lift that no decision
+would: before a known trench (``forbidden``) the feet gather at its near edge while the
+body walks on over them, and the polygon of the legs left down no longer holds the
+centre. The rollout had the front legs cross there later; the decisions then could lift
+nothing, and the body ran past its feet until the WBC's QP failed (forward over the
+0.25 m trench, every start fell). Played by the rule the decisions use, waiting shows
+as what it is, the body left unsupported, and the front legs cross while the legs left
+down still hold it (``diagrams/gait_robustness.py``, README).
 
 The three terms (where the paper is silent, the choices are said here):
 
@@ -191,6 +204,7 @@ class _Horizon:
     later: np.ndarray  # (legs,) complex: where a lift a step later lands
     has_foothold: np.ndarray  # (N, legs) bool: a lift at step k lands somewhere
     needed: np.ndarray  # (N, P) the needed centre of pressure, projected
+    velocity: np.ndarray  # (P,) the commanded velocity, projected
     excess_at: np.ndarray  # (N, S, legs) each place's reach excess at each step
     projections_at: np.ndarray  # (S, legs, P) each place's support projections
 
@@ -326,9 +340,6 @@ class LegLiftDecider:
         bins = reach.shape[1]
         self._reach_directions = np.conj(np.exp(2j * np.pi * np.arange(bins) / bins))
         self._t_unit = np.arange(self.steps) + 0.5  # step midpoints, in steps
-        self.blocks = self.blocking_table()
-        """(2^legs, legs) bool: row c, column i: with the legs of code c in the air, leg i
-        cannot lift as well (``blocking_table``)."""
 
     # -- pieces ----------------------------------------------------------------------
     @staticmethod
@@ -427,21 +438,6 @@ class LegLiftDecider:
         displaced = (points - t * v) * np.exp(-1j * float(state.yaw_rate) * t) - self._nominal
         along = (displaced[..., None] * self._reach_directions).real - self.reach
         return along.max(axis=-1)
-
-    def blocking_table(self) -> np.ndarray:
-        """(2^legs, legs) bool: True where leg i, down, cannot lift while the legs of
-        code c are in the air: fewer than ``min_stance_legs`` would stay down, or the
-        body's centre would be less than ``min_support_margin`` inside the polygon of
-        the nominal footholds left down (the support rule of ``allowed``, at the nominal
-        stand: which legs' swings hold which others down). A leg of c is marked too."""
-        feet = self._nominal
-        directions = self.directions(feet)
-        projections = (feet[:, None] * directions).real  # (legs, P)
-        up = self.combinations[:, None, :] | np.eye(self.legs, dtype=bool)  # (c, i, legs)
-        support = np.where(up[..., None], -_FAR, projections).max(axis=2)  # (c, i, P)
-        held = (-support).max(axis=2) <= -self.min_support_margin
-        held &= (self.legs - up.sum(axis=2)) >= self.min_stance_legs
-        return ~held | self.combinations
 
     def reachable(self, points: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
         """Whether each foothold of ``points`` ((..., legs) complex, heading frame now) is
@@ -557,9 +553,50 @@ class LegLiftDecider:
             later=later,
             has_foothold=np.isfinite(footholds),
             needed=(needed[:, None] * directions).real,
+            velocity=(v * directions).real,
             excess_at=excess_at,
             projections_at=(places[..., None] * directions).real,
         )
+
+    def supported(
+        self,
+        projections: np.ndarray,
+        air: np.ndarray,
+        land: np.ndarray,
+        t0: float,
+        velocity: np.ndarray,
+    ) -> np.ndarray:
+        """(...,) bool: the support rule of ``allowed`` for the legs of ``air``
+        ((..., legs) bool) in the air, landing at ``land`` ((..., legs) [s]), at time
+        ``t0`` [s]: at least ``min_stance_legs`` down, and the body's centre (at v t) at
+        ``t0`` and when the first of the swings ends at least ``min_support_margin``
+        inside the polygon of the feet down. ``projections``: (..., legs, P) the feet's
+        support projections on the directions; ``velocity``: (P,) v on them. The
+        centre moves on a line, so the two ends bound the whole interval."""
+        support = np.where(air[..., None], -_FAR, projections).max(axis=-2)  # (..., P)
+        first_end = np.minimum(np.where(air, land, np.inf).min(axis=-1), _FAR)
+        start = (t0 * velocity - support).max(axis=-1)
+        end = (first_end[..., None] * velocity - support).max(axis=-1)
+        enough = (~air).sum(axis=-1) >= self.min_stance_legs
+        return enough & (np.maximum(start, end) <= -self.min_support_margin)
+
+    def liftable(
+        self,
+        projections: np.ndarray,
+        air: np.ndarray,
+        land: np.ndarray,
+        t0: float,
+        swing_time: np.ndarray,
+        velocity: np.ndarray,
+    ) -> np.ndarray:
+        """(rows, legs) bool: whether each leg, lifted alone at ``t0`` [s] for its
+        ``swing_time`` with the legs of ``air`` ((rows, legs)) in the air, landing at
+        ``land``, keeps the support rule (``supported``; ``projections`` (rows, legs,
+        P)). A leg already in the air gives the rule for ``air`` itself."""
+        eye = np.eye(self.legs, dtype=bool)
+        tried = air[:, None, :] | eye  # (rows, the leg lifted, legs)
+        tried_land = np.where(eye & ~air[:, None, :], t0 + swing_time, land[:, None, :])
+        return self.supported(projections[:, None], tried, tried_land, t0, velocity)
 
     def rollout(
         self,
@@ -579,7 +616,7 @@ class LegLiftDecider:
         legs = self.legs
         t, delta, steps = horizon.t, horizon.delta, len(horizon.t)
         blocked, now, later = horizon.blocked, horizon.now, horizon.later
-        needed, excess_at = horizon.needed, horizon.excess_at
+        needed, excess_at, velocity = horizon.needed, horizon.excess_at, horizon.velocity
         projections_at, has_foothold = horizon.projections_at, horizon.has_foothold
         swinging = np.asarray(state.swinging, bool)
         swing_time = np.asarray(state.swing_time, float)
@@ -617,6 +654,14 @@ class LegLiftDecider:
             if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
                 target = now if k == 0 else later
                 starts = lift & (delay == k)[:, None] & np.isfinite(target)
+                if k == 1 and starts.any():
+                    # A step later, the decision then allows the lift only if the legs
+                    # left down still hold the body: J+ sees a lift too late as none.
+                    tried = air | starts
+                    tried_land = np.where(starts, delta + swing_time, land)
+                    starts &= self.supported(
+                        projections_at[stands, columns], tried, tried_land, delta, velocity
+                    )[:, None]
                 if starts.any():
                     air |= starts
                     land = np.where(starts, k * delta + swing_time, land)
@@ -627,7 +672,9 @@ class LegLiftDecider:
             if k >= 1:  # later decisions: the reflex
                 due = (excess > 0.0) & ~air & has_foothold[k] & ~blocked
                 while due.any():
-                    free = due & ~self.blocks[air @ bits]
+                    free = due & self.liftable(
+                        projections_at[stands, columns], air, land, k * delta, swing_time, velocity
+                    )
                     some = free.any(axis=1)
                     if not some.any():
                         break
