@@ -11,9 +11,11 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from smartgait.control.wbc import WholeBodyController
 from smartgait.gait.scheduler import GaitScheduler
+from smartgait.gait.swing_planner import HORIZONTAL_ARRIVAL, library_swing_reference
 from smartgait.messages import BodyState, GaitRhythm, LegRhythm, WbcStatus
 from smartgait.scenario import ControllerConfig
 from smartgait.swing.baseline_curves import swing_reference
+from smartgait.swing.library import SwingLibrary
 
 
 @pytest.mark.parametrize("kind", ["cycloid", "polynomial"])
@@ -32,6 +34,43 @@ def test_swing_curves_join_the_stance_at_rest(kind):
     a, _, _ = swing_reference(kind, p0, p1, T, 0.3, h)
     b, v, _ = swing_reference(kind, p0, p1, T, 0.3 + ds, h)
     np.testing.assert_allclose((b - a) / (ds * T), v, rtol=1e-4, atol=1e-6)
+
+
+@pytest.mark.parametrize("leg, step", [("FR", 0.25), ("BL", 0.4), ("ML", 0.12)])
+def test_a_library_swing_is_done_moving_across_before_it_comes_down(robot, leg, step):
+    """A library swing placed between its lift-off and touch-down: it starts and ends
+    there at rest, its velocity and acceleration are its position's derivatives, and its
+    horizontal motion is over by HORIZONTAL_ARRIVAL of the swing, with the foot still
+    above its foothold (so it comes down onto it rather than sliding into it)."""
+    duration, duty = 0.21, 0.65
+    # At 0.1 m/s, a speed of the library's grid: its curves end at rest in the WCS.
+    nodes, _ = SwingLibrary.load(robot).lookup(leg, 0.1, 0.0, duration, duty)
+    rhythm = LegRhythm(
+        swinging=True,
+        swing_duration=duration,
+        lift_off_position=np.array([0.1, -0.2, 0.02]),
+        touch_down_position=np.array([0.1 + step, -0.19, 0.015]),
+        lift_off_velocity=np.array([0.1, 0.0]),
+        lift_off_yaw=0.3,
+    )
+
+    def at(s):
+        return library_swing_reference(nodes, rhythm, duration, s)
+
+    start, end = at(0.0), at(1.0)
+    np.testing.assert_allclose(start[0], rhythm.lift_off_position, atol=1e-9)
+    np.testing.assert_allclose(end[0], rhythm.touch_down_position, atol=1e-9)
+    for _, velocity, _ in (start, end):
+        np.testing.assert_allclose(velocity, 0.0, atol=1e-9)
+    arrived = at(HORIZONTAL_ARRIVAL)
+    np.testing.assert_allclose(arrived[0][:2], rhythm.touch_down_position[:2], atol=1e-9)
+    np.testing.assert_allclose(arrived[1][:2], 0.0, atol=1e-6)  # at rest: no jump after
+    assert arrived[0][2] > rhythm.touch_down_position[2] + 1e-3
+    ds = 1e-6
+    for s in (0.2, 0.5, 0.85, 0.95):
+        (p0, v0, a0), (p1, v1, _) = at(s), at(s + ds)
+        np.testing.assert_allclose((p1 - p0) / (ds * duration), v0, rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose((v1 - v0) / (ds * duration), a0, rtol=1e-3, atol=1e-2)
 
 
 def scheduler_run(robot, period_schedule, duration=3.0):

@@ -21,6 +21,14 @@ FALLBACK_FAMILY = "cycloid"
 
 
 CURVE_CACHE_SIZE = 256
+HORIZONTAL_ARRIVAL = 0.9
+"""Share of a library swing by which its horizontal motion is done: x and y run on the
+swing's progress over this share, z on the progress itself. Module A's curves come down
+to within millimetres of the ground while the foot still moves forward at up to 2 m/s
+(the optimum spends little on height); a foot tracking its height closely touched the
+ground early and friction stopped it, short of its foothold: 2.6 cm for the right legs
+at 0.4 m/s, and up to 6 cm on a long step across a trench's strip. With the horizontal
+motion done by 90% of the swing, every leg lands within 0.5 cm of its foothold."""
 
 
 def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: float):
@@ -30,14 +38,19 @@ def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: fl
 
     The LCS curve plus the body's travel gives the WCS curve, at rest at both ends; the
     difference between where it ends and the planned touch-down is blended in with
-    3 s^2 - 2 s^3, whose zero end slopes keep both ends at rest."""
+    3 s^2 - 2 s^3, whose zero end slopes keep both ends at rest. The horizontal
+    components run ahead, on s / HORIZONTAL_ARRIVAL (done and at rest from then on):
+    the foot comes down onto its foothold instead of sliding into it."""
     if not isinstance(curve, TwoSegmentBezier):
         curve = TwoSegmentBezier(curve, duration)
-    t = s * duration
     # On Python floats: R is a rotation about z by the lift-off yaw, so only x and y mix;
     # a dozen numpy calls on 3-vectors cost more than this arithmetic (every swinging
     # leg, every tick).
-    (plx, ply, plz), (vlx, vly, vlz), (alx, aly, alz) = (v.tolist() for v in curve.evaluate(t))
+    (_, _, plz), (_, _, vlz), (_, _, alz) = (v.tolist() for v in curve.evaluate(s * duration))
+    s_z, s = s, min(s / HORIZONTAL_ARRIVAL, 1.0)  # z's progress, and x and y's
+    rate = 1.0 / HORIZONTAL_ARRIVAL if s < 1.0 else 0.0  # ds/ds_z
+    t = s * duration
+    (plx, ply, _), (vlx, vly, _), (alx, aly, _) = (v.tolist() for v in curve.evaluate(t))
     (sx, sy, sz), (ex, ey, ez) = curve.start.tolist(), curve.end.tolist()
     c, sn = math.cos(leg_rhythm.lift_off_yaw), math.sin(leg_rhythm.lift_off_yaw)
     vbx, vby = (float(v) for v in leg_rhythm.lift_off_velocity)
@@ -49,20 +62,32 @@ def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: fl
     dy = tdy - (p0y + sn * dx0 + c * dy0)
     dz = tdz - (p0z + ez - sz)
     blend, dblend, ddblend = 3 * s**2 - 2 * s**3, 6 * s - 6 * s**2, 6 - 12 * s
+    blend_z, dblend_z, ddblend_z = 3 * s_z**2 - 2 * s_z**3, 6 * s_z - 6 * s_z**2, 6 - 12 * s_z
     rx, ry = plx - sx + vbx * t, ply - sy + vby * t
     position = np.array(
         (
             p0x + c * rx - sn * ry + blend * dx,
             p0y + sn * rx + c * ry + blend * dy,
-            p0z + plz - sz + blend * dz,
+            p0z + plz - sz + blend_z * dz,
         )
     )
+    # The horizontal derivatives by the chain rule, d/dt = rate d/dt on x and y's clock.
     k = dblend / duration
     ux, uy = vlx + vbx, vly + vby
-    velocity = np.array((c * ux - sn * uy + k * dx, sn * ux + c * uy + k * dy, vlz + k * dz))
+    velocity = np.array(
+        (
+            rate * (c * ux - sn * uy + k * dx),
+            rate * (sn * ux + c * uy + k * dy),
+            vlz + dblend_z / duration * dz,
+        )
+    )
     k = ddblend / duration**2
     acceleration = np.array(
-        (c * alx - sn * aly + k * dx, sn * alx + c * aly + k * dy, alz + k * dz)
+        (
+            rate**2 * (c * alx - sn * aly + k * dx),
+            rate**2 * (sn * alx + c * aly + k * dy),
+            alz + ddblend_z / duration**2 * dz,
+        )
     )
     return position, velocity, acceleration
 
