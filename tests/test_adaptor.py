@@ -671,3 +671,17 @@ def test_a_lift_a_step_too_late_for_the_support_rule_is_scored_as_none(seed, cas
     ref_now, ref_wait = reference_costs(d, s, lifts)
     np.testing.assert_allclose(now, ref_now, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(wait, ref_wait, rtol=1e-9, atol=1e-9)
+
+
+def test_a_swing_is_shortened_only_as_far_as_its_foot_speed_allows():
+    """speed_limited: eq. (20)'s shortening stops where the foot's mean speed over its
+    step would pass MAX_SWING_SPEED; a swing is never made longer than the benchmark, and
+    one whose step is unknown keeps its time."""
+    from smartgait.adaptor.swing_time import MAX_SWING_SPEED, speed_limited
+
+    times = np.array([0.12, 0.12, 0.2, 0.15, 0.21])
+    steps = np.array([0.24, 0.45, 0.1, np.nan, 0.45])
+    got = speed_limited(times, steps, benchmark=0.21)
+    np.testing.assert_allclose(got, [0.24 / MAX_SWING_SPEED, 0.21, 0.2, 0.15, 0.21])
+    with pytest.raises(ValueError, match="max_speed = 0.0 m/s"):
+        speed_limited(times, steps, 0.21, max_speed=0.0)

@@ -11,7 +11,7 @@ from pydrake.math import RollPitchYaw
 
 from smartgait.adaptor.leg_lift import LegLiftDecider, LiftState, LiftWeights
 from smartgait.adaptor.swing_cost import SwingCostTable
-from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log
+from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log, speed_limited
 from smartgait.cycle.force_distribution import ForceDistribution
 from smartgait.cycle.period_duty_schedule import stance_stroke_limits
 from smartgait.gait.foothold_map import FootholdMap
@@ -90,8 +90,10 @@ class GaitAdaptor(TimedLeafSystem):
     no algebraic loop). ``lift_request`` is 1.0 for the legs to lift now, 0.0 otherwise;
     the scheduler lifts them on its next tick (a request held across its ticks is
     harmless: the leg is in the air by then). ``swing_time`` is T*_sw,i for every leg
-    (the scheduler reads a leg's at its lift). A decision with a non-finite input lifts
-    nothing and keeps the last swing times (counted in the status).
+    (the scheduler reads a leg's at its lift); a ready leg's is no shorter than its step
+    (to the foothold the scheduler will plan) over MAX_SWING_SPEED, nor longer than T_sw
+    (``swing_time.speed_limited``). A decision with a non-finite input lifts nothing and
+    keeps the last swing times (counted in the status).
 
     ::
 
@@ -222,8 +224,8 @@ class GaitAdaptor(TimedLeafSystem):
         ready = np.array([t - leg.touch_down_time >= MIN_STANCE_TIME for leg in legs])
         touch_down = np.array([leg.touch_down_position for leg in legs]) - body.position
         to_heading = H.T
-        costs, clamped = self.swing_costs(command[0], command[1], swing_times, duty)
         ready &= ~swinging
+        feet_heading = (feet_bcs @ (to_heading @ R).T)[:, :2]  # heading frame, below the body
         landing = blocked_later = None
         if self.footholds.map:
             # Known terrain: where the scheduler would put each ready leg's foot if it
@@ -240,6 +242,14 @@ class GaitAdaptor(TimedLeafSystem):
                 foothold, _, allowed = self.footholds.plan(
                     leg, body.position, yaw, body.linear_velocity, command, t_sw, stance
                 )
+                if allowed:  # the foot's mean speed within the limit: plan it again
+                    stride = (to_heading @ (foothold - body.position))[:2] - feet_heading[i]
+                    limited = float(speed_limited(t_sw, np.hypot(*stride), swing_time))
+                    if limited > t_sw:
+                        swing_times[i] = t_sw = limited
+                        foothold, _, allowed = self.footholds.plan(
+                            leg, body.position, yaw, body.linear_velocity, command, t_sw, stance
+                        )
                 if not allowed:
                     ready[i] = False
                     continue
@@ -271,20 +281,27 @@ class GaitAdaptor(TimedLeafSystem):
             swinging=swinging,
             remaining=remaining,
             ready=ready,
-            feet=(feet_bcs @ (to_heading @ R).T)[:, :2],
+            feet=feet_heading,
             touch_down=(touch_down @ to_heading.T)[:, :2],
             velocity=v_cmd[:2],
             yaw_rate=float(command[2]),
             velocity_error=(to_heading @ body.linear_velocity)[:2] - v_cmd[:2],
             tilt=(to_heading @ rotation_log(R @ R_d.T))[:2],
             swing_time=swing_times,
-            swing_cost=costs,
+            swing_cost=np.zeros(len(legs)),  # below, once the swing times are final
             period=period,
             duty=duty,
             landing=landing,
             blocked_later=blocked_later,
             forbidden=forbidden,
         )
+        if landing is None:
+            # No terrain known: the scheduler's rule is where the feet land (the
+            # decider's copy of it), and that gives each ready leg's step.
+            rule = self.decider.planned_footholds(state, swing_times)
+            steps = np.where(ready, np.abs(rule - self.decider.planar(feet_heading)), np.nan)
+            state.swing_time = speed_limited(swing_times, steps, swing_time)
+        state.swing_cost, clamped = self.swing_costs(command[0], command[1], state.swing_time, duty)
         return state, clamped
 
     def _update(self, context, discrete_state) -> None:

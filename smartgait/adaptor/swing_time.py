@@ -12,6 +12,11 @@ the PD law (18) points to right it, and the legs whose lever l_i x n lines up wi
 Legs on the other side would get a negative dt_i, clipped to 0: a swing is never made
 longer than the benchmark, since a late foot helps no one.
 
+Beyond the paper, a floor: a swing is shortened only as far as its foot's mean speed
+over the step stays within MAX_SWING_SPEED (``speed_limited``). A long step shortened by
+eq. (20), across a trench's strip, was a foot driven at 2.5 m/s: it landed up to 7 cm
+short of its foothold, and its leg's reaction took the torques the stance legs needed.
+
 Pure numpy on small arrays, no Drake: the Gait Adaptor calls it every decision.
 """
 
@@ -34,6 +39,11 @@ DEFAULT_MAX_SHORTENING = 0.4
 """dt_max of eq. (17) as a share of the benchmark T_sw: a swing keeps at least 60% of
 its time, so the swing curves (built for T_sw) are not driven far faster than planned.
 A share rather than seconds keeps one value right for every period and speed."""
+MAX_SWING_SPEED = 1.5
+"""[m/s] The fastest mean foot speed over a step that eq. (20)'s shortening may ask for:
+a 0.25 m step at 0.4 m/s takes 0.17 s (the benchmark swing is 0.21 s, so walking on
+flat ground keeps most of its shortening), a 0.4 m step across a trench's strip keeps
+its full benchmark swing."""
 DEFAULT_DIRECTION_SPEED = 0.05
 """[m/s] Below this commanded speed the horizontal part of eq. (19)'s n fades out."""
 
@@ -170,3 +180,27 @@ class SwingTimeAdjuster:
         correction = self.correction(R, omega, R_desired, omega_desired)
         dt = self.adjustments(feet_bcs, correction, self.direction(velocity_bcs), swing_time)
         return float(swing_time) - dt
+
+
+def speed_limited(
+    swing_times: np.ndarray,
+    steps: np.ndarray,
+    benchmark: float,
+    max_speed: float = MAX_SWING_SPEED,
+) -> np.ndarray:
+    """T*_sw,i no shorter than the step over ``max_speed`` [m/s] (the foot's mean speed
+    within it), and never longer than the ``benchmark`` T_sw: a shortening eq. (20)
+    asked for is undone only as far as the foot needs; a swing at T_sw stays.
+
+    Args:
+        swing_times: (legs,) T*_sw,i of eq. (17) [s].
+        steps: (legs,) horizontal length of each leg's step, lift-off to touch-down [m]
+            (NaN: unknown, the swing time stands).
+        benchmark: T_sw [s].
+        max_speed: [m/s], > 0.
+    """
+    if not (math.isfinite(max_speed) and max_speed > 0):
+        raise ValueError(f"max_speed = {max_speed!r} m/s: must be finite and > 0")
+    floor = np.minimum(np.asarray(steps, float) / max_speed, float(benchmark))
+    times = np.asarray(swing_times, float)
+    return np.where(np.isfinite(floor), np.maximum(times, floor), times)
