@@ -19,12 +19,23 @@ duration: 5.1
 command: !Constant {velocity: [0.0, 0.0, 0.0]}
 disturbances: {foot_drags: [{leg: FR, start: 2.5, end: 3.1, force: [0.0, -60.0, 0.0]}]}
 """
-BACK_OVER_A_TRENCH = """
+# Experiment 4.5 as diagrams/adaptor_comparison.py runs it (trench_text): a 0.25 m gap
+# whose near edge lies 0.6 m beyond the leading feet, crossed forward at 0.4 m/s and
+# backing at 0.5 m/s.
+OVER_A_TRENCH = {
+    "forward": """
 initial_pose: {kind: standing}
-duration: 9.1
+duration: 8.3
+command: !Constant {velocity: [0.4, 0.0, 0.0]}
+terrain: {trench: {center: [1.0250, 0.0], width: 0.25, depth: 0.5}}
+""",
+    "back": """
+initial_pose: {kind: standing}
+duration: 6.9
 command: !Constant {velocity: [-0.5, 0.0, 0.0]}
-terrain: {trench: {center: [-1.0, 0.0], width: 0.25, depth: 0.5}}
-"""
+terrain: {trench: {center: [-1.0250, 0.0], width: 0.25, depth: 0.5}}
+""",
+}
 
 
 def test_the_adaptive_gait_walks_forward_and_decides_at_its_rate():
@@ -43,12 +54,14 @@ def test_the_adaptive_gait_walks_forward_and_decides_at_its_rate():
     assert m["wbc"]["slipping_samples"] == 0
 
 
-def test_the_adaptive_gait_backs_over_a_known_trench_without_a_foot_in_the_gap():
-    """Experiment 4.5's second half: a 0.25 m gap with 0.05 m virtual margins, known to
-    the controller, crossed backing at 0.5 m/s: every foot on the far board, no fall, no
-    touch-down in the gap, no failed solve. (Inside the margins some feet still land:
-    they lag their swings and come down short of the footholds planned outside.)"""
-    run = run_walk(load_scenario(None, text=f"{BACK_OVER_A_TRENCH}\n{ADAPTIVE}"))
+@pytest.mark.parametrize("direction", ["forward", "back"])
+def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(direction):
+    """Experiment 4.5: a 0.25 m gap with 0.05 m virtual margins, known to the controller,
+    crossed forward at 0.4 m/s and backing at 0.5 m/s: every foot on the far board, no
+    fall, no touch-down in the gap, no failed solve. (Inside the margins a few feet
+    still land, up to 2.5 cm from footholds planned on their edges: 3 backing and 6
+    forward, 2026-12-24.)"""
+    run = run_walk(load_scenario(None, text=f"{OVER_A_TRENCH[direction]}\n{ADAPTIVE}"))
     m = run.metrics
     assert not m["fell"] and m["trench"]["crossed"]
     assert m["trench"]["touchdowns_in_gap"] == 0
