@@ -685,3 +685,34 @@ def test_a_swing_is_shortened_only_as_far_as_its_foot_speed_allows():
     np.testing.assert_allclose(got, [0.24 / MAX_SWING_SPEED, 0.21, 0.2, 0.15, 0.21])
     with pytest.raises(ValueError, match="max_speed = 0.0 m/s"):
         speed_limited(times, steps, 0.21, max_speed=0.0)
+
+
+def test_the_adaptor_shortens_a_ready_legs_swing_only_as_far_as_its_foot_speed_allows(
+    robot, adaptor, monkeypatch
+):
+    """Tipped to the left while walking at 0.5 m/s with every foot 9 cm back, eq. (20)
+    cuts the left legs' swings to 0.6-0.64 T_sw; their steps to the scheduler's footholds are
+    then faster than MAX_SWING_SPEED, so the adaptor gives them more time: just enough
+    (or T_sw), its foothold planned at that time."""
+    from smartgait.adaptor import gait_adaptor
+    from smartgait.adaptor.swing_time import MAX_SWING_SPEED
+    from smartgait.messages import BodyState
+
+    context = fixed_context(robot, adaptor, [0.5, 0, 0], roll=-0.12, feet_shift=(-0.09, 0.0))
+    rotation = RotationMatrix(RollPitchYaw(-0.12, 0.0, 0.0))  # and moving at the command
+    body = BodyState(np.array([0.0, 0.0, 0.33]), rotation, np.array([0.5, 0, 0]), np.zeros(3))
+    adaptor.GetInputPort("body_state").FixValue(context, body.to_vector())
+    limited, _ = adaptor.lift_state(context)
+    monkeypatch.setattr(gait_adaptor, "speed_limited", lambda times, *_: times)
+    unlimited, _ = adaptor.lift_state(context)
+    benchmark = 0.4 * 0.6
+    ready = limited.ready
+    left = np.array([robot.params.standing.footprint[leg][1] > 0 for leg in robot.leg_names])
+    assert np.all(unlimited.swing_time[left] < 0.65 * benchmark)
+    assert np.all(limited.swing_time[left & ready] > unlimited.swing_time[left & ready] + 0.01)
+    rule = adaptor.decider.planned_footholds(limited, limited.swing_time)
+    speed = np.abs(rule - adaptor.decider.planar(limited.feet)) / limited.swing_time
+    at_limit = np.isclose(speed, MAX_SWING_SPEED, rtol=0.02)
+    assert np.all((at_limit | np.isclose(limited.swing_time, benchmark))[ready])
+    # The right legs, not shortened, keep T_sw.
+    np.testing.assert_allclose(limited.swing_time[~left], benchmark)

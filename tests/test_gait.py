@@ -64,8 +64,11 @@ def test_a_library_swing_is_done_moving_across_before_it_comes_down(robot, leg, 
         np.testing.assert_allclose(velocity, 0.0, atol=1e-9)
     arrived = at(HORIZONTAL_ARRIVAL)
     np.testing.assert_allclose(arrived[0][:2], rhythm.touch_down_position[:2], atol=1e-9)
-    np.testing.assert_allclose(arrived[1][:2], 0.0, atol=1e-6)  # at rest: no jump after
     assert arrived[0][2] > rhythm.touch_down_position[2] + 1e-3
+    # Coming to rest across as it arrives (no velocity jump after; the acceleration's
+    # feed-forward does drop to zero there, as a library swing's did at touch-down).
+    just_before = at(HORIZONTAL_ARRIVAL - 1e-9)
+    np.testing.assert_allclose(just_before[1][:2], 0.0, atol=1e-6)
     ds = 1e-6
     for s in (0.2, 0.5, 0.85, 0.95):
         (p0, v0, a0), (p1, v1, _) = at(s), at(s + ds)

@@ -33,6 +33,9 @@ REACH_DIRECTIONS = 12
 """Directions of the feet's reach polygon (every 30 degrees)."""
 MAX_DECISION_PERIOD = 0.02
 """[s] At least 50 decisions a second (issue 13)."""
+SPEED_LIMIT_PASSES = 3
+"""Plans of a ready leg's foothold at a swing time its speed limit lengthened: at 0.4 m/s
+and a 1.5 m/s limit each pass leaves 0.27 of the foothold's move, three about 2%."""
 
 
 def support_rates(robot: RobotDescription, alpha: float) -> np.ndarray:
@@ -242,14 +245,24 @@ class GaitAdaptor(TimedLeafSystem):
                 foothold, _, allowed = self.footholds.plan(
                     leg, body.position, yaw, body.linear_velocity, command, t_sw, stance
                 )
-                if allowed:  # the foot's mean speed within the limit: plan it again
+                # The foot's mean speed within the limit: a longer swing lands further
+                # on, so the plan and its limit again, until they agree (each pass
+                # closes all but v / MAX_SWING_SPEED of the gap). A longer swing the
+                # terrain allows no foothold for keeps the shorter one and its plan.
+                for _ in range(SPEED_LIMIT_PASSES):
+                    if not allowed:
+                        break
                     stride = (to_heading @ (foothold - body.position))[:2] - feet_heading[i]
                     limited = float(speed_limited(t_sw, np.hypot(*stride), swing_time))
-                    if limited > t_sw:
-                        swing_times[i] = t_sw = limited
-                        foothold, _, allowed = self.footholds.plan(
-                            leg, body.position, yaw, body.linear_velocity, command, t_sw, stance
-                        )
+                    if limited <= t_sw + 1e-4:
+                        break
+                    longer = self.footholds.plan(
+                        leg, body.position, yaw, body.linear_velocity, command, limited, stance
+                    )
+                    if not longer[2]:
+                        break
+                    foothold, t_sw = longer[0], limited
+                swing_times[i] = t_sw
                 if not allowed:
                     ready[i] = False
                     continue
@@ -298,9 +311,11 @@ class GaitAdaptor(TimedLeafSystem):
         if landing is None:
             # No terrain known: the scheduler's rule is where the feet land (the
             # decider's copy of it), and that gives each ready leg's step.
-            rule = self.decider.planned_footholds(state, swing_times)
-            steps = np.where(ready, np.abs(rule - self.decider.planar(feet_heading)), np.nan)
-            state.swing_time = speed_limited(swing_times, steps, swing_time)
+            feet_now = self.decider.planar(feet_heading)
+            for _ in range(SPEED_LIMIT_PASSES):  # as above: a longer swing lands further on
+                rule = self.decider.planned_footholds(state, state.swing_time)
+                steps = np.where(ready, np.abs(rule - feet_now), np.nan)
+                state.swing_time = speed_limited(state.swing_time, steps, swing_time)
         state.swing_cost, clamped = self.swing_costs(command[0], command[1], state.swing_time, duty)
         return state, clamped
 

@@ -572,7 +572,8 @@ class LegLiftDecider:
         ``t0`` and when the first of the swings ends at least ``min_support_margin``
         inside the polygon of the feet down. ``projections``: (..., legs, P) the feet's
         support projections on the directions; ``velocity``: (P,) v on them. The
-        centre moves on a line, so the two ends bound the whole interval."""
+        centre moves on a line, so the two ends bound the whole interval; the yaw rate
+        is left out, as ``allowed`` leaves it out."""
         support = np.where(air[..., None], -_FAR, projections).max(axis=-2)  # (..., P)
         first_end = np.minimum(np.where(air, land, np.inf).min(axis=-1), _FAR)
         start = (t0 * velocity - support).max(axis=-1)

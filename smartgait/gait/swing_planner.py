@@ -26,9 +26,13 @@ HORIZONTAL_ARRIVAL = 0.9
 swing's progress over this share, z on the progress itself. Module A's curves come down
 to within millimetres of the ground while the foot still moves forward at up to 2 m/s
 (the optimum spends little on height); a foot tracking its height closely touched the
-ground early and friction stopped it, short of its foothold: 2.6 cm for the right legs
-at 0.4 m/s, and up to 6 cm on a long step across a trench's strip. With the horizontal
-motion done by 90% of the swing, every leg lands within 0.5 cm of its foothold."""
+ground early and friction stopped it, short of its foothold: 1.8-2.6 cm for the right
+legs at 0.4 m/s, and up to 6 cm on a long step across a trench's strip. With the
+horizontal motion done by 90% of the swing, every leg lands within 0.5 cm of its
+foothold. At the arrival the horizontal reference comes to rest (at the library's grid
+speeds exactly; between them its end velocity is off by up to 6 cm/s, as it was at
+touch-down before), and its acceleration feed-forward drops to zero in one step, while
+the foot is a few millimetres above the ground."""
 
 
 def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: float):
