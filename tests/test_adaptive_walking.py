@@ -59,7 +59,7 @@ def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(dire
     """Experiment 4.5: a 0.25 m gap with 0.05 m virtual margins, known to the controller,
     crossed forward at 0.4 m/s and backing at 0.5 m/s: every foot on the far board, no
     fall, no touch-down in the gap, no failed solve. (Inside the margins a few feet
-    still land, up to 2.5 cm from footholds planned on their edges: 3 backing and 6
+    still land, up to 2.5 cm from footholds planned on their edges: 2 backing and 6
     forward, 2026-12-24.)"""
     run = run_walk(load_scenario(None, text=f"{OVER_A_TRENCH[direction]}\n{ADAPTIVE}"))
     m = run.metrics

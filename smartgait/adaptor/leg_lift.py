@@ -643,6 +643,7 @@ class LegLiftDecider:
         index = np.arange(rows)
         bits = self._weights_of_bits
         support = None  # (rows, P): the support function of the legs down, while unchanged
+        ranks = None  # the reflex's support tables (below), while unchanged
         for k in range(steps):
             # The legs' places and stages change at few steps: what depends on them only
             # is recomputed when they do (``changed``).
@@ -652,6 +653,7 @@ class LegLiftDecider:
                 stands = np.where(landed, lands, stands)
                 air &= ~landed
                 changed = True
+                ranks = None
             if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
                 target = now if k == 0 else later
                 starts = lift & (delay == k)[:, None] & np.isfinite(target)
@@ -669,13 +671,41 @@ class LegLiftDecider:
                     lands = np.where(starts, 2 + k, lands)
                     energy += starts @ swing_cost
                     changed = True
+                    ranks = None
             excess = excess_at[k][stands, columns]  # (rows, legs)
             if k >= 1:  # later decisions: the reflex
                 due = (excess > 0.0) & ~air & has_foothold[k] & ~blocked
                 while due.any():
-                    free = due & self.liftable(
-                        projections_at[stands, columns], air, land, k * delta, swing_time, velocity
+                    # ``liftable`` for the due legs only: the support function of a
+                    # row's legs down less one leg is their largest projection, or
+                    # the second largest where that leg gave the largest. Those, per
+                    # row, last until a leg lands or lifts (``ranks``).
+                    if ranks is None:
+                        down_projections = projections_at[stands, columns]  # (rows, legs, P)
+                        down_projections[air] = -_FAR
+                        ranked = np.partition(down_projections, legs - 2, axis=1)
+                        ranks = (
+                            down_projections.argmax(axis=1),  # (rows, P) the largest's leg
+                            ranked[:, -1],  # (rows, P) the largest
+                            ranked[:, -2],  # and the second
+                            np.where(air, land, np.inf).min(axis=1),  # the first landing
+                            (~air).sum(axis=1),  # legs down
+                        )
+                    largest, first, second, air_end, down_count = ranks
+                    rows_due, legs_due = np.nonzero(due)
+                    without = np.where(
+                        largest[rows_due] == legs_due[:, None], second[rows_due], first[rows_due]
+                    )  # (pairs, P): the pair's stance set with its leg lifted
+                    t0 = k * delta
+                    first_end = np.minimum(air_end[rows_due], t0 + swing_time[legs_due])
+                    distance = np.maximum(
+                        (t0 * velocity - without).max(axis=1),
+                        (first_end[:, None] * velocity - without).max(axis=1),
                     )
+                    held = distance <= -self.min_support_margin
+                    held &= down_count[rows_due] - 1 >= self.min_stance_legs
+                    free = np.zeros_like(due)
+                    free[rows_due[held], legs_due[held]] = True
                     some = free.any(axis=1)
                     if not some.any():
                         break
@@ -687,6 +717,7 @@ class LegLiftDecider:
                     energy[row] += swing_cost[leg]
                     due[row, leg] = False
                     changed = True
+                    ranks = None
             if changed:
                 codes[k] = air @ bits
                 projections = projections_at[stands, columns]  # (rows, legs, P)
