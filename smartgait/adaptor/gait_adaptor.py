@@ -249,9 +249,7 @@ class GaitAdaptor(TimedLeafSystem):
                 # on, so the plan and its limit again, until they agree (each pass
                 # closes all but v / MAX_SWING_SPEED of the gap). A longer swing the
                 # terrain allows no foothold for keeps the shorter one and its plan.
-                for _ in range(SPEED_LIMIT_PASSES):
-                    if not allowed:
-                        break
+                for _ in range(SPEED_LIMIT_PASSES if allowed else 0):
                     stride = (to_heading @ (foothold - body.position))[:2] - feet_heading[i]
                     limited = float(speed_limited(t_sw, np.hypot(*stride), swing_time))
                     if limited <= t_sw + 1e-4:

@@ -590,14 +590,61 @@ class LegLiftDecider:
         swing_time: np.ndarray,
         velocity: np.ndarray,
     ) -> np.ndarray:
-        """(rows, legs) bool: whether each leg, lifted alone at ``t0`` [s] for its
+        """(rows, legs) bool: whether each leg down, lifted alone at ``t0`` [s] for its
         ``swing_time`` with the legs of ``air`` ((rows, legs)) in the air, landing at
         ``land``, keeps the support rule (``supported``; ``projections`` (rows, legs,
-        P)). A leg already in the air gives the rule for ``air`` itself."""
-        eye = np.eye(self.legs, dtype=bool)
-        tried = air[:, None, :] | eye  # (rows, the leg lifted, legs)
-        tried_land = np.where(eye & ~air[:, None, :], t0 + swing_time, land[:, None, :])
-        return self.supported(projections[:, None], tried, tried_land, t0, velocity)
+        P)); False for the legs of ``air``. The rollout's reflex asks it for the legs
+        it would lift (``_support_ranks``, ``_liftable_pairs``)."""
+        rows_down, legs_down = np.nonzero(~air)
+        held = self._liftable_pairs(
+            self._support_ranks(projections, air, land),
+            rows_down,
+            legs_down,
+            t0,
+            swing_time,
+            velocity,
+        )
+        out = np.zeros(air.shape, bool)
+        out[rows_down[held], legs_down[held]] = True
+        return out
+
+    @staticmethod
+    def _support_ranks(projections: np.ndarray, air: np.ndarray, land: np.ndarray) -> tuple:
+        """What ``_liftable_pairs`` needs of each row's legs down, as long as none lands
+        or lifts: the support function of the legs down less one leg is their largest
+        projection, or the second largest where that leg gave the largest. (the largest's
+        leg (rows, P), the largest, the second (rows, P), the first landing (rows,) [s],
+        the legs down (rows,))."""
+        down = np.where(air[..., None], -_FAR, projections)  # (rows, legs, P)
+        ranked = np.partition(down, down.shape[1] - 2, axis=1)
+        return (
+            down.argmax(axis=1),
+            ranked[:, -1],
+            ranked[:, -2],
+            np.where(air, land, np.inf).min(axis=1),
+            (~air).sum(axis=1),
+        )
+
+    def _liftable_pairs(
+        self,
+        ranks: tuple,
+        rows: np.ndarray,
+        legs: np.ndarray,
+        t0: float,
+        swing_time: np.ndarray,
+        velocity: np.ndarray,
+    ) -> np.ndarray:
+        """(pairs,) bool: ``liftable`` for leg ``legs[j]`` (down) of row ``rows[j]``, from
+        the rows' ``_support_ranks``."""
+        largest, first, second, first_landing, down_count = ranks
+        without = np.where(largest[rows] == legs[:, None], second[rows], first[rows])  # (pairs, P)
+        first_end = np.minimum(first_landing[rows], t0 + swing_time[legs])
+        distance = np.maximum(
+            (t0 * velocity - without).max(axis=1),
+            (first_end[:, None] * velocity - without).max(axis=1),
+        )
+        held = distance <= -self.min_support_margin
+        return held & (down_count[rows] - 1 >= self.min_stance_legs)
 
     def rollout(
         self,
@@ -617,7 +664,8 @@ class LegLiftDecider:
         legs = self.legs
         t, delta, steps = horizon.t, horizon.delta, len(horizon.t)
         blocked, now, later = horizon.blocked, horizon.now, horizon.later
-        needed, excess_at, velocity = horizon.needed, horizon.excess_at, horizon.velocity
+        needed, excess_at = horizon.needed, horizon.excess_at
+        v_on_directions = horizon.velocity  # (P,) the commanded velocity, projected
         projections_at, has_foothold = horizon.projections_at, horizon.has_foothold
         swinging = np.asarray(state.swinging, bool)
         swing_time = np.asarray(state.swing_time, float)
@@ -663,7 +711,7 @@ class LegLiftDecider:
                     tried = air | starts
                     tried_land = np.where(starts, delta + swing_time, land)
                     starts &= self.supported(
-                        projections_at[stands, columns], tried, tried_land, delta, velocity
+                        projections_at[stands, columns], tried, tried_land, delta, v_on_directions
                     )[:, None]
                 if starts.any():
                     air |= starts
@@ -676,34 +724,14 @@ class LegLiftDecider:
             if k >= 1:  # later decisions: the reflex
                 due = (excess > 0.0) & ~air & has_foothold[k] & ~blocked
                 while due.any():
-                    # ``liftable`` for the due legs only: the support function of a
-                    # row's legs down less one leg is their largest projection, or
-                    # the second largest where that leg gave the largest. Those, per
-                    # row, last until a leg lands or lifts (``ranks``).
+                    # ``liftable`` for the due legs only, on the rows' support ranks
+                    # (kept until a leg lands or lifts).
                     if ranks is None:
-                        down_projections = projections_at[stands, columns]  # (rows, legs, P)
-                        down_projections[air] = -_FAR
-                        ranked = np.partition(down_projections, legs - 2, axis=1)
-                        ranks = (
-                            down_projections.argmax(axis=1),  # (rows, P) the largest's leg
-                            ranked[:, -1],  # (rows, P) the largest
-                            ranked[:, -2],  # and the second
-                            np.where(air, land, np.inf).min(axis=1),  # the first landing
-                            (~air).sum(axis=1),  # legs down
-                        )
-                    largest, first, second, air_end, down_count = ranks
+                        ranks = self._support_ranks(projections_at[stands, columns], air, land)
                     rows_due, legs_due = np.nonzero(due)
-                    without = np.where(
-                        largest[rows_due] == legs_due[:, None], second[rows_due], first[rows_due]
-                    )  # (pairs, P): the pair's stance set with its leg lifted
-                    t0 = k * delta
-                    first_end = np.minimum(air_end[rows_due], t0 + swing_time[legs_due])
-                    distance = np.maximum(
-                        (t0 * velocity - without).max(axis=1),
-                        (first_end[:, None] * velocity - without).max(axis=1),
+                    held = self._liftable_pairs(
+                        ranks, rows_due, legs_due, k * delta, swing_time, v_on_directions
                     )
-                    held = distance <= -self.min_support_margin
-                    held &= down_count[rows_due] - 1 >= self.min_stance_legs
                     free = np.zeros_like(due)
                     free[rows_due[held], legs_due[held]] = True
                     some = free.any(axis=1)
