@@ -343,9 +343,8 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> tuple:
     )
 
 
-@pytest.mark.parametrize("case", range(4))
-def test_batch_cost_equals_the_per_candidate_loop(case):
-    d = decider()
+def batch_case(d: LegLiftDecider, case: int) -> LiftState:
+    """A random state of the batch tests; cases 2 and 3 with known terrain."""
     s = list(random_states(4, seed=11))[case]
     s.velocity_error = np.array([0.1, -0.2]) * case
     s.tilt = np.array([0.05, -0.02]) * case
@@ -365,6 +364,13 @@ def test_batch_cost_equals_the_per_candidate_loop(case):
         moved = d.later_footholds(s, t_land)[:, leg]
         rule = d.planned_footholds(s, t_land)[:, leg]
         assert np.any(np.isfinite(moved) & (moved != rule)), "no foothold moved off the strip"
+    return s
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_batch_cost_equals_the_per_candidate_loop(case):
+    d = decider()
+    s = batch_case(d, case)
     lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
     now, wait = d.costs(s, lifts)
     if case >= 2:  # and the terrain changes what the candidates cost
@@ -373,6 +379,29 @@ def test_batch_cost_equals_the_per_candidate_loop(case):
     ref_now, ref_wait = reference_costs(d, s, lifts)
     np.testing.assert_allclose(now, ref_now, rtol=1e-9, atol=1e-9)
     np.testing.assert_allclose(wait, ref_wait, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_the_decision_is_the_same_to_the_last_bit_whatever_its_guess_at_j_plus(case):
+    """decide() carries J+ of a guess at the best (the last decision's) in its batch,
+    summed as a rollout of that row alone sums it: the row's cost is a one-row
+    rollout's to the last bit, and the decision is the same whatever the guess."""
+    d = decider()
+    s = batch_case(d, case)
+    lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
+    rows = np.concatenate([lifts, lifts[::-1]])
+    delay = np.repeat([0, 1], len(lifts))
+    batch = d.rollout(s, rows, delay, alone=len(lifts))
+    alone = np.array([d.rollout(s, rows[j : j + 1], delay[j : j + 1])[0] for j in range(len(rows))])
+    assert np.array_equal(batch[len(lifts) :], alone[len(lifts) :])
+    np.testing.assert_allclose(batch[: len(lifts)], alone[: len(lifts)], rtol=1e-12)
+    fresh = decider().decide(s)
+    assert fresh.candidates == len(lifts) > 1 and fresh.lift.any()
+    for guess in [*lifts, np.ones(6, bool)]:
+        d._guess = guess.copy()
+        got = d.decide(s)
+        assert np.array_equal(got.lift, fresh.lift) and got.best_code == fresh.best_code
+        assert (got.cost, got.cost_wait) == (fresh.cost, fresh.cost_wait)
 
 
 # -- eqs. (17)-(20): swing times ---------------------------------------------------------

@@ -92,8 +92,9 @@ polygon by ``min_support_margin``. The current stages (no new lift) are always a
 holding is always possible, even when the polygon is already poor.
 
 Pure numpy, no Drake: constants are built once in the constructor; a decision is one
-rollout of every candidate, lifting now and a step later, as arrays over the candidates
-(a loop over the horizon's steps, not over candidates or legs).
+rollout of every candidate lifting now, as arrays over the candidates (a loop over the
+horizon's steps, not over candidates or legs), with the best's lifts a step later (J+)
+in the same batch when the last decision's best guessed it, else in a second rollout.
 """
 
 from __future__ import annotations
@@ -231,6 +232,12 @@ class LiftDecision:
     candidates: int
 
 
+def _first_landing(air: np.ndarray, land: np.ndarray) -> float:
+    """The earliest landing of the legs of ``air`` [s] (inf: none in the air; NaN
+    landing times are never reached)."""
+    return float(np.fmin.reduce(land[air], initial=math.inf))
+
+
 def all_combinations(legs: int) -> np.ndarray:
     """(2^legs, legs) bool: row c is the combination with code c (bit i: leg i swings)."""
     codes = np.arange(2**legs)
@@ -340,6 +347,9 @@ class LegLiftDecider:
         bins = reach.shape[1]
         self._reach_directions = np.conj(np.exp(2j * np.pi * np.arange(bins) / bins))
         self._t_unit = np.arange(self.steps) + 0.5  # step midpoints, in steps
+        # The lifts of the last decision's best: ``decide``'s guess at this one's, for
+        # speed only (it never changes a decision).
+        self._guess = np.zeros(legs, bool)
 
     # -- pieces ----------------------------------------------------------------------
     @staticmethod
@@ -596,8 +606,9 @@ class LegLiftDecider:
         P)); False for the legs of ``air``. The rollout's reflex asks it for the legs
         it would lift (``_support_ranks``, ``_liftable_pairs``)."""
         rows_down, legs_down = np.nonzero(~air)
+        down = np.where(air[..., None], -_FAR, projections)
         held = self._liftable_pairs(
-            self._support_ranks(projections, air, land),
+            self._support_ranks(down, air, land),
             rows_down,
             legs_down,
             t0,
@@ -608,21 +619,20 @@ class LegLiftDecider:
         out[rows_down[held], legs_down[held]] = True
         return out
 
-    @staticmethod
-    def _support_ranks(projections: np.ndarray, air: np.ndarray, land: np.ndarray) -> tuple:
+    def _support_ranks(self, down: np.ndarray, air: np.ndarray, land: np.ndarray) -> tuple:
         """What ``_liftable_pairs`` needs of each row's legs down, as long as none lands
         or lifts: the support function of the legs down less one leg is their largest
-        projection, or the second largest where that leg gave the largest. (the largest's
-        leg (rows, P), the largest, the second (rows, P), the first landing (rows,) [s],
-        the legs down (rows,))."""
-        down = np.where(air[..., None], -_FAR, projections)  # (rows, legs, P)
+        projection, or the second largest where that leg gave the largest. ``down``:
+        (rows, legs, P) the feet's support projections, -_FAR for the legs of ``air``.
+        (the largest's leg (rows, P), the largest, the second (rows, P), the first
+        landing (rows,) [s], whether a row has a leg down to spare (rows,))."""
         ranked = np.partition(down, down.shape[1] - 2, axis=1)
         return (
             down.argmax(axis=1),
             ranked[:, -1],
             ranked[:, -2],
             np.where(air, land, np.inf).min(axis=1),
-            (~air).sum(axis=1),
+            air.sum(axis=1) < self.legs - self.min_stance_legs,
         )
 
     def _liftable_pairs(
@@ -636,15 +646,14 @@ class LegLiftDecider:
     ) -> np.ndarray:
         """(pairs,) bool: ``liftable`` for leg ``legs[j]`` (down) of row ``rows[j]``, from
         the rows' ``_support_ranks``."""
-        largest, first, second, first_landing, down_count = ranks
+        largest, first, second, first_landing, spare = ranks
         without = np.where(largest[rows] == legs[:, None], second[rows], first[rows])  # (pairs, P)
-        first_end = np.minimum(first_landing[rows], t0 + swing_time[legs])
-        distance = np.maximum(
-            (t0 * velocity - without).max(axis=1),
-            (first_end[:, None] * velocity - without).max(axis=1),
-        )
-        held = distance <= -self.min_support_margin
-        return held & (down_count[rows] - 1 >= self.min_stance_legs)
+        # The centre at t0 and when the first swing ends: the two ends of its line.
+        ends = np.empty((len(rows), 2, 1))
+        ends[:, 0] = t0
+        ends[:, 1, 0] = np.minimum(first_landing[rows], t0 + swing_time[legs])
+        distance = (ends * velocity - without[:, None]).max(axis=(1, 2))
+        return (distance <= -self.min_support_margin) & spare[rows]
 
     def rollout(
         self,
@@ -652,27 +661,34 @@ class LegLiftDecider:
         lift: np.ndarray,
         delay: np.ndarray,
         horizon: _Horizon | None = None,
+        alone: int = 0,
     ) -> np.ndarray:
         """J_s of eq. (21) for every row of ``lift`` ((rows, legs) bool: the stance legs
         the row lifts), lifted ``delay`` ((rows,), 0 or 1) forecast steps from now, with
         the legs' future on the horizon simulated under the reflex of later decisions
         (see the module's docstring), all rows at once: (rows,). ``horizon``: this
-        state's ``horizon``, if already at hand."""
+        state's ``horizon``, if already at hand.
+
+        The last ``alone`` rows are summed over the horizon each on its own: to the last
+        bit what a rollout of that row alone gives. (The other rows' sums run in the
+        batch's order; a row's step by step values never depend on the batch.)"""
         if horizon is None:
             horizon = self.horizon(state)
-        w = self.weights
         legs = self.legs
         t, delta, steps = horizon.t, horizon.delta, len(horizon.t)
-        blocked, now, later = horizon.blocked, horizon.now, horizon.later
+        now, later = horizon.now, horizon.later
         needed, excess_at = horizon.needed, horizon.excess_at
         v_on_directions = horizon.velocity  # (P,) the commanded velocity, projected
-        projections_at, has_foothold = horizon.projections_at, horizon.has_foothold
+        projections_at = horizon.projections_at
+        # Where the reflex may lift a leg at each step: it has a foothold then and the
+        # terrain does not block it.
+        eligible = horizon.has_foothold & ~horizon.blocked  # (N, legs)
         swinging = np.asarray(state.swinging, bool)
         swing_time = np.asarray(state.swing_time, float)
         swing_cost = np.asarray(state.swing_cost, float)
-        h, g = self.height, self.gravity
         first_later = 4  # places[4 + k]: a lift at step k
         columns = np.arange(legs)
+        spare_legs = legs - self.min_stance_legs  # legs that may be in the air at once
         lift = np.asarray(lift, bool)
         delay = np.asarray(delay, int)
         rows = len(lift)
@@ -685,23 +701,27 @@ class LegLiftDecider:
         stands = np.zeros((rows, legs), int)  # each leg's place: where it stands
         lands = np.ones((rows, legs), int)  # and where it lands
         energy = np.zeros(rows)  # the swings'; the stance sets' after the loop
-        codes = np.empty((steps, rows), int)  # each step's legs in the air
-        signed = np.empty((steps, rows))  # the needed centre of pressure's shortfall
-        beyond = np.empty((steps, rows, legs))  # the stance feet's excess over reach
         index = np.arange(rows)
         bits = self._weights_of_bits
-        support = None  # (rows, P): the support function of the legs down, while unchanged
-        ranks = None  # the reflex's support tables (below), while unchanged
+        # Per step, what the cost terms integrate (stacked after the loop): the legs in
+        # the air (as codes), the support function of the legs down, the stance feet's
+        # reach excess and which legs are down. A step where no leg lands or lifts
+        # repeats the previous step's objects: no array work for it.
+        codes_at, support_at, excess_of, down_at = [], [], [], []
+        # What depends only on the legs' places and stages, kept until a leg lands or
+        # lifts (None: to recompute): the support projections of the feet with the legs
+        # in the air at -_FAR (rows, legs, P), and the reflex's support ranks.
+        masked = None
+        ranks = None
+        changed = True  # the step's legs differ from the previous step's
+        next_landing = _first_landing(air, land)
         for k in range(steps):
-            # The legs' places and stages change at few steps: what depends on them only
-            # is recomputed when they do (``changed``).
-            changed = support is None
-            landed = air & (land <= t[k])
-            if landed.any():
+            if next_landing <= t[k]:
+                landed = air & (land <= t[k])
                 stands = np.where(landed, lands, stands)
-                air &= ~landed
+                air = air & ~landed
                 changed = True
-                ranks = None
+                masked = ranks = None
             if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
                 target = now if k == 0 else later
                 starts = lift & (delay == k)[:, None] & np.isfinite(target)
@@ -714,29 +734,34 @@ class LegLiftDecider:
                         projections_at[stands, columns], tried, tried_land, delta, v_on_directions
                     )[:, None]
                 if starts.any():
-                    air |= starts
+                    air = air | starts
                     land = np.where(starts, k * delta + swing_time, land)
                     lands = np.where(starts, 2 + k, lands)
                     energy += starts @ swing_cost
                     changed = True
-                    ranks = None
+                    masked = ranks = None
             excess = excess_at[k][stands, columns]  # (rows, legs)
             if k >= 1:  # later decisions: the reflex
-                due = (excess > 0.0) & ~air & has_foothold[k] & ~blocked
+                due = (excess > 0.0) & eligible[k] & ~air
+                if due.any():
+                    # Rows with no leg down to spare lift nothing (the common case
+                    # while a tripod swings): no support check for them.
+                    due &= (air.sum(axis=1) < spare_legs)[:, None]
                 while due.any():
-                    # ``liftable`` for the due legs only, on the rows' support ranks
-                    # (kept until a leg lands or lifts).
+                    # ``liftable`` for the due legs only, on the rows' support ranks.
+                    if masked is None:
+                        masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
                     if ranks is None:
-                        ranks = self._support_ranks(projections_at[stands, columns], air, land)
+                        ranks = self._support_ranks(masked, air, land)
                     rows_due, legs_due = np.nonzero(due)
                     held = self._liftable_pairs(
                         ranks, rows_due, legs_due, k * delta, swing_time, v_on_directions
                     )
+                    if not held.any():
+                        break
                     free = np.zeros_like(due)
                     free[rows_due[held], legs_due[held]] = True
                     some = free.any(axis=1)
-                    if not some.any():
-                        break
                     leg = np.where(free, excess, -1.0).argmax(axis=1)[some]
                     row = index[some]
                     air[row, leg] = True
@@ -745,18 +770,52 @@ class LegLiftDecider:
                     energy[row] += swing_cost[leg]
                     due[row, leg] = False
                     changed = True
-                    ranks = None
+                    masked = ranks = None
             if changed:
-                codes[k] = air @ bits
-                projections = projections_at[stands, columns]  # (rows, legs, P)
-                projections[air] = -_FAR
-                support = projections.max(axis=1)
-                down = ~air
+                if masked is None:
+                    masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
+                codes_at.append(air @ bits)
+                support_at.append(masked.max(axis=1))
+                down_at.append(~air)
+                next_landing = _first_landing(air, land)
+                changed = False
             else:
-                codes[k] = codes[k - 1]
-            signed[k] = (needed[k] - support).max(axis=1)
-            np.multiply(excess, down, out=beyond[k])
-        energy += self.support_rate[codes].sum(axis=0) * delta
+                codes_at.append(codes_at[-1])
+                support_at.append(support_at[-1])
+                down_at.append(down_at[-1])
+            excess_of.append(excess)
+        codes = np.stack(codes_at)  # (N, rows)
+        # The needed centre of pressure's shortfall outside the polygon, per step.
+        signed = (needed[:, None] - np.stack(support_at)).max(axis=2)  # (N, rows)
+        beyond = np.stack(excess_of) * np.stack(down_at)  # (N, rows, legs)
+        total = np.empty(rows)
+        split = rows - alone
+        for part in [slice(0, split), *(slice(j, j + 1) for j in range(split, rows))]:
+            total[part] = self._integrals(
+                energy[part],
+                np.ascontiguousarray(codes[:, part]),
+                np.ascontiguousarray(signed[:, part]),
+                np.ascontiguousarray(beyond[:, part]),
+                delta,
+            )
+        total[unlandable] = np.inf
+        return total
+
+    def _integrals(
+        self,
+        energy: np.ndarray,
+        codes: np.ndarray,
+        signed: np.ndarray,
+        beyond: np.ndarray,
+        delta: float,
+    ) -> np.ndarray:
+        """J_s of eq. (21) of a batch of rows from its rollout: the swings' ``energy``
+        (rows,), the legs in the air at each step as ``codes`` (N, rows), the needed
+        centre of pressure's shortfall ``signed`` (N, rows) and the stance feet's excess
+        over reach ``beyond`` (N, rows, legs)."""
+        w = self.weights
+        h, g = self.height, self.gravity
+        energy = energy + self.support_rate[codes].sum(axis=0) * delta
         # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
         # a fallen body goes no farther), integrated twice.
         acceleration = np.minimum(np.maximum(signed, 0.0), h) * (g / h)
@@ -768,9 +827,7 @@ class LegLiftDecider:
             + w.position * np.einsum("kr,kr->r", error, error)
         )
         workspace = (w.workspace * delta) * np.einsum("krl,krl->r", beyond, beyond)
-        total = w.energy * energy + balance + workspace
-        total[unlandable] = np.inf
-        return total
+        return w.energy * energy + balance + workspace
 
     def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
@@ -803,16 +860,35 @@ class LegLiftDecider:
             )
         lifts = candidates & ~swinging
         horizon = self.horizon(state, directions)
-        costs = self.rollout(state, lifts, np.zeros(len(lifts), int), horizon)
+        # J+ (eq. 24) is needed of the best only, known after the rollout, and a rollout
+        # of one row costs most of a whole batch's (the loop over the steps; extra rows
+        # cost little). So the batch carries J+ of a guess at the best: the last
+        # decision's best, the same lifts in 9 of 10 decisions that need J+ over the
+        # 16 s stroll (none after a decision to hold: most of the next ones hold too);
+        # a wrong guess costs the second rollout. J+ is summed as a rollout of its row
+        # alone sums it (``alone``), so the guess changes the time, never the decision:
+        # J and J+ are often equal but for rounding, and the comparison of eq. (24)
+        # then turns on the order of the sums.
+        guess = np.flatnonzero((lifts == self._guess).all(axis=1))[: int(self._guess.any())]
+        count = len(lifts)
+        both = self.rollout(
+            state,
+            np.concatenate([lifts, lifts[guess]]),
+            np.repeat(np.array([0, 1]), [count, len(guess)]),
+            horizon,
+            alone=len(guess),
+        )
+        costs = both[:count]
         best = int(np.argmin(costs))
         cost = float(costs[best])
         lifted = lifts[best]
-        # J+ of the best only (eq. 24): a second rollout of one row.
-        cost_wait = (
-            float(self.rollout(state, lifted[None], np.ones(1, int), horizon)[0])
-            if lifted.any()
-            else cost
-        )
+        self._guess = lifted
+        if not lifted.any():
+            cost_wait = cost
+        elif len(guess) and guess[0] == best:
+            cost_wait = float(both[count])
+        else:
+            cost_wait = float(self.rollout(state, lifted[None], np.ones(1, int), horizon)[0])
         lift = lifted if cost < cost_wait else np.zeros(self.legs, bool)
         return LiftDecision(
             lift=lift,
