@@ -9,7 +9,13 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from smartgait.adaptor.leg_lift import LegLiftDecider, LiftState, LiftWeights, all_combinations
+from smartgait.adaptor.leg_lift import (
+    CommandMotion,
+    LegLiftDecider,
+    LiftState,
+    LiftWeights,
+    all_combinations,
+)
 from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log
 
 # A LittleStrong-like footprint (BR, BL, ML, FL, FR, MR) and a reach of 0.1 m in every
@@ -127,6 +133,51 @@ def test_the_support_condition_refuses_lifting_a_tripod_that_leaves_the_centre_o
 # -- eqs. (21), (23), (24): the decision -------------------------------------------------
 
 
+def travelled(s: LiftState, t: float) -> np.ndarray:
+    """(x, y) the body's centre after ``t`` [s] on a command ramping toward its target
+    at its acceleration limits, integrated numerically: an independent check of
+    CommandMotion."""
+    times = np.linspace(0.0, t, 20001)
+    start = np.asarray(s.velocity, float)
+    if s.target is None:
+        return start * t
+    change = np.asarray(s.target[:2], float) - start
+    step = np.clip(
+        change, -s.acceleration[:2] * times[:, None], s.acceleration[:2] * times[:, None]
+    )
+    return np.trapezoid(start + step, times, axis=0)
+
+
+def test_the_command_motion_ramps_each_axis_to_its_target_and_holds():
+    s = state(
+        velocity=np.array([0.0, 0.3]),
+        yaw_rate=0.5,
+        target=np.array([0.4, -0.1, 0.5]),
+        acceleration=np.array([1.0, 2.0, 2.0]),
+    )
+    motion = CommandMotion(s)
+    times = np.array([0.0, 0.1, 0.2, 0.35, 0.6, 1.2])
+    v, wz = motion.velocity(times)
+    np.testing.assert_allclose(v.real, np.minimum(times, 0.4) * 1.0, atol=1e-12)
+    np.testing.assert_allclose(v.imag, 0.3 - 2.0 * np.minimum(times, 0.2), atol=1e-12)
+    np.testing.assert_allclose(wz, 0.5)  # the yaw rate is there already
+    centre, heading = motion.travel(times)
+    for t, c in zip(times, centre, strict=True):
+        np.testing.assert_allclose([c.real, c.imag], travelled(s, t), atol=1e-8)
+    np.testing.assert_allclose(heading, 0.5 * times)
+    # A command that holds (no target, or at it) is the constant-velocity case, exactly.
+    for steady in (
+        state(velocity=np.array([0.3, 0.1])),
+        state(
+            velocity=np.array([0.3, 0.1]), target=np.array([0.3, 0.1, 0.0]), acceleration=np.ones(3)
+        ),
+    ):
+        motion = CommandMotion(steady)
+        assert motion.steady
+        centre, _ = motion.travel(times)
+        assert np.array_equal(centre, times * complex(0.3, 0.1))
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_the_rollouts_support_rule_is_the_allowable_sets(seed):
     """The rollout's later lifts obey eq. (22)'s support rule as the decisions apply it:
@@ -136,14 +187,16 @@ def test_the_rollouts_support_rule_is_the_allowable_sets(seed):
     d = decider()
     for s in random_states(6, seed=seed):
         s.velocity = np.array([0.3, -0.1]) * seed
+        if seed == 2:  # the command ramping toward another velocity
+            s.target, s.acceleration = np.array([0.1, 0.15, 0.0]), np.array([1.0, 1.0, 2.0])
         s.ready = ~s.swinging
         feet = d.planar(s.feet)
         directions = d.directions(feet)
         projections = (feet[:, None] * directions).real
         air = np.asarray(s.swinging, bool)
         land = np.where(air, s.remaining, np.inf)
-        velocity = (complex(*s.velocity) * directions).real
-        got = d.liftable(projections[None], air[None], land[None], 0.0, s.swing_time, velocity)[0]
+        centre = d.horizon(s, directions).centre
+        got = d.liftable(projections[None], air[None], land[None], 0.0, s.swing_time, centre)[0]
         allowed = d.allowed(s, directions)
         for i in np.flatnonzero(~air):
             code = d.code(air) | (1 << i)
@@ -151,7 +204,8 @@ def test_the_rollouts_support_rule_is_the_allowable_sets(seed):
             down = ~air & (np.arange(6) != i)
             first_end = min([s.swing_time[i], *s.remaining[air]])
             holds = down.sum() >= 3 and all(
-                inside_margin(s.feet[down], s.velocity * t) >= 0.02 - 1e-9 for t in (0.0, first_end)
+                inside_margin(s.feet[down], travelled(s, t)) >= 0.02 - 1e-9
+                for t in (0.0, first_end)
             )
             # The support function's directions are the edge normals of the feet now:
             # exact for the polygon of any subset of them.
@@ -382,19 +436,19 @@ def test_batch_cost_equals_the_per_candidate_loop(case):
 
 
 @pytest.mark.parametrize("case", range(4))
-def test_the_decision_is_the_same_to_the_last_bit_whatever_its_guess_at_j_plus(case):
-    """decide() carries J+ of a guess at the best (the last decision's) in its batch,
-    summed as a rollout of that row alone sums it: the row's cost is a one-row
-    rollout's to the last bit, and the decision is the same whatever the guess."""
+def test_a_rows_cost_and_the_decision_do_not_depend_on_the_rest_of_the_batch(case):
+    """decide() carries J+ of a guess at the best (the last decision's) in its batch: a
+    row's cost is the same to the last bit alone, in any batch and in any order, and the
+    decision is the same whatever the guess."""
     d = decider()
     s = batch_case(d, case)
     lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
-    rows = np.concatenate([lifts, lifts[::-1]])
+    rows = np.concatenate([lifts, lifts])
     delay = np.repeat([0, 1], len(lifts))
-    batch = d.rollout(s, rows, delay, alone=len(lifts))
+    batch = d.rollout(s, rows, delay)
     alone = np.array([d.rollout(s, rows[j : j + 1], delay[j : j + 1])[0] for j in range(len(rows))])
-    assert np.array_equal(batch[len(lifts) :], alone[len(lifts) :])
-    np.testing.assert_allclose(batch[: len(lifts)], alone[: len(lifts)], rtol=1e-12)
+    reverse = d.rollout(s, rows[::-1], delay[::-1])[::-1]
+    assert np.array_equal(batch, alone) and np.array_equal(batch, reverse)
     fresh = decider().decide(s)
     assert fresh.candidates == len(lifts) > 1 and fresh.lift.any()
     for guess in [*lifts, np.ones(6, bool)]:
@@ -498,6 +552,8 @@ def test_rotation_log_matches_drake(angle):
         (dict(horizon_steps=2), "horizon_steps = 2: must be an integer >= 4"),
         (dict(min_support_margin=-0.01), "min_support_margin = -0.01 m: must be >= 0"),
         (dict(weights=LiftWeights(workspace=-1.0)), "weights.workspace = -1.0"),
+        (dict(short_step_strokes=(1.0, 1.5)), "must be shares in [0, 1], at least one"),
+        (dict(short_step_strokes=()), "must be shares in [0, 1], at least one"),
     ],
 )
 def test_bad_decider_arguments_are_named(kwargs, message):
@@ -655,6 +711,54 @@ def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robo
     lift, _, status = decide(mapped, context)
     assert not lift[back].any() and status.lifts == lift.sum()
     assert status.candidates < free_status.candidates
+
+
+def test_the_rollouts_later_lifts_take_short_steps_to_a_strips_near_edge_as_the_scheduler():
+    """A later lift whose rule foothold falls in a strip: the near edge is in reach at
+    touch-down and over half the coming stance but not over all of it, the far edge not
+    at all. With whole strokes only the rollout finds no foothold (the leg stays down);
+    with the scheduler's short steps (FootholdPlanner with short_steps) it steps to the
+    near edge, as the scheduler will."""
+    s = state(velocity=np.array([0.3, 0.0]))
+    leg, t_land = 3, np.full(6, 0.24)
+    whole, short = decider(), decider(short_step_strokes=(1.0, 0.5, 0.0))
+    rule = whole.planned_footholds(s, t_land)[leg]
+    near, far = rule.real - 0.06, rule.real + 0.2  # the strip across x, around the rule's
+    s.forbidden = np.array([[0.5 * (near + far), 0.0, 0.0, 0.5 * (far - near), 1.0]])
+    assert np.isnan(whole.later_footholds(s, t_land)[leg])
+    landed = short.later_footholds(s, t_land)[leg]
+    assert landed.real == pytest.approx(near - 1e-4) and landed.imag == pytest.approx(rule.imag)
+    stance = s.duty * s.period
+    for t, reach in ((t_land, True), (t_land + 0.5 * stance, True), (t_land + stance, False)):
+        assert short.reachable(np.full(6, landed), t, s)[leg] == reach
+
+
+def test_a_walk_starting_from_a_stand_lifts_a_tripod_as_the_command_ramps_up():
+    """Feet at their nominal footholds, the command at 0.1-0.2 m/s on its way to 0.4 m/s
+    (1 m/s^2): the decider sees the body on the command as it will be and lifts a tripod
+    now; taking the command as held, the feet look in reach for the whole horizon and it
+    waits (at 0.2 m/s a tripod ties with lifting it a step later: a tie holds)."""
+    d = decider()
+    tripod = np.array([True, False, True, False, True, False])
+    for v in (0.1, 0.15, 0.2):
+        walking = dict(velocity=np.array([v, 0.0]), period=0.7, duty=0.55)
+        walking["swing_time"] = np.full(6, 0.315)
+        held = d.decide(state(**walking))
+        assert not held.lift.any()
+        ramping = d.decide(
+            state(
+                **walking, target=np.array([0.4, 0.0, 0.0]), acceleration=np.array([1.0, 1.0, 2.0])
+            )
+        )
+        assert np.array_equal(ramping.lift, tripod) or np.array_equal(ramping.lift, ~tripod)
+        assert ramping.cost_wait > ramping.cost
+
+
+def test_bad_command_acceleration_is_named(robot, library):
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+
+    with pytest.raises(ValueError, match=r"command_acceleration = \[1.0, 0.0, 2.0\]: must be 3"):
+        GaitAdaptor(robot, library, command_acceleration=[1.0, 0.0, 2.0])
 
 
 def test_a_lift_with_nowhere_to_land_is_never_chosen():

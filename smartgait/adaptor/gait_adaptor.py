@@ -15,7 +15,11 @@ from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log, speed_
 from smartgait.cycle.force_distribution import ForceDistribution
 from smartgait.cycle.period_duty_schedule import stance_stroke_limits
 from smartgait.gait.foothold_map import FootholdMap
-from smartgait.gait.foothold_planner import FOOTHOLD_VELOCITY_GAIN, FootholdPlanner
+from smartgait.gait.foothold_planner import (
+    FOOTHOLD_VELOCITY_GAIN,
+    SHORT_STEP_STROKES,
+    FootholdPlanner,
+)
 from smartgait.gait.scheduler import MIN_STANCE_LEGS, MIN_STANCE_TIME
 from smartgait.messages import BODY_STATE_SIZE, AdaptorStatus, BodyState, GaitRhythm, LegRhythm
 from smartgait.robot.all_legs import AllLegsKinematics
@@ -106,12 +110,17 @@ class GaitAdaptor(TimedLeafSystem):
         rhythm (GaitRhythm) -->| GaitAdaptor |--> swing_time (6)    T*_sw,i [s]
         body_reference (12) -->|             |
         command (3) ---------->|             |--> status (AdaptorStatus)
+        command_target (3) --->|             |
         period_duty (2) ------>|             |
                                +-------------+
 
     ``body_state``: the estimate [p, quat wxyz, v, w] (WCS). ``body_reference``: the body
     planner's [p, rpy, v, w] (WCS): R_d and w_d. ``command``: (vx, vy [m/s], wz
-    [rad/s]), heading frame: the target velocity of eq. (19). ``period_duty``: T [s] and
+    [rad/s]), heading frame: the target velocity of eq. (19). ``command_target``
+    (optional): what the command is moving toward at ``command_acceleration`` (the
+    command source's ``target``): the rollout predicts the body on the command as it
+    will be, not as it is (see leg_lift); unconnected, or without
+    ``command_acceleration``, the command is taken to hold. ``period_duty``: T [s] and
     duty in force; T_sw = (1 - duty) T is eq. (17)'s benchmark.
 
     Args:
@@ -123,9 +132,13 @@ class GaitAdaptor(TimedLeafSystem):
         foothold_map: the terrain the controller knows (the scheduler's map): each
             ready leg's lift is scored on the foothold the scheduler will plan around it
             (FootholdPlanner), and a leg with no allowed foothold in reach is not lifted.
+        command_acceleration: the command source's acceleration limits (vx, vy, wz)
+            [m/s^2, m/s^2, rad/s^2], each > 0, with which the command moves toward
+            ``command_target``; None: the command is taken to hold.
 
     Raises:
-        ValueError: a decision period out of range, naming it and the limit.
+        ValueError: a decision period or acceleration limit out of range, naming it and
+            the limit.
     """
 
     def __init__(
@@ -136,6 +149,7 @@ class GaitAdaptor(TimedLeafSystem):
         weights: LiftWeights | None = None,
         swing_time_adjuster: SwingTimeAdjuster | None = None,
         foothold_map: FootholdMap | None = None,
+        command_acceleration=None,
     ):
         super().__init__()
         self.set_name("gait_adaptor")
@@ -145,6 +159,15 @@ class GaitAdaptor(TimedLeafSystem):
                 f"{MAX_DECISION_PERIOD}] (at least {1 / MAX_DECISION_PERIOD:.0f} decisions "
                 "a second)"
             )
+        self._acceleration = None
+        if command_acceleration is not None:
+            limits = np.asarray(command_acceleration, float)
+            if limits.shape != (3,) or not (np.isfinite(limits).all() and (limits > 0).all()):
+                raise ValueError(
+                    f"command_acceleration = {command_acceleration!r}: must be 3 finite "
+                    "values > 0 [m/s^2, m/s^2, rad/s^2]"
+                )
+            self._acceleration = limits
         self.robot = robot
         self._legs = robot.leg_names
         self._dt = float(decision_period)
@@ -161,6 +184,7 @@ class GaitAdaptor(TimedLeafSystem):
             weights=weights or LiftWeights(),
             min_stance_legs=MIN_STANCE_LEGS,
             foothold_velocity_gain=FOOTHOLD_VELOCITY_GAIN,
+            short_step_strokes=SHORT_STEP_STROKES,
         )
         self._kinematics = AllLegsKinematics(robot)
         # The scheduler's own foothold rule and terrain map: a lift is judged by where
@@ -173,6 +197,7 @@ class GaitAdaptor(TimedLeafSystem):
         self._rhythm = self.DeclareAbstractInputPort("rhythm", AbstractValue.Make(initial))
         self._reference = self.DeclareVectorInputPort("body_reference", BODY_REFERENCE_SIZE)
         self._command = self.DeclareVectorInputPort("command", 3)
+        self._target = self.DeclareVectorInputPort("command_target", 3)
         self._period_duty = self.DeclareVectorInputPort("period_duty", 2)
         self._lift = self.DeclareDiscreteState(n)
         self._swing_time = self.DeclareDiscreteState(n)
@@ -190,12 +215,16 @@ class GaitAdaptor(TimedLeafSystem):
         q = self._q.Eval(context)
         reference = self._reference.Eval(context)
         command = self._command.Eval(context)
+        target = None
+        if self._acceleration is not None and self._target.HasValue(context):
+            target = np.array(self._target.Eval(context), float)
         period, duty = (float(v) for v in self._period_duty.Eval(context))
         if not (
             np.isfinite(x).all()
             and np.isfinite(q).all()
             and np.isfinite(reference).all()
             and np.isfinite(command).all()
+            and (target is None or np.isfinite(target).all())
             and math.isfinite(period)
             and period > 0
             and 0 < duty < 1
@@ -305,6 +334,8 @@ class GaitAdaptor(TimedLeafSystem):
             landing=landing,
             blocked_later=blocked_later,
             forbidden=forbidden,
+            target=target,
+            acceleration=None if target is None else self._acceleration,
         )
         if landing is None:
             # No terrain known: the scheduler's rule is where the feet land (the

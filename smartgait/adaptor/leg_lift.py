@@ -15,6 +15,12 @@ shorter than a step, J+ differed from J by which sample a shifted landing fell o
 walks: legs lifted again 0.06 s after landing); shifted by exactly one step, both see
 the same swing, and they differ by what waiting a step really changes: the lifted legs'
 stance (and their excess over reach) in the first step, the landing a step later.
+Often it changes nothing: when the lifts and every later event shift by one step inside
+the horizon with no foot beyond its reach, J+ sums the same support rates in another
+order, and J = J+ but for rounding (a quarter of the decisions to lift or wait over the
+16 s stroll; the rest differ by 1e-4 J and more). Those hold, as eq. (24) says for
+J >= J+: a lift goes out only when waiting costs more than ``TIE_TOLERANCE`` of J, so no
+decision turns on the order of a sum.
 
 The predicted contact sequence of a candidate, on ``horizon_steps`` midpoints of
 [0, T_h], T_h = ``horizon_periods`` x T >= T_sw + T_c (the paper's rule), is a rollout:
@@ -30,7 +36,14 @@ that a decision then would apply (``allowed``): on the feet where the rollout ha
 then, the centre at the lift and when the first swing ends inside the polygon of the
 legs left down; it swings for its T*_sw,i and lands by the scheduler's rule. A row's own
 lift a forecast step later (J+ of eq. 24) obeys the same rule. The body's centre moves
-on at the commanded velocity (and yaw rate). Uniform steps suffice:
+on with the command: toward the command's target at its acceleration limits, each axis on
+its own, as the command source shapes it (``CommandMotion``), then at the target. With
+the command as it is now held instead, a walk starting from a stand (the command ramping
+up to 0.3 m/s over 0.3 s) looked slower than it would be: lifting a diagonal pair looked
+cheaper than a tripod, and a pair in the air leaves no middle leg free to lift (the
+diagonal runs through the centre), so a middle foot was left down until 0.2 m behind its
+nominal foothold, twice its reach, in every one of eight seeded starts. Uniform steps
+suffice:
 every term is smooth in time but the contact switches, and those are resolved to one
 step (T_h / 10 by default, 0.06 s for a 0.6 s period, a quarter of a swing).
 
@@ -86,15 +99,18 @@ The three terms (where the paper is silent, the choices are said here):
 
 The allowable set of eq. (22): legs in swing stay in swing; stance legs marked ready (the
 caller's rule, e.g. a minimum stance time) may lift or hold; others hold; at least
-``min_stance_legs`` stay down; and the legs left down must hold the body: its centre now
-and where it will be when the first swing of the candidate ends lies in their support
-polygon by ``min_support_margin``. The current stages (no new lift) are always allowed:
+``min_stance_legs`` stay down, in a stance set the support-rate table can stand on (not
+three neighbours, such as FL, FR and MR); and the legs left down must hold the body: its
+centre now and where it will be when the first swing of the candidate ends lies in
+their support polygon by ``min_support_margin``. The current stages (no new lift) are
+always allowed:
 holding is always possible, even when the polygon is already poor.
 
 Pure numpy, no Drake: constants are built once in the constructor; a decision is one
 rollout of every candidate lifting now, as arrays over the candidates (a loop over the
 horizon's steps, not over candidates or legs), with the best's lifts a step later (J+)
 in the same batch when the last decision's best guessed it, else in a second rollout.
+A row's cost does not depend on the other rows of its batch, to the last bit.
 """
 
 from __future__ import annotations
@@ -108,6 +124,9 @@ STANDARD_GRAVITY = 9.81
 EDGE_CLEARANCE = 1e-4
 """[m] A foothold moved off forbidden ground lands this far past the edge (as the
 scheduler's, smartgait.gait.foothold_map)."""
+TIE_TOLERANCE = 1e-9
+"""Relative: eq. (24) lifts only if J+ exceeds J by more than this share of |J| (at
+least 1): rounding noise is a tie, and a tie holds."""
 _FAR = 1e3
 """[m] A leg in the air projects this far behind every direction: out of the support
 polygon's max (a finite stand-in for -inf, so no inf - inf arises)."""
@@ -174,6 +193,10 @@ class LiftState:
             centre y, the direction it is crossed in [rad], half width, half length),
             heading frame (FootholdMap's strips); None: none known. The rollout's later
             lifts land off it (see ``LegLiftDecider.later_footholds``).
+        target: (vx, vy, wz) the command is moving toward [m/s, rad/s], heading frame
+            now; None: the command holds over the horizon.
+        acceleration: (3,) the command's acceleration limits toward ``target`` [m/s^2,
+            rad/s^2] (the command source's), > 0; None with ``target`` None.
     """
 
     swinging: np.ndarray
@@ -192,6 +215,69 @@ class LiftState:
     landing: np.ndarray | None = None
     blocked_later: np.ndarray | None = None
     forbidden: np.ndarray | None = None
+    target: np.ndarray | None = None
+    acceleration: np.ndarray | None = None
+
+
+class CommandMotion:
+    """The command over the horizon, and the body on it: each axis of (vx, vy, wz) moves
+    from the command now toward its target at its acceleration limit (as the command
+    source shapes it), then holds; the body's centre and heading are its integrals, in the
+    heading frame now (the path is not turned by the heading on the way, as everywhere in
+    the rollout). ``steady``: the command holds (no target, or there already); then every
+    formula is the constant-velocity one, to the last bit."""
+
+    def __init__(self, state: LiftState):
+        self.start = np.array([state.velocity[0], state.velocity[1], state.yaw_rate], float)
+        self.v = complex(self.start[0], self.start[1])
+        self.wz = float(self.start[2])
+        change = np.zeros(3)
+        if state.target is not None:
+            change = np.asarray(state.target, float) - self.start
+        self.steady = not change.any()
+        if not self.steady:
+            limit = np.asarray(state.acceleration, float)
+            self._rate = np.sign(change) * limit  # the acceleration while it ramps
+            self._ramp = np.abs(change) / limit  # how long each axis ramps [s]
+
+    def _ramped(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(..., 3) the command and its integral since now at times ``t`` (...) [s]."""
+        t = np.asarray(t, float)[..., None]
+        ramping = np.minimum(t, self._ramp)
+        command = self.start + self._rate * ramping
+        integral = self.start * t + self._rate * (0.5 * ramping**2 + self._ramp * (t - ramping))
+        return command, integral
+
+    def velocity(self, t: np.ndarray) -> tuple:
+        """(v complex, yaw rate) of the command at times ``t`` [s]."""
+        if self.steady:
+            return self.v, self.wz
+        command, _ = self._ramped(t)
+        return command[..., 0] + 1j * command[..., 1], command[..., 2]
+
+    def travel(self, t: np.ndarray) -> tuple:
+        """(centre complex [m], heading [rad]) of the body at times ``t`` [s], from now."""
+        if self.steady:
+            return t * self.v, self.wz * t
+        _, integral = self._ramped(t)
+        return integral[..., 0] + 1j * integral[..., 1], integral[..., 2]
+
+
+class _Centre:
+    """The body's centre at given times, projected on the support directions: a
+    callable t (...) -> (..., P) [m]."""
+
+    def __init__(self, motion: CommandMotion, directions: np.ndarray):
+        self._motion = motion
+        self._directions = directions
+        # The constant-velocity case as it always was: t times v projected.
+        self._velocity = (motion.v * directions).real
+
+    def __call__(self, t) -> np.ndarray:
+        if self._motion.steady:
+            return np.asarray(t, float)[..., None] * self._velocity
+        centre, _ = self._motion.travel(t)
+        return (np.asarray(centre)[..., None] * self._directions).real
 
 
 @dataclasses.dataclass
@@ -205,7 +291,7 @@ class _Horizon:
     later: np.ndarray  # (legs,) complex: where a lift a step later lands
     has_foothold: np.ndarray  # (N, legs) bool: a lift at step k lands somewhere
     needed: np.ndarray  # (N, P) the needed centre of pressure, projected
-    velocity: np.ndarray  # (P,) the commanded velocity, projected
+    centre: _Centre  # the body's centre at times t, projected
     excess_at: np.ndarray  # (N, S, legs) each place's reach excess at each step
     projections_at: np.ndarray  # (S, legs, P) each place's support projections
 
@@ -261,6 +347,10 @@ class LegLiftDecider:
         min_support_margin: how far inside the polygon of the legs left down the body's
             centre must stay [m], >= 0.
         foothold_velocity_gain: the scheduler's Raibert gain [s] (its foothold rule).
+        short_step_strokes: the shares of the coming stance stroke, in order, an exit
+            from forbidden ground must stay in reach for (the scheduler's planner's,
+            FootholdPlanner.short_step_strokes): (1.0,) for whole strokes only; each in
+            [0, 1].
         gravity: [m/s^2].
 
     Raises:
@@ -281,6 +371,7 @@ class LegLiftDecider:
         min_stance_legs: int = 3,
         min_support_margin: float = 0.02,
         foothold_velocity_gain: float = 0.08,
+        short_step_strokes: tuple = (1.0,),
         gravity: float = STANDARD_GRAVITY,
     ):
         nominal = np.asarray(nominal_feet, float)
@@ -314,6 +405,12 @@ class LegLiftDecider:
             raise ValueError(f"min_support_margin = {min_support_margin!r} m: must be >= 0")
         if not (math.isfinite(foothold_velocity_gain) and foothold_velocity_gain >= 0):
             raise ValueError(f"foothold_velocity_gain = {foothold_velocity_gain!r} s: must be >= 0")
+        strokes = tuple(float(x) for x in short_step_strokes)
+        if not strokes or not all(0.0 <= x <= 1.0 for x in strokes):
+            raise ValueError(
+                f"short_step_strokes = {short_step_strokes!r}: must be shares in [0, 1], "
+                "at least one"
+            )
         if not (math.isfinite(gravity) and gravity > 0):
             raise ValueError(f"gravity = {gravity!r} m/s^2: must be > 0")
         weights.check()
@@ -328,11 +425,19 @@ class LegLiftDecider:
         self.min_stance_legs = int(min_stance_legs)
         self.min_support_margin = float(min_support_margin)
         self.foothold_gain = float(foothold_velocity_gain)
+        self.short_step_strokes = strokes
         # Infeasible stance sets are never chosen: an infinite rate would turn 0 x inf
         # into NaN in the sums, so they cost a finite amount far above any other.
         finite = np.isfinite(rate)
         worst = float(rate[finite].max()) if finite.any() else 1.0
         self.support_rate = np.where(finite, rate, 1e3 * max(worst, 1.0))
+        # The stance sets that can carry the body (the table's finite rates): the
+        # allowable set and the rollout's later lifts never leave the legs down in
+        # another. The support rule alone, on the feet where they are, let the rollout
+        # lift into a set the table cannot stand on (three neighbours: FL, FR, MR); it
+        # then paid that set's stand-in rate (some 14000 a step) for what it predicted,
+        # and the decision took whatever lift avoided the prediction.
+        self._can_stand = finite
         self.combinations = all_combinations(legs)
         self._transposed = np.ascontiguousarray(self.combinations.T)  # (legs, 2^legs)
         self._weights_of_bits = 1 << np.arange(legs)
@@ -382,7 +487,7 @@ class LegLiftDecider:
         codes = self._codes
         # Swinging legs stay in swing; only ready stance legs lift; enough stay down.
         allowed = ((codes & swing_code) == swing_code) & ((codes & ~(swing_code | free_code)) == 0)
-        allowed &= self._enough_down
+        allowed &= self._enough_down & self._can_stand
         allowed[swing_code] = False
         rows = np.flatnonzero(allowed)
         if len(rows):
@@ -397,8 +502,8 @@ class LegLiftDecider:
                 directions = self.directions(feet)
             projections = (feet[:, None] * directions).real  # (legs, P)
             support = np.where(up[..., None], -_FAR, projections[:, None]).max(axis=0)
-            velocity = (complex(state.velocity[0], state.velocity[1]) * directions).real
-            later = np.minimum(first_end, _FAR)[:, None] * velocity - support  # (rows, P)
+            centre = _Centre(CommandMotion(state), directions)
+            later = centre(np.minimum(first_end, _FAR)) - support  # (rows, P)
             distance = np.maximum((-support).max(axis=1), later.max(axis=1))
             allowed[rows] = distance <= -self.min_support_margin
         allowed[swing_code] = True  # holding (no new lift) is always possible
@@ -424,12 +529,19 @@ class LegLiftDecider:
         foot moves at -(v + w z x r), so it lands half a stance stroke ahead of its
         nominal foothold, in the body's heading at touch-down, plus the velocity-error
         correction."""
-        v = complex(state.velocity[0], state.velocity[1])
-        wz = float(state.yaw_rate)
+        motion = CommandMotion(state)
         error = complex(state.velocity_error[0], state.velocity_error[1])
         half = 0.5 * float(state.duty) * float(state.period)
+        if motion.steady:
+            v, wz = motion.v, motion.wz
+            ahead = self._nominal + half * (v + 1j * wz * self._nominal)
+            return np.exp(1j * wz * t_land) * ahead + (t_land * v + self.foothold_gain * error)
+        # The command at touch-down (the scheduler plans the foothold again every tick
+        # of the swing, with the command then) and the body there.
+        v, wz = motion.velocity(t_land)
+        centre, heading = motion.travel(t_land)
         ahead = self._nominal + half * (v + 1j * wz * self._nominal)
-        return np.exp(1j * wz * t_land) * ahead + (t_land * v + self.foothold_gain * error)
+        return np.exp(1j * heading) * ahead + (centre + self.foothold_gain * error)
 
     def excess(self, positions: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
         """(steps, ..., legs): each foot's distance beyond its reach [m], the feet at
@@ -444,8 +556,12 @@ class LegLiftDecider:
         """max_k (u_k . d - reach_k) of each foot at ``points`` ((..., legs) complex,
         heading frame now), the body at v t, heading w t, ``t`` broadcast with
         ``points``: signed, > 0 beyond the reach polygon."""
-        v = complex(state.velocity[0], state.velocity[1])
-        displaced = (points - t * v) * np.exp(-1j * float(state.yaw_rate) * t) - self._nominal
+        motion = CommandMotion(state)
+        if motion.steady:
+            displaced = (points - t * motion.v) * np.exp(-1j * motion.wz * t) - self._nominal
+        else:
+            centre, heading = motion.travel(t)
+            displaced = (points - centre) * np.exp(-1j * heading) - self._nominal
         along = (displaced[..., None] * self._reach_directions).real - self.reach
         return along.max(axis=-1)
 
@@ -471,7 +587,7 @@ class LegLiftDecider:
         if state.forbidden is None:
             return points
         strips = np.asarray(state.forbidden, float).reshape(-1, 5)
-        stance_end = t_land + float(state.duty) * float(state.period)
+        stance = float(state.duty) * float(state.period)
         for strip in strips:
             local, inside, axis = self._in_strip(points, strip)
             if not inside.any():
@@ -480,13 +596,18 @@ class LegLiftDecider:
             nearer = np.where(local.real >= 0.0, edge, -edge)
             exits = [points + (side - local.real) * axis for side in (nearer, -nearer)]
             moved = np.full(points.shape, complex(np.nan, np.nan))
-            for exit_point in exits[::-1]:  # the nearer last: it wins where both reach
-                ok = (
-                    self.reachable(exit_point, t_land, state)
-                    & self.reachable(exit_point, stance_end, state)
-                    & self._off(exit_point, strips)
-                )
-                moved = np.where(ok, exit_point, moved)
+            # As the scheduler's planner: an exit in reach over the whole stance, else
+            # (short steps) over the first share of it that has one.
+            for share in self.short_step_strokes:
+                found = np.full(points.shape, complex(np.nan, np.nan))
+                for exit_point in exits[::-1]:  # the nearer last: it wins where both reach
+                    ok = (
+                        self.reachable(exit_point, t_land, state)
+                        & self.reachable(exit_point, t_land + share * stance, state)
+                        & self._off(exit_point, strips)
+                    )
+                    found = np.where(ok, exit_point, found)
+                moved = np.where(np.isnan(moved), found, moved)
             points = np.where(inside, moved, points)
         return points
 
@@ -543,8 +664,8 @@ class LegLiftDecider:
         offset = math.sqrt(h / g) * complex(
             state.velocity_error[0], state.velocity_error[1]
         ) + h * complex(state.tilt[1], -state.tilt[0])
-        v = complex(state.velocity[0], state.velocity[1])
-        needed = t * v + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
+        motion = CommandMotion(state)
+        needed = motion.travel(t)[0] + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
         # Every place a foot can stand on the horizon, per leg: where it stands now, a
         # swing's planned touch-down, this decision's landing now or a step later, and a
         # later decision's landing at each step: (S, legs). Rows keep indices into it,
@@ -563,7 +684,7 @@ class LegLiftDecider:
             later=later,
             has_foothold=np.isfinite(footholds),
             needed=(needed[:, None] * directions).real,
-            velocity=(v * directions).real,
+            centre=_Centre(motion, directions),
             excess_at=excess_at,
             projections_at=(places[..., None] * directions).real,
         )
@@ -574,21 +695,25 @@ class LegLiftDecider:
         air: np.ndarray,
         land: np.ndarray,
         t0: float,
-        velocity: np.ndarray,
+        centre,
     ) -> np.ndarray:
         """(...,) bool: the support rule of ``allowed`` for the legs of ``air``
         ((..., legs) bool) in the air, landing at ``land`` ((..., legs) [s]), at time
-        ``t0`` [s]: at least ``min_stance_legs`` down, and the body's centre (at v t) at
+        ``t0`` [s]: at least ``min_stance_legs`` down, in a stance set that can carry
+        the body (the support-rate table's), and the body's centre at
         ``t0`` and when the first of the swings ends at least ``min_support_margin``
         inside the polygon of the feet down. ``projections``: (..., legs, P) the feet's
-        support projections on the directions; ``velocity``: (P,) v on them. The
-        centre moves on a line, so the two ends bound the whole interval; the yaw rate
-        is left out, as ``allowed`` leaves it out."""
+        support projections on the directions; ``centre``: the body's centre at times
+        t (...) projected on them, (..., P) (the horizon's ``centre``). The centre
+        moves on a line at a steady command, so the two ends bound the whole interval
+        (while the command ramps, nearly: its curve is a parabola); the yaw rate is
+        left out, as ``allowed`` leaves it out."""
         support = np.where(air[..., None], -_FAR, projections).max(axis=-2)  # (..., P)
         first_end = np.minimum(np.where(air, land, np.inf).min(axis=-1), _FAR)
-        start = (t0 * velocity - support).max(axis=-1)
-        end = (first_end[..., None] * velocity - support).max(axis=-1)
+        start = (centre(t0) - support).max(axis=-1)
+        end = (centre(first_end) - support).max(axis=-1)
         enough = (~air).sum(axis=-1) >= self.min_stance_legs
+        enough &= self._can_stand[air @ self._weights_of_bits]
         return enough & (np.maximum(start, end) <= -self.min_support_margin)
 
     def liftable(
@@ -598,7 +723,7 @@ class LegLiftDecider:
         land: np.ndarray,
         t0: float,
         swing_time: np.ndarray,
-        velocity: np.ndarray,
+        centre,
     ) -> np.ndarray:
         """(rows, legs) bool: whether each leg down, lifted alone at ``t0`` [s] for its
         ``swing_time`` with the legs of ``air`` ((rows, legs)) in the air, landing at
@@ -613,7 +738,7 @@ class LegLiftDecider:
             legs_down,
             t0,
             swing_time,
-            velocity,
+            centre,
         )
         out = np.zeros(air.shape, bool)
         out[rows_down[held], legs_down[held]] = True
@@ -625,7 +750,8 @@ class LegLiftDecider:
         projection, or the second largest where that leg gave the largest. ``down``:
         (rows, legs, P) the feet's support projections, -_FAR for the legs of ``air``.
         (the largest's leg (rows, P), the largest, the second (rows, P), the first
-        landing (rows,) [s], whether a row has a leg down to spare (rows,))."""
+        landing (rows,) [s], whether a row has a leg down to spare (rows,), the legs in
+        the air as a code (rows,))."""
         ranked = np.partition(down, down.shape[1] - 2, axis=1)
         return (
             down.argmax(axis=1),
@@ -633,6 +759,7 @@ class LegLiftDecider:
             ranked[:, -2],
             np.where(air, land, np.inf).min(axis=1),
             air.sum(axis=1) < self.legs - self.min_stance_legs,
+            air @ self._weights_of_bits,
         )
 
     def _liftable_pairs(
@@ -642,18 +769,19 @@ class LegLiftDecider:
         legs: np.ndarray,
         t0: float,
         swing_time: np.ndarray,
-        velocity: np.ndarray,
+        centre,
     ) -> np.ndarray:
         """(pairs,) bool: ``liftable`` for leg ``legs[j]`` (down) of row ``rows[j]``, from
         the rows' ``_support_ranks``."""
-        largest, first, second, first_landing, spare = ranks
+        largest, first, second, first_landing, spare, codes = ranks
         without = np.where(largest[rows] == legs[:, None], second[rows], first[rows])  # (pairs, P)
         # The centre at t0 and when the first swing ends: the two ends of its line.
-        ends = np.empty((len(rows), 2, 1))
+        ends = np.empty((len(rows), 2))
         ends[:, 0] = t0
-        ends[:, 1, 0] = np.minimum(first_landing[rows], t0 + swing_time[legs])
-        distance = (ends * velocity - without[:, None]).max(axis=(1, 2))
-        return (distance <= -self.min_support_margin) & spare[rows]
+        ends[:, 1] = np.minimum(first_landing[rows], t0 + swing_time[legs])
+        distance = (centre(ends) - without[:, None]).max(axis=(1, 2))
+        stands = self._can_stand[codes[rows] | (1 << legs)]
+        return (distance <= -self.min_support_margin) & spare[rows] & stands
 
     def rollout(
         self,
@@ -661,24 +789,21 @@ class LegLiftDecider:
         lift: np.ndarray,
         delay: np.ndarray,
         horizon: _Horizon | None = None,
-        alone: int = 0,
     ) -> np.ndarray:
         """J_s of eq. (21) for every row of ``lift`` ((rows, legs) bool: the stance legs
         the row lifts), lifted ``delay`` ((rows,), 0 or 1) forecast steps from now, with
         the legs' future on the horizon simulated under the reflex of later decisions
-        (see the module's docstring), all rows at once: (rows,). ``horizon``: this
-        state's ``horizon``, if already at hand.
-
-        The last ``alone`` rows are summed over the horizon each on its own: to the last
-        bit what a rollout of that row alone gives. (The other rows' sums run in the
-        batch's order; a row's step by step values never depend on the batch.)"""
+        (see the module's docstring), all rows at once: (rows,). Rows are independent:
+        a row's cost does not depend on the others in the batch. ``horizon``: this
+        state's ``horizon``, if already at hand."""
         if horizon is None:
             horizon = self.horizon(state)
+        w = self.weights
         legs = self.legs
         t, delta, steps = horizon.t, horizon.delta, len(horizon.t)
         now, later = horizon.now, horizon.later
         needed, excess_at = horizon.needed, horizon.excess_at
-        v_on_directions = horizon.velocity  # (P,) the commanded velocity, projected
+        centre = horizon.centre  # the body's centre at times t, projected
         projections_at = horizon.projections_at
         # Where the reflex may lift a leg at each step: it has a foothold then and the
         # terrain does not block it.
@@ -686,6 +811,7 @@ class LegLiftDecider:
         swinging = np.asarray(state.swinging, bool)
         swing_time = np.asarray(state.swing_time, float)
         swing_cost = np.asarray(state.swing_cost, float)
+        h, g = self.height, self.gravity
         first_later = 4  # places[4 + k]: a lift at step k
         columns = np.arange(legs)
         spare_legs = legs - self.min_stance_legs  # legs that may be in the air at once
@@ -731,13 +857,13 @@ class LegLiftDecider:
                     tried = air | starts
                     tried_land = np.where(starts, delta + swing_time, land)
                     starts &= self.supported(
-                        projections_at[stands, columns], tried, tried_land, delta, v_on_directions
+                        projections_at[stands, columns], tried, tried_land, delta, centre
                     )[:, None]
                 if starts.any():
                     air = air | starts
                     land = np.where(starts, k * delta + swing_time, land)
                     lands = np.where(starts, 2 + k, lands)
-                    energy += starts @ swing_cost
+                    energy += np.where(starts, swing_cost, 0.0).sum(axis=1)
                     changed = True
                     masked = ranks = None
             excess = excess_at[k][stands, columns]  # (rows, legs)
@@ -755,7 +881,7 @@ class LegLiftDecider:
                         ranks = self._support_ranks(masked, air, land)
                     rows_due, legs_due = np.nonzero(due)
                     held = self._liftable_pairs(
-                        ranks, rows_due, legs_due, k * delta, swing_time, v_on_directions
+                        ranks, rows_due, legs_due, k * delta, swing_time, centre
                     )
                     if not held.any():
                         break
@@ -784,50 +910,28 @@ class LegLiftDecider:
                 support_at.append(support_at[-1])
                 down_at.append(down_at[-1])
             excess_of.append(excess)
-        codes = np.stack(codes_at)  # (N, rows)
+        # The integrals over the horizon, on (rows, N) arrays: each row's sums run along
+        # its own contiguous axis, in the same order whatever else is in the batch, so a
+        # row's cost does not depend on the other rows to the last bit (``decide`` relies
+        # on it).
+        energy += (self.support_rate[np.stack(codes_at, axis=1)]).sum(axis=1) * delta
         # The needed centre of pressure's shortfall outside the polygon, per step.
-        signed = (needed[:, None] - np.stack(support_at)).max(axis=2)  # (N, rows)
-        beyond = np.stack(excess_of) * np.stack(down_at)  # (N, rows, legs)
-        total = np.empty(rows)
-        split = rows - alone
-        for part in [slice(0, split), *(slice(j, j + 1) for j in range(split, rows))]:
-            total[part] = self._integrals(
-                energy[part],
-                np.ascontiguousarray(codes[:, part]),
-                np.ascontiguousarray(signed[:, part]),
-                np.ascontiguousarray(beyond[:, part]),
-                delta,
-            )
-        total[unlandable] = np.inf
-        return total
-
-    def _integrals(
-        self,
-        energy: np.ndarray,
-        codes: np.ndarray,
-        signed: np.ndarray,
-        beyond: np.ndarray,
-        delta: float,
-    ) -> np.ndarray:
-        """J_s of eq. (21) of a batch of rows from its rollout: the swings' ``energy``
-        (rows,), the legs in the air at each step as ``codes`` (N, rows), the needed
-        centre of pressure's shortfall ``signed`` (N, rows) and the stance feet's excess
-        over reach ``beyond`` (N, rows, legs)."""
-        w = self.weights
-        h, g = self.height, self.gravity
-        energy = energy + self.support_rate[codes].sum(axis=0) * delta
+        signed = (needed - np.stack(support_at, axis=1)).max(axis=2)  # (rows, N)
+        beyond = np.stack(excess_of, axis=1) * np.stack(down_at, axis=1)  # (rows, N, legs)
         # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
         # a fallen body goes no farther), integrated twice.
         acceleration = np.minimum(np.maximum(signed, 0.0), h) * (g / h)
-        velocity = np.cumsum(acceleration, axis=0) * delta
-        error = np.cumsum(velocity, axis=0) * delta
+        velocity = np.cumsum(acceleration, axis=1) * delta
+        error = np.cumsum(velocity, axis=1) * delta
         balance = delta * (
-            w.acceleration * np.einsum("kr,kr->r", acceleration, acceleration)
-            + w.velocity * np.einsum("kr,kr->r", velocity, velocity)
-            + w.position * np.einsum("kr,kr->r", error, error)
+            w.acceleration * np.square(acceleration).sum(axis=1)
+            + w.velocity * np.square(velocity).sum(axis=1)
+            + w.position * np.square(error).sum(axis=1)
         )
-        workspace = (w.workspace * delta) * np.einsum("krl,krl->r", beyond, beyond)
-        return w.energy * energy + balance + workspace
+        workspace = (w.workspace * delta) * np.square(beyond).sum(axis=(1, 2))
+        total = w.energy * energy + balance + workspace
+        total[unlandable] = np.inf
+        return total
 
     def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
@@ -862,13 +966,12 @@ class LegLiftDecider:
         horizon = self.horizon(state, directions)
         # J+ (eq. 24) is needed of the best only, known after the rollout, and a rollout
         # of one row costs most of a whole batch's (the loop over the steps; extra rows
-        # cost little). So the batch carries J+ of a guess at the best: the last
-        # decision's best, the same lifts in 9 of 10 decisions that need J+ over the
-        # 16 s stroll (none after a decision to hold: most of the next ones hold too);
-        # a wrong guess costs the second rollout. J+ is summed as a rollout of its row
-        # alone sums it (``alone``), so the guess changes the time, never the decision:
-        # J and J+ are often equal but for rounding, and the comparison of eq. (24)
-        # then turns on the order of the sums.
+        # cost little). So the batch carries J+ of a guess at the best: the previous
+        # decision's, the same lifts in most decisions that need J+ (9 in 10 over the
+        # 16 s stroll); none after a decision to hold, the best of most of the next ones
+        # (no J+ needed); a wrong guess costs the second rollout. A row's cost does
+        # not depend on the others in its batch, so the guess changes the time, never the
+        # decision.
         guess = np.flatnonzero((lifts == self._guess).all(axis=1))[: int(self._guess.any())]
         count = len(lifts)
         both = self.rollout(
@@ -876,7 +979,6 @@ class LegLiftDecider:
             np.concatenate([lifts, lifts[guess]]),
             np.repeat(np.array([0, 1]), [count, len(guess)]),
             horizon,
-            alone=len(guess),
         )
         costs = both[:count]
         best = int(np.argmin(costs))
@@ -889,7 +991,8 @@ class LegLiftDecider:
             cost_wait = float(both[count])
         else:
             cost_wait = float(self.rollout(state, lifted[None], np.ones(1, int), horizon)[0])
-        lift = lifted if cost < cost_wait else np.zeros(self.legs, bool)
+        waiting_costs_more = cost_wait - cost > TIE_TOLERANCE * max(abs(cost), 1.0)
+        lift = lifted if waiting_costs_more else np.zeros(self.legs, bool)
         return LiftDecision(
             lift=lift,
             best=candidates[best].copy(),

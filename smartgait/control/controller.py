@@ -134,7 +134,14 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)
     if gait_adaptor:
-        adaptor = builder.AddSystem(GaitAdaptor(robot, library, foothold_map=foothold_map))
+        adaptor = builder.AddSystem(
+            GaitAdaptor(
+                robot,
+                library,
+                foothold_map=foothold_map,
+                command_acceleration=scenario.command.max_acceleration,
+            )
+        )
         lift_request = adaptor.GetOutputPort("lift_request")
         swing_time = adaptor.GetOutputPort("swing_time")
     else:
@@ -192,6 +199,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         builder.Connect(rhythm, adaptor.GetInputPort("rhythm"))
         builder.Connect(body_planner.get_output_port(), adaptor.GetInputPort("body_reference"))
         builder.Connect(command.GetOutputPort("command"), adaptor.GetInputPort("command"))
+        builder.Connect(command.GetOutputPort("target"), adaptor.GetInputPort("command_target"))
         builder.Connect(period_duty_port, adaptor.GetInputPort("period_duty"))
         builder.ExportOutput(adaptor.GetOutputPort("status"), "adaptor_status")
     builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
