@@ -165,6 +165,21 @@ def test_the_command_motion_ramps_each_axis_to_its_target_and_holds():
     for t, c in zip(times, centre, strict=True):
         np.testing.assert_allclose([c.real, c.imag], travelled(s, t), atol=1e-8)
     np.testing.assert_allclose(heading, 0.5 * times)
+    # The yaw rate ramps too: from 0.5 to -0.5 rad/s at 2 rad/s^2 (0.5 s).
+    s.target = np.array([0.4, -0.1, -0.5])
+    v, wz = CommandMotion(s).velocity(times)
+    np.testing.assert_allclose(wz, 0.5 - 2.0 * np.minimum(times, 0.5), atol=1e-12)
+    _, heading = CommandMotion(s).travel(times)
+    ramp = np.minimum(times, 0.5)
+    np.testing.assert_allclose(heading, 0.5 * times - ramp**2 - (times - ramp), atol=1e-12)
+    # A target needs acceleration limits > 0, and both must be finite.
+    for target, limits in (
+        ([0.4, 0.0, 0.0], None),
+        ([0.4, 0.0, 0.0], [1.0, 0.0, 1.0]),
+        ([np.nan, 0, 0], [1.0, 1.0, 1.0]),
+    ):
+        with pytest.raises(ValueError, match="must be 3 finite values"):
+            CommandMotion(state(target=np.array(target), acceleration=limits))
     # A command that holds (no target, or at it) is the constant-velocity case, exactly.
     for steady in (
         state(velocity=np.array([0.3, 0.1])),
@@ -759,6 +774,71 @@ def test_bad_command_acceleration_is_named(robot, library):
 
     with pytest.raises(ValueError, match=r"command_acceleration = \[1.0, 0.0, 2.0\]: must be 3"):
         GaitAdaptor(robot, library, command_acceleration=[1.0, 0.0, 2.0])
+
+
+def test_a_tie_between_now_and_a_step_later_holds(monkeypatch):
+    """Eq. (24) lifts only when waiting costs more: J+ above J by rounding is a tie,
+    and a tie holds; by more than TIE_TOLERANCE of J, it lifts."""
+    from smartgait.adaptor import leg_lift
+
+    d = decider()
+    s = state(velocity=np.array([0.3, 0.0]), feet=NOMINAL - [0.09, 0.0])
+    real = d.rollout
+    for excess, lifts in ((1e-15, False), (0.5 * leg_lift.TIE_TOLERANCE, False), (1e-6, True)):
+
+        def rollout(state, lift, delay, horizon=None, excess=excess):
+            # J+ exactly J (1 + excess), from the batch (the guess) or a second rollout.
+            costs = real(state, lift, np.zeros_like(delay), horizon)
+            return np.where(np.asarray(delay) == 1, costs * (1.0 + excess), costs)
+
+        monkeypatch.setattr(d, "rollout", rollout)
+        monkeypatch.setattr(d, "_guess", np.zeros(6, bool))
+        decision = d.decide(s)
+        assert decision.best[~s.swinging].any(), "the best must lift something"
+        assert decision.lift.any() == lifts, excess
+
+
+def test_no_candidate_or_later_lift_leaves_a_stance_set_the_table_cannot_stand_on():
+    """A stance set with no finite support rate (module B's QP cannot balance on it)
+    leaves the allowable set and the rollout's reflex, where the support rule on the
+    feet alone allows it: here a tripod's, as if its QP had failed."""
+    lifted = np.array([False, True, False, True, False, True])  # BL, FL, MR up
+    code = int(lifted @ (1 << np.arange(6)))
+    table = rates()
+    table[code] = np.inf
+    free, failed = decider(), LegLiftDecider(NOMINAL, np.full((6, 12), REACH), table, 0.33)
+    s = state()
+    assert free.allowed(s)[code] and not failed.allowed(s)[code]
+    feet = free.planar(s.feet)
+    directions = free.directions(feet)
+    projections = (feet[:, None] * directions).real
+    centre = free.horizon(s, directions).centre
+    air = lifted & (np.arange(6) != 5)  # BL and FL up; lifting MR would leave the set
+    land = np.where(air, 0.2, np.inf)
+    args = (projections[None], air[None], land[None], 0.0, s.swing_time, centre)
+    assert free.liftable(*args)[0, 5] and not failed.liftable(*args)[0, 5]
+    assert free.supported(projections, lifted, np.where(lifted, 0.2, np.inf), 0.0, centre)
+    assert not failed.supported(projections, lifted, np.where(lifted, 0.2, np.inf), 0.0, centre)
+
+
+def test_the_adaptor_reads_the_commands_target_when_it_knows_the_acceleration(robot, library):
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+
+    adaptor = GaitAdaptor(robot, library, command_acceleration=[1.0, 1.0, 2.0])
+    context = fixed_context(robot, adaptor, [0.1, 0.0, 0.0])
+    state, _ = adaptor.lift_state(context)
+    assert state.target is None  # unconnected: the command holds
+    adaptor.GetInputPort("command_target").FixValue(context, [0.4, 0.0, 0.0])
+    state, _ = adaptor.lift_state(context)
+    np.testing.assert_array_equal(state.target, [0.4, 0.0, 0.0])
+    np.testing.assert_array_equal(state.acceleration, [1.0, 1.0, 2.0])
+    adaptor.GetInputPort("command_target").FixValue(context, [np.nan, 0.0, 0.0])
+    state, _ = adaptor.lift_state(context)
+    assert state is not None and state.target is None  # a bad prediction input: it holds
+    plain = GaitAdaptor(robot, library)
+    context = fixed_context(robot, plain, [0.1, 0.0, 0.0])
+    plain.GetInputPort("command_target").FixValue(context, [0.4, 0.0, 0.0])
+    assert plain.lift_state(context)[0].target is None  # no acceleration known
 
 
 def test_a_lift_with_nowhere_to_land_is_never_chosen():

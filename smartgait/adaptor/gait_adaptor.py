@@ -120,7 +120,8 @@ class GaitAdaptor(TimedLeafSystem):
     (optional): what the command is moving toward at ``command_acceleration`` (the
     command source's ``target``): the rollout predicts the body on the command as it
     will be, not as it is (see leg_lift); unconnected, or without
-    ``command_acceleration``, the command is taken to hold. ``period_duty``: T [s] and
+    ``command_acceleration``, or not finite, the command is taken to hold.
+    ``period_duty``: T [s] and
     duty in force; T_sw = (1 - duty) T is eq. (17)'s benchmark.
 
     Args:
@@ -218,13 +219,14 @@ class GaitAdaptor(TimedLeafSystem):
         target = None
         if self._acceleration is not None and self._target.HasValue(context):
             target = np.array(self._target.Eval(context), float)
+            if not np.isfinite(target).all():
+                target = None  # a prediction's input: without it, the command holds
         period, duty = (float(v) for v in self._period_duty.Eval(context))
         if not (
             np.isfinite(x).all()
             and np.isfinite(q).all()
             and np.isfinite(reference).all()
             and np.isfinite(command).all()
-            and (target is None or np.isfinite(target).all())
             and math.isfinite(period)
             and period > 0
             and 0 < duty < 1
@@ -264,6 +266,8 @@ class GaitAdaptor(TimedLeafSystem):
             # lifted now; a leg with no allowed foothold in reach is not ready (the
             # scheduler would refuse the lift). And whether one lifted a forecast step
             # later (the body on by v dt) still has one: if not, waiting keeps it down.
+            # (At the command now: while the command ramps, these lag the rollout's own
+            # later landings, which follow the ramp; see the README.)
             landing = np.full((len(legs), 2), np.nan)
             blocked_later = np.zeros(len(legs), bool)
             step = self.decider.forecast_step(period)

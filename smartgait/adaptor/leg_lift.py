@@ -225,7 +225,11 @@ class CommandMotion:
     source shapes it), then holds; the body's centre and heading are its integrals, in the
     heading frame now (the path is not turned by the heading on the way, as everywhere in
     the rollout). ``steady``: the command holds (no target, or there already); then every
-    formula is the constant-velocity one, to the last bit."""
+    formula is the constant-velocity one, to the last bit.
+
+    Raises:
+        ValueError: a target that is not 3 finite values, or without 3 finite
+            acceleration limits > 0; the message names the value."""
 
     def __init__(self, state: LiftState):
         self.start = np.array([state.velocity[0], state.velocity[1], state.yaw_rate], float)
@@ -233,10 +237,18 @@ class CommandMotion:
         self.wz = float(self.start[2])
         change = np.zeros(3)
         if state.target is not None:
-            change = np.asarray(state.target, float) - self.start
+            target = np.asarray(state.target, float)
+            if target.shape != (3,) or not np.isfinite(target).all():
+                raise ValueError(f"target = {state.target!r}: must be 3 finite values")
+            limit = np.asarray(np.nan if state.acceleration is None else state.acceleration, float)
+            if limit.shape != (3,) or not (np.isfinite(limit).all() and (limit > 0).all()):
+                raise ValueError(
+                    f"acceleration = {state.acceleration!r} with a target: must be 3 "
+                    "finite values > 0 [m/s^2, m/s^2, rad/s^2]"
+                )
+            change = target - self.start
         self.steady = not change.any()
         if not self.steady:
-            limit = np.asarray(state.acceleration, float)
             self._rate = np.sign(change) * limit  # the acceleration while it ramps
             self._ramp = np.abs(change) / limit  # how long each axis ramps [s]
 
@@ -545,16 +557,18 @@ class LegLiftDecider:
 
     def excess(self, positions: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
         """(steps, ..., legs): each foot's distance beyond its reach [m], the feet at
-        ``positions`` ((steps, ..., legs) complex, heading frame now) with the body at
-        v t, heading w t. The reach is the polygon {d : u_k . d <= reach_k} of the K
-        directions, so the excess is max_k (u_k . d - reach_k), clipped at 0: the
-        distance beyond along the worst direction (conservative between directions)."""
+        ``positions`` ((steps, ..., legs) complex, heading frame now) with the body
+        where the command takes it by ``t`` (``CommandMotion``). The reach is the
+        polygon {d : u_k . d <= reach_k} of the K directions, so the excess is
+        max_k (u_k . d - reach_k), clipped at 0: the distance beyond along the worst
+        direction (conservative between directions)."""
         shape = (-1,) + (1,) * (positions.ndim - 1)
         return np.maximum(self._beyond_reach(positions, np.reshape(t, shape), state), 0.0)
 
     def _beyond_reach(self, points: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
         """max_k (u_k . d - reach_k) of each foot at ``points`` ((..., legs) complex,
-        heading frame now), the body at v t, heading w t, ``t`` broadcast with
+        heading frame now), the body where the command takes it by ``t``
+        (``CommandMotion``), ``t`` broadcast with
         ``points``: signed, > 0 beyond the reach polygon."""
         motion = CommandMotion(state)
         if motion.steady:
@@ -966,10 +980,10 @@ class LegLiftDecider:
         horizon = self.horizon(state, directions)
         # J+ (eq. 24) is needed of the best only, known after the rollout, and a rollout
         # of one row costs most of a whole batch's (the loop over the steps; extra rows
-        # cost little). So the batch carries J+ of a guess at the best: the previous
-        # decision's, the same lifts in most decisions that need J+ (9 in 10 over the
-        # 16 s stroll); none after a decision to hold, the best of most of the next ones
-        # (no J+ needed); a wrong guess costs the second rollout. A row's cost does
+        # cost little). So the batch carries J+ of a guess at the best: the last scored
+        # decision's best, the same lifts in most decisions that need J+ (9 in 10 over
+        # the 16 s stroll); none after a best that lifts nothing (the best of most of the
+        # next ones, no J+ needed); a wrong guess costs the second rollout. A row's cost does
         # not depend on the others in its batch, so the guess changes the time, never the
         # decision.
         guess = np.flatnonzero((lifts == self._guess).all(axis=1))[: int(self._guess.any())]
@@ -984,7 +998,7 @@ class LegLiftDecider:
         best = int(np.argmin(costs))
         cost = float(costs[best])
         lifted = lifts[best]
-        self._guess = lifted
+        self._guess = lifted.copy()
         if not lifted.any():
             cost_wait = cost
         elif len(guess) and guess[0] == best:
