@@ -535,13 +535,15 @@ class LegLiftDecider:
         step = self.forecast_step(state.period)
         return self._t_unit * step, np.full(self.steps, step)
 
-    def planned_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
+    def planned_footholds(
+        self, state: LiftState, t_land: np.ndarray, motion: CommandMotion | None = None
+    ) -> np.ndarray:
         """Where each leg lands (complex, heading frame now) after a swing ending at
         ``t_land`` ((..., legs) [s]), by the scheduler's rule: in the body frame a stance
         foot moves at -(v + w z x r), so it lands half a stance stroke ahead of its
         nominal foothold, in the body's heading at touch-down, plus the velocity-error
-        correction."""
-        motion = CommandMotion(state)
+        correction. ``motion``: the state's CommandMotion, if already at hand."""
+        motion = motion if motion is not None else CommandMotion(state)
         error = complex(state.velocity_error[0], state.velocity_error[1])
         half = 0.5 * float(state.duty) * float(state.period)
         if motion.steady:
@@ -555,7 +557,13 @@ class LegLiftDecider:
         ahead = self._nominal + half * (v + 1j * wz * self._nominal)
         return np.exp(1j * heading) * ahead + (centre + self.foothold_gain * error)
 
-    def excess(self, positions: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
+    def excess(
+        self,
+        positions: np.ndarray,
+        t: np.ndarray,
+        state: LiftState,
+        motion: CommandMotion | None = None,
+    ) -> np.ndarray:
         """(steps, ..., legs): each foot's distance beyond its reach [m], the feet at
         ``positions`` ((steps, ..., legs) complex, heading frame now) with the body
         where the command takes it by ``t`` (``CommandMotion``). The reach is the
@@ -563,14 +571,21 @@ class LegLiftDecider:
         max_k (u_k . d - reach_k), clipped at 0: the distance beyond along the worst
         direction (conservative between directions)."""
         shape = (-1,) + (1,) * (positions.ndim - 1)
-        return np.maximum(self._beyond_reach(positions, np.reshape(t, shape), state), 0.0)
+        return np.maximum(self._beyond_reach(positions, np.reshape(t, shape), state, motion), 0.0)
 
-    def _beyond_reach(self, points: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
+    def _beyond_reach(
+        self,
+        points: np.ndarray,
+        t: np.ndarray,
+        state: LiftState,
+        motion: CommandMotion | None = None,
+    ) -> np.ndarray:
         """max_k (u_k . d - reach_k) of each foot at ``points`` ((..., legs) complex,
         heading frame now), the body where the command takes it by ``t``
         (``CommandMotion``), ``t`` broadcast with
-        ``points``: signed, > 0 beyond the reach polygon."""
-        motion = CommandMotion(state)
+        ``points``: signed, > 0 beyond the reach polygon. ``motion``: the state's
+        CommandMotion, if already at hand."""
+        motion = motion if motion is not None else CommandMotion(state)
         if motion.steady:
             displaced = (points - t * motion.v) * np.exp(-1j * motion.wz * t) - self._nominal
         else:
@@ -579,11 +594,17 @@ class LegLiftDecider:
         along = (displaced[..., None] * self._reach_directions).real - self.reach
         return along.max(axis=-1)
 
-    def reachable(self, points: np.ndarray, t: np.ndarray, state: LiftState) -> np.ndarray:
+    def reachable(
+        self,
+        points: np.ndarray,
+        t: np.ndarray,
+        state: LiftState,
+        motion: CommandMotion | None = None,
+    ) -> np.ndarray:
         """Whether each foothold of ``points`` ((..., legs) complex, heading frame now) is
         inside its leg's reach polygon about the nominal foothold with the body where it
         is at ``t`` (same shape) [s]."""
-        return self._beyond_reach(points, t, state) <= 1e-9
+        return self._beyond_reach(points, t, state, motion) <= 1e-9
 
     def later_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
         """Where lifts of later decisions land ((..., legs) complex, heading frame now),
@@ -594,9 +615,13 @@ class LegLiftDecider:
         NaN where neither: no lift then. Strips are taken in turn (the map has one per
         known trench); a foothold no exit of one strip frees is dropped, where the
         scheduler would also try the exits of other strips that overlap it."""
-        return self._off_forbidden(self.planned_footholds(state, t_land), t_land, state)
+        motion = CommandMotion(state)
+        rule = self.planned_footholds(state, t_land, motion)
+        return self._off_forbidden(rule, t_land, state, motion)
 
-    def _off_forbidden(self, points: np.ndarray, t_land: np.ndarray, state: LiftState):
+    def _off_forbidden(
+        self, points: np.ndarray, t_land: np.ndarray, state: LiftState, motion: CommandMotion
+    ):
         """``later_footholds`` from the rule's footholds ``points``."""
         if state.forbidden is None:
             return points
@@ -609,17 +634,20 @@ class LegLiftDecider:
             edge = strip[3] + EDGE_CLEARANCE
             nearer = np.where(local.real >= 0.0, edge, -edge)
             exits = [points + (side - local.real) * axis for side in (nearer, -nearer)]
+            # Where each exit is allowed and in reach at touch-down: the same for every
+            # share of the stance tried below.
+            landable = [
+                self.reachable(exit_point, t_land, state, motion) & self._off(exit_point, strips)
+                for exit_point in exits
+            ]
             moved = np.full(points.shape, complex(np.nan, np.nan))
             # As the scheduler's planner: an exit in reach over the whole stance, else
             # (short steps) over the first share of it that has one.
             for share in self.short_step_strokes:
                 found = np.full(points.shape, complex(np.nan, np.nan))
-                for exit_point in exits[::-1]:  # the nearer last: it wins where both reach
-                    ok = (
-                        self.reachable(exit_point, t_land, state)
-                        & self.reachable(exit_point, t_land + share * stance, state)
-                        & self._off(exit_point, strips)
-                    )
+                for exit_point, ok in zip(exits[::-1], landable[::-1], strict=True):
+                    # the nearer last: it wins where both reach
+                    ok = ok & self.reachable(exit_point, t_land + share * stance, state, motion)
                     found = np.where(ok, exit_point, found)
                 moved = np.where(np.isnan(moved), found, moved)
             points = np.where(inside, moved, points)
@@ -664,8 +692,9 @@ class LegLiftDecider:
         # on the scheduler's own footholds (``landing``) now; a step later those moved on
         # by what the rule's moves in a step (a leg the terrain blocks then: none).
         t_land = np.arange(steps)[:, None] * delta + swing_time  # (N, legs)
-        rule = self.planned_footholds(state, t_land)
-        footholds = self._off_forbidden(rule, t_land, state)
+        motion = CommandMotion(state)
+        rule = self.planned_footholds(state, t_land, motion)
+        footholds = self._off_forbidden(rule, t_land, state, motion)
         now, later = footholds[0], footholds[1]
         if state.landing is not None:
             given = self.planar(state.landing)
@@ -678,7 +707,6 @@ class LegLiftDecider:
         offset = math.sqrt(h / g) * complex(
             state.velocity_error[0], state.velocity_error[1]
         ) + h * complex(state.tilt[1], -state.tilt[0])
-        motion = CommandMotion(state)
         needed = motion.travel(t)[0] + np.exp(-t / max(float(swing_time.max()), 1e-3)) * offset
         # Every place a foot can stand on the horizon, per leg: where it stands now, a
         # swing's planned touch-down, this decision's landing now or a step later, and a
@@ -689,7 +717,9 @@ class LegLiftDecider:
             [feet[None], self.planar(state.touch_down)[None], now[None], later[None], footholds]
         )
         with np.errstate(invalid="ignore"):  # the NaN places: no foothold, never stood on
-            excess_at = self.excess(np.broadcast_to(places, (steps, *places.shape)), t, state)
+            excess_at = self.excess(
+                np.broadcast_to(places, (steps, *places.shape)), t, state, motion
+            )
         return _Horizon(
             t=t,
             delta=delta,
