@@ -34,8 +34,9 @@ def rates() -> np.ndarray:
     return 70.0 * 6.0 / np.maximum(6 - up, 1)
 
 
-def decider(**kwargs) -> LegLiftDecider:
-    return LegLiftDecider(NOMINAL, np.full((6, 12), REACH), rates(), 0.33, **kwargs)
+def decider(support_rate=None, **kwargs) -> LegLiftDecider:
+    table = rates() if support_rate is None else support_rate
+    return LegLiftDecider(NOMINAL, np.full((6, 12), REACH), table, 0.33, **kwargs)
 
 
 def state(**overrides) -> LiftState:
@@ -806,7 +807,7 @@ def test_no_candidate_or_later_lift_leaves_a_stance_set_the_table_cannot_stand_o
     code = int(lifted @ (1 << np.arange(6)))
     table = rates()
     table[code] = np.inf
-    free, failed = decider(), LegLiftDecider(NOMINAL, np.full((6, 12), REACH), table, 0.33)
+    free, failed = decider(), decider(support_rate=table)
     s = state()
     assert free.allowed(s)[code] and not failed.allowed(s)[code]
     feet = free.planar(s.feet)
