@@ -474,6 +474,78 @@ def test_a_rows_cost_and_the_decision_do_not_depend_on_the_rest_of_the_batch(cas
         assert (got.cost, got.cost_wait) == (fresh.cost, fresh.cost_wait)
 
 
+def same_decision(a, b) -> bool:
+    return (
+        np.array_equal(a.lift, b.lift)
+        and np.array_equal(a.best, b.best)
+        and a.best_code == b.best_code
+        and a.candidates == b.candidates
+        and all(
+            x == y or (math.isnan(x) and math.isnan(y))
+            for x, y in ((a.cost, b.cost), (a.cost_wait, b.cost_wait))
+        )
+    )
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_a_decision_worked_out_in_pieces_is_the_one_worked_out_at_once(case):
+    """The adaptor spreads a decision over control ticks (Deliberation): in any split,
+    one piece a call to all at once, with the guess right or wrong (a second rollout),
+    the decision is decide()'s to the last bit, and a deliberation left behind is as it
+    was (a Context's copy may share it)."""
+    from smartgait.adaptor.leg_lift import Deliberation
+
+    s = batch_case(decider(), case)
+    lifts = all_combinations(6)[decider().allowed(s)] & ~s.swinging
+    for guess in (np.zeros(6, bool), lifts[-1], np.ones(6, bool)):
+        d = decider()
+        d._guess = guess.copy()
+        expected = d.decide(s)
+        for budget in (0.0, 1.0, 2.7, Deliberation.HORIZON_WORK, math.inf):
+            d._guess = guess.copy()
+            deliberation, calls = Deliberation(d, s), 0
+            while not deliberation.done:
+                before = deliberation
+                pieces, spent = before.pieces, before.spent
+                deliberation = before.advanced(budget)
+                calls += 1
+                assert (before.pieces, before.spent, before.done) == (pieces, spent, False)
+                assert deliberation.pieces > pieces
+            assert same_decision(deliberation.decision, expected), (budget, guess)
+            assert (calls == 1) == (budget == math.inf) or expected.candidates == 1
+        # A deliberation advanced twice from the same point decides the same both times.
+        d._guess = guess.copy()
+        start = Deliberation(d, s).advanced(Deliberation.HORIZON_WORK)
+        first = start.advanced(math.inf).decision
+        d._guess = guess.copy()
+        assert same_decision(start.advanced(math.inf).decision, first)
+
+
+def test_a_rollout_in_steps_or_reflex_passes_costs_what_it_costs_at_once():
+    from smartgait.adaptor.leg_lift import Rollout
+
+    d = decider()
+    s = batch_case(d, 3)
+    lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
+    rows = np.concatenate([lifts, lifts])
+    delay = np.repeat([0, 1], len(lifts))
+    horizon = d.horizon(s)
+    whole = d.rollout(s, rows, delay, horizon)
+    part_way = 0
+    for split, passes in ((1, math.inf), (3, math.inf), (4, math.inf), (1, 1), (2, 2)):
+        run = Rollout(d, s, rows, delay, horizon)
+        with pytest.raises(RuntimeError, match="advance first"):
+            run.cost()
+        while not run.done:
+            kept = run.copy()
+            run.advance(split, max_passes=passes)
+            part_way += run.part_way is not None
+            kept.advance(run.steps)  # a copy goes on on its own
+            assert np.array_equal(kept.cost(), whole)
+        assert np.array_equal(run.cost(), whole)
+    assert run.reflex_passes > 0 and part_way > 0, "no step split in its reflex: untested"
+
+
 # -- eqs. (17)-(20): swing times ---------------------------------------------------------
 
 FEET_3D = np.column_stack([NOMINAL, np.full(6, -0.31)])
@@ -651,12 +723,31 @@ def fixed_context(robot, adaptor, command, feet_shift=(0.0, 0.0), roll=0.0):
     return context
 
 
-def decide(adaptor, context):
+def outputs(adaptor, context):
     from smartgait.messages import AdaptorStatus
 
-    update = adaptor.EvalUniquePeriodicDiscreteUpdate(context)
-    lift, swing_time, status = (update.get_vector(i).get_value() for i in range(3))
-    return lift.copy(), swing_time.copy(), AdaptorStatus(status.copy())
+    lift, swing_time, status = (
+        adaptor.GetOutputPort(name).Eval(context).copy()
+        for name in ("lift_request", "swing_time", "status")
+    )
+    return lift, swing_time, AdaptorStatus(status)
+
+
+def decide(adaptor, context, ticks=None):
+    """Ticks the adaptor (fixed inputs) until its next decision is published: (lift
+    request, swing times, status); with ``ticks``, the number of ticks it took too."""
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(adaptor, context)
+    before = outputs(adaptor, context)[2].decisions
+    start = context.get_time()
+    for tick in range(1, 12):
+        # Halfway to the next tick: this one's update is done, the next one's is not.
+        simulator.AdvanceTo(start + (tick - 0.5) * adaptor._control_period)
+        lift, swing_time, status = outputs(adaptor, context)
+        if status.decisions > before:
+            return (lift, swing_time, status, tick) if ticks else (lift, swing_time, status)
+    raise AssertionError("no decision published within 11 control ticks")
 
 
 def test_the_adaptor_system_holds_at_rest_and_lifts_when_the_feet_run_out(robot, adaptor):
@@ -689,6 +780,81 @@ def test_the_adaptor_system_holds_on_nonfinite_inputs_and_refuses_a_slow_rate(ro
     assert not lift.any() and status.invalid_inputs == 1
     with pytest.raises(ValueError, match=r"decision_period = 0.05 s: must be in \(0, 0.02\]"):
         GaitAdaptor(robot, decision_period=0.05)
+
+
+def tick_by_tick(adaptor, context, ticks):
+    """The adaptor's outputs after each of ``ticks`` control ticks (fixed inputs)."""
+    from pydrake.systems.analysis import Simulator
+
+    simulator = Simulator(adaptor, context)
+    seen = []
+    for tick in range(ticks):
+        # Halfway to the next tick: this one's update is done, the next one's is not.
+        simulator.AdvanceTo((tick + 0.5) * adaptor._control_period)
+        seen.append(outputs(adaptor, context))
+    return seen
+
+
+def test_the_adaptor_works_a_decision_out_over_ticks_and_publishes_it_in_its_period(robot, adaptor):
+    """Walking forward with every foot 9 cm back: the decision to lift is sampled at the
+    period's first tick, worked out over the ticks to its deadline and published then,
+    the same as decide() on what the ports said; the next sample, a period later, clears
+    the request first."""
+    context = fixed_context(robot, adaptor, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+    expected = adaptor.decider.decide(adaptor.lift_state(context)[0])
+    assert expected.lift.any()
+    period = adaptor._ticks_per_decision
+    seen = tick_by_tick(adaptor, context, 2 * period)
+    decisions = [status.decisions for _, _, status in seen]
+    first = decisions.index(1)  # the tick (0-based) that published the first decision
+    assert first == adaptor._deadline == 1, "worked out over ticks, done by its deadline"
+    assert seen[first][2].decision_ticks == first + 1 and seen[first][2].decision_time_s > 0
+    assert not any(lift.any() for lift, _, _ in seen[:first])
+    assert np.array_equal(seen[first][0], expected.lift.astype(float))
+    # The next sample clears the request; its decision is published again later.
+    assert not seen[period][0].any() and decisions[period] == 1
+    assert decisions[-1] == 2 and seen[-1][0].any()
+
+
+def test_a_decision_is_published_by_its_deadline_however_little_a_tick_may_do(
+    robot, library, monkeypatch
+):
+    """With almost no work a tick, a decision takes a piece a tick until its deadline
+    (here the latest, the period's last tick but one), which does the rest: every
+    decision is published then, a period after the one before, and lifts as decide()
+    would."""
+    from smartgait.adaptor import gait_adaptor
+
+    monkeypatch.setattr(gait_adaptor, "TICK_WORK", 1e-3)
+    monkeypatch.setattr(gait_adaptor, "SAMPLE_WORK", 0.0)
+    slow = gait_adaptor.GaitAdaptor(robot, library, deadline_ticks=3)
+    context = fixed_context(robot, slow, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+    expected = slow.decider.decide(slow.lift_state(context)[0])
+    period = slow._ticks_per_decision
+    assert period == 5
+    seen = tick_by_tick(slow, context, 3 * period)
+    decisions = np.array([status.decisions for _, _, status in seen])
+    published = np.flatnonzero(np.diff(decisions, prepend=0) > 0)
+    assert list(published) == [period - 2, 2 * period - 2, 3 * period - 2]
+    assert all(seen[k][2].decision_ticks == period - 1 for k in published)
+    assert all(np.array_equal(seen[k][0], expected.lift.astype(float)) for k in published)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"control_period": 0.0}, r"control_period = 0.0 s: must be > 0"),
+        ({"decision_period": 0.003}, r"decision_period = 0.003 s: must be a whole number"),
+        ({"decision_period": 0.002}, r"decision_period = 0.002 s: must be .* at least 2"),
+        ({"deadline_ticks": 4}, r"deadline_ticks = 4: must be an integer in \[0, 3\]"),
+        ({"deadline_ticks": 1.5}, r"deadline_ticks = 1.5: must be an integer"),
+    ],
+)
+def test_bad_adaptor_periods_are_named(robot, library, kwargs, message):
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+
+    with pytest.raises(ValueError, match=message):
+        GaitAdaptor(robot, library, **kwargs)
 
 
 def test_the_controller_runs_the_scheduler_on_the_adaptor_when_asked(robot):
@@ -784,15 +950,21 @@ def test_a_tie_between_now_and_a_step_later_holds(monkeypatch):
 
     d = decider()
     s = state(velocity=np.array([0.3, 0.0]), feet=NOMINAL - [0.09, 0.0])
-    real = d.rollout
+    real_init, real_cost = leg_lift.Rollout.__init__, leg_lift.Rollout.cost
     for excess, lifts in ((1e-15, False), (0.5 * leg_lift.TIE_TOLERANCE, False), (1e-6, True)):
 
-        def rollout(state, lift, delay, horizon=None, excess=excess):
-            # J+ exactly J (1 + excess), from the batch (the guess) or a second rollout.
-            costs = real(state, lift, np.zeros_like(delay), horizon)
-            return np.where(np.asarray(delay) == 1, costs * (1.0 + excess), costs)
+        def init(self, decider, state, lift, delay, horizon):
+            # Every row lifts now; J+ is then exactly J (1 + excess), from the batch (the
+            # guess) or a second rollout.
+            real_init(self, decider, state, lift, np.zeros_like(delay), horizon)
+            self.later = np.asarray(delay) == 1
 
-        monkeypatch.setattr(d, "rollout", rollout)
+        def cost(self, excess=excess):
+            costs = real_cost(self)
+            return np.where(self.later, costs * (1.0 + excess), costs)
+
+        monkeypatch.setattr(leg_lift.Rollout, "__init__", init)
+        monkeypatch.setattr(leg_lift.Rollout, "cost", cost)
         monkeypatch.setattr(d, "_guess", np.zeros(6, bool))
         decision = d.decide(s)
         assert decision.best[~s.swinging].any(), "the best must lift something"

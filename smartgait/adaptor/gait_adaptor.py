@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -9,7 +10,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw
 
-from smartgait.adaptor.leg_lift import LegLiftDecider, LiftState, LiftWeights
+from smartgait.adaptor.leg_lift import Deliberation, LegLiftDecider, LiftState, LiftWeights
 from smartgait.adaptor.swing_cost import SwingCostTable
 from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log, speed_limited
 from smartgait.cycle.force_distribution import ForceDistribution
@@ -30,6 +31,25 @@ from smartgait.timing import TimedLeafSystem
 DECISION_PERIOD = 0.01
 """[s] The adaptor decides at 100 Hz: five times a 0.05 s contact-sequence resolution the
 scheduler can follow (it lifts on its next 2 ms tick), twice the paper's minimum need."""
+CONTROL_PERIOD = 0.002
+"""[s] The controller's tick (the scheduler's), on which the adaptor works its decisions
+out: the default of the scenario's ``controller.rate`` (500 Hz)."""
+DEADLINE_TICKS = 1
+"""Control ticks after its sample by which a decision is published: the tick after (a
+lift reaches the scheduler 4 ms after the state it was decided on, 2 ms later than a
+decision done in its sample's tick). Three, the most a 10 ms period allows, halves the
+adaptor's time per tick again but lifts 8 ms after the state; see the README."""
+TICK_WORK = 5.0
+"""The least of a decision's work a control tick does, in ``Deliberation``'s units (one
+reflex pass of the rollout: 0.07-0.17 ms on the development machine, by the hour); a
+heavier decision is spread over the ticks to its deadline (``EXPECTED_WORK_DECAY``)."""
+EXPECTED_WORK_DECAY = 0.995
+"""The work a decision is expected to take is the largest of the last decisions', each
+counted at this share of the one before per decision since: a run of heavy decisions
+(legs at their reach, a trench's edge) spreads over the ticks to the deadline, and a
+light decision after it still ends the tick it is done."""
+SAMPLE_WORK = 4.0
+"""The work of reading the ports into a LiftState (``lift_state``), in the same units."""
 BODY_REFERENCE_SIZE = 12
 """The body planner's reference [p (3), rpy (3), v (3), w (3)], WCS (the planner,
 smartgait.control.body_planner, is a layer above and cannot be imported here)."""
@@ -92,10 +112,18 @@ class GaitAdaptor(TimedLeafSystem):
     set (module B's QP), each leg's reach about its nominal foothold (its kinematics),
     the swing costs (module A's library). The same weights serve every scenario.
 
-    Every ``decision_period`` (at most MAX_DECISION_PERIOD) a periodic discrete update
-    decides; the outputs are its state, held until the next decision (a zero-order hold,
-    no algebraic loop). ``lift_request`` is 1.0 for the legs to lift now, 0.0 otherwise;
-    the scheduler lifts them on its next tick (a request held across its ticks is
+    A decision is worked out over the controller's ticks (``control_period``), a share of
+    it a tick, so no tick carries a whole decision (the real-time issue's budget is per
+    tick). At each ``decision_period`` boundary (at most MAX_DECISION_PERIOD) the adaptor
+    reads its ports into a LiftState and starts a ``Deliberation``; each tick does its
+    share, the work the decision is expected to take spread over the ticks to its
+    deadline (``deadline_ticks`` after the sample) and at least TICK_WORK, counted from
+    what the pieces did, not from a clock, so a run is repeatable; the deadline tick does
+    all that is left. The tick a decision is done it publishes ``lift_request`` and
+    ``swing_time`` together (a zero-order hold, no algebraic loop): the scheduler lifts
+    on its next tick, which is before the next sample, so a sample always sees the lifts
+    before it. ``lift_request`` is 1.0 for the legs to lift now, 0.0 otherwise, and
+    returns to 0.0 at the next sample (a request held across the scheduler's ticks is
     harmless: the leg is in the air by then). ``swing_time`` is T*_sw,i for every leg
     (the scheduler reads a leg's at its lift); a ready leg's is no shorter than its step
     (to the foothold the scheduler will plan) over MAX_SWING_SPEED, nor longer than T_sw
@@ -127,7 +155,8 @@ class GaitAdaptor(TimedLeafSystem):
     Args:
         robot: the robot.
         library: module A's swing library (default: the robot's).
-        decision_period: [s], in (0, MAX_DECISION_PERIOD].
+        decision_period: [s], in (0, MAX_DECISION_PERIOD], at least two control ticks
+            and a whole number of them.
         weights: eq. (21)'s weights (default: LiftWeights()).
         swing_time_adjuster: eqs. (17)-(20) (default gains: see swing_time).
         foothold_map: the terrain the controller knows (the scheduler's map): each
@@ -136,10 +165,13 @@ class GaitAdaptor(TimedLeafSystem):
         command_acceleration: the command source's acceleration limits (vx, vy, wz)
             [m/s^2, m/s^2, rad/s^2], each > 0, with which the command moves toward
             ``command_target``; None: the command is taken to hold.
+        control_period: [s] the controller's tick (the scheduler's period), > 0.
+        deadline_ticks: control ticks after its sample by which a decision is published,
+            an integer in [0, decision_period / control_period - 2] (DEADLINE_TICKS).
 
     Raises:
-        ValueError: a decision period or acceleration limit out of range, naming it and
-            the limit.
+        ValueError: a decision or control period, a deadline or an acceleration limit out
+            of range, naming it and the limit.
     """
 
     def __init__(
@@ -151,6 +183,8 @@ class GaitAdaptor(TimedLeafSystem):
         swing_time_adjuster: SwingTimeAdjuster | None = None,
         foothold_map: FootholdMap | None = None,
         command_acceleration=None,
+        control_period: float = CONTROL_PERIOD,
+        deadline_ticks: int = DEADLINE_TICKS,
     ):
         super().__init__()
         self.set_name("gait_adaptor")
@@ -160,6 +194,25 @@ class GaitAdaptor(TimedLeafSystem):
                 f"{MAX_DECISION_PERIOD}] (at least {1 / MAX_DECISION_PERIOD:.0f} decisions "
                 "a second)"
             )
+        if not (math.isfinite(control_period) and control_period > 0):
+            raise ValueError(f"control_period = {control_period!r} s: must be > 0")
+        ticks = round(decision_period / control_period)
+        if ticks < 2 or abs(ticks * control_period - decision_period) > 1e-9:
+            raise ValueError(
+                f"decision_period = {decision_period!r} s: must be a whole number of control "
+                f"ticks ({control_period!r} s), at least 2 (a decision is published a tick "
+                "before the next is sampled)"
+            )
+        # A decision is done by the period's last tick but one at the latest, so the
+        # scheduler reads it (on the last) before the next sample, which then sees the
+        # lifts.
+        if int(deadline_ticks) != deadline_ticks or not 0 <= deadline_ticks <= ticks - 2:
+            raise ValueError(
+                f"deadline_ticks = {deadline_ticks!r}: must be an integer in [0, {ticks - 2}] "
+                "(published before the decision period's last tick)"
+            )
+        self._ticks_per_decision = ticks
+        self._deadline = int(deadline_ticks)
         self._acceleration = None
         if command_acceleration is not None:
             limits = np.asarray(command_acceleration, float)
@@ -171,7 +224,6 @@ class GaitAdaptor(TimedLeafSystem):
             self._acceleration = limits
         self.robot = robot
         self._legs = robot.leg_names
-        self._dt = float(decision_period)
         library = library if library is not None else SwingLibrary.load(robot)
         self.swing_costs = SwingCostTable.from_library(library, self._legs)
         alpha = float(library.metadata["settings"]["weights"]["alpha"])
@@ -203,10 +255,12 @@ class GaitAdaptor(TimedLeafSystem):
         self._lift = self.DeclareDiscreteState(n)
         self._swing_time = self.DeclareDiscreteState(n)
         self._status = self.DeclareDiscreteState(len(AdaptorStatus.get_fields()))
+        self._progress = self.DeclareAbstractState(AbstractValue.Make(_Progress()))
         self.DeclareStateOutputPort("lift_request", self._lift)
         self.DeclareStateOutputPort("swing_time", self._swing_time)
         self.DeclareStateOutputPort("status", self._status)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._dt, 0.0, self._update)
+        self._control_period = float(control_period)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._control_period, 0.0, self._update)
 
     def lift_state(self, context) -> tuple[LiftState | None, bool]:
         """The decision's inputs (heading frame, see LiftState) from the ports (None if
@@ -348,28 +402,102 @@ class GaitAdaptor(TimedLeafSystem):
             for _ in range(SPEED_LIMIT_PASSES):  # as above: a longer swing lands further on
                 rule = self.decider.planned_footholds(state, state.swing_time)
                 steps = np.where(ready, np.abs(rule - feet_now), np.nan)
-                state.swing_time = speed_limited(state.swing_time, steps, swing_time)
+                limited = speed_limited(state.swing_time, steps, swing_time)
+                if np.array_equal(limited, state.swing_time):
+                    break  # no swing lengthened: the next pass would find the same
+                state.swing_time = limited
         state.swing_cost, clamped = self.swing_costs(command[0], command[1], state.swing_time, duty)
         return state, clamped
 
-    def _update(self, context, discrete_state) -> None:
+    def _update(self, context, state) -> None:
         start = time.perf_counter()
-        status = AdaptorStatus(context.get_discrete_state(self._status).get_value().copy())
-        state, clamped = self.lift_state(context)
+        tick = round(context.get_time() / self._control_period)
+        progress = context.get_abstract_state(int(self._progress)).get_value()
+        sample_work = 0.0
+        if progress.deliberation is None:
+            if tick < progress.next_sample:
+                return  # between decisions: nothing to do, nothing changes
+            # The scheduler has read the last request (published a tick or more ago).
+            state.get_mutable_discrete_state(int(self._lift)).set_value(np.zeros(len(self._legs)))
+            lift_state, clamped = self.lift_state(context)
+            if lift_state is None:
+                self._publish(state, None, clamped, 1, time.perf_counter() - start)
+                progress = dataclasses.replace(progress, next_sample=self._next_sample(tick))
+                state.get_mutable_abstract_state(int(self._progress)).set_value(progress)
+                return
+            progress = dataclasses.replace(
+                progress,
+                deliberation=Deliberation(self.decider, lift_state),
+                sampled=tick,
+                compute_s=0.0,
+                clamped=clamped,
+            )
+            sample_work = SAMPLE_WORK
+        deliberation = progress.deliberation
+        # This tick's share: what the decision is expected to take (the sample's work
+        # too), less what it has done, over the ticks left to its deadline, and no less
+        # than TICK_WORK; the deadline tick does all that is left.
+        elapsed = tick - progress.sampled
+        left = self._deadline - elapsed + 1
+        done = deliberation.spent + (SAMPLE_WORK - sample_work)  # the sample's, once behind
+        share = (progress.expected - done) / max(left, 1)
+        budget = max(TICK_WORK, share) - sample_work if left > 1 else math.inf
+        deliberation = deliberation.advanced(budget)
+        compute = progress.compute_s + (time.perf_counter() - start)
+        if deliberation.done:
+            self._publish(state, deliberation, progress.clamped, elapsed + 1, compute)
+            progress = _Progress(
+                next_sample=self._next_sample(progress.sampled),
+                expected=max(
+                    SAMPLE_WORK + deliberation.spent, EXPECTED_WORK_DECAY * progress.expected
+                ),
+            )
+        else:
+            progress = dataclasses.replace(progress, deliberation=deliberation, compute_s=compute)
+        state.get_mutable_abstract_state(int(self._progress)).set_value(progress)
+
+    def _next_sample(self, sampled: int) -> int:
+        """The tick of the next sample: the next decision boundary after ``sampled``."""
+        return (sampled // self._ticks_per_decision + 1) * self._ticks_per_decision
+
+    def _publish(self, state, deliberation, clamped: bool, ticks: int, compute: float) -> None:
+        """The outputs of a decision (None: inputs not finite, nothing lifts)."""
+        discrete = state.get_mutable_discrete_state()
+        status = AdaptorStatus(discrete.get_value(int(self._status)).copy())
         status.decisions += 1
-        if state is None:
+        status.decision_ticks = ticks
+        if deliberation is None:
             status.invalid_inputs += 1
             status.lifts = 0
-            discrete_state.set_value(self._lift, np.zeros(len(self._legs)))
+            discrete.set_value(int(self._lift), np.zeros(len(self._legs)))
         else:
-            decision = self.decider.decide(state)
+            decision = deliberation.decision
             status.candidates = decision.candidates
             status.best_code = decision.best_code
             status.lifts = int(decision.lift.sum())
             status.cost = decision.cost
             status.cost_wait = decision.cost_wait
             status.swing_cost_clamped += int(clamped)
-            discrete_state.set_value(self._lift, decision.lift.astype(float))
-            discrete_state.set_value(self._swing_time, state.swing_time)
-        status.decision_time_s = time.perf_counter() - start
-        discrete_state.set_value(self._status, status[:])
+            discrete.set_value(int(self._lift), decision.lift.astype(float))
+            discrete.set_value(int(self._swing_time), deliberation.state.swing_time)
+        status.decision_time_s = compute
+        discrete.set_value(int(self._status), status[:])
+
+
+@dataclasses.dataclass(frozen=True)
+class _Progress:
+    """The adaptor's decision in progress (its abstract state): the Deliberation (None
+    between decisions), the tick it was sampled on, its compute time so far [s],
+    whether its swing-cost query was clamped, the tick of the next sample, and the work
+    the next decision is expected to take (EXPECTED_WORK_DECAY). Never changed once made
+    (each tick stores a new one): a copy may share it."""
+
+    deliberation: Deliberation | None = None
+    sampled: int = 0
+    compute_s: float = 0.0
+    clamped: bool = False
+    next_sample: int = 0
+    expected: float = 0.0
+
+    def __deepcopy__(self, memo) -> _Progress:
+        return self

@@ -115,6 +115,7 @@ A row's cost does not depend on the other rows of its batch, to the last bit.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -839,143 +840,13 @@ class LegLiftDecider:
         the legs' future on the horizon simulated under the reflex of later decisions
         (see the module's docstring), all rows at once: (rows,). Rows are independent:
         a row's cost does not depend on the others in the batch. ``horizon``: this
-        state's ``horizon``, if already at hand."""
+        state's ``horizon``, if already at hand. (``Rollout`` takes the steps a few at
+        a time.)"""
         if horizon is None:
             horizon = self.horizon(state)
-        w = self.weights
-        legs = self.legs
-        t, delta, steps = horizon.t, horizon.delta, len(horizon.t)
-        now, later = horizon.now, horizon.later
-        needed, excess_at = horizon.needed, horizon.excess_at
-        centre = horizon.centre  # the body's centre at times t, projected
-        projections_at = horizon.projections_at
-        # Where the reflex may lift a leg at each step: it has a foothold then and the
-        # terrain does not block it.
-        eligible = horizon.has_foothold & ~horizon.blocked  # (N, legs)
-        swinging = np.asarray(state.swinging, bool)
-        swing_time = np.asarray(state.swing_time, float)
-        swing_cost = np.asarray(state.swing_cost, float)
-        h, g = self.height, self.gravity
-        first_later = 4  # places[4 + k]: a lift at step k
-        columns = np.arange(legs)
-        spare_legs = legs - self.min_stance_legs  # legs that may be in the air at once
-        lift = np.asarray(lift, bool)
-        delay = np.asarray(delay, int)
-        rows = len(lift)
-        # A row that lifts a leg now with nowhere to land is no candidate: infinite cost
-        # (never chosen; holding is always finite). A step later such a leg stays down:
-        # that is what waiting costs.
-        unlandable = (lift & ~np.isfinite(now)).any(axis=1) & (delay == 0)
-        air = np.repeat(swinging[None], rows, axis=0)
-        land = np.repeat(np.where(swinging, state.remaining, np.inf)[None], rows, axis=0)
-        stands = np.zeros((rows, legs), int)  # each leg's place: where it stands
-        lands = np.ones((rows, legs), int)  # and where it lands
-        energy = np.zeros(rows)  # the swings'; the stance sets' after the loop
-        index = np.arange(rows)
-        bits = self._weights_of_bits
-        # Per step, what the cost terms integrate (stacked after the loop): the legs in
-        # the air (as codes), the support function of the legs down, the stance feet's
-        # reach excess and which legs are down. A step where no leg lands or lifts
-        # repeats the previous step's objects: no array work for it.
-        codes_at, support_at, excess_of, down_at = [], [], [], []
-        # What depends only on the legs' places and stages, kept until a leg lands or
-        # lifts (None: to recompute): the support projections of the feet with the legs
-        # in the air at -_FAR (rows, legs, P), and the reflex's support ranks.
-        masked = None
-        ranks = None
-        changed = True  # the step's legs differ from the previous step's
-        next_landing = _first_landing(air, land)
-        for k in range(steps):
-            if next_landing <= t[k]:
-                landed = air & (land <= t[k])
-                stands = np.where(landed, lands, stands)
-                air = air & ~landed
-                changed = True
-                masked = ranks = None
-            if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
-                target = now if k == 0 else later
-                starts = lift & (delay == k)[:, None] & np.isfinite(target)
-                if k == 1 and starts.any():
-                    # A step later, the decision then allows the lift only if the legs
-                    # left down still hold the body: J+ sees a lift too late as none.
-                    tried = air | starts
-                    tried_land = np.where(starts, delta + swing_time, land)
-                    starts &= self.supported(
-                        projections_at[stands, columns], tried, tried_land, delta, centre
-                    )[:, None]
-                if starts.any():
-                    air = air | starts
-                    land = np.where(starts, k * delta + swing_time, land)
-                    lands = np.where(starts, 2 + k, lands)
-                    energy += np.where(starts, swing_cost, 0.0).sum(axis=1)
-                    changed = True
-                    masked = ranks = None
-            excess = excess_at[k][stands, columns]  # (rows, legs)
-            if k >= 1:  # later decisions: the reflex
-                due = (excess > 0.0) & eligible[k] & ~air
-                if due.any():
-                    # Rows with no leg down to spare lift nothing (the common case
-                    # while a tripod swings): no support check for them.
-                    due &= (air.sum(axis=1) < spare_legs)[:, None]
-                while due.any():
-                    # ``liftable`` for the due legs only, on the rows' support ranks.
-                    if masked is None:
-                        masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
-                    if ranks is None:
-                        ranks = self._support_ranks(masked, air, land)
-                    rows_due, legs_due = np.nonzero(due)
-                    held = self._liftable_pairs(
-                        ranks, rows_due, legs_due, k * delta, swing_time, centre
-                    )
-                    if not held.any():
-                        break
-                    free = np.zeros_like(due)
-                    free[rows_due[held], legs_due[held]] = True
-                    some = free.any(axis=1)
-                    leg = np.where(free, excess, -1.0).argmax(axis=1)[some]
-                    row = index[some]
-                    air[row, leg] = True
-                    land[row, leg] = k * delta + swing_time[leg]
-                    lands[row, leg] = first_later + k
-                    energy[row] += swing_cost[leg]
-                    due[row, leg] = False
-                    changed = True
-                    masked = ranks = None
-            if changed:
-                if masked is None:
-                    masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
-                codes_at.append(air @ bits)
-                support_at.append(masked.max(axis=1))
-                down_at.append(~air)
-                next_landing = _first_landing(air, land)
-                changed = False
-            else:
-                codes_at.append(codes_at[-1])
-                support_at.append(support_at[-1])
-                down_at.append(down_at[-1])
-            excess_of.append(excess)
-        # The integrals over the horizon, on (rows, N) arrays: each row's sums run along
-        # its own contiguous axis, in the same order whatever else is in the batch, so a
-        # row's cost does not depend on the other rows to the last bit (``decide`` relies
-        # on it).
-        energy += (self.support_rate[np.stack(codes_at, axis=1)]).sum(axis=1) * delta
-        # The needed centre of pressure's shortfall outside the polygon, per step.
-        signed = (needed - np.stack(support_at, axis=1)).max(axis=2)  # (rows, N)
-        beyond = np.stack(excess_of, axis=1) * np.stack(down_at, axis=1)  # (rows, N, legs)
-        # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
-        # a fallen body goes no farther), integrated twice.
-        acceleration = np.minimum(np.maximum(signed, 0.0), h) * (g / h)
-        velocity = np.cumsum(acceleration, axis=1) * delta
-        error = np.cumsum(velocity, axis=1) * delta
-        balance = delta * (
-            w.acceleration * np.square(acceleration).sum(axis=1)
-            + w.velocity * np.square(velocity).sum(axis=1)
-            + w.position * np.square(error).sum(axis=1)
-        )
-        workspace = (w.workspace * delta) * np.square(beyond).sum(axis=(1, 2))
-        total = w.energy * energy + balance + workspace
-        total[unlandable] = np.inf
-        return total
+        run = Rollout(self, state, lift, delay, horizon)
+        run.advance(run.steps)
+        return run.cost()
 
     def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
@@ -992,56 +863,408 @@ class LegLiftDecider:
 
         When holding is the only allowed combination there is nothing to compare and
         nothing is scored (cost and cost_wait are NaN): the common case while a tripod
-        swings."""
+        swings. (``Deliberation`` works the same decision out a few pieces at a time.)"""
+        deliberation = Deliberation(self, state)
+        deliberation.work(math.inf)
+        return deliberation.decision
+
+
+class Rollout:
+    """``LegLiftDecider.rollout`` a few steps at a time: the predicted contact sequences
+    of a batch of rows, stepped over the horizon, then their costs.
+
+    ``advance(steps)`` plays the next steps; ``cost()`` integrates the terms once every
+    step is played. The arithmetic is the one-call rollout's, in the same order, so a
+    row's cost is the same to the last bit however the steps are split. ``copy()`` is a
+    rollout that goes on independently (the arrays ``advance`` changes in place are
+    copied; the rest is shared and never changed).
+    """
+
+    def __init__(
+        self,
+        decider: LegLiftDecider,
+        state: LiftState,
+        lift: np.ndarray,
+        delay: np.ndarray,
+        horizon: _Horizon,
+    ):
+        self._decider = decider
+        self._horizon = horizon
+        self.steps = len(horizon.t)
+        self.step = 0  # the next step to play (or the one whose reflex stopped part-way)
+        self.reflex_passes = 0  # of the reflex's support checks, so far
+        self._due = self._step_excess = None  # a part-way step's legs due and excess
+        legs = decider.legs
+        self._swing_time = np.asarray(state.swing_time, float)
+        self._swing_cost = np.asarray(state.swing_cost, float)
+        # Where the reflex may lift a leg at each step: it has a foothold then and the
+        # terrain does not block it.
+        self._eligible = horizon.has_foothold & ~horizon.blocked  # (N, legs)
+        self._lift = lift = np.asarray(lift, bool)
+        self._delay = delay = np.asarray(delay, int)
+        rows = self.rows = len(lift)
         swinging = np.asarray(state.swinging, bool)
-        directions = self.directions(self.planar(state.feet))
-        allowed = self.allowed(state, directions)
-        candidates = self.combinations[allowed]
-        if len(candidates) == 1:
-            return LiftDecision(
-                lift=np.zeros(self.legs, bool),
-                best=candidates[0].copy(),
-                best_code=self.code(candidates[0]),
-                cost=math.nan,
-                cost_wait=math.nan,
-                candidates=1,
-            )
-        lifts = candidates & ~swinging
-        horizon = self.horizon(state, directions)
+        # A row that lifts a leg now with nowhere to land is no candidate: infinite cost
+        # (never chosen; holding is always finite). A step later such a leg stays down:
+        # that is what waiting costs.
+        self._unlandable = (lift & ~np.isfinite(horizon.now)).any(axis=1) & (delay == 0)
+        self._air = np.repeat(swinging[None], rows, axis=0)
+        self._land = np.repeat(np.where(swinging, state.remaining, np.inf)[None], rows, axis=0)
+        self._stands = np.zeros((rows, legs), int)  # each leg's place: where it stands
+        self._lands = np.ones((rows, legs), int)  # and where it lands
+        self._energy = np.zeros(rows)  # the swings'; the stance sets' in ``cost``
+        # Per step, what the cost terms integrate (stacked in ``cost``): the legs in the
+        # air (as codes), the support function of the legs down, the stance feet's reach
+        # excess and which legs are down. A step where no leg lands or lifts repeats the
+        # previous step's objects: no array work for it.
+        self._codes_at, self._support_at, self._excess_of, self._down_at = [], [], [], []
+        # What depends only on the legs' places and stages, kept until a leg lands or
+        # lifts (None: to recompute): the support projections of the feet with the legs
+        # in the air at -_FAR (rows, legs, P), and the reflex's support ranks.
+        self._masked = None
+        self._ranks = None
+        self._changed = True  # the step's legs differ from the previous step's
+        self._next_landing = _first_landing(self._air, self._land)
+
+    @property
+    def done(self) -> bool:
+        """Every step is played."""
+        return self.step >= self.steps
+
+    @property
+    def part_way(self) -> int | None:
+        """The step whose reflex stopped part-way (None: none)."""
+        return None if self._due is None else self.step
+
+    def copy(self) -> Rollout:
+        other = copy.copy(self)
+        other._air = self._air.copy()
+        other._land = self._land.copy()
+        other._lands = self._lands.copy()
+        other._energy = self._energy.copy()
+        if self._due is not None:
+            other._due = self._due.copy()
+        other._codes_at = list(self._codes_at)
+        other._support_at = list(self._support_at)
+        other._excess_of = list(self._excess_of)
+        other._down_at = list(self._down_at)
+        return other
+
+    def advance(self, steps: int, max_passes: float = math.inf) -> None:
+        """Plays the next ``steps`` steps (fewer if the horizon ends first), stopping
+        part-way through a step's reflex after ``max_passes`` passes (the next call goes
+        on from there; ``step`` stays at that step until it is done)."""
+        decider, horizon = self._decider, self._horizon
+        t, delta = horizon.t, horizon.delta
+        now, later = horizon.now, horizon.later
+        excess_at, centre = horizon.excess_at, horizon.centre
+        projections_at = horizon.projections_at
+        eligible, swing_time, swing_cost = self._eligible, self._swing_time, self._swing_cost
+        lift, delay = self._lift, self._delay
+        legs = decider.legs
+        columns = np.arange(legs)
+        index = np.arange(self.rows)
+        bits = decider._weights_of_bits
+        spare_legs = legs - decider.min_stance_legs  # legs that may be in the air at once
+        first_later = 4  # places[4 + k]: a lift at step k
+        air, land, stands, lands = self._air, self._land, self._stands, self._lands
+        energy = self._energy
+        codes_at, support_at = self._codes_at, self._support_at
+        excess_of, down_at = self._excess_of, self._down_at
+        masked, ranks, changed = self._masked, self._ranks, self._changed
+        next_landing = self._next_landing
+        last = min(self.step + int(steps), self.steps)
+        passes = 0
+        k = self.step
+        # A step whose reflex stopped part-way (``max_passes``) goes on where it stopped.
+        due, excess = self._due, self._step_excess
+        paused = False
+        while k < last:
+            if due is None:  # a new step
+                if next_landing <= t[k]:
+                    landed = air & (land <= t[k])
+                    stands = np.where(landed, lands, stands)
+                    air = air & ~landed
+                    changed = True
+                    masked = ranks = None
+                if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
+                    target = now if k == 0 else later
+                    starts = lift & (delay == k)[:, None] & np.isfinite(target)
+                    if k == 1 and starts.any():
+                        # A step later, the decision then allows the lift only if the legs
+                        # left down still hold the body: J+ sees a lift too late as none.
+                        tried = air | starts
+                        tried_land = np.where(starts, delta + swing_time, land)
+                        starts &= decider.supported(
+                            projections_at[stands, columns], tried, tried_land, delta, centre
+                        )[:, None]
+                    if starts.any():
+                        air = air | starts
+                        land = np.where(starts, k * delta + swing_time, land)
+                        lands = np.where(starts, 2 + k, lands)
+                        energy += np.where(starts, swing_cost, 0.0).sum(axis=1)
+                        changed = True
+                        masked = ranks = None
+                excess = excess_at[k][stands, columns]  # (rows, legs)
+                if k >= 1:  # later decisions: the reflex
+                    due = (excess > 0.0) & eligible[k] & ~air
+                    if due.any():
+                        # Rows with no leg down to spare lift nothing (the common case
+                        # while a tripod swings): no support check for them.
+                        due &= (air.sum(axis=1) < spare_legs)[:, None]
+            while due is not None and due.any():
+                if passes >= max_passes:
+                    paused = True
+                    break
+                passes += 1
+                # ``liftable`` for the due legs only, on the rows' support ranks.
+                if masked is None:
+                    masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
+                if ranks is None:
+                    ranks = decider._support_ranks(masked, air, land)
+                rows_due, legs_due = np.nonzero(due)
+                held = decider._liftable_pairs(
+                    ranks, rows_due, legs_due, k * delta, swing_time, centre
+                )
+                if not held.any():
+                    break
+                free = np.zeros_like(due)
+                free[rows_due[held], legs_due[held]] = True
+                some = free.any(axis=1)
+                leg = np.where(free, excess, -1.0).argmax(axis=1)[some]
+                row = index[some]
+                air[row, leg] = True
+                land[row, leg] = k * delta + swing_time[leg]
+                lands[row, leg] = first_later + k
+                energy[row] += swing_cost[leg]
+                due[row, leg] = False
+                changed = True
+                masked = ranks = None
+            if paused:
+                break
+            if changed:
+                if masked is None:
+                    masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
+                codes_at.append(air @ bits)
+                support_at.append(masked.max(axis=1))
+                down_at.append(~air)
+                next_landing = _first_landing(air, land)
+                changed = False
+            else:
+                codes_at.append(codes_at[-1])
+                support_at.append(support_at[-1])
+                down_at.append(down_at[-1])
+            excess_of.append(excess)
+            due = None
+            k += 1
+        self.step = k
+        self._due, self._step_excess = (due, excess) if paused else (None, None)
+        self.reflex_passes += passes
+        self._air, self._land, self._stands, self._lands = air, land, stands, lands
+        self._energy = energy
+        self._masked, self._ranks, self._changed = masked, ranks, changed
+        self._next_landing = next_landing
+
+    def cost(self) -> np.ndarray:
+        """(rows,) J_s of every row, once every step is played."""
+        if not self.done:
+            raise RuntimeError(f"{self.step} of {self.steps} steps played: advance first")
+        decider, horizon = self._decider, self._horizon
+        w = decider.weights
+        h, g = decider.height, decider.gravity
+        delta = horizon.delta
+        # The integrals over the horizon, on (rows, N) arrays: each row's sums run along
+        # its own contiguous axis, in the same order whatever else is in the batch, so a
+        # row's cost does not depend on the other rows to the last bit (``decide`` relies
+        # on it).
+        energy = (
+            self._energy
+            + (decider.support_rate[np.stack(self._codes_at, axis=1)]).sum(axis=1) * delta
+        )
+        # The needed centre of pressure's shortfall outside the polygon, per step.
+        signed = (horizon.needed - np.stack(self._support_at, axis=1)).max(axis=2)  # (rows, N)
+        beyond = np.stack(self._excess_of, axis=1) * np.stack(self._down_at, axis=1)
+        # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
+        # a fallen body goes no farther), integrated twice.
+        acceleration = np.minimum(np.maximum(signed, 0.0), h) * (g / h)
+        velocity = np.cumsum(acceleration, axis=1) * delta
+        error = np.cumsum(velocity, axis=1) * delta
+        balance = delta * (
+            w.acceleration * np.square(acceleration).sum(axis=1)
+            + w.velocity * np.square(velocity).sum(axis=1)
+            + w.position * np.square(error).sum(axis=1)
+        )
+        workspace = (w.workspace * delta) * np.square(beyond).sum(axis=(1, 2))
+        total = w.energy * energy + balance + workspace
+        total[self._unlandable] = np.inf
+        return total
+
+
+class Deliberation:
+    """One decision of ``LegLiftDecider.decide``, worked out in pieces: a control tick's
+    share of it at a time (``GaitAdaptor``), the same decision to the last bit however
+    it is split.
+
+    The pieces, in order:
+
+    1. the allowable set of eq. (22) (``LegLiftDecider.allowed``); holding the only
+       choice: decided;
+    2. the horizon every rollout shares (``LegLiftDecider.horizon``);
+    3. the rollout of every candidate lifting now, with J+ of the last decision's best
+       (``LegLiftDecider.decide``'s guess), a step a piece, or a reflex pass of one;
+    4. the costs and the best (eq. 23); decided if J+ is known (the best lifts nothing,
+       or the guess was right);
+    5. else J+ of the best, a rollout of one row, pieces as in 3; then eq. (24).
+
+    Work is counted in units of one pass of the rollout's reflex (its support check of
+    the legs due to lift, on every row: the bulk of a slow step), from what each piece
+    did, not from a clock: the same state splits the same way on any machine, so a
+    simulation is repeatable. Measured against the clock over the recorded decisions of
+    a stroll and a trench crossing (README, Module C), a step takes 0.2 units and one
+    more per reflex pass; the pieces' constants below are their medians. No piece is
+    more than a few units: a slow step's reflex passes are pieces of their own.
+
+    ``work(budget)`` does pieces until ``budget`` is spent (at least one; the last may
+    overrun it by its own work, 2.5 units at most); ``advanced(budget)`` does the same on
+    a copy and leaves this one as it was (a deliberation kept in a Context is never
+    changed: copies of it may share it).
+    """
+
+    ALLOWED_WORK = 1.2
+    HORIZON_WORK = 2.5
+    STEP_WORK = 0.2
+    CHOOSE_WORK = 1.1
+
+    def __init__(self, decider: LegLiftDecider, state: LiftState):
+        self._decider = decider
+        self.state = state
+        self.decision: LiftDecision | None = None
+        self.pieces = 0  # pieces done
+        self.spent = 0.0  # work done
+        self._next = self._allowed
+
+    def __deepcopy__(self, memo) -> Deliberation:
+        return self  # never changed once made (see the class docstring)
+
+    @property
+    def done(self) -> bool:
+        return self.decision is not None
+
+    def work(self, budget: float) -> float:
+        """Does the next pieces until ``budget`` is spent (at least one, unless decided);
+        returns the work done."""
+        spent = 0.0
+        while not self.done and (spent == 0.0 or spent < budget):
+            spent += self._next()
+            self.pieces += 1
+        self.spent += spent
+        return spent
+
+    def advanced(self, budget: float) -> Deliberation:
+        """A copy with ``work(budget)`` done; this one is left as it was."""
+        other = copy.copy(self)
+        for name in ("_main", "_wait"):
+            run = getattr(self, name, None)
+            if run is not None:
+                setattr(other, name, run.copy())
+        other._rebind()
+        other.work(budget)
+        return other
+
+    def _rebind(self) -> None:
+        # The next piece is a bound method: bind it to this copy.
+        if self._next is not None:
+            self._next = getattr(self, self._next.__name__)
+
+    # -- the pieces ------------------------------------------------------------------
+    def _decided(self, lift, best: int, cost: float, cost_wait: float) -> None:
+        candidates = self._candidates
+        self.decision = LiftDecision(
+            lift=lift,
+            best=candidates[best].copy(),
+            best_code=self._decider.code(candidates[best]),
+            cost=cost,
+            cost_wait=cost_wait,
+            candidates=int(len(candidates)),
+        )
+        self._next = None
+
+    def _allowed(self) -> float:
+        decider, state = self._decider, self.state
+        self._directions = decider.directions(decider.planar(state.feet))
+        self._candidates = decider.combinations[decider.allowed(state, self._directions)]
+        if len(self._candidates) == 1:
+            self._decided(np.zeros(decider.legs, bool), 0, math.nan, math.nan)
+        else:
+            self._lifts = self._candidates & ~np.asarray(state.swinging, bool)
+            self._next = self._horizon
+        return self.ALLOWED_WORK
+
+    def _horizon(self) -> float:
+        decider, lifts = self._decider, self._lifts
+        self._shared = decider.horizon(self.state, self._directions)
         # J+ (eq. 24) is needed of the best only, known after the rollout, and a rollout
         # of one row costs most of a whole batch's (the loop over the steps; extra rows
         # cost little). So the batch carries J+ of a guess at the best: the last scored
         # decision's best, the same lifts in most decisions that need J+ (9 in 10 over
         # the 16 s stroll); none after a best that lifts nothing (the best of most of the
-        # next ones, no J+ needed); a wrong guess costs the second rollout. A row's cost does
-        # not depend on the others in its batch, so the guess changes the time, never the
-        # decision.
-        guess = np.flatnonzero((lifts == self._guess).all(axis=1))[: int(self._guess.any())]
+        # next ones, no J+ needed); a wrong guess costs the second rollout. A row's cost
+        # does not depend on the others in its batch, so the guess changes the time,
+        # never the decision.
+        guess = decider._guess
+        self._guess_row = np.flatnonzero((lifts == guess).all(axis=1))[: int(guess.any())]
         count = len(lifts)
-        both = self.rollout(
-            state,
-            np.concatenate([lifts, lifts[guess]]),
-            np.repeat(np.array([0, 1]), [count, len(guess)]),
-            horizon,
+        self._main = Rollout(
+            decider,
+            self.state,
+            np.concatenate([lifts, lifts[self._guess_row]]),
+            np.repeat(np.array([0, 1]), [count, len(self._guess_row)]),
+            self._shared,
         )
+        self._next = self._main_step
+        return self.HORIZON_WORK
+
+    def _main_step(self) -> float:
+        return self._step(self._main, self._choose)
+
+    def _step(self, run: Rollout, then) -> float:
+        # A step, or the rest of one, a reflex pass at most: a slow step (a pass per leg
+        # it lifts, 0.14 ms each on the development machine) is split over pieces.
+        fresh, passes = run.part_way is None, run.reflex_passes
+        run.advance(1, max_passes=1)
+        if run.done:
+            self._next = then
+        return self.STEP_WORK * fresh + (run.reflex_passes - passes)
+
+    def _choose(self) -> float:
+        count = len(self._lifts)
+        both = self._main.cost()
         costs = both[:count]
         best = int(np.argmin(costs))
-        cost = float(costs[best])
-        lifted = lifts[best]
-        self._guess = lifted.copy()
+        self._best, self._cost = best, float(costs[best])
+        lifted = self._lifts[best]
+        self._decider._guess = lifted.copy()
         if not lifted.any():
-            cost_wait = cost
-        elif len(guess) and guess[0] == best:
-            cost_wait = float(both[count])
+            self._eq_24(self._cost)
+        elif len(self._guess_row) and self._guess_row[0] == best:
+            self._eq_24(float(both[count]))
         else:
-            cost_wait = float(self.rollout(state, lifted[None], np.ones(1, int), horizon)[0])
+            self._wait = Rollout(
+                self._decider, self.state, lifted[None], np.ones(1, int), self._shared
+            )
+            self._next = self._wait_step
+        return self.CHOOSE_WORK
+
+    def _wait_step(self) -> float:
+        return self._step(self._wait, self._wait_cost)
+
+    def _wait_cost(self) -> float:
+        self._eq_24(float(self._wait.cost()[0]))
+        return self.STEP_WORK
+
+    def _eq_24(self, cost_wait: float) -> None:
+        cost = self._cost
         waiting_costs_more = cost_wait - cost > TIE_TOLERANCE * max(abs(cost), 1.0)
-        lift = lifted if waiting_costs_more else np.zeros(self.legs, bool)
-        return LiftDecision(
-            lift=lift,
-            best=candidates[best].copy(),
-            best_code=self.code(candidates[best]),
-            cost=cost,
-            cost_wait=cost_wait,
-            candidates=int(len(candidates)),
-        )
+        lifted = self._lifts[self._best]
+        lift = lifted.copy() if waiting_costs_more else np.zeros(self._decider.legs, bool)
+        self._decided(lift, self._best, cost, cost_wait)

@@ -140,6 +140,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
                 library,
                 foothold_map=foothold_map,
                 command_acceleration=scenario.command.max_acceleration,
+                control_period=period,
             )
         )
         lift_request = adaptor.GetOutputPort("lift_request")

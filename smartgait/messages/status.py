@@ -104,7 +104,9 @@ AdaptorStatus = namedview(
         # J+_s(s*_c): the same lifts one prediction step later (eq. 24); = cost when s*_c
         # lifts nothing; NaN when holding was the only choice (nothing scored)
         "decision_time_s",
-        # wall-clock time the last decision took [s]
+        # compute time the last decision took [s], summed over its ticks
+        "decision_ticks",
+        # control ticks from the last decision's sample to its publication, both counted
         "decisions",
         # decisions so far
         "swing_cost_clamped",

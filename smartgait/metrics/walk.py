@@ -180,14 +180,16 @@ def tracking_rms(record: RunRecord, command: np.ndarray, window: np.ndarray) -> 
 
 def adaptor_metrics(times: np.ndarray, status: np.ndarray) -> dict:
     """The Gait Adaptor's figures from its logged status: decisions, the decision time
-    (median and p99 over the decisions [ms]), the candidates scored per decision
-    (median, max), lifts it asked for, invalid inputs."""
+    (median and p99 over the decisions [ms], summed over a decision's ticks), the
+    control ticks from a decision's sample to its publication (median, max), the
+    candidates scored per decision (median, max), lifts it asked for, invalid inputs."""
     decisions = column(status, AdaptorStatus, "decisions")
     # The status holds between decisions: a decision is a sample where the count rose.
     new = np.flatnonzero(np.diff(decisions, prepend=0.0) > 0)
     decision_ms = 1e3 * column(status, AdaptorStatus, "decision_time_s")[new]
     lifts = column(status, AdaptorStatus, "lifts")[new]
     candidates = column(status, AdaptorStatus, "candidates")[new]
+    ticks = column(status, AdaptorStatus, "decision_ticks")[new]
     return {
         "decisions": int(decisions[-1]) if len(decisions) else 0,
         "decision_ms": {
@@ -197,6 +199,10 @@ def adaptor_metrics(times: np.ndarray, status: np.ndarray) -> dict:
         "candidates": {
             "median": float(np.median(candidates)) if len(new) else None,
             "max": int(np.max(candidates)) if len(new) else None,
+        },
+        "decision_ticks": {
+            "median": float(np.median(ticks)) if len(new) else None,
+            "max": int(np.max(ticks)) if len(new) else None,
         },
         "lift_requests": int(np.sum(lifts)),
         "invalid_inputs": int(column(status, AdaptorStatus, "invalid_inputs")[-1]),
