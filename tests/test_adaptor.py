@@ -1,6 +1,7 @@
 """Module C, the Gait Adaptor: swing times (eqs. 17-20), the allowable set (eq. 22), the
 batch cost (eq. 21), the lift-now-or-wait rule (eq. 24) and the Drake system."""
 
+import dataclasses
 import itertools
 import math
 
@@ -503,7 +504,7 @@ def test_a_decision_worked_out_in_pieces_is_the_one_worked_out_at_once(case):
         expected = d.decide(s)
         for budget in (0.0, 1.0, 2.7, Deliberation.HORIZON_WORK, math.inf):
             d._guess = guess.copy()
-            deliberation, calls = Deliberation(d, s), 0
+            deliberation, calls = Deliberation(d, s, guess), 0
             while not deliberation.done:
                 before = deliberation
                 pieces, spent = before.pieces, before.spent
@@ -513,12 +514,19 @@ def test_a_decision_worked_out_in_pieces_is_the_one_worked_out_at_once(case):
                 assert deliberation.pieces > pieces
             assert same_decision(deliberation.decision, expected), (budget, guess)
             assert (calls == 1) == (budget == math.inf) or expected.candidates == 1
-        # A deliberation advanced twice from the same point decides the same both times.
-        d._guess = guess.copy()
-        start = Deliberation(d, s).advanced(Deliberation.HORIZON_WORK)
-        first = start.advanced(math.inf).decision
-        d._guess = guess.copy()
-        assert same_decision(start.advanced(math.inf).decision, first)
+        # Advanced twice from the same point part-way (mid-rollout, mid-step, in the J+
+        # rollout), a deliberation does the same work and decides the same both times.
+        point = Deliberation(d, s, guess)
+        while not point.done:
+            first, again = point.advanced(math.inf), point.advanced(math.inf)
+            assert (first.spent, first.pieces) == (again.spent, again.pieces)
+            assert same_decision(first.decision, again.decision)
+            point = point.advanced(0.0)
+        # No piece does more than a step and a reflex pass, or the horizon.
+        point, works = Deliberation(d, s, guess), []
+        while not point.done:
+            works.append(point.work(0.0))
+        assert max(works) <= Deliberation.HORIZON_WORK + 1e-9
 
 
 def test_a_rollout_in_steps_or_reflex_passes_costs_what_it_costs_at_once():
@@ -811,18 +819,18 @@ def test_the_adaptor_works_a_decision_out_over_ticks_and_publishes_it_in_its_per
     assert seen[first][2].decision_ticks == first + 1 and seen[first][2].decision_time_s > 0
     assert not any(lift.any() for lift, _, _ in seen[:first])
     assert np.array_equal(seen[first][0], expected.lift.astype(float))
-    # The next sample clears the request; its decision is published again later.
-    assert not seen[period][0].any() and decisions[period] == 1
-    assert decisions[-1] == 2 and seen[-1][0].any()
+    # The period's last tick clears the request; the next decision is published again.
+    assert seen[period - 2][0].any() and not seen[period - 1][0].any()
+    assert decisions[period] == 1 and decisions[-1] == 2
+    assert seen[period + adaptor._deadline][0].any()
 
 
 def test_a_decision_is_published_by_its_deadline_however_little_a_tick_may_do(
     robot, library, monkeypatch
 ):
-    """With almost no work a tick, a decision takes a piece a tick until its deadline
-    (here the latest, the period's last tick but one), which does the rest: every
-    decision is published then, a period after the one before, and lifts as decide()
-    would."""
+    """With almost no work a tick and nothing expected, a decision takes a piece a tick
+    until its deadline (here the latest, the period's last tick but one), which does the
+    rest, and lifts as decide() would; every later decision is published by its own."""
     from smartgait.adaptor import gait_adaptor
 
     monkeypatch.setattr(gait_adaptor, "TICK_WORK", 1e-3)
@@ -835,19 +843,126 @@ def test_a_decision_is_published_by_its_deadline_however_little_a_tick_may_do(
     seen = tick_by_tick(slow, context, 3 * period)
     decisions = np.array([status.decisions for _, _, status in seen])
     published = np.flatnonzero(np.diff(decisions, prepend=0) > 0)
-    assert list(published) == [period - 2, 2 * period - 2, 3 * period - 2]
-    assert all(seen[k][2].decision_ticks == period - 1 for k in published)
+    assert len(published) == 3 and published[0] == period - 2
+    assert np.all(published % period <= period - 2)
+    assert seen[published[0]][2].decision_ticks == period - 1
     assert all(np.array_equal(seen[k][0], expected.lift.astype(float)) for k in published)
+
+
+def test_a_heavy_decision_spreads_over_the_ticks_to_its_deadline(robot, library, monkeypatch):
+    """A decision expected to take E units does about E / (deadline + 1) a tick (the
+    sample's share less its own work), a piece's overrun at most over; one expected to
+    be light does TICK_WORK a tick and the deadline tick the rest."""
+    from smartgait.adaptor import gait_adaptor
+    from smartgait.adaptor.leg_lift import Deliberation
+
+    work = []
+    advanced = Deliberation.advanced
+
+    def recorded(self, budget):
+        other = advanced(self, budget)
+        work.append(other.spent - self.spent)
+        return other
+
+    monkeypatch.setattr(Deliberation, "advanced", recorded)
+    adaptor = gait_adaptor.GaitAdaptor(robot, library, deadline_ticks=3)
+    context = fixed_context(robot, adaptor, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+    need = Deliberation(adaptor.decider, adaptor.lift_state(context)[0], np.zeros(6, bool))
+    need.work(math.inf)
+    assert need.spent > 4 * gait_adaptor.TICK_WORK, "too light a decision to spread"
+    for expected, ticks in ((gait_adaptor.SAMPLE_WORK + need.spent, 4), (1.0, None)):
+        state = context.get_mutable_abstract_state(int(adaptor._progress))
+        state.set_value(dataclasses.replace(state.get_value(), expected=expected))
+        work.clear()
+        _, _, status, took = decide(adaptor, context, ticks=True)
+        if ticks is None:  # expected light: TICK_WORK a tick, the rest at the deadline
+            assert status.decision_ticks == adaptor._deadline + 1 == len(work)
+            assert work[0] <= gait_adaptor.TICK_WORK - gait_adaptor.SAMPLE_WORK + 2.5
+            assert all(w <= gait_adaptor.TICK_WORK + 2.5 for w in work[1:-1])
+            assert work[-1] > gait_adaptor.TICK_WORK + 2.5
+            continue
+        share = expected / ticks
+        assert took == ticks and status.decision_ticks == ticks
+        assert work[0] <= share - gait_adaptor.SAMPLE_WORK + Deliberation.HORIZON_WORK
+        assert all(w <= share + Deliberation.HORIZON_WORK for w in work)
+        assert sum(work) == pytest.approx(need.spent)
+
+
+def test_the_request_is_cleared_before_the_next_sample_and_the_guess_lives_in_the_context(
+    robot, library
+):
+    """The scheduler reads a lift request from the tick after its publication to the
+    period's last tick, not at the next sample (which could not see that lift); how a
+    run splits its decisions does not depend on decisions made elsewhere (the guess
+    that sizes their work is in the Context)."""
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+
+    adaptor = GaitAdaptor(robot, library)
+    context = fixed_context(robot, adaptor, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+    period = adaptor._ticks_per_decision
+    seen = tick_by_tick(adaptor, context, period)
+    lifted = [lift.any() for lift, _, _ in seen]
+    assert lifted.index(True) <= adaptor._deadline and not lifted[-1]
+    assert all(lifted[lifted.index(True) : period - 1])
+
+    def split(decide_elsewhere):
+        fresh = GaitAdaptor(robot, library)
+        context = fixed_context(robot, fresh, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
+        if decide_elsewhere:
+            fresh.decider._guess = ~fresh.decider.decide(fresh.lift_state(context)[0]).best
+        statuses = [status for _, _, status in tick_by_tick(fresh, context, 2 * period)]
+        return [(s.decisions, s.decision_ticks, s.lifts) for s in statuses]
+
+    assert split(False) == split(True)
+
+
+@pytest.mark.parametrize(
+    "rate, decision_period, deadline",
+    [(500.0, 0.01, 1), (250.0, 0.008, 0), (750.0, 0.009333, 1), (200.0, 0.01, 0), (100.0, 0.02, 0)],
+)
+def test_the_controller_gives_the_adaptor_a_whole_number_of_its_ticks(
+    robot, rate, decision_period, deadline
+):
+    """Any rate the scenario allows from 100 Hz: the most whole ticks within 10 ms (two
+    at least), and the deadline the period allows."""
+    from smartgait.control.controller import MakeController
+    from smartgait.scenario import load_scenario
+
+    scenario = load_scenario(
+        None, text=f"gait: {{mode: !Adaptive {{}}}}\ncontroller: {{rate: {rate}}}"
+    )
+    adaptor = MakeController(robot, scenario).GetSubsystemByName("gait_adaptor")
+    assert adaptor._control_period == pytest.approx(1.0 / rate)
+    assert adaptor._ticks_per_decision * adaptor._control_period == pytest.approx(
+        decision_period, abs=1e-6
+    )
+    assert adaptor._deadline == deadline
+
+
+def test_a_controller_too_slow_for_the_adaptor_is_named(robot):
+    from smartgait.control.controller import MakeController
+    from smartgait.scenario import load_scenario
+
+    scenario = load_scenario(None, text="gait: {mode: !Adaptive {}}\ncontroller: {rate: 80.0}")
+    with pytest.raises(
+        ValueError, match=r"controller\.rate = 80 Hz: the Gait Adaptor needs at least 100"
+    ):
+        MakeController(robot, scenario)
 
 
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        ({"control_period": 0.0}, r"control_period = 0.0 s: must be > 0"),
+        ({"control_period": 0.0}, r"control_period = 0.0 s: must be finite and > 0"),
+        ({"control_period": math.nan}, r"control_period = nan s: must be finite and > 0"),
+        ({"control_period": 5e-324}, r"decision_period = 0.01 s: must be a whole number"),
         ({"decision_period": 0.003}, r"decision_period = 0.003 s: must be a whole number"),
         ({"decision_period": 0.002}, r"decision_period = 0.002 s: must be .* at least 2"),
         ({"deadline_ticks": 4}, r"deadline_ticks = 4: must be an integer in \[0, 3\]"),
         ({"deadline_ticks": 1.5}, r"deadline_ticks = 1.5: must be an integer"),
+        ({"deadline_ticks": None}, r"deadline_ticks = None: must be an integer"),
+        ({"deadline_ticks": math.inf}, r"deadline_ticks = inf: must be an integer"),
+        ({"deadline_ticks": True}, r"deadline_ticks = True: must be an integer"),
     ],
 )
 def test_bad_adaptor_periods_are_named(robot, library, kwargs, message):

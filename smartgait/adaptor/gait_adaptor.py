@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import time
 
 import numpy as np
@@ -30,7 +31,8 @@ from smartgait.timing import TimedLeafSystem
 
 DECISION_PERIOD = 0.01
 """[s] The adaptor decides at 100 Hz: five times a 0.05 s contact-sequence resolution the
-scheduler can follow (it lifts on its next 2 ms tick), twice the paper's minimum need."""
+scheduler can follow (it lifts within 4 ms of the state decided on: DEADLINE_TICKS),
+twice the paper's minimum need."""
 CONTROL_PERIOD = 0.002
 """[s] The controller's tick (the scheduler's), on which the adaptor works its decisions
 out: the default of the scenario's ``controller.rate`` (500 Hz)."""
@@ -102,6 +104,24 @@ def reach_table(robot: RobotDescription, directions: int = REACH_DIRECTIONS) -> 
     return np.array(table)
 
 
+def decision_timing(control_period: float) -> tuple[float, int]:
+    """The decision period and deadline for a controller ticking every ``control_period``
+    [s]: the most whole ticks within DECISION_PERIOD, at least two, and DEADLINE_TICKS or
+    the latest the period allows.
+
+    Raises:
+        ValueError: two ticks are longer than MAX_DECISION_PERIOD, naming the rate.
+    """
+    ticks = max(2, math.floor(DECISION_PERIOD / control_period + 1e-9))
+    if ticks * control_period > MAX_DECISION_PERIOD * (1.0 + 1e-9):
+        raise ValueError(
+            f"controller.rate = {1.0 / control_period:g} Hz: the Gait Adaptor needs at least "
+            f"{2.0 / MAX_DECISION_PERIOD:g} Hz (a decision is sampled and published on "
+            f"different ticks, at least {1.0 / MAX_DECISION_PERIOD:g} decisions a second)"
+        )
+    return ticks * control_period, min(DEADLINE_TICKS, ticks - 2)
+
+
 class GaitAdaptor(TimedLeafSystem):
     """Module C: each decision lifts the stance legs eqs. (21)-(24) choose and gives every
     leg its swing time of eqs. (17)-(20), for the Gait Scheduler's event mode.
@@ -114,19 +134,21 @@ class GaitAdaptor(TimedLeafSystem):
 
     A decision is worked out over the controller's ticks (``control_period``), a share of
     it a tick, so no tick carries a whole decision (the real-time issue's budget is per
-    tick). At each ``decision_period`` boundary (at most MAX_DECISION_PERIOD) the adaptor
-    reads its ports into a LiftState and starts a ``Deliberation``; each tick does its
-    share, the work the decision is expected to take spread over the ticks to its
-    deadline (``deadline_ticks`` after the sample) and at least TICK_WORK, counted from
-    what the pieces did, not from a clock, so a run is repeatable; the deadline tick does
-    all that is left. The tick a decision is done it publishes ``lift_request`` and
-    ``swing_time`` together (a zero-order hold, no algebraic loop): the scheduler lifts
-    on its next tick, which is before the next sample, so a sample always sees the lifts
-    before it. ``lift_request`` is 1.0 for the legs to lift now, 0.0 otherwise, and
-    returns to 0.0 at the next sample (a request held across the scheduler's ticks is
-    harmless: the leg is in the air by then). ``swing_time`` is T*_sw,i for every leg
-    (the scheduler reads a leg's at its lift); a ready leg's is no shorter than its step
-    (to the foothold the scheduler will plan) over MAX_SWING_SPEED, nor longer than T_sw
+    tick). At each ``decision_period`` boundary (at most MAX_DECISION_PERIOD; and at a
+    run's first tick) the adaptor reads its ports into a LiftState and starts a
+    ``Deliberation``; each tick does its share, the work the decision is expected to
+    take spread over the ticks to its deadline (``deadline_ticks`` after the sample)
+    and at least TICK_WORK, counted from what the pieces did, not from a clock, so a
+    run is repeatable; the deadline tick does all that is left. The tick a decision is
+    done it publishes ``lift_request`` and ``swing_time`` together (a zero-order hold,
+    no algebraic loop): the scheduler lifts on its next tick, which is before the next
+    sample, so a sample always sees the lifts before it. ``lift_request`` is 1.0 for the
+    legs to lift now, 0.0 otherwise, and returns to 0.0 at the period's last tick (the
+    scheduler reads it from the tick after its publication to that one: a request held
+    across its ticks is harmless, the leg is in the air by then; none is left for the
+    next sample not to see). ``swing_time`` is T*_sw,i for every leg (the scheduler
+    reads a leg's at its lift); a ready leg's is no shorter than its step (to the
+    foothold the scheduler will plan) over MAX_SWING_SPEED, nor longer than T_sw
     (``swing_time.speed_limited``). A decision with a non-finite input lifts nothing and
     keeps the last swing times (counted in the status).
 
@@ -195,9 +217,10 @@ class GaitAdaptor(TimedLeafSystem):
                 "a second)"
             )
         if not (math.isfinite(control_period) and control_period > 0):
-            raise ValueError(f"control_period = {control_period!r} s: must be > 0")
-        ticks = round(decision_period / control_period)
-        if ticks < 2 or abs(ticks * control_period - decision_period) > 1e-9:
+            raise ValueError(f"control_period = {control_period!r} s: must be finite and > 0")
+        ratio = decision_period / control_period
+        ticks = round(ratio) if math.isfinite(ratio) else 0
+        if ticks < 2 or abs(ratio - ticks) > 1e-6:
             raise ValueError(
                 f"decision_period = {decision_period!r} s: must be a whole number of control "
                 f"ticks ({control_period!r} s), at least 2 (a decision is published a tick "
@@ -206,10 +229,15 @@ class GaitAdaptor(TimedLeafSystem):
         # A decision is done by the period's last tick but one at the latest, so the
         # scheduler reads it (on the last) before the next sample, which then sees the
         # lifts.
-        if int(deadline_ticks) != deadline_ticks or not 0 <= deadline_ticks <= ticks - 2:
+        if not (
+            isinstance(deadline_ticks, numbers.Integral)
+            and not isinstance(deadline_ticks, bool)
+            and 0 <= deadline_ticks <= ticks - 2
+        ):
             raise ValueError(
                 f"deadline_ticks = {deadline_ticks!r}: must be an integer in [0, {ticks - 2}] "
-                "(published before the decision period's last tick)"
+                "(decision_period / control_period - 2: published before the period's last "
+                "tick)"
             )
         self._ticks_per_decision = ticks
         self._deadline = int(deadline_ticks)
@@ -255,7 +283,9 @@ class GaitAdaptor(TimedLeafSystem):
         self._lift = self.DeclareDiscreteState(n)
         self._swing_time = self.DeclareDiscreteState(n)
         self._status = self.DeclareDiscreteState(len(AdaptorStatus.get_fields()))
-        self._progress = self.DeclareAbstractState(AbstractValue.Make(_Progress()))
+        self._progress = self.DeclareAbstractState(
+            AbstractValue.Make(_Progress(guess=np.zeros(n, bool)))
+        )
         self.DeclareStateOutputPort("lift_request", self._lift)
         self.DeclareStateOutputPort("swing_time", self._swing_time)
         self.DeclareStateOutputPort("status", self._status)
@@ -415,10 +445,14 @@ class GaitAdaptor(TimedLeafSystem):
         progress = context.get_abstract_state(int(self._progress)).get_value()
         sample_work = 0.0
         if progress.deliberation is None:
-            if tick < progress.next_sample:
+            if tick < progress.next_sample - 1:
                 return  # between decisions: nothing to do, nothing changes
-            # The scheduler has read the last request (published a tick or more ago).
+            # The period's last tick: the scheduler reads the request a last time now, so
+            # no lift of it is left for the next sample not to see. (And the first tick
+            # of a run, or one after a skipped tick, samples at once.)
             state.get_mutable_discrete_state(int(self._lift)).set_value(np.zeros(len(self._legs)))
+            if tick < progress.next_sample:
+                return
             lift_state, clamped = self.lift_state(context)
             if lift_state is None:
                 self._publish(state, None, clamped, 1, time.perf_counter() - start)
@@ -427,7 +461,7 @@ class GaitAdaptor(TimedLeafSystem):
                 return
             progress = dataclasses.replace(
                 progress,
-                deliberation=Deliberation(self.decider, lift_state),
+                deliberation=Deliberation(self.decider, lift_state, progress.guess),
                 sampled=tick,
                 compute_s=0.0,
                 clamped=clamped,
@@ -451,6 +485,9 @@ class GaitAdaptor(TimedLeafSystem):
                 expected=max(
                     SAMPLE_WORK + deliberation.spent, EXPECTED_WORK_DECAY * progress.expected
                 ),
+                guess=progress.guess
+                if deliberation.guess_next is None
+                else deliberation.guess_next,
             )
         else:
             progress = dataclasses.replace(progress, deliberation=deliberation, compute_s=compute)
@@ -488,9 +525,11 @@ class GaitAdaptor(TimedLeafSystem):
 class _Progress:
     """The adaptor's decision in progress (its abstract state): the Deliberation (None
     between decisions), the tick it was sampled on, its compute time so far [s],
-    whether its swing-cost query was clamped, the tick of the next sample, and the work
-    the next decision is expected to take (EXPECTED_WORK_DECAY). Never changed once made
-    (each tick stores a new one): a copy may share it."""
+    whether its swing-cost query was clamped, the tick of the next sample, the work the
+    next decision is expected to take (EXPECTED_WORK_DECAY), and its guess at the best's
+    lifts (Deliberation: the last scored best's; in the Context, so how a run splits its
+    decisions over ticks depends on nothing outside it). Never changed once made (each
+    tick stores a new one): a copy may share it."""
 
     deliberation: Deliberation | None = None
     sampled: int = 0
@@ -498,6 +537,7 @@ class _Progress:
     clamped: bool = False
     next_sample: int = 0
     expected: float = 0.0
+    guess: np.ndarray | None = None  # (legs,) bool; None: no guess yet
 
     def __deepcopy__(self, memo) -> _Progress:
         return self

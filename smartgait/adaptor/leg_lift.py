@@ -864,8 +864,10 @@ class LegLiftDecider:
         When holding is the only allowed combination there is nothing to compare and
         nothing is scored (cost and cost_wait are NaN): the common case while a tripod
         swings. (``Deliberation`` works the same decision out a few pieces at a time.)"""
-        deliberation = Deliberation(self, state)
+        deliberation = Deliberation(self, state, self._guess)
         deliberation.work(math.inf)
+        if deliberation.guess_next is not None:
+            self._guess = deliberation.guess_next
         return deliberation.decision
 
 
@@ -952,8 +954,10 @@ class Rollout:
 
     def advance(self, steps: int, max_passes: float = math.inf) -> None:
         """Plays the next ``steps`` steps (fewer if the horizon ends first), stopping
-        part-way through a step's reflex after ``max_passes`` passes (the next call goes
-        on from there; ``step`` stays at that step until it is done)."""
+        part-way through a step's reflex after ``max_passes`` passes, >= 1 (the next call
+        goes on from there; ``step`` stays at that step until it is done)."""
+        if not max_passes >= 1:
+            raise ValueError(f"max_passes = {max_passes!r}: must be >= 1 (else no progress)")
         decider, horizon = self._decider, self._horizon
         t, delta = horizon.t, horizon.delta
         now, later = horizon.now, horizon.later
@@ -1110,8 +1114,9 @@ class Deliberation:
     1. the allowable set of eq. (22) (``LegLiftDecider.allowed``); holding the only
        choice: decided;
     2. the horizon every rollout shares (``LegLiftDecider.horizon``);
-    3. the rollout of every candidate lifting now, with J+ of the last decision's best
-       (``LegLiftDecider.decide``'s guess), a step a piece, or a reflex pass of one;
+    3. the rollout of every candidate lifting now, with J+ of ``guess`` (the lifts of the
+       last scored decision's best, ``guess_next`` of the last deliberation), a step a
+       piece, or a reflex pass of one;
     4. the costs and the best (eq. 23); decided if J+ is known (the best lifts nothing,
        or the guess was right);
     5. else J+ of the best, a rollout of one row, pieces as in 3; then eq. (24).
@@ -1124,6 +1129,10 @@ class Deliberation:
     more per reflex pass; the pieces' constants below are their medians. No piece is
     more than a few units: a slow step's reflex passes are pieces of their own.
 
+    The guess changes the work (a wrong one costs the second rollout), never the
+    decision; the caller keeps it (``decide``: the decider; the GaitAdaptor: its
+    Context, so a run's split over ticks does not depend on calls made elsewhere).
+
     ``work(budget)`` does pieces until ``budget`` is spent (at least one; the last may
     overrun it by its own work, 2.5 units at most); ``advanced(budget)`` does the same on
     a copy and leaves this one as it was (a deliberation kept in a Context is never
@@ -1135,13 +1144,15 @@ class Deliberation:
     STEP_WORK = 0.2
     CHOOSE_WORK = 1.1
 
-    def __init__(self, decider: LegLiftDecider, state: LiftState):
+    def __init__(self, decider: LegLiftDecider, state: LiftState, guess: np.ndarray):
         self._decider = decider
         self.state = state
+        self._guess = np.asarray(guess, bool)
         self.decision: LiftDecision | None = None
+        self.guess_next: np.ndarray | None = None  # the next decision's guess, once scored
         self.pieces = 0  # pieces done
         self.spent = 0.0  # work done
-        self._next = self._allowed
+        self._next = "_allowed"  # the next piece (a method's name: a copy calls its own)
 
     def __deepcopy__(self, memo) -> Deliberation:
         return self  # never changed once made (see the class docstring)
@@ -1155,7 +1166,7 @@ class Deliberation:
         returns the work done."""
         spent = 0.0
         while not self.done and (spent == 0.0 or spent < budget):
-            spent += self._next()
+            spent += getattr(self, self._next)()
             self.pieces += 1
         self.spent += spent
         return spent
@@ -1167,14 +1178,8 @@ class Deliberation:
             run = getattr(self, name, None)
             if run is not None:
                 setattr(other, name, run.copy())
-        other._rebind()
         other.work(budget)
         return other
-
-    def _rebind(self) -> None:
-        # The next piece is a bound method: bind it to this copy.
-        if self._next is not None:
-            self._next = getattr(self, self._next.__name__)
 
     # -- the pieces ------------------------------------------------------------------
     def _decided(self, lift, best: int, cost: float, cost_wait: float) -> None:
@@ -1197,7 +1202,7 @@ class Deliberation:
             self._decided(np.zeros(decider.legs, bool), 0, math.nan, math.nan)
         else:
             self._lifts = self._candidates & ~np.asarray(state.swinging, bool)
-            self._next = self._horizon
+            self._next = "_horizon"
         return self.ALLOWED_WORK
 
     def _horizon(self) -> float:
@@ -1211,7 +1216,7 @@ class Deliberation:
         # next ones, no J+ needed); a wrong guess costs the second rollout. A row's cost
         # does not depend on the others in its batch, so the guess changes the time,
         # never the decision.
-        guess = decider._guess
+        guess = self._guess
         self._guess_row = np.flatnonzero((lifts == guess).all(axis=1))[: int(guess.any())]
         count = len(lifts)
         self._main = Rollout(
@@ -1221,13 +1226,13 @@ class Deliberation:
             np.repeat(np.array([0, 1]), [count, len(self._guess_row)]),
             self._shared,
         )
-        self._next = self._main_step
+        self._next = "_main_step"
         return self.HORIZON_WORK
 
     def _main_step(self) -> float:
-        return self._step(self._main, self._choose)
+        return self._step(self._main, "_choose")
 
-    def _step(self, run: Rollout, then) -> float:
+    def _step(self, run: Rollout, then: str) -> float:
         # A step, or the rest of one, a reflex pass at most: a slow step (a pass per leg
         # it lifts, 0.14 ms each on the development machine) is split over pieces.
         fresh, passes = run.part_way is None, run.reflex_passes
@@ -1243,7 +1248,7 @@ class Deliberation:
         best = int(np.argmin(costs))
         self._best, self._cost = best, float(costs[best])
         lifted = self._lifts[best]
-        self._decider._guess = lifted.copy()
+        self.guess_next = lifted.copy()
         if not lifted.any():
             self._eq_24(self._cost)
         elif len(self._guess_row) and self._guess_row[0] == best:
@@ -1252,11 +1257,11 @@ class Deliberation:
             self._wait = Rollout(
                 self._decider, self.state, lifted[None], np.ones(1, int), self._shared
             )
-            self._next = self._wait_step
+            self._next = "_wait_step"
         return self.CHOOSE_WORK
 
     def _wait_step(self) -> float:
-        return self._step(self._wait, self._wait_cost)
+        return self._step(self._wait, "_wait_cost")
 
     def _wait_cost(self) -> float:
         self._eq_24(float(self._wait.cost()[0]))

@@ -9,7 +9,7 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from smartgait.adaptor.gait_adaptor import GaitAdaptor
+from smartgait.adaptor.gait_adaptor import GaitAdaptor, decision_timing
 from smartgait.control.body_planner import BodyTrajectoryPlanner
 from smartgait.control.commands import VelocityCommandSource
 from smartgait.control.standup import StandUpController
@@ -141,6 +141,9 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
                 foothold_map=foothold_map,
                 command_acceleration=scenario.command.max_acceleration,
                 control_period=period,
+                **dict(
+                    zip(("decision_period", "deadline_ticks"), decision_timing(period), strict=True)
+                ),
             )
         )
         lift_request = adaptor.GetOutputPort("lift_request")
