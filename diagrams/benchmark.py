@@ -22,9 +22,12 @@ ratios inside a run, not the absolute numbers across machines).
   factor (the figure to compare: the machine's speed drifts within minutes), and
   ``realtime_factor_rounds`` every round's four.
 - ``adaptive``: the same walk with ``gait.mode: !Adaptive``: the Gait Adaptor's
-  ``decision_ms`` (median, p99 over its decisions, from its status), ``candidates`` per
-  decision (median, max), the whole controller's ``tick_ms.controller`` with it, and its
-  failed solves.
+  ``decision_ms`` (median, p99 over its decisions, from its status: a decision's compute
+  summed over the ticks it is spread over), ``decision_ticks`` (sample to publication,
+  median and max), ``candidates`` per decision (median, max), ``tick_ms.gait_adaptor``
+  (its own time per tick) and the whole controller's ``tick_ms.controller`` with it,
+  ``controller_p99_to_periodic`` (that p99 over the periodic walk's, the figure to
+  compare across hours), and its failed solves.
 - ``cosimulation``: where the co-simulated walk's wall time went, per tick
   (CosimulationTiming.summary: the controller side's wait for each state, the robot
   side's advance and its wait for each command), ``wall_ms_per_tick``, and
@@ -171,8 +174,16 @@ def main(argv: list[str] | None = None) -> int:
         "failed_solves": failed_solves,
         "adaptive": {
             "decision_ms": adaptive_walk.metrics["adaptor"]["decision_ms"],
+            "decision_ticks": adaptive_walk.metrics["adaptor"]["decision_ticks"],
             "candidates": adaptive_walk.metrics["adaptor"]["candidates"],
-            "tick_ms": {"controller": percentiles_ms(adaptive_tick["controller"])},
+            "tick_ms": {
+                "controller": percentiles_ms(adaptive_tick["controller"]),
+                "gait_adaptor": percentiles_ms(adaptive_tick["gait_adaptor"]),
+            },
+            "controller_p99_to_periodic": float(
+                np.percentile(adaptive_tick["controller"], 99)
+                / np.percentile(per_tick["controller"], 99)
+            ),
             "failed_solves": adaptive_walk.metrics["wbc"]["failed_solves"],
         },
     }
@@ -200,11 +211,16 @@ def main(argv: list[str] | None = None) -> int:
     adaptive = figures["adaptive"]
     print(
         f"adaptive walk: the Gait Adaptor's decision {adaptive['decision_ms']['median']:.3f} / "
-        f"{adaptive['decision_ms']['p99']:.3f} ms median / p99 (every 10 ms; candidates "
+        f"{adaptive['decision_ms']['p99']:.3f} ms median / p99 (every 10 ms, over "
+        f"{adaptive['decision_ticks']['median']:.0f} ticks median, "
+        f"{adaptive['decision_ticks']['max']} at most; candidates "
         f"{adaptive['candidates']['median']:.0f} median, {adaptive['candidates']['max']} max); "
-        f"the whole controller {adaptive['tick_ms']['controller']['median']:.3f} / "
-        f"{adaptive['tick_ms']['controller']['p99']:.3f} ms per tick; failed solves "
-        f"{adaptive['failed_solves']}"
+        f"the adaptor {adaptive['tick_ms']['gait_adaptor']['median']:.3f} / "
+        f"{adaptive['tick_ms']['gait_adaptor']['p99']:.3f} ms per tick, the whole controller "
+        f"{adaptive['tick_ms']['controller']['median']:.3f} / "
+        f"{adaptive['tick_ms']['controller']['p99']:.3f} ms per tick "
+        f"({adaptive['controller_p99_to_periodic']:.2f}x the periodic walk's p99); failed "
+        f"solves {adaptive['failed_solves']}"
     )
     cosim = figures["cosimulation"]
     print(

@@ -105,14 +105,14 @@ AdaptorStatus = namedview(
         # lifts nothing; NaN when holding was the only choice (nothing scored)
         "decision_time_s",
         # compute time the last decision took [s], summed over its ticks
-        "decision_ticks",
-        # control ticks from the last decision's sample to its publication, both counted
         "decisions",
         # decisions so far
         "swing_cost_clamped",
         # decisions whose swing-cost query left the swing library's grid (clamped to it)
         "invalid_inputs",
         # decisions skipped (held) because an input was not finite
+        "decision_ticks",
+        # control ticks from the last decision's sample to its publication, both counted
     ],
 )
 """The Gait Adaptor's ``status`` output."""
