@@ -283,9 +283,7 @@ class GaitAdaptor(TimedLeafSystem):
         self._lift = self.DeclareDiscreteState(n)
         self._swing_time = self.DeclareDiscreteState(n)
         self._status = self.DeclareDiscreteState(len(AdaptorStatus.get_fields()))
-        self._progress = self.DeclareAbstractState(
-            AbstractValue.Make(_Progress(guess=np.zeros(n, bool)))
-        )
+        self._progress = self.DeclareAbstractState(AbstractValue.Make(_Progress()))
         self.DeclareStateOutputPort("lift_request", self._lift)
         self.DeclareStateOutputPort("swing_time", self._swing_time)
         self.DeclareStateOutputPort("status", self._status)
@@ -537,7 +535,7 @@ class _Progress:
     clamped: bool = False
     next_sample: int = 0
     expected: float = 0.0
-    guess: np.ndarray | None = None  # (legs,) bool; None: no guess yet
+    guess: np.ndarray | None = None  # (legs,) bool; None: none yet (Deliberation's)
 
     def __deepcopy__(self, memo) -> _Progress:
         return self

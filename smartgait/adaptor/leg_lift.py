@@ -547,10 +547,6 @@ class LegLiftDecider:
         motion = motion if motion is not None else CommandMotion(state)
         error = complex(state.velocity_error[0], state.velocity_error[1])
         half = 0.5 * float(state.duty) * float(state.period)
-        if motion.steady:
-            v, wz = motion.v, motion.wz
-            ahead = self._nominal + half * (v + 1j * wz * self._nominal)
-            return np.exp(1j * wz * t_land) * ahead + (t_land * v + self.foothold_gain * error)
         # The command at touch-down (the scheduler plans the foothold again every tick
         # of the swing, with the command then) and the body there.
         v, wz = motion.velocity(t_land)
@@ -587,11 +583,8 @@ class LegLiftDecider:
         ``points``: signed, > 0 beyond the reach polygon. ``motion``: the state's
         CommandMotion, if already at hand."""
         motion = motion if motion is not None else CommandMotion(state)
-        if motion.steady:
-            displaced = (points - t * motion.v) * np.exp(-1j * motion.wz * t) - self._nominal
-        else:
-            centre, heading = motion.travel(t)
-            displaced = (points - centre) * np.exp(-1j * heading) - self._nominal
+        centre, heading = motion.travel(t)
+        displaced = (points - centre) * np.exp(-1j * heading) - self._nominal
         along = (displaced[..., None] * self._reach_directions).real - self.reach
         return along.max(axis=-1)
 
@@ -1115,8 +1108,8 @@ class Deliberation:
        choice: decided;
     2. the horizon every rollout shares (``LegLiftDecider.horizon``);
     3. the rollout of every candidate lifting now, with J+ of ``guess`` (the lifts of the
-       last scored decision's best, ``guess_next`` of the last deliberation), a step a
-       piece, or a reflex pass of one;
+       last scored decision's best, ``guess_next`` of the last deliberation; None: no
+       guess), a step a piece, or a reflex pass of one;
     4. the costs and the best (eq. 23); decided if J+ is known (the best lifts nothing,
        or the guess was right);
     5. else J+ of the best, a rollout of one row, pieces as in 3; then eq. (24).
@@ -1144,10 +1137,12 @@ class Deliberation:
     STEP_WORK = 0.2
     CHOOSE_WORK = 1.1
 
-    def __init__(self, decider: LegLiftDecider, state: LiftState, guess: np.ndarray):
+    def __init__(self, decider: LegLiftDecider, state: LiftState, guess: np.ndarray | None = None):
         self._decider = decider
         self.state = state
-        self._guess = np.asarray(guess, bool)
+        self._guess = np.zeros(decider.legs, bool) if guess is None else np.asarray(guess, bool)
+        self._main: Rollout | None = None  # the candidates' rollout, from the horizon on
+        self._wait: Rollout | None = None  # J+ of the best, when the guess missed
         self.decision: LiftDecision | None = None
         self.guess_next: np.ndarray | None = None  # the next decision's guess, once scored
         self.pieces = 0  # pieces done
@@ -1174,10 +1169,8 @@ class Deliberation:
     def advanced(self, budget: float) -> Deliberation:
         """A copy with ``work(budget)`` done; this one is left as it was."""
         other = copy.copy(self)
-        for name in ("_main", "_wait"):
-            run = getattr(self, name, None)
-            if run is not None:
-                setattr(other, name, run.copy())
+        other._main = None if self._main is None else self._main.copy()
+        other._wait = None if self._wait is None else self._wait.copy()
         other.work(budget)
         return other
 

@@ -134,16 +134,16 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         period_duty_port = period_duty.get_output_port()
     n_legs = len(robot.leg_names)
     if gait_adaptor:
+        decision_period, deadline_ticks = decision_timing(period)
         adaptor = builder.AddSystem(
             GaitAdaptor(
                 robot,
                 library,
+                decision_period=decision_period,
                 foothold_map=foothold_map,
                 command_acceleration=scenario.command.max_acceleration,
                 control_period=period,
-                **dict(
-                    zip(("decision_period", "deadline_ticks"), decision_timing(period), strict=True)
-                ),
+                deadline_ticks=deadline_ticks,
             )
         )
         lift_request = adaptor.GetOutputPort("lift_request")
