@@ -58,9 +58,10 @@ def test_the_adaptive_gait_walks_forward_and_decides_at_its_rate():
 def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(direction):
     """Experiment 4.5: a 0.25 m gap with 0.05 m virtual margins, known to the controller,
     crossed forward at 0.4 m/s and backing at 0.5 m/s: every foot on the far board, no
-    fall, no touch-down in the gap, no failed solve. (Inside the margins a few feet
-    still land, up to 2.5 cm from footholds planned on their edges: 2 backing and 6
-    forward, 2026-12-24.)"""
+    fall, no touch-down in the gap, no failed solve. (Inside the margins a foot may
+    still land: exits are planned 2 cm past them where the leg reaches, but a landing
+    can miss by more, the estimate's drift included: 0 forward and 1 backing here, 6 and
+    2 with exits on the margins' edges, 2026-12-24.)"""
     run = run_walk(load_scenario(None, text=f"{OVER_A_TRENCH[direction]}\n{ADAPTIVE}"))
     m = run.metrics
     assert not m["fell"] and m["trench"]["crossed"]

@@ -312,9 +312,9 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> tuple:
             inside, across, axis = in_strip(p, strip)
             if not inside:
                 continue
-            edge = strip[3] + 1e-4
-            nearer = edge if across >= 0 else -edge
-            for side in (nearer, -nearer):
+            nearer = 1.0 if across >= 0 else -1.0
+            sides = [sign * nearer * (strip[3] + c) for c in (0.02, 1e-4) for sign in (1, -1)]
+            for side in sides:  # both edges at the landing clearance, then on the edge
                 e = p + (side - across) * axis
                 free = not any(in_strip(e, other)[0] for other in s.forbidden)
                 stance_end = t_land + s.duty * s.period
@@ -1024,7 +1024,8 @@ def test_the_rollouts_later_lifts_take_short_steps_to_a_strips_near_edge_as_the_
     s.forbidden = np.array([[0.5 * (near + far), 0.0, 0.0, 0.5 * (far - near), 1.0]])
     assert np.isnan(whole.later_footholds(s, t_land)[leg])
     landed = short.later_footholds(s, t_land)[leg]
-    assert landed.real == pytest.approx(near - 1e-4) and landed.imag == pytest.approx(rule.imag)
+    # At the landing clearance past the edge (the scheduler's EXIT_CLEARANCES).
+    assert landed.real == pytest.approx(near - 0.02) and landed.imag == pytest.approx(rule.imag)
     stance = s.duty * s.period
     for t, reach in ((t_land, True), (t_land + 0.5 * stance, True), (t_land + stance, False)):
         assert short.reachable(np.full(6, landed), t, s)[leg] == reach

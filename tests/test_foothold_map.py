@@ -7,7 +7,14 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from smartgait.gait.foothold_map import EDGE_CLEARANCE, FootholdMap, ForbiddenStrip
+from smartgait.adaptor import leg_lift
+from smartgait.gait.foothold_map import (
+    EDGE_CLEARANCE,
+    EXIT_CLEARANCES,
+    LANDING_CLEARANCE,
+    FootholdMap,
+    ForbiddenStrip,
+)
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.messages import BodyState, rhythm_vector_view
 from smartgait.scenario import ScenarioError, Terrain, Trench, load_scenario
@@ -40,11 +47,18 @@ def test_the_batch_test_agrees_with_the_scalar_one():
 
 def test_a_forbidden_point_exits_straight_across_the_nearer_edge_first():
     footholds = trench_map()
-    exits = footholds.nearest_allowed(0.9, 0.2)
-    assert exits[0] == pytest.approx((0.825 - EDGE_CLEARANCE, 0.2))
-    assert exits[1] == pytest.approx((1.175 + EDGE_CLEARANCE, 0.2))
-    assert all(footholds.allowed(*p) for p in exits)
+    for clearance in EXIT_CLEARANCES:
+        exits = footholds.nearest_allowed(0.9, 0.2, clearance)
+        assert exits[0] == pytest.approx((0.825 - clearance, 0.2))
+        assert exits[1] == pytest.approx((1.175 + clearance, 0.2))
+        assert all(footholds.allowed(*p) for p in exits)
     assert footholds.nearest_allowed(0.5, 0.2) == [(0.5, 0.2)]
+
+
+def test_the_adaptor_moves_footholds_off_a_strip_as_the_scheduler_does():
+    # leg_lift stays free of the rest of the package: its copy must agree.
+    assert leg_lift.EXIT_CLEARANCES == EXIT_CLEARANCES
+    assert EXIT_CLEARANCES[0] > EXIT_CLEARANCES[-1] == EDGE_CLEARANCE > 0
 
 
 @pytest.mark.parametrize(
@@ -81,8 +95,23 @@ def test_a_forbidden_foothold_moves_to_the_nearest_allowed_one_in_reach(robot):
     mapped = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((strip,)))
     moved, _, allowed = mapped.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
     assert allowed and not strip.contains(*moved[:2])
-    assert abs(moved[0] - nominal[0]) == pytest.approx(0.03 + EDGE_CLEARANCE)
+    assert abs(moved[0] - nominal[0]) == pytest.approx(0.03 + LANDING_CLEARANCE)
     assert moved[1] == pytest.approx(nominal[1]) and moved[2] == nominal[2]
+    # Where the landing clearance is out of reach on both sides but the edges are not,
+    # the foot lands on an edge. The strip's width, found by bisection: the widest the
+    # leg gets across with the landing clearance.
+    narrow, wide = 0.03, 0.3
+    for _ in range(30):
+        width = 0.5 * (narrow + wide)
+        trial = ForbiddenStrip(center=strip.center, heading=0.0, half_width=width, half_length=1)
+        planner = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((trial,)))
+        moved, _, allowed = planner.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
+        clear = allowed and abs(abs(moved[0] - nominal[0]) - width - LANDING_CLEARANCE) < 1e-9
+        narrow, wide = (width, wide) if clear else (narrow, width)
+    edge = ForbiddenStrip(center=strip.center, heading=0.0, half_width=wide + 0.005, half_length=1)
+    planner = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((edge,)))
+    moved, _, allowed = planner.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
+    assert allowed and abs(moved[0] - nominal[0]) == pytest.approx(edge.half_width + EDGE_CLEARANCE)
     # A strip wider than the leg's reach: there is no allowed foothold.
     wide = ForbiddenStrip(center=tuple(nominal[:2]), heading=0.0, half_width=0.5, half_length=1)
     blocked = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((wide,)))

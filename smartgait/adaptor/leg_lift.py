@@ -122,9 +122,10 @@ import math
 import numpy as np
 
 STANDARD_GRAVITY = 9.81
-EDGE_CLEARANCE = 1e-4
-"""[m] A foothold moved off forbidden ground lands this far past the edge (as the
-scheduler's, smartgait.gait.foothold_map)."""
+EXIT_CLEARANCES = (0.02, 1e-4)
+"""[m] A foothold moved off forbidden ground lands this far past the edge, the first
+that its leg reaches (the scheduler's, smartgait.gait.foothold_map.EXIT_CLEARANCES: this
+module stays free of the rest of the package; a test checks that they agree)."""
 TIE_TOLERANCE = 1e-9
 """Relative: eq. (24) lifts only if J+ exceeds J by more than this share of |J| (at
 least 1): rounding noise is a tie, and a tie holds."""
@@ -625,25 +626,27 @@ class LegLiftDecider:
             local, inside, axis = self._in_strip(points, strip)
             if not inside.any():
                 continue
-            edge = strip[3] + EDGE_CLEARANCE
-            nearer = np.where(local.real >= 0.0, edge, -edge)
-            exits = [points + (side - local.real) * axis for side in (nearer, -nearer)]
-            # Where each exit is allowed and in reach at touch-down: the same for every
-            # share of the stance tried below.
-            landable = [
-                self.reachable(exit_point, t_land, state, motion) & self._off(exit_point, strips)
-                for exit_point in exits
-            ]
             moved = np.full(points.shape, complex(np.nan, np.nan))
-            # As the scheduler's planner: an exit in reach over the whole stance, else
-            # (short steps) over the first share of it that has one.
-            for share in self.short_step_strokes:
-                found = np.full(points.shape, complex(np.nan, np.nan))
-                for exit_point, ok in zip(exits[::-1], landable[::-1], strict=True):
-                    # the nearer last: it wins where both reach
-                    ok = ok & self.reachable(exit_point, t_land + share * stance, state, motion)
-                    found = np.where(ok, exit_point, found)
-                moved = np.where(np.isnan(moved), found, moved)
+            nearer = np.where(local.real >= 0.0, 1.0, -1.0)
+            # As the scheduler's planner: at each clearance in turn, an exit in reach over
+            # the whole stance, else (short steps) over the first share of it that has one.
+            for clearance in EXIT_CLEARANCES:
+                edge = nearer * (strip[3] + clearance)
+                exits = [points + (side - local.real) * axis for side in (edge, -edge)]
+                # Where each exit is allowed and in reach at touch-down: the same for every
+                # share of the stance tried below.
+                landable = [
+                    self.reachable(exit_point, t_land, state, motion)
+                    & self._off(exit_point, strips)
+                    for exit_point in exits
+                ]
+                for share in self.short_step_strokes:
+                    found = np.full(points.shape, complex(np.nan, np.nan))
+                    for exit_point, ok in zip(exits[::-1], landable[::-1], strict=True):
+                        # the nearer last: it wins where both reach
+                        ok = ok & self.reachable(exit_point, t_land + share * stance, state, motion)
+                        found = np.where(ok, exit_point, found)
+                    moved = np.where(np.isnan(moved), found, moved)
             points = np.where(inside, moved, points)
         return points
 

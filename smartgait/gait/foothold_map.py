@@ -18,8 +18,19 @@ import numpy as np
 from smartgait.scenario import Terrain
 
 EDGE_CLEARANCE = 1e-4
-"""A foothold moved out of a forbidden strip lands this far [m] past its edge, so that
-rounding never puts it back on the line."""
+"""A foothold moved out of a forbidden strip lands at least this far [m] past its edge,
+so that rounding never puts it back on the line."""
+LANDING_CLEARANCE = 0.02
+"""[m] How far past a forbidden strip's edge a foothold moved out of it lands where the
+leg reaches that far (else EDGE_CLEARANCE). A foot lands within about 1 cm of its plan
+in the body estimate's frame, and that frame drifts from the ground's by 1-2 cm over a
+few metres of walking (leg odometry): with exits on the edge, each forward crossing of
+the 0.25 m trench put 4-9 feet inside its virtual margins, all within 11 mm of the edge.
+2 cm halved that over 16 seeded starts and crossed cleanly from more of them; 3 cm left
+too few exits in reach (README, Module C)."""
+EXIT_CLEARANCES = (LANDING_CLEARANCE, EDGE_CLEARANCE)
+"""The clearances a planner tries exits at, in order: every exit at the first, in every
+way it may step, before any at the next (FootholdPlanner)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,14 +65,14 @@ class ForbiddenStrip:
         across, along = self.local(x, y)
         return abs(across) < self.half_width and abs(along) < self.half_length
 
-    def exits(self, x: float, y: float) -> list[tuple[float, float]]:
-        """The two nearest points outside the strip, straight across it from (x, y)
-        (the nearer first)."""
+    def exits(self, x: float, y: float, clearance: float = EDGE_CLEARANCE) -> list:
+        """The two points ``clearance`` [m] outside the strip straight across it from
+        (x, y), the nearer edge's first."""
         across, along = self.local(x, y)
         c, s = math.cos(self.heading), math.sin(self.heading)
-        edge = self.half_width + EDGE_CLEARANCE
-        sides = sorted((edge, -edge), key=lambda target: abs(target - across))
-        return [(x + (target - across) * c, y + (target - across) * s) for target in sides]
+        side = 1.0 if across >= 0.0 else -1.0  # the nearer edge's side
+        targets = (side * (self.half_width + clearance), -side * (self.half_width + clearance))
+        return [(x + (target - across) * c, y + (target - across) * s) for target in targets]
 
 
 class FootholdMap:
@@ -123,13 +134,18 @@ class FootholdMap:
         inside = (np.abs(across) < self._half[:, 0]) & (np.abs(along) < self._half[:, 1])
         return ~inside.any(axis=-1) & finite
 
-    def nearest_allowed(self, x: float, y: float) -> list[tuple[float, float]]:
+    def nearest_allowed(
+        self, x: float, y: float, clearance: float = EDGE_CLEARANCE
+    ) -> list[tuple[float, float]]:
         """Allowed points near (x, y), the nearest first: (x, y) itself if allowed, else
-        the exits across every strip that holds it (those that land in no other)."""
+        the exits ``clearance`` [m] across every strip that holds it (those that land in
+        no other)."""
         if not (math.isfinite(x) and math.isfinite(y)):
             return []
         if self.allowed(x, y):
             return [(x, y)]
-        candidates = [p for strip in self.strips if strip.contains(x, y) for p in strip.exits(x, y)]
+        candidates = [
+            p for strip in self.strips if strip.contains(x, y) for p in strip.exits(x, y, clearance)
+        ]
         candidates.sort(key=lambda p: (p[0] - x) ** 2 + (p[1] - y) ** 2)
         return [p for p in candidates if self.allowed(*p)]

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 
-from smartgait.gait.foothold_map import FootholdMap
+from smartgait.gait.foothold_map import EXIT_CLEARANCES, FootholdMap
 from smartgait.robot.description import RobotDescription
 
 FOOTHOLD_VELOCITY_GAIN = 0.08
@@ -33,8 +33,9 @@ class FootholdPlanner:
     velocity error; then pulled back, if needed, so that the foot stays in the leg's
     workspace over the whole coming stance. With a ``foothold_map`` (the terrain the
     controller knows), a touch-down the map forbids moves straight across the forbidden
-    region to the nearest allowed point the leg reaches; if there is none, the plan says
-    it is not allowed (the scheduler then keeps the leg down, or its last plan).
+    region to the nearest allowed point the leg reaches, LANDING_CLEARANCE past the edge
+    if it reaches that far, else on it; if there is none, the plan says it is not
+    allowed (the scheduler then keeps the leg down, or its last plan).
     """
 
     def __init__(
@@ -104,15 +105,19 @@ class FootholdPlanner:
         allowed = math.isfinite(x) and math.isfinite(y)  # a NaN estimate plans nothing
         if allowed and self.map and not self.map.allowed(x, y):
             allowed = False
-            exits = self.map.nearest_allowed(x, y)
-            # An exit that stays in reach over the whole stance; else one that does over
-            # the first part of it (a short step: the leg steps again sooner, across the
-            # region, rather than staying down until its far side comes in reach while
-            # the foot it stands on leaves its reach).
-            for stroke in self.short_step_strokes:
-                for ex, ey in exits:
-                    if reachable(rx + ex - nominal_x, ry + ey - nominal_y, stroke):
-                        x, y, allowed = ex, ey, True
+            # An exit at the landing clearance if the leg reaches one, else on the edge
+            # (EXIT_CLEARANCES). At each: one that stays in reach over the whole stance;
+            # else one that does over the first part of it (a short step: the leg steps
+            # again sooner, across the region, rather than staying down until its far
+            # side comes in reach while the foot it stands on leaves its reach).
+            for clearance in EXIT_CLEARANCES:
+                exits = self.map.nearest_allowed(x, y, clearance)
+                for stroke in self.short_step_strokes:
+                    for ex, ey in exits:
+                        if reachable(rx + ex - nominal_x, ry + ey - nominal_y, stroke):
+                            x, y, allowed = ex, ey, True
+                            break
+                    if allowed:
                         break
                 if allowed:
                     break
