@@ -24,7 +24,9 @@ the recoveries and the trench).
   lift [s]).
 - ``kick.<stand|walk>.<duration>.<mode>.max_impulse_ns``: sideways kicks at the centre of
   mass in 5 N s steps, standing (zero command) or walking at 0.3 m/s, lasting 0.05 s or
-  0.2 s: the largest impulse of the ladder survived (no fall by the metrics' criteria).
+  0.2 s: the largest impulse of the ladder survived (no fall by the metrics' criteria)
+  below the first that felled it; ``first_fall_ns`` that one (None: none did, and the
+  largest is only a lower bound).
 - ``trench.<forward|back>.<mode>``: a 0.25 m trench known to the controller (0.05 m
   margins), its near edge 0.6 m beyond the feet, crossed forward at 0.4 m/s and backing
   at 0.5 m/s: ``crossed``, ``fell``, ``touchdowns_in_trench`` (inside the virtual
@@ -66,8 +68,10 @@ STANDING = "initial_pose: {kind: standing}\ncommand: !Constant {velocity: [0.0, 
 WALKING = "initial_pose: {kind: standing}\ncommand: !Constant {velocity: [0.3, 0.0, 0.0]}\n"
 DISTURBANCE_AT = 2.5
 """[s] Disturbances come after the stand-up, the hand-over and a settled second."""
-KICK_IMPULSES = tuple(float(i) for i in range(5, 55, 5))
-"""[N s] The kick ladder (``--quick``: 5, 15, 25)."""
+KICK_IMPULSES = tuple(float(i) for i in range(5, 85, 5))
+"""[N s] The kick ladder (``--quick``: 5, 15, 25). It reaches well past the falls of
+both gaits (55-60 N s at most, 2026-12-24): a ladder that ended at 50 N s read 50 for
+the 0.2 s pushes that both gaits survived there, and hid that they fall near 55."""
 KICK_DURATIONS = (0.05, 0.2)
 DRAG_FORCES = (30.0, 60.0, 100.0)
 """[N] outward (to the right of the front-right foot)."""
@@ -198,13 +202,15 @@ def summarize(results: dict) -> dict:
     for (situation, duration, mode), ladder in kicks.items():
         # The largest impulse below the first that felled it (a ladder is not always
         # monotone: a lucky survival above a fall does not count).
-        largest = 0.0
+        largest, first_fall = 0.0, None
         for impulse, fell in sorted(ladder):
             if fell:
+                first_fall = impulse
                 break
             largest = impulse
         entry = out["kick"].setdefault(situation, {}).setdefault(duration, {})
-        entry[mode] = {"max_impulse_ns": largest}
+        # first_fall_ns None: the ladder ended first, and the largest is a lower bound.
+        entry[mode] = {"max_impulse_ns": largest, "first_fall_ns": first_fall}
     for direction in ("forward", "back"):
         for mode in MODES:
             ladder = [
@@ -256,11 +262,18 @@ def print_table(summary: dict) -> None:
         print("| --- |" + " --- |" * len(MODES))
     for situation, durations in summary["kick"].items():
         for duration, modes in durations.items():
-            print(
-                f"| {situation}, {duration} s | "
-                + " | ".join(f"{modes.get(m, {}).get('max_impulse_ns', '-')}" for m in MODES)
-                + " |"
-            )
+            cells = []
+            for m in MODES:
+                figures = modes.get(m)
+                if figures is None:
+                    cells.append("-")
+                elif figures["first_fall_ns"] is None:  # survived the whole ladder
+                    cells.append(f">= {figures['max_impulse_ns']:g}")
+                else:
+                    cells.append(
+                        f"{figures['max_impulse_ns']:g} (fell at {figures['first_fall_ns']:g})"
+                    )
+            print(f"| {situation}, {duration} s | " + " | ".join(cells) + " |")
     if summary["trench"]["widest_gap_m"]:
         print(f"\nwidest trench crossed cleanly [m]: {summary['trench']['widest_gap_m']}")
     if "decision_ms" in summary:
