@@ -58,14 +58,16 @@ def test_the_adaptive_gait_walks_forward_and_decides_at_its_rate():
 def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(direction):
     """Experiment 4.5: a 0.25 m gap with 0.05 m virtual margins, known to the controller,
     crossed forward at 0.4 m/s and backing at 0.5 m/s: every foot on the far board, no
-    fall, no touch-down in the gap, no failed solve. (Inside the margins a foot may
-    still land: exits are planned 2 cm past them where the leg reaches, but a landing
-    can miss by more, the estimate's drift included: 0 forward and 1 backing here, 6 and
-    2 with exits on the margins' edges, 2026-12-24.)"""
+    fall, no touch-down in the gap, no failed solve; forward, none in the margins either
+    (the issue's crossing). Backing, one foot still lands 13 mm inside a margin: its exit
+    2 cm past the margin was out of reach, and the estimate had drifted 22 mm by then
+    (issue 13 is open on it; 2 with exits on the margins' edges, 2026-12-24)."""
     run = run_walk(load_scenario(None, text=f"{OVER_A_TRENCH[direction]}\n{ADAPTIVE}"))
     m = run.metrics
     assert not m["fell"] and m["trench"]["crossed"]
     assert m["trench"]["touchdowns_in_gap"] == 0
+    if direction == "forward":
+        assert m["trench"]["touchdowns_in_trench"] == 0
     assert m["wbc"]["failed_solves"] == 0
 
 
