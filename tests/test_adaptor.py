@@ -1015,7 +1015,7 @@ def test_the_rollouts_later_lifts_take_short_steps_to_a_strips_near_edge_as_the_
     touch-down and over half the coming stance but not over all of it, the far edge not
     at all. With whole strokes only the rollout finds no foothold (the leg stays down);
     with the scheduler's short steps (FootholdPlanner with short_steps) it steps to the
-    near edge, as the scheduler will."""
+    near edge, 2 cm past it (EXIT_CLEARANCES), as the scheduler will."""
     s = state(velocity=np.array([0.3, 0.0]))
     leg, t_land = 3, np.full(6, 0.24)
     whole, short = decider(), decider(short_step_strokes=(1.0, 0.5, 0.0))

@@ -55,7 +55,7 @@ def test_a_forbidden_point_exits_straight_across_the_nearer_edge_first():
     assert footholds.nearest_allowed(0.5, 0.2) == [(0.5, 0.2)]
 
 
-def test_the_adaptor_moves_footholds_off_a_strip_as_the_scheduler_does():
+def test_the_adaptors_exit_clearances_are_the_schedulers():
     # leg_lift stays free of the rest of the package: its copy must agree.
     assert leg_lift.EXIT_CLEARANCES == EXIT_CLEARANCES
     assert EXIT_CLEARANCES[0] > EXIT_CLEARANCES[-1] == EDGE_CLEARANCE > 0
@@ -85,7 +85,7 @@ def standing_body():
     return BodyState(np.array([0, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
 
 
-def test_a_forbidden_foothold_moves_to_the_nearest_allowed_one_in_reach(robot):
+def test_a_forbidden_foothold_moves_across_the_strip_2_cm_past_its_edge_where_in_reach(robot):
     free = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002)
     command = np.array([0.3, 0.0, 0.0])
     nominal, _, allowed = free.plan_foothold("FL", standing_body(), command, 0.15, 0.2)

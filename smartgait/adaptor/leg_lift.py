@@ -605,11 +605,13 @@ class LegLiftDecider:
         """Where lifts of later decisions land ((..., legs) complex, heading frame now),
         landing at ``t_land`` ((..., legs) [s]): the scheduler's rule
         (``planned_footholds``); one on known forbidden ground moves straight across the
-        strip to its nearer edge, else the farther, whichever the leg reaches first (as
-        the scheduler's planner does, with the reach polygon for the leg's workspace);
-        NaN where neither: no lift then. Strips are taken in turn (the map has one per
-        known trench); a foothold no exit of one strip frees is dropped, where the
-        scheduler would also try the exits of other strips that overlap it."""
+        strip as the scheduler's planner moves it (FootholdPlanner, with the reach polygon
+        for the leg's workspace): at each of EXIT_CLEARANCES in turn past an edge, the
+        nearer edge's exit, else the farther's, in reach over the whole stance, else over
+        the short steps' shares; NaN where none: no lift then. Strips are taken in turn
+        (the map has one per known trench); a foothold no exit of one strip frees is
+        dropped, where the scheduler would also try the exits of other strips that
+        overlap it (and would pool their exits at each clearance)."""
         motion = CommandMotion(state)
         rule = self.planned_footholds(state, t_land, motion)
         return self._off_forbidden(rule, t_land, state, motion)

@@ -25,9 +25,10 @@ LANDING_CLEARANCE = 0.02
 leg reaches that far (else EDGE_CLEARANCE). A foot lands within about 1 cm of its plan
 in the body estimate's frame, and that frame drifts from the ground's by 1-2 cm over a
 few metres of walking (leg odometry): with exits on the edge, each forward crossing of
-the 0.25 m trench put 4-9 feet inside its virtual margins, all within 11 mm of the edge.
-2 cm halved that over 16 seeded starts and crossed cleanly from more of them; 3 cm left
-too few exits in reach (README, Module C)."""
+the 0.25 m trench put 4-9 feet inside its virtual margins, all within 11 mm of the edge;
+with 2 cm, 0-4 per clean crossing over 16 seeded starts. An earlier 1 cm with no
+fall-back to the edge crossed from fewer starts and left as many in the margins; 3 cm
+with the fall-back did not lower them further (README, Module C)."""
 EXIT_CLEARANCES = (LANDING_CLEARANCE, EDGE_CLEARANCE)
 """The clearances a planner tries exits at, in order: every exit at the first, in every
 way it may step, before any at the next (FootholdPlanner)."""

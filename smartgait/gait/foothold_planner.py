@@ -33,9 +33,12 @@ class FootholdPlanner:
     velocity error; then pulled back, if needed, so that the foot stays in the leg's
     workspace over the whole coming stance. With a ``foothold_map`` (the terrain the
     controller knows), a touch-down the map forbids moves straight across the forbidden
-    region to the nearest allowed point the leg reaches, LANDING_CLEARANCE past the edge
-    if it reaches that far, else on it; if there is none, the plan says it is not
-    allowed (the scheduler then keeps the leg down, or its last plan).
+    region: to an exit LANDING_CLEARANCE past an edge if the leg reaches one (the nearer
+    edge first; in reach over the whole stance first, then the short steps' shares),
+    else to one on an edge, in the same order. The clearance comes first: a 2 cm exit
+    that holds only a short step, or lies across the region, wins over an exit on the
+    edge that holds the whole stance or is nearer. If there is none, the plan says it is
+    not allowed (the scheduler then keeps the leg down, or its last plan).
     """
 
     def __init__(
