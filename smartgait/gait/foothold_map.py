@@ -66,7 +66,9 @@ class ForbiddenStrip:
         across, along = self.local(x, y)
         return abs(across) < self.half_width and abs(along) < self.half_length
 
-    def exits(self, x: float, y: float, clearance: float = EDGE_CLEARANCE) -> list:
+    def exits(
+        self, x: float, y: float, clearance: float = EDGE_CLEARANCE
+    ) -> list[tuple[float, float]]:
         """The two points ``clearance`` [m] outside the strip straight across it from
         (x, y), the nearer edge's first."""
         across, along = self.local(x, y)

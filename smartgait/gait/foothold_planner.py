@@ -107,22 +107,26 @@ class FootholdPlanner:
         x, y = nominal_x + scale * ox, nominal_y + scale * oy
         allowed = math.isfinite(x) and math.isfinite(y)  # a NaN estimate plans nothing
         if allowed and self.map and not self.map.allowed(x, y):
-            allowed = False
-            # An exit at the landing clearance if the leg reaches one, else on the edge
-            # (EXIT_CLEARANCES). At each: one that stays in reach over the whole stance;
-            # else one that does over the first part of it (a short step: the leg steps
-            # again sooner, across the region, rather than staying down until its far
-            # side comes in reach while the foot it stands on leaves its reach).
-            for clearance in EXIT_CLEARANCES:
-                exits = self.map.nearest_allowed(x, y, clearance)
-                for stroke in self.short_step_strokes:
-                    for ex, ey in exits:
-                        if reachable(rx + ex - nominal_x, ry + ey - nominal_y, stroke):
-                            x, y, allowed = ex, ey, True
-                            break
-                    if allowed:
-                        break
-                if allowed:
-                    break
+            moved = self._exit(
+                x, y, lambda ex, ey, s: reachable(rx + ex - nominal_x, ry + ey - nominal_y, s)
+            )
+            allowed = moved is not None
+            if allowed:
+                x, y = moved
         foothold = np.array([x, y, self.robot.params.foot_radius - TOUCH_DOWN_DEPTH])
         return foothold, clamped, allowed
+
+    def _exit(self, x: float, y: float, reachable) -> tuple[float, float] | None:
+        """The first exit from the forbidden ground at (x, y) that ``reachable(ex, ey,
+        stroke)`` accepts, None if none: at the landing clearance if the leg reaches one,
+        else on the edge (EXIT_CLEARANCES). At each: one that stays in reach over the
+        whole stance; else one that does over the first part of it (a short step: the
+        leg steps again sooner, across the region, rather than staying down until its far
+        side comes in reach while the foot it stands on leaves its reach)."""
+        for clearance in EXIT_CLEARANCES:
+            exits = self.map.nearest_allowed(x, y, clearance)
+            for stroke in self.short_step_strokes:
+                for ex, ey in exits:
+                    if reachable(ex, ey, stroke):
+                        return ex, ey
+        return None
