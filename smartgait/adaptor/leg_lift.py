@@ -633,6 +633,8 @@ class LegLiftDecider:
             # As the scheduler's planner: at each clearance in turn, an exit in reach over
             # the whole stance, else (short steps) over the first share of it that has one.
             for clearance in EXIT_CLEARANCES:
+                if not np.isnan(moved[inside]).any():
+                    break  # every foothold in the strip has its exit: the rest is unused
                 edge = nearer * (strip[3] + clearance)
                 exits = [points + (side - local.real) * axis for side in (edge, -edge)]
                 # Where each exit is allowed and in reach at touch-down: the same for every
