@@ -3,10 +3,15 @@ the periodic gait on the same scenario."""
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from test_walking import assert_balanced
 
+from smartgait.control.static_support import make_control_plant
+from smartgait.geometry import world_to_heading
+from smartgait.messages import BodyState
 from smartgait.metrics.disturbance import dragged_foot_metrics
+from smartgait.metrics.terrain import feet_positions
 from smartgait.robot.description import RobotDescription
 from smartgait.runs import run_walk
 from smartgait.scenario import load_scenario
@@ -70,20 +75,52 @@ def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(dire
     assert m["wbc"]["failed_solves"] == 0
 
 
+def dragged(force: float):
+    """A standing adaptive run with the front-right foot dragged outward: (the run, its
+    scenario, the robot, the dragged foot's figures)."""
+    text = DRAGGED_WHILE_STANDING.replace("-60.0", f"{-force}")
+    scenario = load_scenario(None, text=f"{text}\n{ADAPTIVE}")
+    run = run_walk(scenario)
+    robot = RobotDescription.load(scenario.robot)
+    foot = dragged_foot_metrics(
+        robot, scenario.disturbances.foot_drags[0], run.record, run.metrics["gait_events"]
+    )
+    return run, scenario, robot, foot
+
+
 def test_a_foot_dragged_with_60_n_while_standing_comes_back_within_2_cm():
     """Experiment 4.4's drag: the front-right foot pulled outward with 60 N for 0.6 s
     while the robot stands under the walking controller. The foot slides at once (it
     cannot hold against friction); the WBC takes it out of its rigid contacts while it
     slips and holds it instead, so every QP solves, the robot stays up, and the foot ends
     within 2 cm of its nominal place under the body (issue 13)."""
-    scenario = load_scenario(None, text=f"{DRAGGED_WHILE_STANDING}\n{ADAPTIVE}")
-    run = run_walk(scenario)
+    run, _, _, foot = dragged(60.0)
     m = run.metrics
-    robot = RobotDescription.load(scenario.robot)
-    foot = dragged_foot_metrics(
-        robot, scenario.disturbances.foot_drags[0], run.record, m["gait_events"]
-    )
     assert not m["fell"]
     assert m["wbc"]["failed_solves"] == 0
     assert m["wbc"]["slipping_samples"] > 0  # the drag made the foot slip: the hold acted
     assert foot["foot_return_error_m"] <= 0.02
+
+
+def test_after_a_100_n_drag_the_robot_settles_every_foot_back_under_the_body():
+    """The 100 N drag pushes the body 15 cm aside and leaves the feet up to 5 cm off
+    their nominal places under it once it stands (the dragged foot 2.3 cm: Raibert
+    landings while the body still moved, then the body's creep back to its target).
+    At rest and still, the adaptor's settling steps (REST_TOLERANCE) put them back: the
+    dragged foot within 2 cm (issue 13) and every foot within 2 cm. (One QP solve fails
+    during the drag, while the dragged leg swings: not asserted here.)"""
+    run, scenario, robot, foot = dragged(100.0)
+    m = run.metrics
+    assert not m["fell"]
+    assert foot["foot_return_error_m"] <= 0.02
+    last = run.record.state[-1:]
+    feet = feet_positions(make_control_plant(robot), robot, last)[0]
+    body = BodyState.from_plant_state(last[0])
+    for i, leg in enumerate(robot.leg_names):
+        local = world_to_heading(body.yaw, *(feet[i, :2] - body.position[:2]))
+        nominal = robot.params.standing.footprint[leg]
+        assert np.hypot(local[0] - nominal[0], local[1] - nominal[1]) <= 0.02, leg
+    # The settling steps came once the body stood still, well after the drag.
+    settled_from = scenario.disturbances.foot_drags[0].end + 0.5
+    events = m["gait_events"].values()
+    assert any(t > settled_from for leg in events for t in leg["lift_off_s"])

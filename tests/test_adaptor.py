@@ -11,6 +11,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 
 from smartgait.adaptor.leg_lift import (
+    REST_TOLERANCE,
     CommandMotion,
     LegLiftDecider,
     LiftState,
@@ -234,6 +235,45 @@ def test_at_rest_and_level_nothing_lifts():
     assert decision.candidates > 1
     assert not decision.lift.any()
     assert decision.best_code == 0  # no combination beats six legs down
+
+
+def test_at_rest_a_foot_left_off_its_nominal_foothold_takes_a_settling_step():
+    """At rest (the command zero) a still stance foot more than REST_TOLERANCE from its
+    nominal foothold counts as beyond its reach by the difference, so the decider steps
+    it back; not while it moves (dragged), not while the body moves or tilts, not while
+    walking, and not within the tolerance."""
+    d = decider()
+    tolerance = REST_TOLERANCE
+    off = NOMINAL.copy()
+    off[4] += [0.0, -(tolerance + 0.01)]  # FR 1 cm past the tolerance, outward
+    still = np.ones(6, bool)
+    excess = d.excess(d.planar(off)[None], np.zeros(1), state(feet=off, still=still))
+    np.testing.assert_allclose(excess[0], np.r_[np.zeros(4), 0.01, 0.0], atol=1e-12)
+    decision = d.decide(state(feet=off, still=still))
+    assert decision.lift[4] and decision.cost < decision.cost_wait
+    assert (~decision.lift).sum() >= 3
+    # Where it lands: its nominal foothold (the scheduler's rule at rest).
+    assert (
+        abs(d.planned_footholds(state(feet=off), np.full(6, 0.24))[4] - d.planar(NOMINAL)[4])
+        < 1e-12
+    )
+    within = NOMINAL.copy()
+    within[4] += [0.0, -(tolerance - 0.002)]
+    unmoved = (
+        state(feet=within, still=still),  # within the tolerance
+        state(feet=off, still=~np.eye(6, dtype=bool)[4]),  # the foot is moving
+        state(feet=off),  # stillness not known
+        state(feet=off, still=still, velocity_error=np.array([0.0, -0.05])),  # body moving
+        state(feet=off, still=still, tilt=np.array([0.06, 0.0])),  # tilted
+        state(feet=off, still=still, velocity=np.array([0.05, 0.0])),  # walking
+    )
+    for case in unmoved[:3]:
+        assert not d.excess(d.planar(case.feet)[None], np.zeros(1), case).any()
+        assert not d.decide(case).lift.any()
+    for case in unmoved[3:]:  # not settled: the excess is the reach's (none here)
+        assert not d.excess(d.planar(case.feet)[None], np.zeros(1), case).any()
+    # Settling off: the same displaced still foot stays down.
+    assert not decider(rest_tolerance=math.inf).decide(state(feet=off, still=still)).lift.any()
 
 
 def test_walking_forward_lifts_the_legs_that_reach_their_limit():
@@ -650,6 +690,8 @@ def test_rotation_log_matches_drake(angle):
         (dict(weights=LiftWeights(workspace=-1.0)), "weights.workspace = -1.0"),
         (dict(short_step_strokes=(1.0, 1.5)), "must be shares in [0, 1], at least one"),
         (dict(short_step_strokes=()), "must be shares in [0, 1], at least one"),
+        (dict(rest_tolerance=-0.01), "rest_tolerance = -0.01 m: must be >= 0"),
+        (dict(rest_tolerance=math.nan), "rest_tolerance = nan m: must be >= 0"),
     ],
 )
 def test_bad_decider_arguments_are_named(kwargs, message):

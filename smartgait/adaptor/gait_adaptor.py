@@ -57,6 +57,12 @@ BODY_REFERENCE_SIZE = 12
 smartgait.control.body_planner, is a layer above and cannot be imported here)."""
 REACH_DIRECTIONS = 12
 """Directions of the feet's reach polygon (every 30 degrees)."""
+REST_FOOT_SPEED = 0.05
+"""[m/s] A stance foot moving slower than this between two samples, by the estimate, is
+still (GaitAdaptor._stillness; at rest, one still for REST_STILL_TIME may be settled)."""
+REST_STILL_TIME = 0.2
+"""[s] A foot still for this long stands still (a foot the drag and the hold turn round
+stops for one sample)."""
 MAX_DECISION_PERIOD = 0.02
 """[s] At least 50 decisions a second (issue 13)."""
 SPEED_LIMIT_PASSES = 3
@@ -342,6 +348,8 @@ class GaitAdaptor(TimedLeafSystem):
         to_heading = H.T
         ready &= ~swinging
         feet_heading = (feet_bcs @ (to_heading @ R).T)[:, :2]  # heading frame, below the body
+        _, still_since = self._stillness(context, body, feet_bcs, swinging)
+        still = None if still_since is None else t - still_since >= REST_STILL_TIME
         landing = blocked_later = None
         if self.footholds.map:
             # Known terrain: where the scheduler would put each ready leg's foot if it
@@ -422,6 +430,7 @@ class GaitAdaptor(TimedLeafSystem):
             forbidden=forbidden,
             target=target,
             acceleration=None if target is None else self._acceleration,
+            still=still,
         )
         if landing is None:
             # No terrain known: the scheduler's rule is where the feet land (the
@@ -436,6 +445,24 @@ class GaitAdaptor(TimedLeafSystem):
                 state.swing_time = limited
         state.swing_cost, clamped = self.swing_costs(command[0], command[1], state.swing_time, duty)
         return state, clamped
+
+    def _stillness(self, context, body: BodyState, feet_bcs: np.ndarray, swinging: np.ndarray):
+        """(the feet's horizontal positions WCS (legs, 2) [m], since when each stance
+        foot has stood still (legs,) [s], None at a run's first sample): still means it
+        moved less than REST_FOOT_SPEED between samples, by the estimate. A foot dragged
+        over the ground stops for an instant where the drag and the WBC's hold turn it
+        round (a 60 N drag): only a foot still for REST_STILL_TIME is settled."""
+        progress = context.get_abstract_state(int(self._progress)).get_value()
+        t = context.get_time()
+        feet = (feet_bcs @ body.rotation.matrix().T)[:, :2] + body.position[:2]
+        if progress.feet is None or not t > progress.feet_time:
+            return feet, None
+        moved = np.hypot(*(feet - progress.feet).T)
+        moving = swinging | (moved >= REST_FOOT_SPEED * (t - progress.feet_time))
+        since = (
+            np.full(len(moved), -math.inf) if progress.still_since is None else progress.still_since
+        )
+        return feet, np.where(moving, t, since)
 
     def _update(self, context, state) -> None:
         start = time.perf_counter()
@@ -457,12 +484,22 @@ class GaitAdaptor(TimedLeafSystem):
                 progress = dataclasses.replace(progress, next_sample=self._next_sample(tick))
                 state.get_mutable_abstract_state(int(self._progress)).set_value(progress)
                 return
+            # The feet and their stillness as lift_state found them, for the next sample.
+            feet, still_since = self._stillness(
+                context,
+                BodyState.from_vector(self._body.Eval(context)),
+                self._kinematics.feet_bcs(self._q.Eval(context)),
+                lift_state.swinging,
+            )
             progress = dataclasses.replace(
                 progress,
                 deliberation=Deliberation(self.decider, lift_state, progress.guess),
                 sampled=tick,
                 compute_s=0.0,
                 clamped=clamped,
+                feet=feet,
+                feet_time=context.get_time(),
+                still_since=still_since,
             )
             sample_work = SAMPLE_WORK
         deliberation = progress.deliberation
@@ -486,6 +523,9 @@ class GaitAdaptor(TimedLeafSystem):
                 guess=progress.guess
                 if deliberation.guess_next is None
                 else deliberation.guess_next,
+                feet=progress.feet,
+                feet_time=progress.feet_time,
+                still_since=progress.still_since,
             )
         else:
             progress = dataclasses.replace(progress, deliberation=deliberation, compute_s=compute)
@@ -536,6 +576,9 @@ class _Progress:
     next_sample: int = 0
     expected: float = 0.0
     guess: np.ndarray | None = None  # (legs,) bool; None: none yet (Deliberation's)
+    feet: np.ndarray | None = None  # (legs, 2) the feet at the last sample, WCS [m]
+    feet_time: float = math.nan  # [s] when
+    still_since: np.ndarray | None = None  # (legs,) [s] since when each foot stands still
 
     def __deepcopy__(self, memo) -> _Progress:
         return self

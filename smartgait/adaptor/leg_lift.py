@@ -95,7 +95,12 @@ The three terms (where the paper is silent, the choices are said here):
   It is one masked max per step over a (candidates, legs, directions) array: no hull.
 * Workspace: each stance foot's excess over its leg's reach about the nominal foothold,
   in the direction it is displaced (``reach``, from the leg's kinematics), as the body
-  moves on: squared, weighted, integrated over the rollout.
+  moves on: squared, weighted, integrated over the rollout. At rest (the command zero,
+  the body still and level) the reach of a foot standing still shrinks to
+  ``rest_tolerance`` about its nominal foothold, any way: a push or a drag that left the
+  feet elsewhere is answered by settling steps back to the nominal stance, the reflex
+  taking them in the rollout too. (Where the paper is silent: without them a 100 N
+  drag left the robot standing with its feet up to 5 cm off, the dragged one 2.3 cm.)
 
 The allowable set of eq. (22): legs in swing stay in swing; stance legs marked ready (the
 caller's rule, e.g. a minimum stance time) may lift or hold; others hold; at least
@@ -126,6 +131,13 @@ EXIT_CLEARANCES = (0.02, 1e-4)
 """[m] A foothold moved off forbidden ground lands this far past the edge, the first
 that its leg reaches (the scheduler's, smartgait.gait.foothold_map.EXIT_CLEARANCES: this
 module stays free of the rest of the package; a test checks that they agree)."""
+REST_TOLERANCE = 0.015
+"""[m] At rest, a stance foot further than this from its nominal foothold is due for a
+settling step (``LegLiftDecider.excess``)."""
+REST_SPEED = 0.03
+"""[m/s] The body moves slower than this, by the estimate, for settling steps."""
+REST_TILT = 0.05
+"""[rad] The body tilts less than this from its target for settling steps."""
 TIE_TOLERANCE = 1e-9
 """Relative: eq. (24) lifts only if J+ exceeds J by more than this share of |J| (at
 least 1): rounding noise is a tie, and a tie holds."""
@@ -199,6 +211,9 @@ class LiftState:
             now; None: the command holds over the horizon.
         acceleration: (3,) the command's acceleration limits toward ``target`` [m/s^2,
             rad/s^2] (the command source's), > 0; None with ``target`` None.
+        still: (legs,) bool, stance feet standing still on the ground (not dragged or
+            sliding): at rest, the ones a settling step may correct
+            (``LegLiftDecider.excess``); None: not known, no settling steps.
     """
 
     swinging: np.ndarray
@@ -219,6 +234,7 @@ class LiftState:
     forbidden: np.ndarray | None = None
     target: np.ndarray | None = None
     acceleration: np.ndarray | None = None
+    still: np.ndarray | None = None
 
 
 class CommandMotion:
@@ -250,6 +266,8 @@ class CommandMotion:
                 )
             change = target - self.start
         self.steady = not change.any()
+        self.at_rest = self.steady and not self.start.any()
+        """The command is zero and stays zero (no target elsewhere)."""
         if not self.steady:
             self._rate = np.sign(change) * limit  # the acceleration while it ramps
             self._ramp = np.abs(change) / limit  # how long each axis ramps [s]
@@ -365,6 +383,8 @@ class LegLiftDecider:
             from forbidden ground must stay in reach for (the scheduler's planner's,
             FootholdPlanner.short_step_strokes): (1.0,) for whole strokes only; each in
             [0, 1].
+        rest_tolerance: how far from its nominal foothold a stance foot may stand at
+            rest before it is due for a settling step [m], >= 0 (inf: no settling).
         gravity: [m/s^2].
 
     Raises:
@@ -386,6 +406,7 @@ class LegLiftDecider:
         min_support_margin: float = 0.02,
         foothold_velocity_gain: float = 0.08,
         short_step_strokes: tuple = (1.0,),
+        rest_tolerance: float = REST_TOLERANCE,
         gravity: float = STANDARD_GRAVITY,
     ):
         nominal = np.asarray(nominal_feet, float)
@@ -425,6 +446,8 @@ class LegLiftDecider:
                 f"short_step_strokes = {short_step_strokes!r}: must be shares in [0, 1], "
                 "at least one"
             )
+        if not (rest_tolerance >= 0):  # inf: no settling steps
+            raise ValueError(f"rest_tolerance = {rest_tolerance!r} m: must be >= 0 (inf: none)")
         if not (math.isfinite(gravity) and gravity > 0):
             raise ValueError(f"gravity = {gravity!r} m/s^2: must be > 0")
         weights.check()
@@ -440,6 +463,7 @@ class LegLiftDecider:
         self.min_support_margin = float(min_support_margin)
         self.foothold_gain = float(foothold_velocity_gain)
         self.short_step_strokes = strokes
+        self.rest_tolerance = float(rest_tolerance)
         # Infeasible stance sets are never chosen: an infinite rate would turn 0 x inf
         # into NaN in the sums, so they cost a finite amount far above any other.
         finite = np.isfinite(rate)
@@ -567,9 +591,43 @@ class LegLiftDecider:
         where the command takes it by ``t`` (``CommandMotion``). The reach is the
         polygon {d : u_k . d <= reach_k} of the K directions, so the excess is
         max_k (u_k . d - reach_k), clipped at 0: the distance beyond along the worst
-        direction (conservative between directions)."""
-        shape = (-1,) + (1,) * (positions.ndim - 1)
-        return np.maximum(self._beyond_reach(positions, np.reshape(t, shape), state, motion), 0.0)
+        direction (conservative between directions).
+
+        At rest (``CommandMotion.at_rest``: the command zero and staying so) a foot counts
+        as beyond once it is more than ``rest_tolerance`` from its nominal foothold, any
+        way, if that is more: a standing robot's stance is the nominal one, and a foot a
+        push or a drag left elsewhere is due for a settling step."""
+        motion = motion if motion is not None else CommandMotion(state)
+        t = np.reshape(t, (-1,) + (1,) * (positions.ndim - 1))
+        beyond = self._beyond_reach(positions, t, state, motion)
+        if self.settling(state, motion):
+            off = np.abs(self._displaced(positions, t, motion)) - self.rest_tolerance
+            beyond = np.maximum(beyond, np.where(state.still, off, -np.inf))
+        return np.maximum(beyond, 0.0)
+
+    def settling(self, state: LiftState, motion: CommandMotion | None = None) -> bool:
+        """Whether displaced feet are due for settling steps (``excess``): the command at
+        rest, the body still by the estimate (under REST_SPEED and REST_TILT), and some
+        stance foot standing still (``LiftState.still``; only those are settled). While a
+        push still carries the body, the feet are where the balance needs them; settling
+        them then chased the body: every landing was off again. A foot lifted while dragged
+        (the body still) was pulled away through its swing, and the robot went on
+        stepping about for two seconds."""
+        motion = motion if motion is not None else CommandMotion(state)
+        return (
+            motion.at_rest
+            and math.isfinite(self.rest_tolerance)
+            and state.still is not None
+            and bool(np.any(state.still))
+            and math.hypot(*state.velocity_error) < REST_SPEED
+            and math.hypot(*state.tilt) < REST_TILT
+        )
+
+    def _displaced(self, points: np.ndarray, t: np.ndarray, motion: CommandMotion) -> np.ndarray:
+        """Each foot at ``points`` less its nominal foothold (complex, body frame), the
+        body where the command takes it by ``t``."""
+        centre, heading = motion.travel(t)
+        return (points - centre) * np.exp(-1j * heading) - self._nominal
 
     def _beyond_reach(
         self,
@@ -584,8 +642,7 @@ class LegLiftDecider:
         ``points``: signed, > 0 beyond the reach polygon. ``motion``: the state's
         CommandMotion, if already at hand."""
         motion = motion if motion is not None else CommandMotion(state)
-        centre, heading = motion.travel(t)
-        displaced = (points - centre) * np.exp(-1j * heading) - self._nominal
+        displaced = self._displaced(points, t, motion)
         along = (displaced[..., None] * self._reach_directions).real - self.reach
         return along.max(axis=-1)
 
