@@ -124,3 +124,5 @@ def test_after_a_100_n_drag_the_robot_settles_every_foot_back_under_the_body():
     settled_from = scenario.disturbances.foot_drags[0].end + 0.5
     events = m["gait_events"].values()
     assert any(t > settled_from for leg in events for t in leg["lift_off_s"])
+    # And they ended: the robot stands in its last half second.
+    assert not any(t > m["sim_time_s"] - 0.5 for leg in events for t in leg["lift_off_s"])

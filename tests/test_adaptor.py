@@ -272,6 +272,15 @@ def test_at_rest_a_foot_left_off_its_nominal_foothold_takes_a_settling_step():
         assert not d.decide(case).lift.any()
     for case in unmoved[3:]:  # not settled: the excess is the reach's (none here)
         assert not d.excess(d.planar(case.feet)[None], np.zeros(1), case).any()
+    # Beside known forbidden ground over its nominal foothold the scheduler lands the
+    # foot past the edge, more than the tolerance off: a foot standing there already is
+    # not stepped again and again onto the same exit.
+    exit_point = NOMINAL.copy()
+    exit_point[4] = [0.35, -0.18]
+    landing = np.full((6, 2), np.nan)
+    landing[4] = exit_point[4]
+    beside = state(feet=exit_point, still=still, landing=landing)
+    assert not d.decide(beside).lift.any()
     # Settling off: the same displaced still foot stays down.
     assert not decider(rest_tolerance=math.inf).decide(state(feet=off, still=still)).lift.any()
 
@@ -690,8 +699,8 @@ def test_rotation_log_matches_drake(angle):
         (dict(weights=LiftWeights(workspace=-1.0)), "weights.workspace = -1.0"),
         (dict(short_step_strokes=(1.0, 1.5)), "must be shares in [0, 1], at least one"),
         (dict(short_step_strokes=()), "must be shares in [0, 1], at least one"),
-        (dict(rest_tolerance=-0.01), "rest_tolerance = -0.01 m: must be >= 0"),
-        (dict(rest_tolerance=math.nan), "rest_tolerance = nan m: must be >= 0"),
+        (dict(rest_tolerance=0.0), "rest_tolerance = 0.0 m: must be > 0"),
+        (dict(rest_tolerance=math.nan), "rest_tolerance = nan m: must be > 0"),
     ],
 )
 def test_bad_decider_arguments_are_named(kwargs, message):

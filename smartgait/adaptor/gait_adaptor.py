@@ -246,6 +246,7 @@ class GaitAdaptor(TimedLeafSystem):
                 "tick)"
             )
         self._ticks_per_decision = ticks
+        self._decision_period = float(decision_period)
         self._deadline = int(deadline_ticks)
         self._acceleration = None
         if command_acceleration is not None:
@@ -349,7 +350,7 @@ class GaitAdaptor(TimedLeafSystem):
         ready &= ~swinging
         feet_heading = (feet_bcs @ (to_heading @ R).T)[:, :2]  # heading frame, below the body
         _, still_since = self._stillness(context, body, feet_bcs, swinging)
-        still = None if still_since is None else t - still_since >= REST_STILL_TIME
+        still = t - still_since >= REST_STILL_TIME
         landing = blocked_later = None
         if self.footholds.map:
             # Known terrain: where the scheduler would put each ready leg's foot if it
@@ -448,21 +449,22 @@ class GaitAdaptor(TimedLeafSystem):
 
     def _stillness(self, context, body: BodyState, feet_bcs: np.ndarray, swinging: np.ndarray):
         """(the feet's horizontal positions WCS (legs, 2) [m], since when each stance
-        foot has stood still (legs,) [s], None at a run's first sample): still means it
-        moved less than REST_FOOT_SPEED between samples, by the estimate. A foot dragged
+        foot has stood still (legs,) [s]): still means it moved less than
+        REST_FOOT_SPEED between samples, by the estimate, since the first sample (or the
+        first after a gap: inputs that were not finite). A foot dragged
         over the ground stops for an instant where the drag and the WBC's hold turn it
         round (a 60 N drag): only a foot still for REST_STILL_TIME is settled."""
         progress = context.get_abstract_state(int(self._progress)).get_value()
         t = context.get_time()
         feet = (feet_bcs @ body.rotation.matrix().T)[:, :2] + body.position[:2]
-        if progress.feet is None or not t > progress.feet_time:
-            return feet, None
+        gap = t - progress.feet_time
+        if progress.feet is None or not 0.0 < gap <= 1.5 * self._decision_period:
+            # The first sample, or the first after samples with inputs not finite: the
+            # feet are watched from now on.
+            return feet, np.full(len(feet), t)
         moved = np.hypot(*(feet - progress.feet).T)
-        moving = swinging | (moved >= REST_FOOT_SPEED * (t - progress.feet_time))
-        since = (
-            np.full(len(moved), -math.inf) if progress.still_since is None else progress.still_since
-        )
-        return feet, np.where(moving, t, since)
+        moving = swinging | (moved >= REST_FOOT_SPEED * gap)
+        return feet, np.where(moving, t, progress.still_since)
 
     def _update(self, context, state) -> None:
         start = time.perf_counter()
@@ -566,7 +568,9 @@ class _Progress:
     whether its swing-cost query was clamped, the tick of the next sample, the work the
     next decision is expected to take (EXPECTED_WORK_DECAY), and its guess at the best's
     lifts (Deliberation: the last scored best's; in the Context, so how a run splits its
-    decisions over ticks depends on nothing outside it). Never changed once made (each
+    decisions over ticks depends on nothing outside it), and the feet at the last sample
+    and since when each has stood still (GaitAdaptor._stillness, for settling steps).
+    Never changed once made (each
     tick stores a new one): a copy may share it."""
 
     deliberation: Deliberation | None = None

@@ -384,7 +384,7 @@ class LegLiftDecider:
             FootholdPlanner.short_step_strokes): (1.0,) for whole strokes only; each in
             [0, 1].
         rest_tolerance: how far from its nominal foothold a stance foot may stand at
-            rest before it is due for a settling step [m], >= 0 (inf: no settling).
+            rest before it is due for a settling step [m], > 0 (inf: no settling).
         gravity: [m/s^2].
 
     Raises:
@@ -446,8 +446,9 @@ class LegLiftDecider:
                 f"short_step_strokes = {short_step_strokes!r}: must be shares in [0, 1], "
                 "at least one"
             )
-        if not (rest_tolerance >= 0):  # inf: no settling steps
-            raise ValueError(f"rest_tolerance = {rest_tolerance!r} m: must be >= 0 (inf: none)")
+        if not (rest_tolerance > 0):  # inf: no settling steps
+            # 0 would step for ever: every landing misses by a few millimetres.
+            raise ValueError(f"rest_tolerance = {rest_tolerance!r} m: must be > 0 (inf: none)")
         if not (math.isfinite(gravity) and gravity > 0):
             raise ValueError(f"gravity = {gravity!r} m/s^2: must be > 0")
         weights.check()
@@ -593,17 +594,32 @@ class LegLiftDecider:
         max_k (u_k . d - reach_k), clipped at 0: the distance beyond along the worst
         direction (conservative between directions).
 
-        At rest (``CommandMotion.at_rest``: the command zero and staying so) a foot counts
-        as beyond once it is more than ``rest_tolerance`` from its nominal foothold, any
-        way, if that is more: a standing robot's stance is the nominal one, and a foot a
-        push or a drag left elsewhere is due for a settling step."""
+        While settling (``settling``: the command at rest, the body still and level) a
+        foot standing still (``_settled_legs``) counts as beyond once it is more than
+        ``rest_tolerance`` from its nominal foothold, any way, if that is more: a standing
+        robot's stance is the nominal one, and a foot a push, a drag or a stop left
+        elsewhere is due for a settling step."""
         motion = motion if motion is not None else CommandMotion(state)
         t = np.reshape(t, (-1,) + (1,) * (positions.ndim - 1))
         beyond = self._beyond_reach(positions, t, state, motion)
         if self.settling(state, motion):
             off = np.abs(self._displaced(positions, t, motion)) - self.rest_tolerance
-            beyond = np.maximum(beyond, np.where(state.still, off, -np.inf))
+            beyond = np.maximum(beyond, np.where(self._settled_legs(state), off, -np.inf))
         return np.maximum(beyond, 0.0)
+
+    def _settled_legs(self, state: LiftState) -> np.ndarray:
+        """(legs,) bool: the legs a settling step may correct: feet standing still whose
+        step would land within ``rest_tolerance`` of the nominal foothold. Beside known
+        forbidden ground the scheduler puts a foot 2 cm past the edge instead; measured
+        against the nominal foothold such a foot would step again and again onto the same
+        exit."""
+        legs = np.asarray(state.still, bool)
+        if state.landing is not None:
+            landing = self.planar(state.landing)
+            known = np.isfinite(landing)
+            near = np.abs(landing - self._nominal) <= self.rest_tolerance
+            legs = legs & (~known | near)
+        return legs
 
     def settling(self, state: LiftState, motion: CommandMotion | None = None) -> bool:
         """Whether displaced feet are due for settling steps (``excess``): the command at
