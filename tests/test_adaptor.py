@@ -265,6 +265,7 @@ def test_at_rest_a_foot_left_off_its_nominal_foothold_takes_a_settling_step():
         state(feet=off),  # stillness not known
         state(feet=off, still=still, velocity_error=np.array([0.0, -0.05])),  # body moving
         state(feet=off, still=still, tilt=np.array([0.06, 0.0])),  # tilted
+        state(feet=off, still=still, yaw_rate_error=0.15),  # turning
         state(feet=off, still=still, velocity=np.array([0.05, 0.0])),  # walking
     )
     for case in unmoved[:3]:
@@ -823,6 +824,38 @@ def test_the_adaptor_system_holds_at_rest_and_lifts_when_the_feet_run_out(robot,
     lift, _, status = decide(adaptor, context)
     assert 1 <= lift.sum() <= 3 and status.lifts == lift.sum()
     assert status.cost < status.cost_wait
+
+
+def test_the_adaptor_system_settles_feet_that_have_stood_still_for_its_time(robot, adaptor):
+    """At rest with every foot 3 cm off its nominal foothold: nothing lifts until the feet
+    have been watched standing still for REST_STILL_TIME, then a settling step does; a
+    foot that moves between samples is watched afresh."""
+    from pydrake.systems.analysis import Simulator
+
+    from smartgait.adaptor.gait_adaptor import REST_STILL_TIME
+
+    context = fixed_context(robot, adaptor, [0, 0, 0], feet_shift=(0.0, -0.03))
+    simulator = Simulator(adaptor, context)
+    period = adaptor._decision_period
+    first_lift = None
+    t = 0.0
+    while t < REST_STILL_TIME + 5 * period and first_lift is None:
+        t += adaptor._control_period
+        simulator.AdvanceTo(t)
+        lift, _, _ = outputs(adaptor, context)
+        if lift.any():
+            first_lift = t
+    assert first_lift is not None and first_lift >= REST_STILL_TIME
+    # The same, but the feet move 1 cm between samples: never still, nothing lifts.
+    context = fixed_context(robot, adaptor, [0, 0, 0], feet_shift=(0.0, -0.03))
+    simulator = Simulator(adaptor, context)
+    for k in range(1, round((REST_STILL_TIME + 5 * period) / period)):
+        shift = (0.0, -0.03 - 0.01 * (k % 2))
+        feet = {leg: p + [shift[0], shift[1], 0.0] for leg, p in robot.standing_feet_lcs().items()}
+        adaptor.GetInputPort("joint_position").FixValue(context, robot.feet_to_joints(feet))
+        for _ in range(adaptor._ticks_per_decision):
+            simulator.AdvanceTo(simulator.get_context().get_time() + adaptor._control_period)
+            assert not outputs(adaptor, context)[0].any()
 
 
 def test_the_adaptor_system_shortens_the_swings_on_the_side_it_tips_to(robot, adaptor):

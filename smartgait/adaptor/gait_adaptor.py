@@ -432,6 +432,7 @@ class GaitAdaptor(TimedLeafSystem):
             target=target,
             acceleration=None if target is None else self._acceleration,
             still=still,
+            yaw_rate_error=float(body.angular_velocity[2] - command[2]),
         )
         if landing is None:
             # No terrain known: the scheduler's rule is where the feet land (the

@@ -136,6 +136,9 @@ REST_TOLERANCE = 0.015
 settling step (``LegLiftDecider.excess``)."""
 REST_SPEED = 0.03
 """[m/s] The body moves slower than this, by the estimate, for settling steps."""
+REST_TURN_RATE = 0.1
+"""[rad/s] The body turns slower than this, by the estimate, for settling steps (a body
+turning back to its heading carries its feet round as a moving one does)."""
 REST_TILT = 0.05
 """[rad] The body tilts less than this from its target for settling steps."""
 TIE_TOLERANCE = 1e-9
@@ -214,6 +217,7 @@ class LiftState:
         still: (legs,) bool, stance feet standing still on the ground (not dragged or
             sliding): at rest, the ones a settling step may correct
             (``LegLiftDecider.excess``); None: not known, no settling steps.
+        yaw_rate_error: estimated minus commanded yaw rate [rad/s].
     """
 
     swinging: np.ndarray
@@ -235,6 +239,7 @@ class LiftState:
     target: np.ndarray | None = None
     acceleration: np.ndarray | None = None
     still: np.ndarray | None = None
+    yaw_rate_error: float = 0.0
 
 
 class CommandMotion:
@@ -623,7 +628,8 @@ class LegLiftDecider:
 
     def settling(self, state: LiftState, motion: CommandMotion | None = None) -> bool:
         """Whether displaced feet are due for settling steps (``excess``): the command at
-        rest, the body still by the estimate (under REST_SPEED and REST_TILT), and some
+        rest, the body still by the estimate (under REST_SPEED, REST_TURN_RATE and
+        REST_TILT), and some
         stance foot standing still (``LiftState.still``; only those are settled). While a
         push still carries the body, the feet are where the balance needs them; settling
         them then chased the body: every landing was off again. A foot lifted while dragged
@@ -636,6 +642,7 @@ class LegLiftDecider:
             and state.still is not None
             and bool(np.any(state.still))
             and math.hypot(*state.velocity_error) < REST_SPEED
+            and abs(state.yaw_rate_error) < REST_TURN_RATE
             and math.hypot(*state.tilt) < REST_TILT
         )
 
