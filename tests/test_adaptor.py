@@ -10,6 +10,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
 
+from smartgait.adaptor import leg_lift
 from smartgait.adaptor.leg_lift import (
     REST_TOLERANCE,
     CommandMotion,
@@ -363,8 +364,9 @@ def reference_costs(d: LegLiftDecider, s: LiftState, lift: np.ndarray) -> tuple:
             if not inside:
                 continue
             nearer = 1.0 if across >= 0 else -1.0
-            sides = [sign * nearer * (strip[3] + c) for c in (0.02, 1e-4) for sign in (1, -1)]
-            for side in sides:  # both edges at the landing clearance, then on the edge
+            clearances = leg_lift.EXIT_CLEARANCES
+            sides = [sign * nearer * (strip[3] + c) for c in clearances for sign in (1, -1)]
+            for side in sides:  # both edges at each clearance in turn, the edge itself last
                 e = p + (side - across) * axis
                 free = not any(in_strip(e, other)[0] for other in s.forbidden)
                 stance_end = t_land + s.duty * s.period

@@ -97,9 +97,10 @@ def test_a_forbidden_foothold_moves_across_the_strip_2_cm_past_its_edge_where_in
     assert allowed and not strip.contains(*moved[:2])
     assert abs(moved[0] - nominal[0]) == pytest.approx(0.03 + LANDING_CLEARANCE)
     assert moved[1] == pytest.approx(nominal[1]) and moved[2] == nominal[2]
-    # Where the landing clearance is out of reach on both sides but the edges are not,
-    # the foot lands on an edge. The strip's width, found by bisection: the widest the
-    # leg gets across with the landing clearance.
+    # Where the landing clearance is out of reach on both sides, the foot lands as far
+    # past an edge as it reaches, of EXIT_CLEARANCES: on the edge only where no other is
+    # in reach. The strip's width, found by bisection: the widest the leg gets across
+    # with the landing clearance.
     narrow, wide = 0.03, 0.3
     for _ in range(30):
         width = 0.5 * (narrow + wide)
@@ -108,10 +109,16 @@ def test_a_forbidden_foothold_moves_across_the_strip_2_cm_past_its_edge_where_in
         moved, _, allowed = planner.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
         clear = allowed and abs(abs(moved[0] - nominal[0]) - width - LANDING_CLEARANCE) < 1e-9
         narrow, wide = (width, wide) if clear else (narrow, width)
-    edge = ForbiddenStrip(center=strip.center, heading=0.0, half_width=wide + 0.005, half_length=1)
-    planner = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((edge,)))
-    moved, _, allowed = planner.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
-    assert allowed and abs(moved[0] - nominal[0]) == pytest.approx(edge.half_width + EDGE_CLEARANCE)
+    for clearance in EXIT_CLEARANCES[1:]:
+        # Half a millimetre short of the reach at this clearance, beyond it at the last.
+        half_width = wide + LANDING_CLEARANCE - clearance - 5e-4
+        edge = ForbiddenStrip(
+            center=strip.center, heading=0.0, half_width=half_width, half_length=1
+        )
+        planner = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((edge,)))
+        moved, _, allowed = planner.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
+        assert allowed and abs(moved[0] - nominal[0]) == pytest.approx(half_width + clearance)
+    assert clearance == EDGE_CLEARANCE
     # A strip wider than the leg's reach: there is no allowed foothold.
     wide = ForbiddenStrip(center=tuple(nominal[:2]), heading=0.0, half_width=0.5, half_length=1)
     blocked = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((wide,)))

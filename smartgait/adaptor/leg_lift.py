@@ -127,7 +127,7 @@ import math
 import numpy as np
 
 STANDARD_GRAVITY = 9.81
-EXIT_CLEARANCES = (0.02, 1e-4)
+EXIT_CLEARANCES = (0.02, 0.015, 0.01, 0.005, 1e-4)
 """[m] A foothold moved off forbidden ground lands this far past the edge, the first
 that its leg reaches (the scheduler's, smartgait.gait.foothold_map.EXIT_CLEARANCES: this
 module stays free of the rest of the package; a test checks that they agree)."""
@@ -615,7 +615,7 @@ class LegLiftDecider:
     def _settled_legs(self, state: LiftState) -> np.ndarray:
         """(legs,) bool: the legs a settling step may correct: feet standing still whose
         step would land within ``rest_tolerance`` of the nominal foothold. Beside known
-        forbidden ground the scheduler puts a foot 2 cm past the edge instead; measured
+        forbidden ground the scheduler puts a foot up to 2 cm past the edge instead; measured
         against the nominal foothold such a foot would step again and again onto the same
         exit."""
         legs = np.asarray(state.still, bool)

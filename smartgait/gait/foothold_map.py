@@ -22,16 +22,23 @@ EDGE_CLEARANCE = 1e-4
 so that rounding never puts it back on the line."""
 LANDING_CLEARANCE = 0.02
 """[m] How far past a forbidden strip's edge a foothold moved out of it lands where the
-leg reaches that far (else EDGE_CLEARANCE). A foot lands within about 1 cm of its plan
-in the body estimate's frame, and that frame drifts from the ground's by 1-2 cm over a
-few metres of walking (leg odometry): with exits on the edge, each forward crossing of
-the 0.25 m trench put 4-9 feet inside its virtual margins, all within 11 mm of the edge;
-with 2 cm, 0-4 per clean crossing over 16 seeded starts. An earlier 1 cm with no
-fall-back to the edge crossed from fewer starts and left as many in the margins; 3 cm
-with the fall-back did not lower them further (README, Module C)."""
-EXIT_CLEARANCES = (LANDING_CLEARANCE, EDGE_CLEARANCE)
+leg reaches that far (else as far as it reaches: EXIT_CLEARANCES). A foot lands within
+about 1 cm of its plan in the body estimate's frame, and that frame drifts from the
+ground's by 1-2 cm over a few metres of walking (leg odometry): with exits on the edge,
+each forward crossing of the 0.25 m trench put 4-9 feet inside its virtual margins, all
+within 11 mm of the edge; with 2 cm, 0-4 per clean crossing over 16 seeded starts. An
+earlier 1 cm with no fall-back to the edge crossed from fewer starts and left as many in
+the margins; 3 cm with the fall-back did not lower them further (README, Module C)."""
+EXIT_CLEARANCES = (LANDING_CLEARANCE, 0.015, 0.01, 0.005, EDGE_CLEARANCE)
 """The clearances a planner tries exits at, in order: every exit at the first, in every
-way it may step, before any at the next (FootholdPlanner)."""
+way it may step, before any at the next (FootholdPlanner). So an exit lands as far past
+the edge as the leg reaches, up to LANDING_CLEARANCE, in 5 mm steps. With only
+LANDING_CLEARANCE and then the edge, an exit the leg could not reach 2 cm past went on
+the edge even where it reached 1.5 cm, and the estimate's drift put the foot inside.
+Over 16 seeded starts each way of the 0.25 m trench the touch-downs in the virtual
+margins of the runs that neither fell nor failed a solve fell from 19 to 10 backing (16
+such runs each) and from 30 to 11 forward (12 each); from no start that both ran
+cleanly were there more (README, Module C)."""
 
 
 @dataclasses.dataclass(frozen=True)
