@@ -64,10 +64,10 @@ def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(dire
     """Experiment 4.5: a 0.25 m gap with 0.05 m virtual margins, known to the controller,
     crossed forward at 0.4 m/s and backing at 0.5 m/s: every foot on the far board, no
     fall, no touch-down in the gap, no failed solve. Inside the margins a foot may still
-    land: 0 forward and 1 backing here (13 mm in: its exit 2 cm past the margin was out
-    of reach, and the estimate had drifted 22 mm by then), 0-4 per clean run over 16
-    seeded starts each way; 6 and 2 here with exits on the margins' edges (2026-12-24).
-    Not asserted: one start's count is luck within that spread."""
+    land: 0 forward and 0 backing here since exits land as far past the margin as the leg
+    reaches (1 backing with exits 2 cm past or else on the edge, 6 and 2 with exits on
+    the edge), 0-3 forward and 0-2 backing per clean run over 16 seeded starts
+    (2026-12-24). Not asserted: one start's count is luck within that spread."""
     run = run_walk(load_scenario(None, text=f"{OVER_A_TRENCH[direction]}\n{ADAPTIVE}"))
     m = run.metrics
     assert not m["fell"] and m["trench"]["crossed"]
