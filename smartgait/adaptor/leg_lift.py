@@ -708,29 +708,28 @@ class LegLiftDecider:
             local, inside, axis = self._in_strip(points, strip)
             if not inside.any():
                 continue
-            moved = np.full(points.shape, complex(np.nan, np.nan))
-            nearer = np.where(local.real >= 0.0, 1.0, -1.0)
             # As the scheduler's planner: at each clearance in turn, an exit in reach over
-            # the whole stance, else (short steps) over the first share of it that has one.
-            for clearance in EXIT_CLEARANCES:
-                if not np.isnan(moved[inside]).any():
-                    break  # every foothold in the strip has its exit: the rest is unused
-                edge = nearer * (strip[3] + clearance)
-                exits = [points + (side - local.real) * axis for side in (edge, -edge)]
-                # Where each exit is allowed and in reach at touch-down: the same for every
-                # share of the stance tried below.
-                landable = [
-                    self.reachable(exit_point, t_land, state, motion)
-                    & self._off(exit_point, strips)
-                    for exit_point in exits
-                ]
-                for share in self.short_step_strokes:
-                    found = np.full(points.shape, complex(np.nan, np.nan))
-                    for exit_point, ok in zip(exits[::-1], landable[::-1], strict=True):
-                        # the nearer last: it wins where both reach
-                        ok = ok & self.reachable(exit_point, t_land + share * stance, state, motion)
-                        found = np.where(ok, exit_point, found)
-                    moved = np.where(np.isnan(moved), found, moved)
+            # the whole stance, else (short steps) over the first share of it that has
+            # one; at each, the nearer edge's before the farther's. Every clearance, share
+            # and edge at once, (clearances, shares, 2 edges, ...) arrays, and the first
+            # in that order that the leg reaches wins: a few numpy calls on larger arrays
+            # cost less than a loop's many on small ones.
+            shape = (1,) * points.ndim
+            clearances = np.reshape(EXIT_CLEARANCES, (-1, 1, *shape))
+            sides = np.reshape([1.0, -1.0], (1, 2, *shape))  # the nearer edge, the farther
+            nearer = np.where(local.real >= 0.0, 1.0, -1.0)
+            edge = sides * nearer * (strip[3] + clearances)  # (clearances, 2, ...)
+            exits = points + (edge - local.real) * axis
+            # Allowed and in reach at touch-down: the same for every share of the stance.
+            landable = self.reachable(exits, t_land, state, motion) & self._off(exits, strips)
+            shares = np.reshape(self.short_step_strokes, (-1, 1, 1, *shape))
+            ok = landable & self.reachable(exits, t_land + shares * stance, state, motion)
+            ok = np.swapaxes(ok, 0, 1)  # (clearances, shares, 2, ...): the order tried
+            exits = np.broadcast_to(exits[:, None], ok.shape).reshape(-1, *points.shape)
+            ok = ok.reshape(-1, *points.shape)
+            first = ok.argmax(axis=0)
+            found = np.take_along_axis(exits, first[None], axis=0)[0]
+            moved = np.where(ok.any(axis=0), found, complex(np.nan, np.nan))
             points = np.where(inside, moved, points)
         return points
 
