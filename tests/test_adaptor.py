@@ -1117,6 +1117,65 @@ def test_the_rollouts_later_lifts_take_short_steps_to_a_strips_near_edge_as_the_
         assert short.reachable(np.full(6, landed), t, s)[leg] == reach
 
 
+def widest_clear_strip(landed, rule: complex, clearance: float) -> float:
+    """The widest half width (by bisection) of a strip across ``rule`` whose exit
+    ``landed(half_width)`` lands ``clearance`` past its edge: just past it, not."""
+    narrow, wide = 0.0, 0.3
+    for _ in range(40):
+        width = 0.5 * (narrow + wide)
+        p = landed(width)
+        clear = np.isfinite(p) and abs(abs(p.real - rule.real) - width - clearance) < 1e-9
+        narrow, wide = (width, wide) if clear else (narrow, width)
+    return wide
+
+
+def test_the_rollouts_later_lifts_exit_as_far_past_the_edge_as_the_leg_reaches():
+    """The mirror of the scheduler's planner: each of EXIT_CLEARANCES wins where the leg
+    reaches it and not the one before; the nearer edge where both are in reach."""
+    d, s = decider(), state(velocity=np.array([0.3, 0.0]))
+    leg, t_land = 3, np.full(6, 0.24)
+    rule = d.planned_footholds(s, t_land)[leg]
+    clearances = leg_lift.EXIT_CLEARANCES
+
+    def landed(half_width, offset=0.0):
+        s.forbidden = np.array([[rule.real + offset, rule.imag, 0.0, half_width, 1.0]])
+        return d.later_footholds(s, t_land)[leg]
+
+    # A narrow strip just ahead of the foothold: its near (back) edge's exit.
+    assert landed(0.02, 0.01).real == pytest.approx(rule.real + 0.01 - 0.02 - clearances[0])
+    wide = widest_clear_strip(landed, rule, clearances[0])
+    for clearance in clearances[1:]:
+        # Half a millimetre short of the reach at this clearance, beyond it at the last.
+        half_width = wide + clearances[0] - clearance - 5e-4
+        assert abs(landed(half_width).real - rule.real) == pytest.approx(half_width + clearance)
+
+
+def test_the_rollouts_later_lifts_take_a_short_step_at_a_clearance_before_a_smaller_one():
+    """As the scheduler's planner: every share of the stance at one clearance before the
+    next. A strip just too wide for the 2 cm exit over the whole stance, where the 1.5 cm
+    exit holds it: with short steps the 2 cm exit for half the stance wins."""
+    s = state(velocity=np.array([0.3, 0.0]))
+    leg, t_land = 3, np.full(6, 0.24)
+    whole, short = decider(), decider(short_step_strokes=(1.0, 0.5, 0.0))
+    rule = whole.planned_footholds(s, t_land)[leg]
+    clearances = leg_lift.EXIT_CLEARANCES
+
+    def landed(dec, half_width):
+        s.forbidden = np.array([[rule.real, rule.imag, 0.0, half_width, 1.0]])
+        return dec.later_footholds(s, t_land)[leg]
+
+    w_whole = widest_clear_strip(lambda w: landed(whole, w), rule, clearances[0])
+    w_short = widest_clear_strip(lambda w: landed(short, w), rule, clearances[0])
+    assert w_short > w_whole + 0.002
+    half_width = w_whole + 0.001
+    assert abs(landed(whole, half_width).real - rule.real) == pytest.approx(
+        half_width + clearances[1]
+    )
+    assert abs(landed(short, half_width).real - rule.real) == pytest.approx(
+        half_width + clearances[0]
+    )
+
+
 def test_a_walk_starting_from_a_stand_lifts_a_tripod_as_the_command_ramps_up():
     """Feet at their nominal footholds, the command at 0.1-0.2 m/s on its way to 0.4 m/s
     (1 m/s^2): the decider sees the body on the command as it will be and lifts a tripod

@@ -686,9 +686,10 @@ class LegLiftDecider:
         landing at ``t_land`` ((..., legs) [s]): the scheduler's rule
         (``planned_footholds``); one on known forbidden ground moves straight across the
         strip as the scheduler's planner moves it (FootholdPlanner, with the reach polygon
-        for the leg's workspace): at each of EXIT_CLEARANCES in turn past an edge, the
-        nearer edge's exit, else the farther's, in reach over the whole stance, else over
-        the short steps' shares; NaN where none: no lift then. Strips are taken in turn
+        for the leg's workspace): at each of EXIT_CLEARANCES in turn past an edge, an
+        exit in reach over the whole stance, else over each of the short steps' shares in
+        turn, at each share the nearer edge's before the farther's; NaN where none: no
+        lift then. Strips are taken in turn
         (the map has one per known trench); a foothold no exit of one strip frees is
         dropped, where the scheduler would also try the exits of other strips that
         overlap it (and would pool their exits at each clearance)."""
@@ -704,6 +705,8 @@ class LegLiftDecider:
             return points
         strips = np.asarray(state.forbidden, float).reshape(-1, 5)
         stance = float(state.duty) * float(state.period)
+        # One landing time per point: the batch's axes below line up with the points'.
+        t_land = np.broadcast_to(np.asarray(t_land, float), points.shape)
         for strip in strips:
             local, inside, axis = self._in_strip(points, strip)
             if not inside.any():

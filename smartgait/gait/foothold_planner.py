@@ -33,8 +33,9 @@ class FootholdPlanner:
     velocity error; then pulled back, if needed, so that the foot stays in the leg's
     workspace over the whole coming stance. With a ``foothold_map`` (the terrain the
     controller knows), a touch-down the map forbids moves straight across the forbidden
-    region: to an exit LANDING_CLEARANCE past an edge if the leg reaches one (the nearer
-    edge first; in reach over the whole stance first, then the short steps' shares),
+    region: to an exit LANDING_CLEARANCE past an edge if the leg reaches one (in reach
+    over the whole stance first, then over each of the short steps' shares; at each, the
+    nearer edge first),
     else to one less far past, down to one on an edge (EXIT_CLEARANCES), in the same
     order. The clearance comes first: a 2 cm exit that holds only a short step, or lies
     across the region, wins over a nearer one that holds the whole stance. If there is

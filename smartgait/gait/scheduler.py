@@ -42,8 +42,8 @@ class GaitScheduler(TimedLeafSystem):
     correction proportional to the velocity error; then pulled back, if needed, so that
     the foot stays in the leg's workspace over the whole coming stance (counted). With a
     ``foothold_map`` (the terrain the controller knows), a touch-down the map forbids
-    moves straight across the forbidden region, 2 cm past an edge where the leg reaches
-    that far, else onto it (FootholdPlanner); a leg with none does not lift
+    moves straight across the forbidden region, as far past an edge as the leg reaches,
+    up to 2 cm in 5 mm steps, else onto it (FootholdPlanner); a leg with none does not lift
     (``blocked_lifts``), and a swing whose new plan has none keeps its last one.
 
     The rhythm is abstract state, updated every ``period``: a zero-order hold with no
