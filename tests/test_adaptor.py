@@ -1141,8 +1141,14 @@ def test_the_rollouts_later_lifts_exit_as_far_past_the_edge_as_the_leg_reaches()
         s.forbidden = np.array([[rule.real + offset, rule.imag, 0.0, half_width, 1.0]])
         return d.later_footholds(s, t_land)[leg]
 
-    # A narrow strip just ahead of the foothold: its near (back) edge's exit.
-    assert landed(0.02, 0.01).real == pytest.approx(rule.real + 0.01 - 0.02 - clearances[0])
+    # Standing, both edges of a narrow strip just ahead of the foothold in reach: the
+    # nearer (back) edge's exit.
+    standing = state()
+    at = d.planned_footholds(standing, t_land)[leg]
+    standing.forbidden = np.array([[at.real + 0.01, at.imag, 0.0, 0.02, 1.0]])
+    assert d.reachable(np.full(6, at + 0.05), t_land + 0.36, standing)[leg]  # the far exit
+    exit_point = d.later_footholds(standing, t_land)[leg]
+    assert exit_point.real == pytest.approx(at.real + 0.01 - 0.02 - clearances[0])
     wide = widest_clear_strip(landed, rule, clearances[0])
     for clearance in clearances[1:]:
         # Half a millimetre short of the reach at this clearance, beyond it at the last.
