@@ -15,6 +15,7 @@ from smartgait.gait.foothold_map import (
     FootholdMap,
     ForbiddenStrip,
 )
+from smartgait.gait.foothold_planner import FootholdPlanner
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.messages import BodyState, rhythm_vector_view
 from smartgait.scenario import ScenarioError, Terrain, Trench, load_scenario
@@ -123,6 +124,45 @@ def test_a_forbidden_foothold_moves_across_the_strip_2_cm_past_its_edge_where_in
     wide = ForbiddenStrip(center=tuple(nominal[:2]), heading=0.0, half_width=0.5, half_length=1)
     blocked = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((wide,)))
     assert not blocked.plan_foothold("FL", standing_body(), command, 0.15, 0.2)[2]
+
+
+def test_a_short_step_at_a_clearance_comes_before_a_smaller_clearance(robot):
+    """FootholdPlanner with short steps (the adaptive gait's): every share of the stance
+    at one clearance before the next. A strip just too wide for a 2 cm exit over the
+    whole stance, where a 1.5 cm exit holds the whole stance: with short steps the foot
+    lands 2 cm past (for part of the stance), without them 1.5 cm past."""
+    position, velocity = np.array([0.0, 0.0, 0.33]), np.zeros(3)
+    command = np.array([0.3, 0.0, 0.0])
+    free = FootholdPlanner(robot)
+    nominal, _, _ = free.plan("FL", position, 0.0, velocity, command, 0.15, 0.2)
+
+    def landed(planner_of, half_width):
+        strip = ForbiddenStrip(
+            center=tuple(nominal[:2]), heading=0.0, half_width=half_width, half_length=1
+        )
+        moved, _, allowed = planner_of(FootholdMap((strip,))).plan(
+            "FL", position, 0.0, velocity, command, 0.15, 0.2
+        )
+        return abs(moved[0] - nominal[0]) - half_width if allowed else np.nan
+
+    def widest(planner_of):
+        narrow, wide = 0.0, 0.3
+        for _ in range(40):
+            width = 0.5 * (narrow + wide)
+            clear = abs(landed(planner_of, width) - LANDING_CLEARANCE) < 1e-9
+            narrow, wide = (width, wide) if clear else (narrow, width)
+        return wide
+
+    def whole(footholds):
+        return FootholdPlanner(robot, footholds)
+
+    def short(footholds):
+        return FootholdPlanner(robot, footholds, short_steps=True)
+
+    w_whole = widest(whole)
+    assert widest(short) > w_whole + 0.002
+    assert landed(whole, w_whole + 0.001) == pytest.approx(EXIT_CLEARANCES[1])
+    assert landed(short, w_whole + 0.001) == pytest.approx(LANDING_CLEARANCE)
 
 
 def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
