@@ -301,6 +301,12 @@ class GaitAdaptor(TimedLeafSystem):
         """The decision's inputs (heading frame, see LiftState) from the ports (None if
         any is not finite), and whether the swing-cost query was clamped to the
         library's grid."""
+        state, clamped, _ = self._sample(context)
+        return state, clamped
+
+    def _sample(self, context) -> tuple[LiftState | None, bool, tuple | None]:
+        """``lift_state``, and the feet and their stillness at this sample for the next
+        one (``_stillness``; None with the state)."""
         x = self._body.Eval(context)
         q = self._q.Eval(context)
         reference = self._reference.Eval(context)
@@ -320,7 +326,7 @@ class GaitAdaptor(TimedLeafSystem):
             and period > 0
             and 0 < duty < 1
         ):
-            return None, False
+            return None, False, None
         rhythm = self._rhythm.Eval(context)
         body = BodyState.from_vector(x)
         R = body.rotation.matrix()
@@ -349,7 +355,7 @@ class GaitAdaptor(TimedLeafSystem):
         to_heading = H.T
         ready &= ~swinging
         feet_heading = (feet_bcs @ (to_heading @ R).T)[:, :2]  # heading frame, below the body
-        _, still_since = self._stillness(context, body, feet_bcs, swinging)
+        feet_wcs, still_since = self._stillness(context, body, feet_bcs, swinging)
         still = t - still_since >= REST_STILL_TIME
         landing = blocked_later = None
         if self.footholds.map:
@@ -446,15 +452,15 @@ class GaitAdaptor(TimedLeafSystem):
                     break  # no swing lengthened: the next pass would find the same
                 state.swing_time = limited
         state.swing_cost, clamped = self.swing_costs(command[0], command[1], state.swing_time, duty)
-        return state, clamped
+        return state, clamped, (feet_wcs, still_since)
 
     def _stillness(self, context, body: BodyState, feet_bcs: np.ndarray, swinging: np.ndarray):
         """(the feet's horizontal positions WCS (legs, 2) [m], since when each stance
         foot has stood still (legs,) [s]): still means it moved less than
         REST_FOOT_SPEED between samples, by the estimate, since the first sample (or the
-        first after a gap: inputs that were not finite). A foot dragged
-        over the ground stops for an instant where the drag and the WBC's hold turn it
-        round (a 60 N drag): only a foot still for REST_STILL_TIME is settled."""
+        first after a gap: inputs that were not finite). A foot dragged over the ground
+        stops for an instant where the drag and the WBC's hold turn it round (a 60 N
+        drag): only a foot still for REST_STILL_TIME is settled."""
         progress = context.get_abstract_state(int(self._progress)).get_value()
         t = context.get_time()
         feet = (feet_bcs @ body.rotation.matrix().T)[:, :2] + body.position[:2]
@@ -481,19 +487,13 @@ class GaitAdaptor(TimedLeafSystem):
             state.get_mutable_discrete_state(int(self._lift)).set_value(np.zeros(len(self._legs)))
             if tick < progress.next_sample:
                 return
-            lift_state, clamped = self.lift_state(context)
+            lift_state, clamped, stillness = self._sample(context)
             if lift_state is None:
                 self._publish(state, None, clamped, 1, time.perf_counter() - start)
                 progress = dataclasses.replace(progress, next_sample=self._next_sample(tick))
                 state.get_mutable_abstract_state(int(self._progress)).set_value(progress)
                 return
-            # The feet and their stillness as lift_state found them, for the next sample.
-            feet, still_since = self._stillness(
-                context,
-                BodyState.from_vector(self._body.Eval(context)),
-                self._kinematics.feet_bcs(self._q.Eval(context)),
-                lift_state.swinging,
-            )
+            feet, still_since = stillness  # for the next sample
             progress = dataclasses.replace(
                 progress,
                 deliberation=Deliberation(self.decider, lift_state, progress.guess),
@@ -571,8 +571,7 @@ class _Progress:
     lifts (Deliberation: the last scored best's; in the Context, so how a run splits its
     decisions over ticks depends on nothing outside it), and the feet at the last sample
     and since when each has stood still (GaitAdaptor._stillness, for settling steps).
-    Never changed once made (each
-    tick stores a new one): a copy may share it."""
+    Never changed once made (each tick stores a new one): a copy may share it."""
 
     deliberation: Deliberation | None = None
     sampled: int = 0

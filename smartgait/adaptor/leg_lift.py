@@ -615,9 +615,9 @@ class LegLiftDecider:
     def _settled_legs(self, state: LiftState) -> np.ndarray:
         """(legs,) bool: the legs a settling step may correct: feet standing still whose
         step would land within ``rest_tolerance`` of the nominal foothold. Beside known
-        forbidden ground the scheduler puts a foot up to 2 cm past the edge instead; measured
-        against the nominal foothold such a foot would step again and again onto the same
-        exit."""
+        forbidden ground the scheduler puts a foot up to 2 cm past the edge instead;
+        measured against the nominal foothold such a foot would step again and again
+        onto the same exit."""
         legs = np.asarray(state.still, bool)
         if state.landing is not None:
             landing = self.planar(state.landing)
@@ -629,12 +629,11 @@ class LegLiftDecider:
     def settling(self, state: LiftState, motion: CommandMotion | None = None) -> bool:
         """Whether displaced feet are due for settling steps (``excess``): the command at
         rest, the body still by the estimate (under REST_SPEED, REST_TURN_RATE and
-        REST_TILT), and some
-        stance foot standing still (``LiftState.still``; only those are settled). While a
-        push still carries the body, the feet are where the balance needs them; settling
-        them then chased the body: every landing was off again. A foot lifted while dragged
-        (the body still) was pulled away through its swing, and the robot went on
-        stepping about for two seconds."""
+        REST_TILT), and some stance foot standing still (``LiftState.still``; only those
+        are settled). While a push still carries the body, the feet are where the balance
+        needs them; settling them then chased the body: every landing was off again. A
+        foot lifted while dragged (the body still) was pulled away through its swing, and
+        the robot went on stepping about for two seconds."""
         motion = motion if motion is not None else CommandMotion(state)
         return (
             motion.at_rest
@@ -689,10 +688,10 @@ class LegLiftDecider:
         for the leg's workspace): at each of EXIT_CLEARANCES in turn past an edge, an
         exit in reach over the whole stance, else over each of the short steps' shares in
         turn, at each share the nearer edge's before the farther's; NaN where none: no
-        lift then. Strips are taken in turn
-        (the map has one per known trench); a foothold no exit of one strip frees is
-        dropped, where the scheduler would also try the exits of other strips that
-        overlap it (and would pool their exits at each clearance)."""
+        lift then. Strips are taken in turn (the map has one per known trench); a
+        foothold no exit of one strip frees is dropped, where the scheduler would also
+        try the exits of other strips that overlap it (and would pool their exits at
+        each clearance)."""
         motion = CommandMotion(state)
         rule = self.planned_footholds(state, t_land, motion)
         return self._off_forbidden(rule, t_land, state, motion)

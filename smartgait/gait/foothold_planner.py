@@ -35,12 +35,11 @@ class FootholdPlanner:
     controller knows), a touch-down the map forbids moves straight across the forbidden
     region: to an exit LANDING_CLEARANCE past an edge if the leg reaches one (in reach
     over the whole stance first, then over each of the short steps' shares; at each, the
-    nearer edge first),
-    else to one less far past, down to one on an edge (EXIT_CLEARANCES), in the same
-    order. The clearance comes first: a 2 cm exit that holds only a short step, or lies
-    across the region, wins over a nearer one that holds the whole stance. If there is
-    none, the plan says it is not allowed (the scheduler then keeps the leg down, or its
-    last plan).
+    nearer edge first), else to one less far past, down to one on an edge
+    (EXIT_CLEARANCES), in the same order. The clearance comes first: a 2 cm exit that
+    holds only a short step, or lies across the region, wins over a nearer one that
+    holds the whole stance. If there is none, the plan says it is not allowed (the
+    scheduler then keeps the leg down, or its last plan).
     """
 
     def __init__(
@@ -121,10 +120,11 @@ class FootholdPlanner:
     def _exit(self, x: float, y: float, reachable) -> tuple[float, float] | None:
         """The first exit from the forbidden ground at (x, y) that ``reachable(ex, ey,
         stroke)`` accepts, None if none: at the largest of EXIT_CLEARANCES the leg reaches
-        (the landing clearance first, the edge last). At each: one that stays in reach over the
-        whole stance; else one that does over the first part of it (a short step: the
-        leg steps again sooner, across the region, rather than staying down until its far
-        side comes in reach while the foot it stands on leaves its reach)."""
+        (the landing clearance first, the edge last). At each: one that stays in reach
+        over the whole stance; else one that does over the first part of it (a short
+        step: the leg steps again sooner, across the region, rather than staying down
+        until its far side comes in reach while the foot it stands on leaves its
+        reach)."""
         for clearance in EXIT_CLEARANCES:
             exits = self.map.nearest_allowed(x, y, clearance)
             for stroke in self.short_step_strokes:
