@@ -108,7 +108,7 @@ def test_after_a_100_n_drag_the_robot_settles_every_foot_back_under_the_body():
     landings while the body still moved, then the body's creep back to its target).
     At rest and still, the adaptor's settling steps (REST_TOLERANCE) put them back: the
     dragged foot within 2 cm (issue 13) and every foot within 2 cm. (One QP solve fails
-    during the drag, while the dragged leg swings: not asserted here.)"""
+    in the recovery from the drag: not asserted here.)"""
     run, scenario, robot, foot = dragged(100.0)
     m = run.metrics
     assert not m["fell"]

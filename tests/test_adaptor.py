@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw, RotationMatrix
+from test_foothold_map import widest
 
 from smartgait.adaptor import leg_lift
 from smartgait.adaptor.leg_lift import (
@@ -241,8 +242,9 @@ def test_at_rest_and_level_nothing_lifts():
 def test_at_rest_a_foot_left_off_its_nominal_foothold_takes_a_settling_step():
     """At rest (the command zero) a still stance foot more than REST_TOLERANCE from its
     nominal foothold counts as beyond its reach by the difference, so the decider steps
-    it back; not while it moves (dragged), not while the body moves or tilts, not while
-    walking, and not within the tolerance."""
+    it back; not while it moves (dragged), not while the body moves, tilts or turns, not
+    while walking, not within the tolerance, and not where its step would land off
+    the nominal foothold anyway (beside forbidden ground)."""
     d = decider()
     tolerance = REST_TOLERANCE
     off = NOMINAL.copy()
@@ -1120,13 +1122,12 @@ def test_the_rollouts_later_lifts_take_short_steps_to_a_strips_near_edge_as_the_
 def widest_clear_strip(landed, rule: complex, clearance: float) -> float:
     """The widest half width (by bisection) of a strip across ``rule`` whose exit
     ``landed(half_width)`` lands ``clearance`` past its edge: just past it, not."""
-    narrow, wide = 0.0, 0.3
-    for _ in range(40):
-        width = 0.5 * (narrow + wide)
+
+    def clear(width):
         p = landed(width)
-        clear = np.isfinite(p) and abs(abs(p.real - rule.real) - width - clearance) < 1e-9
-        narrow, wide = (width, wide) if clear else (narrow, width)
-    return wide
+        return np.isfinite(p) and abs(abs(p.real - rule.real) - width - clearance) < 1e-9
+
+    return widest(clear, 0.0, 0.3, 40)
 
 
 def test_the_rollouts_later_lifts_exit_as_far_past_the_edge_as_the_leg_reaches():

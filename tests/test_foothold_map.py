@@ -86,6 +86,15 @@ def standing_body():
     return BodyState(np.array([0, 0, 0.33]), RotationMatrix(), np.zeros(3), np.zeros(3))
 
 
+def widest(clear, narrow: float, wide: float, steps: int) -> float:
+    """By bisection on [narrow, wide], ``clear(width)`` true at narrow and false at wide:
+    the least width found where it is false."""
+    for _ in range(steps):
+        width = 0.5 * (narrow + wide)
+        narrow, wide = (width, wide) if clear(width) else (narrow, width)
+    return wide
+
+
 def test_a_forbidden_foothold_moves_across_the_strip_2_cm_past_its_edge_where_in_reach(robot):
     free = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002)
     command = np.array([0.3, 0.0, 0.0])
@@ -102,14 +111,14 @@ def test_a_forbidden_foothold_moves_across_the_strip_2_cm_past_its_edge_where_in
     # past an edge as it reaches, of EXIT_CLEARANCES: on the edge only where no other is
     # in reach. The strip's width, found by bisection: the widest the leg gets across
     # with the landing clearance.
-    narrow, wide = 0.03, 0.3
-    for _ in range(30):
-        width = 0.5 * (narrow + wide)
+
+    def clear(width):
         trial = ForbiddenStrip(center=strip.center, heading=0.0, half_width=width, half_length=1)
         planner = GaitScheduler(robot, robot.params.gaits["tripod"], 0.002, FootholdMap((trial,)))
         moved, _, allowed = planner.plan_foothold("FL", standing_body(), command, 0.15, 0.2)
-        clear = allowed and abs(abs(moved[0] - nominal[0]) - width - LANDING_CLEARANCE) < 1e-9
-        narrow, wide = (width, wide) if clear else (narrow, width)
+        return allowed and abs(abs(moved[0] - nominal[0]) - width - LANDING_CLEARANCE) < 1e-9
+
+    wide = widest(clear, 0.03, 0.3, 30)
     for clearance in EXIT_CLEARANCES[1:]:
         # Half a millimetre short of the reach at this clearance, beyond it at the last.
         half_width = wide + LANDING_CLEARANCE - clearance - 5e-4
@@ -145,13 +154,10 @@ def test_a_short_step_at_a_clearance_comes_before_a_smaller_clearance(robot):
         )
         return abs(moved[0] - nominal[0]) - half_width if allowed else np.nan
 
-    def widest(planner_of):
-        narrow, wide = 0.0, 0.3
-        for _ in range(40):
-            width = 0.5 * (narrow + wide)
-            clear = abs(landed(planner_of, width) - LANDING_CLEARANCE) < 1e-9
-            narrow, wide = (width, wide) if clear else (narrow, width)
-        return wide
+    def widest_clear(planner_of):
+        return widest(
+            lambda width: abs(landed(planner_of, width) - LANDING_CLEARANCE) < 1e-9, 0.0, 0.3, 40
+        )
 
     def whole(footholds):
         return FootholdPlanner(robot, footholds)
@@ -159,8 +165,8 @@ def test_a_short_step_at_a_clearance_comes_before_a_smaller_clearance(robot):
     def short(footholds):
         return FootholdPlanner(robot, footholds, short_steps=True)
 
-    w_whole = widest(whole)
-    assert widest(short) > w_whole + 0.002
+    w_whole = widest_clear(whole)
+    assert widest_clear(short) > w_whole + 0.002
     assert landed(whole, w_whole + 0.001) == pytest.approx(EXIT_CLEARANCES[1])
     assert landed(short, w_whole + 0.001) == pytest.approx(LANDING_CLEARANCE)
 
