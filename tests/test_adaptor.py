@@ -568,44 +568,60 @@ def test_a_decision_worked_out_in_pieces_is_the_one_worked_out_at_once(case):
                 assert deliberation.pieces > pieces
             assert same_decision(deliberation.decision, expected), (budget, guess)
             assert (calls == 1) == (budget == math.inf) or expected.candidates == 1
-        # Advanced twice from the same point part-way (mid-rollout, mid-step, in the J+
-        # rollout), a deliberation does the same work and decides the same both times.
+        # Advanced twice from the same point part-way (before every piece, the J+
+        # rollout's too), a deliberation does the same work and decides the same both
+        # times.
         point = Deliberation(d, s, guess)
         while not point.done:
             first, again = point.advanced(math.inf), point.advanced(math.inf)
             assert (first.spent, first.pieces) == (again.spent, again.pieces)
             assert same_decision(first.decision, again.decision)
             point = point.advanced(0.0)
-        # No piece does more than a step and a reflex pass, or the horizon.
+        # No piece does more than the horizon or the rollout of the batch (its rows and
+        # the guess's).
         point, works = Deliberation(d, s, guess), []
         while not point.done:
             works.append(point.work(0.0))
-        assert max(works) <= Deliberation.HORIZON_WORK + 1e-9
+        batch = Deliberation.ROLLOUT_WORK + Deliberation.ROW_WORK * (len(lifts) + 1)
+        assert max(works) <= max(Deliberation.HORIZON_WORK, batch) + 1e-9
 
 
-def test_a_rollout_in_steps_or_reflex_passes_costs_what_it_costs_at_once():
-    from smartgait.adaptor.leg_lift import Rollout
+@pytest.mark.parametrize("count", [*range(18), 60, 127, 128, 129, 136, 255, 256, 257, 1031, 4097])
+def test_the_compiled_rollout_sums_as_numpy_does(count):
+    """The compiled rollout's sums are numpy's pairwise summation, to the last bit (so
+    its costs are those of the whole-array form it replaced, whatever the horizon's
+    length): on values spread over ten decades, where the order shows."""
+    from smartgait.adaptor.rollout_kernel import _pairwise_sum
+
+    rng = np.random.default_rng(count)
+    values = rng.standard_normal(count) * 10.0 ** rng.uniform(-5, 5, count)
+    assert _pairwise_sum(values) == values.sum()
+
+
+def test_a_rollout_of_rows_the_wrong_shape_is_named():
+    from smartgait.adaptor.leg_lift import play_rollout
 
     d = decider()
+    s = batch_case(d, 0)
+    with pytest.raises(ValueError, match=r"lift has shape \(2, 5\) and delay \(2,\): must be"):
+        play_rollout(d, s, np.zeros((2, 5), bool), np.zeros(2, int), d.horizon(s))
+
+
+def test_no_decision_waits_on_the_compiler():
+    """A decider compiles the rollout for the argument types a decision passes when it is
+    made (``rollout_kernel.warm_up``): decisions after it, with and without known
+    terrain and a ramping command, compile nothing more."""
+    from smartgait.adaptor import rollout_kernel
+
+    d = decider()
+    compiled = [len(f.signatures) for f in (rollout_kernel.play, rollout_kernel.liftable)]
+    assert min(compiled) >= 1
+    for case in range(4):
+        d.decide(batch_case(d, case))
     s = batch_case(d, 3)
-    lifts = all_combinations(6)[d.allowed(s)] & ~s.swinging
-    rows = np.concatenate([lifts, lifts])
-    delay = np.repeat([0, 1], len(lifts))
-    horizon = d.horizon(s)
-    whole = d.rollout(s, rows, delay, horizon)
-    part_way = 0
-    for split, passes in ((1, math.inf), (3, math.inf), (4, math.inf), (1, 1), (2, 2)):
-        run = Rollout(d, s, rows, delay, horizon)
-        with pytest.raises(RuntimeError, match="advance first"):
-            run.cost()
-        while not run.done:
-            kept = run.copy()
-            run.advance(split, max_passes=passes)
-            part_way += run.part_way is not None
-            kept.advance(run.steps)  # a copy goes on on its own
-            assert np.array_equal(kept.cost(), whole)
-        assert np.array_equal(run.cost(), whole)
-    assert run.reflex_passes > 0 and part_way > 0, "no step split in its reflex: untested"
+    s.target, s.acceleration = np.array([0.1, 0.15, 0.0]), np.array([1.0, 1.0, 2.0])
+    d.decide(s)
+    assert [len(f.signatures) for f in (rollout_kernel.play, rollout_kernel.liftable)] == compiled
 
 
 # -- eqs. (17)-(20): swing times ---------------------------------------------------------
@@ -953,6 +969,9 @@ def test_a_heavy_decision_spreads_over_the_ticks_to_its_deadline(robot, library,
         return other
 
     monkeypatch.setattr(Deliberation, "advanced", recorded)
+    # Small ticks, so that this decision (five pieces) is heavy for four of them.
+    monkeypatch.setattr(gait_adaptor, "TICK_WORK", 0.3)
+    monkeypatch.setattr(gait_adaptor, "SAMPLE_WORK", 0.5)
     adaptor = gait_adaptor.GaitAdaptor(robot, library, deadline_ticks=3)
     context = fixed_context(robot, adaptor, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
     need = Deliberation(adaptor.decider, adaptor.lift_state(context)[0], np.zeros(6, bool))
@@ -967,7 +986,6 @@ def test_a_heavy_decision_spreads_over_the_ticks_to_its_deadline(robot, library,
             assert status.decision_ticks == adaptor._deadline + 1 == len(work)
             assert work[0] <= gait_adaptor.TICK_WORK - gait_adaptor.SAMPLE_WORK + 2.5
             assert all(w <= gait_adaptor.TICK_WORK + 2.5 for w in work[1:-1])
-            assert work[-1] > gait_adaptor.TICK_WORK + 2.5
             continue
         share = expected / ticks
         assert took == ticks and status.decision_ticks == ticks
@@ -1218,21 +1236,17 @@ def test_a_tie_between_now_and_a_step_later_holds(monkeypatch):
 
     d = decider()
     s = state(velocity=np.array([0.3, 0.0]), feet=NOMINAL - [0.09, 0.0])
-    real_init, real_cost = leg_lift.Rollout.__init__, leg_lift.Rollout.cost
+    real_play = leg_lift.play_rollout
     for excess, lifts in ((1e-15, False), (0.5 * leg_lift.TIE_TOLERANCE, False), (1e-6, True)):
 
-        def init(self, decider, state, lift, delay, horizon):
+        def play(decider, state, lift, delay, horizon, excess=excess):
             # Every row lifts now; J+ is then exactly J (1 + excess), from the batch (the
             # guess) or a second rollout.
-            real_init(self, decider, state, lift, np.zeros_like(delay), horizon)
-            self.later = np.asarray(delay) == 1
+            later = np.asarray(delay) == 1
+            costs, passes = real_play(decider, state, lift, np.zeros_like(delay), horizon)
+            return np.where(later, costs * (1.0 + excess), costs), passes
 
-        def cost(self, excess=excess):
-            costs = real_cost(self)
-            return np.where(self.later, costs * (1.0 + excess), costs)
-
-        monkeypatch.setattr(leg_lift.Rollout, "__init__", init)
-        monkeypatch.setattr(leg_lift.Rollout, "cost", cost)
+        monkeypatch.setattr(leg_lift, "play_rollout", play)
         monkeypatch.setattr(d, "_guess", np.zeros(6, bool))
         decision = d.decide(s)
         assert decision.best[~s.swinging].any(), "the best must lift something"

@@ -111,11 +111,15 @@ their support polygon by ``min_support_margin``. The current stages (no new lift
 always allowed:
 holding is always possible, even when the polygon is already poor.
 
-Pure numpy, no Drake: constants are built once in the constructor; a decision is one
-rollout of every candidate lifting now, as arrays over the candidates (a loop over the
-horizon's steps, not over candidates or legs), with the best's lifts a step later (J+)
-in the same batch when the last decision's best guessed it, else in a second rollout.
-A row's cost does not depend on the other rows of its batch, to the last bit.
+No Drake: constants are built once in the constructor; a decision is one rollout of
+every candidate lifting now, with the best's lifts a step later (J+) in the same batch
+when the last decision's best guessed it, else in a second rollout of one row. What the
+rollouts share (the horizon: the footholds, the reach excess of every place a foot can
+stand at every step, the support projections) is numpy, as arrays over the legs and
+steps; the rollout itself, each row's contact sequence step by step under the reflex
+and its integrals, is compiled (``rollout_kernel``, numba: as numpy arrays over the
+candidates it was about 30 interpreter round trips a step, 1-3 ms a decision). A row's
+cost does not depend on the other rows of its batch, to the last bit.
 """
 
 from __future__ import annotations
@@ -125,6 +129,8 @@ import dataclasses
 import math
 
 import numpy as np
+
+from smartgait.adaptor import rollout_kernel
 
 STANDARD_GRAVITY = 9.81
 EXIT_CLEARANCES = (0.02, 0.015, 0.01, 0.005, 1e-4)
@@ -144,7 +150,7 @@ REST_TILT = 0.05
 TIE_TOLERANCE = 1e-9
 """Relative: eq. (24) lifts only if J+ exceeds J by more than this share of |J| (at
 least 1): rounding noise is a tie, and a tie holds."""
-_FAR = 1e3
+_FAR = rollout_kernel.FAR
 """[m] A leg in the air projects this far behind every direction: out of the support
 polygon's max (a finite stand-in for -inf, so no inf - inf arises)."""
 
@@ -309,6 +315,17 @@ class _Centre:
         self._directions = directions
         # The constant-velocity case as it always was: t times v projected.
         self._velocity = (motion.v * directions).real
+        # The same for the compiled rollout (rollout_kernel._centre).
+        ramping = not motion.steady
+        self.kernel_arguments = (
+            motion.steady,
+            np.ascontiguousarray(self._velocity),
+            motion.start,
+            motion._rate if ramping else np.zeros(3),
+            motion._ramp if ramping else np.zeros(3),
+            np.ascontiguousarray(directions.real),
+            np.ascontiguousarray(directions.imag),
+        )
 
     def __call__(self, t) -> np.ndarray:
         if self._motion.steady:
@@ -331,6 +348,9 @@ class _Horizon:
     centre: _Centre  # the body's centre at times t, projected
     excess_at: np.ndarray  # (N, S, legs) each place's reach excess at each step
     projections_at: np.ndarray  # (S, legs, P) each place's support projections
+    eligible: np.ndarray  # (N, legs) bool: the reflex may lift a leg at step k
+    now_finite: np.ndarray  # (legs,) bool: a lift now lands somewhere
+    later_finite: np.ndarray  # (legs,) bool: a lift a step later lands somewhere
 
 
 @dataclasses.dataclass
@@ -355,10 +375,16 @@ class LiftDecision:
     candidates: int
 
 
-def _first_landing(air: np.ndarray, land: np.ndarray) -> float:
-    """The earliest landing of the legs of ``air`` [s] (inf: none in the air; NaN
-    landing times are never reached)."""
-    return float(np.fmin.reduce(land[air], initial=math.inf))
+def _rows_of(projections, air, land) -> tuple:
+    """``supported``'s arrays as rows: (rows, legs, P), (rows, legs), (rows, legs)."""
+    air = np.asarray(air, bool)
+    legs = air.shape[-1]
+    projections = np.asarray(projections, float)
+    return (
+        np.ascontiguousarray(projections.reshape(-1, legs, projections.shape[-1])),
+        np.ascontiguousarray(air.reshape(-1, legs)),
+        np.ascontiguousarray(np.broadcast_to(np.asarray(land, float), air.shape).reshape(-1, legs)),
+    )
 
 
 def all_combinations(legs: int) -> np.ndarray:
@@ -482,6 +508,18 @@ class LegLiftDecider:
         # then paid that set's stand-in rate (some 14000 a step) for what it predicted,
         # and the decision took whatever lift avoided the prediction.
         self._can_stand = finite
+        # The support rule's constants as the compiled rollout takes them.
+        self.support_rules = (self._can_stand, self.min_stance_legs, self.min_support_margin)
+        self._kernel_weights = np.array(
+            [
+                weights.energy,
+                weights.acceleration,
+                weights.velocity,
+                weights.position,
+                weights.workspace,
+            ]
+        )
+        rollout_kernel.warm_up()  # no decision waits on the compiler
         self.combinations = all_combinations(legs)
         self._transposed = np.ascontiguousarray(self.combinations.T)  # (legs, 2^legs)
         self._weights_of_bits = 1 << np.arange(legs)
@@ -802,17 +840,23 @@ class LegLiftDecider:
             excess_at = self.excess(
                 np.broadcast_to(places, (steps, *places.shape)), t, state, motion
             )
+        has_foothold = np.isfinite(footholds)
         return _Horizon(
             t=t,
             delta=delta,
             blocked=blocked,
             now=now,
             later=later,
-            has_foothold=np.isfinite(footholds),
-            needed=(needed[:, None] * directions).real,
+            has_foothold=has_foothold,
+            needed=np.ascontiguousarray((needed[:, None] * directions).real),
             centre=_Centre(motion, directions),
-            excess_at=excess_at,
-            projections_at=(places[..., None] * directions).real,
+            excess_at=np.ascontiguousarray(excess_at),
+            projections_at=np.ascontiguousarray((places[..., None] * directions).real),
+            # Where the reflex may lift a leg at each step: it has a foothold then and
+            # the terrain does not block it.
+            eligible=has_foothold & ~blocked,
+            now_finite=np.isfinite(now),
+            later_finite=np.isfinite(later),
         )
 
     def supported(
@@ -829,18 +873,22 @@ class LegLiftDecider:
         the body (the support-rate table's), and the body's centre at
         ``t0`` and when the first of the swings ends at least ``min_support_margin``
         inside the polygon of the feet down. ``projections``: (..., legs, P) the feet's
-        support projections on the directions; ``centre``: the body's centre at times
-        t (...) projected on them, (..., P) (the horizon's ``centre``). The centre
-        moves on a line at a steady command, so the two ends bound the whole interval
-        (while the command ramps, nearly: its curve is a parabola); the yaw rate is
-        left out, as ``allowed`` leaves it out."""
-        support = np.where(air[..., None], -_FAR, projections).max(axis=-2)  # (..., P)
-        first_end = np.minimum(np.where(air, land, np.inf).min(axis=-1), _FAR)
-        start = (centre(t0) - support).max(axis=-1)
-        end = (centre(first_end) - support).max(axis=-1)
-        enough = (~air).sum(axis=-1) >= self.min_stance_legs
-        enough &= self._can_stand[air @ self._weights_of_bits]
-        return enough & (np.maximum(start, end) <= -self.min_support_margin)
+        support projections on the directions; ``centre``: the horizon's ``_Centre``.
+        The centre moves on a line at a steady command, so the two ends bound the whole
+        interval (while the command ramps, nearly: its curve is a parabola); the yaw
+        rate is left out, as ``allowed`` leaves it out. (The rollout's own check,
+        ``rollout_kernel.supported``, row by row.)"""
+        projections, air, land = _rows_of(projections, air, land)
+        out = np.array(
+            [
+                rollout_kernel.supported(
+                    feet, up, landing, float(t0), centre.kernel_arguments, *self.support_rules
+                )
+                for feet, up, landing in zip(projections, air, land, strict=True)
+            ],
+            bool,
+        )
+        return out.reshape(np.shape(air)[:-1])
 
     def liftable(
         self,
@@ -854,60 +902,26 @@ class LegLiftDecider:
         """(rows, legs) bool: whether each leg down, lifted alone at ``t0`` [s] for its
         ``swing_time`` with the legs of ``air`` ((rows, legs)) in the air, landing at
         ``land``, keeps the support rule (``supported``; ``projections`` (rows, legs,
-        P)); False for the legs of ``air``. The rollout's reflex asks it for the legs
-        it would lift (``_support_ranks``, ``_liftable_pairs``)."""
-        rows_down, legs_down = np.nonzero(~air)
-        down = np.where(air[..., None], -_FAR, projections)
-        held = self._liftable_pairs(
-            self._support_ranks(down, air, land),
-            rows_down,
-            legs_down,
-            t0,
-            swing_time,
-            centre,
-        )
+        P)); False for the legs of ``air``. The rollout's reflex asks it
+        (``rollout_kernel.liftable``) for the legs it would lift."""
+        projections = np.asarray(projections, float)
+        air = np.asarray(air, bool)
+        land = np.asarray(land, float)
+        swing_time = np.asarray(swing_time, float)
         out = np.zeros(air.shape, bool)
-        out[rows_down[held], legs_down[held]] = True
+        for row in range(len(air)):
+            rollout_kernel.liftable(
+                np.ascontiguousarray(projections[row]),
+                air[row],
+                land[row],
+                float(t0),
+                swing_time,
+                centre.kernel_arguments,
+                *self.support_rules,
+                ~air[row],
+                out[row],
+            )
         return out
-
-    def _support_ranks(self, down: np.ndarray, air: np.ndarray, land: np.ndarray) -> tuple:
-        """What ``_liftable_pairs`` needs of each row's legs down, as long as none lands
-        or lifts: the support function of the legs down less one leg is their largest
-        projection, or the second largest where that leg gave the largest. ``down``:
-        (rows, legs, P) the feet's support projections, -_FAR for the legs of ``air``.
-        (the largest's leg (rows, P), the largest, the second (rows, P), the first
-        landing (rows,) [s], whether a row has a leg down to spare (rows,), the legs in
-        the air as a code (rows,))."""
-        ranked = np.partition(down, down.shape[1] - 2, axis=1)
-        return (
-            down.argmax(axis=1),
-            ranked[:, -1],
-            ranked[:, -2],
-            np.where(air, land, np.inf).min(axis=1),
-            air.sum(axis=1) < self.legs - self.min_stance_legs,
-            air @ self._weights_of_bits,
-        )
-
-    def _liftable_pairs(
-        self,
-        ranks: tuple,
-        rows: np.ndarray,
-        legs: np.ndarray,
-        t0: float,
-        swing_time: np.ndarray,
-        centre,
-    ) -> np.ndarray:
-        """(pairs,) bool: ``liftable`` for leg ``legs[j]`` (down) of row ``rows[j]``, from
-        the rows' ``_support_ranks``."""
-        largest, first, second, first_landing, spare, codes = ranks
-        without = np.where(largest[rows] == legs[:, None], second[rows], first[rows])  # (pairs, P)
-        # The centre at t0 and when the first swing ends: the two ends of its line.
-        ends = np.empty((len(rows), 2))
-        ends[:, 0] = t0
-        ends[:, 1] = np.minimum(first_landing[rows], t0 + swing_time[legs])
-        distance = (centre(ends) - without[:, None]).max(axis=(1, 2))
-        stands = self._can_stand[codes[rows] | (1 << legs)]
-        return (distance <= -self.min_support_margin) & spare[rows] & stands
 
     def rollout(
         self,
@@ -921,13 +935,10 @@ class LegLiftDecider:
         the legs' future on the horizon simulated under the reflex of later decisions
         (see the module's docstring), all rows at once: (rows,). Rows are independent:
         a row's cost does not depend on the others in the batch. ``horizon``: this
-        state's ``horizon``, if already at hand. (``Rollout`` takes the steps a few at
-        a time.)"""
+        state's ``horizon``, if already at hand."""
         if horizon is None:
             horizon = self.horizon(state)
-        run = Rollout(self, state, lift, delay, horizon)
-        run.advance(run.steps)
-        return run.cost()
+        return play_rollout(self, state, lift, delay, horizon)[0]
 
     def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
@@ -952,237 +963,47 @@ class LegLiftDecider:
         return deliberation.decision
 
 
-class Rollout:
-    """``LegLiftDecider.rollout`` a few steps at a time: the predicted contact sequences
-    of a batch of rows, stepped over the horizon, then their costs.
-
-    ``advance(steps)`` plays the next steps; ``cost()`` integrates the terms once every
-    step is played. The arithmetic is the one-call rollout's, in the same order, so a
-    row's cost is the same to the last bit however the steps are split. ``copy()`` is a
-    rollout that goes on independently (the arrays ``advance`` changes in place are
-    copied; the rest is shared and never changed).
-    """
-
-    def __init__(
-        self,
-        decider: LegLiftDecider,
-        state: LiftState,
-        lift: np.ndarray,
-        delay: np.ndarray,
-        horizon: _Horizon,
-    ):
-        self._decider = decider
-        self._horizon = horizon
-        self.steps = len(horizon.t)
-        self.step = 0  # the next step to play (or the one whose reflex stopped part-way)
-        self.reflex_passes = 0  # of the reflex's support checks, so far
-        self._due = self._step_excess = None  # a part-way step's legs due and excess
-        legs = decider.legs
-        self._swing_time = np.asarray(state.swing_time, float)
-        self._swing_cost = np.asarray(state.swing_cost, float)
-        # Where the reflex may lift a leg at each step: it has a foothold then and the
-        # terrain does not block it.
-        self._eligible = horizon.has_foothold & ~horizon.blocked  # (N, legs)
-        self._lift = lift = np.asarray(lift, bool)
-        self._delay = delay = np.asarray(delay, int)
-        rows = self.rows = len(lift)
-        swinging = np.asarray(state.swinging, bool)
-        # A row that lifts a leg now with nowhere to land is no candidate: infinite cost
-        # (never chosen; holding is always finite). A step later such a leg stays down:
-        # that is what waiting costs.
-        self._unlandable = (lift & ~np.isfinite(horizon.now)).any(axis=1) & (delay == 0)
-        self._air = np.repeat(swinging[None], rows, axis=0)
-        self._land = np.repeat(np.where(swinging, state.remaining, np.inf)[None], rows, axis=0)
-        self._stands = np.zeros((rows, legs), int)  # each leg's place: where it stands
-        self._lands = np.ones((rows, legs), int)  # and where it lands
-        self._energy = np.zeros(rows)  # the swings'; the stance sets' in ``cost``
-        # Per step, what the cost terms integrate (stacked in ``cost``): the legs in the
-        # air (as codes), the support function of the legs down, the stance feet's reach
-        # excess and which legs are down. A step where no leg lands or lifts repeats the
-        # previous step's objects: no array work for it.
-        self._codes_at, self._support_at, self._excess_of, self._down_at = [], [], [], []
-        # What depends only on the legs' places and stages, kept until a leg lands or
-        # lifts (None: to recompute): the support projections of the feet with the legs
-        # in the air at -_FAR (rows, legs, P), and the reflex's support ranks.
-        self._masked = None
-        self._ranks = None
-        self._changed = True  # the step's legs differ from the previous step's
-        self._next_landing = _first_landing(self._air, self._land)
-
-    @property
-    def done(self) -> bool:
-        """Every step is played."""
-        return self.step >= self.steps
-
-    @property
-    def part_way(self) -> int | None:
-        """The step whose reflex stopped part-way (None: none)."""
-        return None if self._due is None else self.step
-
-    def copy(self) -> Rollout:
-        other = copy.copy(self)
-        other._air = self._air.copy()
-        other._land = self._land.copy()
-        other._lands = self._lands.copy()
-        other._energy = self._energy.copy()
-        if self._due is not None:
-            other._due = self._due.copy()
-        other._codes_at = list(self._codes_at)
-        other._support_at = list(self._support_at)
-        other._excess_of = list(self._excess_of)
-        other._down_at = list(self._down_at)
-        return other
-
-    def advance(self, steps: int, max_passes: float = math.inf) -> None:
-        """Plays the next ``steps`` steps (fewer if the horizon ends first), stopping
-        part-way through a step's reflex after ``max_passes`` passes, >= 1 (the next call
-        goes on from there; ``step`` stays at that step until it is done)."""
-        if not max_passes >= 1:
-            raise ValueError(f"max_passes = {max_passes!r}: must be >= 1 (else no progress)")
-        decider, horizon = self._decider, self._horizon
-        t, delta = horizon.t, horizon.delta
-        now, later = horizon.now, horizon.later
-        excess_at, centre = horizon.excess_at, horizon.centre
-        projections_at = horizon.projections_at
-        eligible, swing_time, swing_cost = self._eligible, self._swing_time, self._swing_cost
-        lift, delay = self._lift, self._delay
-        legs = decider.legs
-        columns = np.arange(legs)
-        index = np.arange(self.rows)
-        bits = decider._weights_of_bits
-        spare_legs = legs - decider.min_stance_legs  # legs that may be in the air at once
-        first_later = 4  # places[4 + k]: a lift at step k
-        air, land, stands, lands = self._air, self._land, self._stands, self._lands
-        energy = self._energy
-        codes_at, support_at = self._codes_at, self._support_at
-        excess_of, down_at = self._excess_of, self._down_at
-        masked, ranks, changed = self._masked, self._ranks, self._changed
-        next_landing = self._next_landing
-        last = min(self.step + int(steps), self.steps)
-        passes = 0
-        k = self.step
-        # A step whose reflex stopped part-way (``max_passes``) goes on where it stopped.
-        due, excess = self._due, self._step_excess
-        paused = False
-        while k < last:
-            if due is None:  # a new step
-                if next_landing <= t[k]:
-                    landed = air & (land <= t[k])
-                    stands = np.where(landed, lands, stands)
-                    air = air & ~landed
-                    changed = True
-                    masked = ranks = None
-                if k <= 1:  # the row's own lifts, now (place 2) or a step later (place 3)
-                    target = now if k == 0 else later
-                    starts = lift & (delay == k)[:, None] & np.isfinite(target)
-                    if k == 1 and starts.any():
-                        # A step later, the decision then allows the lift only if the legs
-                        # left down still hold the body: J+ sees a lift too late as none.
-                        tried = air | starts
-                        tried_land = np.where(starts, delta + swing_time, land)
-                        starts &= decider.supported(
-                            projections_at[stands, columns], tried, tried_land, delta, centre
-                        )[:, None]
-                    if starts.any():
-                        air = air | starts
-                        land = np.where(starts, k * delta + swing_time, land)
-                        lands = np.where(starts, 2 + k, lands)
-                        energy += np.where(starts, swing_cost, 0.0).sum(axis=1)
-                        changed = True
-                        masked = ranks = None
-                excess = excess_at[k][stands, columns]  # (rows, legs)
-                if k >= 1:  # later decisions: the reflex
-                    due = (excess > 0.0) & eligible[k] & ~air
-                    if due.any():
-                        # Rows with no leg down to spare lift nothing (the common case
-                        # while a tripod swings): no support check for them.
-                        due &= (air.sum(axis=1) < spare_legs)[:, None]
-            while due is not None and due.any():
-                if passes >= max_passes:
-                    paused = True
-                    break
-                passes += 1
-                # ``liftable`` for the due legs only, on the rows' support ranks.
-                if masked is None:
-                    masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
-                if ranks is None:
-                    ranks = decider._support_ranks(masked, air, land)
-                rows_due, legs_due = np.nonzero(due)
-                held = decider._liftable_pairs(
-                    ranks, rows_due, legs_due, k * delta, swing_time, centre
-                )
-                if not held.any():
-                    break
-                free = np.zeros_like(due)
-                free[rows_due[held], legs_due[held]] = True
-                some = free.any(axis=1)
-                leg = np.where(free, excess, -1.0).argmax(axis=1)[some]
-                row = index[some]
-                air[row, leg] = True
-                land[row, leg] = k * delta + swing_time[leg]
-                lands[row, leg] = first_later + k
-                energy[row] += swing_cost[leg]
-                due[row, leg] = False
-                changed = True
-                masked = ranks = None
-            if paused:
-                break
-            if changed:
-                if masked is None:
-                    masked = np.where(air[..., None], -_FAR, projections_at[stands, columns])
-                codes_at.append(air @ bits)
-                support_at.append(masked.max(axis=1))
-                down_at.append(~air)
-                next_landing = _first_landing(air, land)
-                changed = False
-            else:
-                codes_at.append(codes_at[-1])
-                support_at.append(support_at[-1])
-                down_at.append(down_at[-1])
-            excess_of.append(excess)
-            due = None
-            k += 1
-        self.step = k
-        self._due, self._step_excess = (due, excess) if paused else (None, None)
-        self.reflex_passes += passes
-        self._air, self._land, self._stands, self._lands = air, land, stands, lands
-        self._energy = energy
-        self._masked, self._ranks, self._changed = masked, ranks, changed
-        self._next_landing = next_landing
-
-    def cost(self) -> np.ndarray:
-        """(rows,) J_s of every row, once every step is played."""
-        if not self.done:
-            raise RuntimeError(f"{self.step} of {self.steps} steps played: advance first")
-        decider, horizon = self._decider, self._horizon
-        w = decider.weights
-        h, g = decider.height, decider.gravity
-        delta = horizon.delta
-        # The integrals over the horizon, on (rows, N) arrays: each row's sums run along
-        # its own contiguous axis, in the same order whatever else is in the batch, so a
-        # row's cost does not depend on the other rows to the last bit (``decide`` relies
-        # on it).
-        energy = (
-            self._energy
-            + (decider.support_rate[np.stack(self._codes_at, axis=1)]).sum(axis=1) * delta
+def play_rollout(
+    decider: LegLiftDecider,
+    state: LiftState,
+    lift: np.ndarray,
+    delay: np.ndarray,
+    horizon: _Horizon,
+) -> tuple[np.ndarray, int]:
+    """``LegLiftDecider.rollout`` on a horizon at hand: ((rows,) J_s of every row, the
+    reflex's support checks over all rows), played by the compiled loop
+    (``rollout_kernel.play``: each row's contact sequence over the horizon's steps, then
+    its costs)."""
+    lift = np.ascontiguousarray(lift, bool)
+    delay = np.ascontiguousarray(delay, np.int64)
+    if lift.ndim != 2 or lift.shape[1] != decider.legs or delay.shape != (len(lift),):
+        raise ValueError(
+            f"lift has shape {lift.shape} and delay {delay.shape}: must be (rows, "
+            f"{decider.legs}) and (rows,)"
         )
-        # The needed centre of pressure's shortfall outside the polygon, per step.
-        signed = (horizon.needed - np.stack(self._support_at, axis=1)).max(axis=2)  # (rows, N)
-        beyond = np.stack(self._excess_of, axis=1) * np.stack(self._down_at, axis=1)
-        # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
-        # a fallen body goes no farther), integrated twice.
-        acceleration = np.minimum(np.maximum(signed, 0.0), h) * (g / h)
-        velocity = np.cumsum(acceleration, axis=1) * delta
-        error = np.cumsum(velocity, axis=1) * delta
-        balance = delta * (
-            w.acceleration * np.square(acceleration).sum(axis=1)
-            + w.velocity * np.square(velocity).sum(axis=1)
-            + w.position * np.square(error).sum(axis=1)
-        )
-        workspace = (w.workspace * delta) * np.square(beyond).sum(axis=(1, 2))
-        total = w.energy * energy + balance + workspace
-        total[self._unlandable] = np.inf
-        return total
+    costs, passes = rollout_kernel.play(
+        lift,
+        delay,
+        np.ascontiguousarray(state.swinging, bool),
+        np.ascontiguousarray(state.remaining, float),
+        np.ascontiguousarray(state.swing_time, float),
+        np.ascontiguousarray(state.swing_cost, float),
+        horizon.t,
+        horizon.delta,
+        horizon.now_finite,
+        horizon.later_finite,
+        horizon.eligible,
+        horizon.excess_at,
+        horizon.projections_at,
+        horizon.needed,
+        horizon.centre.kernel_arguments,
+        *decider.support_rules,
+        decider.support_rate,
+        decider._kernel_weights,
+        decider.height,
+        decider.gravity,
+    )
+    return costs, int(passes.sum())
 
 
 class Deliberation:
@@ -1197,40 +1018,38 @@ class Deliberation:
     2. the horizon every rollout shares (``LegLiftDecider.horizon``);
     3. the rollout of every candidate lifting now, with J+ of ``guess`` (the lifts of the
        last scored decision's best, ``guess_next`` of the last deliberation; None: no
-       guess), a step a piece, or a reflex pass of one;
+       guess);
     4. the costs and the best (eq. 23); decided if J+ is known (the best lifts nothing,
        or the guess was right);
-    5. else J+ of the best, a rollout of one row, pieces as in 3; then eq. (24).
+    5. else J+ of the best, a rollout of one row; then eq. (24).
 
-    Work is counted in units of one pass of the rollout's reflex (its support check of
-    the legs due to lift, on every row: the bulk of a slow step), from what each piece
-    did, not from a clock: the same state splits the same way on any machine, so a
-    simulation is repeatable. Measured against the clock over the recorded decisions of
-    a stroll and a trench crossing (README, Module C), a step takes 0.2 units and one
-    more per reflex pass; the pieces' constants below are their medians. No piece is
-    more than a few units: a slow step's reflex passes are pieces of their own.
+    Work is counted in units of about 0.1 ms on the development machine, from what each
+    piece did, not from a clock: the same state splits the same way on any machine, so a
+    simulation is repeatable. The pieces' constants below are their medians measured
+    against the clock over the recorded decisions of a stroll, a walk and two trench
+    crossings (README, Module C); a rollout's work grows with its rows (``ROW_WORK``;
+    the reflex's support checks add little once compiled).
 
     The guess changes the work (a wrong one costs the second rollout), never the
     decision; the caller keeps it (``decide``: the decider; the GaitAdaptor: its
     Context, so a run's split over ticks does not depend on calls made elsewhere).
 
     ``work(budget)`` does pieces until ``budget`` is spent (at least one; the last may
-    overrun it by its own work, 2.5 units at most); ``advanced(budget)`` does the same on
-    a copy and leaves this one as it was (a deliberation kept in a Context is never
-    changed: copies of it may share it).
+    overrun it by its own work); ``advanced(budget)`` does the same on a copy and leaves
+    this one as it was (a deliberation kept in a Context is never changed: copies of it
+    may share it).
     """
 
     ALLOWED_WORK = 1.2
     HORIZON_WORK = 2.5
-    STEP_WORK = 0.2
-    CHOOSE_WORK = 1.1
+    ROLLOUT_WORK = 0.3
+    ROW_WORK = 0.08
+    CHOOSE_WORK = 0.2
 
     def __init__(self, decider: LegLiftDecider, state: LiftState, guess: np.ndarray | None = None):
         self._decider = decider
         self.state = state
         self._guess = np.zeros(decider.legs, bool) if guess is None else np.asarray(guess, bool)
-        self._main: Rollout | None = None  # the candidates' rollout, from the horizon on
-        self._wait: Rollout | None = None  # J+ of the best, when the guess missed
         self.decision: LiftDecision | None = None
         self.guess_next: np.ndarray | None = None  # the next decision's guess, once scored
         self.pieces = 0  # pieces done
@@ -1255,10 +1074,9 @@ class Deliberation:
         return spent
 
     def advanced(self, budget: float) -> Deliberation:
-        """A copy with ``work(budget)`` done; this one is left as it was."""
+        """A copy with ``work(budget)`` done; this one is left as it was (the pieces
+        replace what they change, never change it in place)."""
         other = copy.copy(self)
-        other._main = None if self._main is None else self._main.copy()
-        other._wait = None if self._wait is None else self._wait.copy()
         other.work(budget)
         return other
 
@@ -1287,45 +1105,35 @@ class Deliberation:
         return self.ALLOWED_WORK
 
     def _horizon(self) -> float:
-        decider, lifts = self._decider, self._lifts
-        self._shared = decider.horizon(self.state, self._directions)
-        # J+ (eq. 24) is needed of the best only, known after the rollout, and a rollout
-        # of one row costs most of a whole batch's (the loop over the steps; extra rows
-        # cost little). So the batch carries J+ of a guess at the best: the last scored
-        # decision's best, the same lifts in most decisions that need J+ (9 in 10 over
-        # the 16 s stroll); none after a best that lifts nothing (the best of most of the
-        # next ones, no J+ needed); a wrong guess costs the second rollout. A row's cost
-        # does not depend on the others in its batch, so the guess changes the time,
-        # never the decision.
-        guess = self._guess
-        self._guess_row = np.flatnonzero((lifts == guess).all(axis=1))[: int(guess.any())]
-        count = len(lifts)
-        self._main = Rollout(
-            decider,
-            self.state,
-            np.concatenate([lifts, lifts[self._guess_row]]),
-            np.repeat(np.array([0, 1]), [count, len(self._guess_row)]),
-            self._shared,
-        )
-        self._next = "_main_step"
+        self._shared = self._decider.horizon(self.state, self._directions)
+        self._next = "_rollout"
         return self.HORIZON_WORK
 
-    def _main_step(self) -> float:
-        return self._step(self._main, "_choose")
+    def _play(self, lift: np.ndarray, delay: np.ndarray) -> tuple[np.ndarray, float]:
+        """A rollout of ``lift`` and ``delay``'s rows: their costs, and its work."""
+        costs, _ = play_rollout(self._decider, self.state, lift, delay, self._shared)
+        return costs, self.ROLLOUT_WORK + self.ROW_WORK * len(lift)
 
-    def _step(self, run: Rollout, then: str) -> float:
-        # A step, or the rest of one, a reflex pass at most: a slow step (a pass per leg
-        # it lifts, 0.14 ms each on the development machine) is split over pieces.
-        fresh, passes = run.part_way is None, run.reflex_passes
-        run.advance(1, max_passes=1)
-        if run.done:
-            self._next = then
-        return self.STEP_WORK * fresh + (run.reflex_passes - passes)
+    def _rollout(self) -> float:
+        # J+ (eq. 24) is needed of the best only, known after the rollout. So the batch
+        # carries J+ of a guess at the best: the last scored decision's best, the same
+        # lifts in most decisions that need J+ (9 in 10 over the 16 s stroll); none after
+        # a best that lifts nothing (the best of most of the next ones, no J+ needed); a
+        # wrong guess costs a second rollout of one row. A row's cost does not depend on
+        # the others in its batch, so the guess changes the time, never the decision.
+        lifts, guess = self._lifts, self._guess
+        self._guess_row = np.flatnonzero((lifts == guess).all(axis=1))[: int(guess.any())]
+        count = len(lifts)
+        self._costs, work = self._play(
+            np.concatenate([lifts, lifts[self._guess_row]]),
+            np.repeat(np.array([0, 1]), [count, len(self._guess_row)]),
+        )
+        self._next = "_choose"
+        return work
 
     def _choose(self) -> float:
         count = len(self._lifts)
-        both = self._main.cost()
-        costs = both[:count]
+        costs = self._costs[:count]
         best = int(np.argmin(costs))
         self._best, self._cost = best, float(costs[best])
         lifted = self._lifts[best]
@@ -1333,20 +1141,15 @@ class Deliberation:
         if not lifted.any():
             self._eq_24(self._cost)
         elif len(self._guess_row) and self._guess_row[0] == best:
-            self._eq_24(float(both[count]))
+            self._eq_24(float(self._costs[count]))
         else:
-            self._wait = Rollout(
-                self._decider, self.state, lifted[None], np.ones(1, int), self._shared
-            )
-            self._next = "_wait_step"
+            self._next = "_wait"
         return self.CHOOSE_WORK
 
-    def _wait_step(self) -> float:
-        return self._step(self._wait, "_wait_cost")
-
-    def _wait_cost(self) -> float:
-        self._eq_24(float(self._wait.cost()[0]))
-        return self.STEP_WORK
+    def _wait(self) -> float:
+        cost_wait, work = self._play(self._lifts[self._best][None], np.ones(1, int))
+        self._eq_24(float(cost_wait[0]))
+        return work
 
     def _eq_24(self, cost_wait: float) -> None:
         cost = self._cost
