@@ -591,11 +591,11 @@ def test_the_compiled_rollout_sums_as_numpy_does(count):
     """The compiled rollout's sums are numpy's pairwise summation, to the last bit (so
     its costs are those of the whole-array form it replaced, whatever the horizon's
     length): on values spread over ten decades, where the order shows."""
-    from smartgait.adaptor.rollout_kernel import _pairwise_sum
+    from smartgait.adaptor.pairwise_sum import pairwise_sum
 
     rng = np.random.default_rng(count)
     values = rng.standard_normal(count) * 10.0 ** rng.uniform(-5, 5, count)
-    assert _pairwise_sum(values) == values.sum()
+    assert pairwise_sum(values) == values.sum()
 
 
 def test_a_rollout_of_rows_the_wrong_shape_is_named():

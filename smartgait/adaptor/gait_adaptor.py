@@ -11,7 +11,13 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RollPitchYaw
 
-from smartgait.adaptor.leg_lift import Deliberation, LegLiftDecider, LiftState, LiftWeights
+from smartgait.adaptor.leg_lift import (
+    CommandMotion,
+    Deliberation,
+    LegLiftDecider,
+    LiftState,
+    LiftWeights,
+)
 from smartgait.adaptor.swing_cost import SwingCostTable
 from smartgait.adaptor.swing_time import SwingTimeAdjuster, rotation_log, speed_limited
 from smartgait.cycle.force_distribution import ForceDistribution
@@ -355,7 +361,7 @@ class GaitAdaptor(TimedLeafSystem):
         to_heading = H.T
         ready &= ~swinging
         feet_heading = (feet_bcs @ (to_heading @ R).T)[:, :2]  # heading frame, below the body
-        feet_wcs, still_since = self._stillness(context, body, feet_bcs, swinging)
+        feet_wcs, still_since = self._stillness(context, body, R, feet_bcs, swinging)
         still = t - still_since >= REST_STILL_TIME
         landing = blocked_later = None
         if self.footholds.map:
@@ -444,8 +450,9 @@ class GaitAdaptor(TimedLeafSystem):
             # No terrain known: the scheduler's rule is where the feet land (the
             # decider's copy of it), and that gives each ready leg's step.
             feet_now = self.decider.planar(feet_heading)
+            motion = CommandMotion(state)
             for _ in range(SPEED_LIMIT_PASSES):  # as above: a longer swing lands further on
-                rule = self.decider.planned_footholds(state, state.swing_time)
+                rule = self.decider.planned_footholds(state, state.swing_time, motion)
                 steps = np.where(ready, np.abs(rule - feet_now), np.nan)
                 limited = speed_limited(state.swing_time, steps, swing_time)
                 if np.array_equal(limited, state.swing_time):
@@ -454,7 +461,9 @@ class GaitAdaptor(TimedLeafSystem):
         state.swing_cost, clamped = self.swing_costs(command[0], command[1], state.swing_time, duty)
         return state, clamped, (feet_wcs, still_since)
 
-    def _stillness(self, context, body: BodyState, feet_bcs: np.ndarray, swinging: np.ndarray):
+    def _stillness(
+        self, context, body: BodyState, R: np.ndarray, feet_bcs: np.ndarray, swinging: np.ndarray
+    ):
         """(the feet's horizontal positions WCS (legs, 2) [m], since when each stance
         foot has stood still (legs,) [s]): still means it moved less than
         REST_FOOT_SPEED between samples, by the estimate, since the first sample (or the
@@ -463,7 +472,7 @@ class GaitAdaptor(TimedLeafSystem):
         drag): only a foot still for REST_STILL_TIME is settled."""
         progress = context.get_abstract_state(int(self._progress)).get_value()
         t = context.get_time()
-        feet = (feet_bcs @ body.rotation.matrix().T)[:, :2] + body.position[:2]
+        feet = (feet_bcs @ R.T)[:, :2] + body.position[:2]  # R: the body's rotation
         gap = t - progress.feet_time
         if progress.feet is None or not 0.0 < gap <= 1.5 * self._decision_period:
             # The first sample, or the first after samples with inputs not finite: the

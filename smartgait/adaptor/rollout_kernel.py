@@ -8,7 +8,7 @@ same arithmetic as numpy's whole-array form, but without an interpreter round tr
 array operation (about 30 of them a step, on arrays of a few dozen numbers, made a
 decision's rollout 1-3 ms; here it takes tens of microseconds).
 
-Sums run in numpy's order (``_pairwise_sum``: its pairwise summation of a contiguous
+Sums run in numpy's order (``pairwise_sum``: its pairwise summation of a contiguous
 axis), so a row's cost is what the whole-array form gave, to the last bit; a row's cost
 depends on no other row. The first call compiles (a few seconds, cached on disk next to
 this file, NUMBA_CACHE_DIR elsewhere); ``warm_up`` does it ahead of a run.
@@ -21,74 +21,10 @@ import math
 import numba
 import numpy as np
 
+from smartgait.adaptor.pairwise_sum import pairwise_sum
+
 FAR = 1e3
 """[m] A leg in the air projects this far behind every direction (leg_lift._FAR)."""
-_BLOCK = 128
-"""numpy's pairwise-summation block (PW_BLOCKSIZE)."""
-
-
-@numba.njit(cache=True, nogil=True)
-def _block_sum(a, start, n):
-    """numpy's pairwise sum of ``a[start:start + n]`` for n <= _BLOCK: eight running sums
-    combined as a tree, then the tail (numpy/_core/src/umath/loops_utils.h.src)."""
-    if n < 8:
-        res = 0.0
-        for i in range(n):
-            res += a[start + i]
-        return res
-    r = np.empty(8)
-    for j in range(8):
-        r[j] = a[start + j]
-    i = 8
-    while i < n - (n % 8):
-        for j in range(8):
-            r[j] += a[start + i + j]
-        i += 8
-    res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
-    while i < n:
-        res += a[start + i]
-        i += 1
-    return res
-
-
-@numba.njit(cache=True, nogil=True)
-def _pairwise_sum(a):
-    """numpy's sum of the 1-d array ``a``, in its order: blocks of at most _BLOCK, halved
-    (at a multiple of 8) until they fit, the halves' sums added. The halving is walked
-    with a stack of its own: numba's on-disk cache mishandles a recursive function."""
-    n = a.shape[0]
-    if n <= _BLOCK:
-        return _block_sum(a, 0, n)
-    depth = 2 * int(math.log2(n)) + 4
-    starts = np.empty(depth, np.int64)
-    counts = np.empty(depth, np.int64)
-    stages = np.empty(depth, np.int64)  # 0: new; 1: left half summed; 2: both
-    values = np.empty(depth)
-    top, kept = 0, 0
-    starts[0], counts[0], stages[0] = 0, n, 0
-    top = 1
-    while top > 0:
-        start, count, stage = starts[top - 1], counts[top - 1], stages[top - 1]
-        if count <= _BLOCK:
-            top -= 1
-            values[kept] = _block_sum(a, start, count)
-            kept += 1
-            continue
-        half = count // 2
-        half -= half % 8
-        if stage == 0:
-            stages[top - 1] = 1
-            starts[top], counts[top], stages[top] = start, half, 0
-            top += 1
-        elif stage == 1:
-            stages[top - 1] = 2
-            starts[top], counts[top], stages[top] = start + half, count - half, 0
-            top += 1
-        else:
-            top -= 1
-            kept -= 1
-            values[kept - 1] = values[kept - 1] + values[kept]
-    return values[0]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -326,7 +262,7 @@ def play(
                             land[i] = k * delta + swing_time[i]
                             lands[i] = 2 + k
                         lifted_cost[i] = swing_cost[i] if due[i] else 0.0
-                    energy += _pairwise_sum(lifted_cost)
+                    energy += pairwise_sum(lifted_cost)
             for i in range(legs):
                 excess[i] = excess_at[k, stands[i], i]
             if k >= 1:
@@ -390,7 +326,7 @@ def play(
                 beyond[k * legs + i] = excess[i] * (0.0 if air[i] else 1.0)
         passes_out[row] = passes
         # The integrals over the horizon, summed as numpy sums a contiguous axis.
-        energy = energy + _pairwise_sum(rates) * delta
+        energy = energy + pairwise_sum(rates) * delta
         # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
         # a fallen body goes no farther), integrated twice.
         for k in range(steps):
@@ -411,11 +347,11 @@ def play(
         ):
             for k in range(steps):
                 square[k] = series[k] * series[k]
-            balance += weight * _pairwise_sum(square[:steps])
+            balance += weight * pairwise_sum(square[:steps])
         balance = delta * balance
         for j in range(steps * legs):
             square[j] = beyond[j] * beyond[j]
-        workspace = (weights[4] * delta) * _pairwise_sum(square)
+        workspace = (weights[4] * delta) * pairwise_sum(square)
         costs[row] = np.inf if unlandable else weights[0] * energy + balance + workspace
     return costs, passes_out
 

@@ -2,7 +2,7 @@
 
 ``SwingLibrary.swing_cost`` interpolates one leg in a Python loop over the 16 corners of
 its cell (about 0.3 ms a leg); the adaptor needs all six every decision, so the same
-multilinear interpolation runs here on (legs, corners) arrays. As there, corners whose
+multilinear interpolation runs here compiled (numba), all legs in one call. As there, corners whose
 optimization failed are left out and the rest renormalized. A query outside the
 library's grid is clamped to it, and the call says so (the adaptor counts it): the
 cost of a swing a little outside the grid is near its edge's, and the decision must go
@@ -13,7 +13,10 @@ from __future__ import annotations
 
 import itertools
 
+import numba
 import numpy as np
+
+from smartgait.adaptor.pairwise_sum import pairwise_sum
 
 
 class SwingCostTable:
@@ -68,6 +71,8 @@ class SwingCostTable:
                 for r in self.rows
             ]
         )
+        # Compiled (or loaded from the cache) now, so no decision waits on the compiler.
+        self(*self._lower[:2], np.full(len(self.rows), self._lower[2]), self._lower[3])
 
     @staticmethod
     def from_library(library, leg_names) -> SwingCostTable:
@@ -81,29 +86,81 @@ class SwingCostTable:
     def __call__(self, vx: float, vy: float, swing_time, duty: float):
         """((legs,) J_sw, clamped): each leg's swing cost at its swing time, and whether
         any query left the grid (it was clamped to it)."""
-        swing_time = np.asarray(swing_time, float)
         legs = len(self.rows)
         query = np.empty((legs, 4))
         query[:, 0] = vx
         query[:, 1] = vy * self.flip
         query[:, 2] = swing_time
         query[:, 3] = duty
-        clipped = np.clip(query, self._lower, self._upper)
-        clamped = bool(np.any(np.abs(clipped - query) > 1e-9))
-        # The cell of each query on each axis: the interior knots at or below it.
-        cell = (clipped[:, :, None] >= self._padded[None, :, 1:]).sum(axis=2)
-        cell = np.minimum(cell, self._last_cell)  # (legs, 4)
-        axis_index = np.arange(4)
-        low = self._padded[axis_index, cell]
-        high = self._padded[axis_index, cell + 1]
-        fraction = (clipped - low) / (high - low)  # (legs, 4)
-        # Corner weights: the product over the axes of f or 1 - f.
-        weight = np.where(self._corners, fraction[:, None, :], 1.0 - fraction[:, None, :]).prod(
-            axis=2
-        )  # (legs, 16)
-        index = (self._leg_offset + cell @ self._strides)[:, None] + self._corner_offset
-        weight = weight * self._flat_success[index]
-        covered = weight.sum(axis=1)
-        total = (weight * self._flat_cost[index]).sum(axis=1)
-        value = np.where(covered > 1e-9, total / np.maximum(covered, 1e-12), self._fallback)
-        return value, clamped
+        value = np.empty(legs)
+        clamped = _interpolate(
+            query,
+            self._lower,
+            self._upper,
+            self._padded,
+            self._last_cell,
+            self._leg_offset,
+            self._strides,
+            self._corners,
+            self._corner_offset,
+            self._flat_cost,
+            self._flat_success,
+            self._fallback,
+            value,
+        )
+        return value, bool(clamped)
+
+
+@numba.njit(cache=True, nogil=True)
+def _interpolate(
+    query,
+    lower,
+    upper,
+    padded,
+    last_cell,
+    leg_offset,
+    strides,
+    corners,
+    corner_offset,
+    flat_cost,
+    flat_success,
+    fallback,
+    out,
+):
+    """The multilinear interpolation of every query row (legs, 4) into ``out`` (legs,);
+    returns whether any was clamped to the grid. Compiled: as numpy arrays over the legs
+    and corners it took about 20 array operations, a sixth of a decision's sample; the
+    arithmetic and numpy's summation order are kept, so the values are the same."""
+    legs, axes = query.shape
+    corner_count = corners.shape[0]
+    fraction = np.empty(axes)
+    weight = np.empty(corner_count)
+    weighted = np.empty(corner_count)
+    clamped = False
+    for leg in range(legs):
+        base = leg_offset[leg]
+        for axis in range(axes):
+            value = query[leg, axis]
+            clipped = min(max(value, lower[axis]), upper[axis])
+            clamped = clamped or abs(clipped - value) > 1e-9
+            # The cell: the interior knots at or below the query (the padding is +inf).
+            cell = 0
+            for knot in range(1, padded.shape[1]):
+                cell += clipped >= padded[axis, knot]
+            cell = min(cell, last_cell[axis])
+            low, high = padded[axis, cell], padded[axis, cell + 1]
+            fraction[axis] = (clipped - low) / (high - low)
+            base += cell * strides[axis]
+        # Corner weights: the product over the axes of f or 1 - f; failed corners out.
+        for corner in range(corner_count):
+            product = 1.0
+            for axis in range(axes):
+                f = fraction[axis]
+                product *= f if corners[corner, axis] else 1.0 - f
+            index = base + corner_offset[corner]
+            weight[corner] = product * flat_success[index]
+            weighted[corner] = weight[corner] * flat_cost[index]
+        covered = pairwise_sum(weight)
+        total = pairwise_sum(weighted)
+        out[leg] = total / max(covered, 1e-12) if covered > 1e-9 else fallback[leg]
+    return clamped
