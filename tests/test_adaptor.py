@@ -1243,8 +1243,8 @@ def test_a_tie_between_now_and_a_step_later_holds(monkeypatch):
             # Every row lifts now; J+ is then exactly J (1 + excess), from the batch (the
             # guess) or a second rollout.
             later = np.asarray(delay) == 1
-            costs, passes = real_play(decider, state, lift, np.zeros_like(delay), horizon)
-            return np.where(later, costs * (1.0 + excess), costs), passes
+            costs = real_play(decider, state, lift, np.zeros_like(delay), horizon)
+            return np.where(later, costs * (1.0 + excess), costs)
 
         monkeypatch.setattr(leg_lift, "play_rollout", play)
         monkeypatch.setattr(d, "_guess", np.zeros(6, bool))

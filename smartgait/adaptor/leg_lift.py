@@ -938,7 +938,7 @@ class LegLiftDecider:
         state's ``horizon``, if already at hand."""
         if horizon is None:
             horizon = self.horizon(state)
-        return play_rollout(self, state, lift, delay, horizon)[0]
+        return play_rollout(self, state, lift, delay, horizon)
 
     def costs(self, state: LiftState, lift: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """J_s of eq. (21) for every row of ``lift`` ((candidates, legs) bool: stance legs
@@ -969,9 +969,9 @@ def play_rollout(
     lift: np.ndarray,
     delay: np.ndarray,
     horizon: _Horizon,
-) -> tuple[np.ndarray, int]:
-    """``LegLiftDecider.rollout`` on a horizon at hand: ((rows,) J_s of every row, the
-    reflex's support checks over all rows), played by the compiled loop
+) -> np.ndarray:
+    """``LegLiftDecider.rollout`` on a horizon at hand: (rows,) J_s of every row, played
+    by the compiled loop
     (``rollout_kernel.play``: each row's contact sequence over the horizon's steps, then
     its costs)."""
     lift = np.ascontiguousarray(lift, bool)
@@ -981,7 +981,7 @@ def play_rollout(
             f"lift has shape {lift.shape} and delay {delay.shape}: must be (rows, "
             f"{decider.legs}) and (rows,)"
         )
-    costs, passes = rollout_kernel.play(
+    return rollout_kernel.play(
         lift,
         delay,
         np.ascontiguousarray(state.swinging, bool),
@@ -1003,7 +1003,6 @@ def play_rollout(
         decider.height,
         decider.gravity,
     )
-    return costs, int(passes.sum())
 
 
 class Deliberation:
@@ -1111,7 +1110,7 @@ class Deliberation:
 
     def _play(self, lift: np.ndarray, delay: np.ndarray) -> tuple[np.ndarray, float]:
         """A rollout of ``lift`` and ``delay``'s rows: their costs, and its work."""
-        costs, _ = play_rollout(self._decider, self.state, lift, delay, self._shared)
+        costs = play_rollout(self._decider, self.state, lift, delay, self._shared)
         return costs, self.ROLLOUT_WORK + self.ROW_WORK * len(lift)
 
     def _rollout(self) -> float:

@@ -6,7 +6,7 @@ module plays the rows over the horizon's steps and integrates their costs, the l
 ``leg_lift``'s module docstring describes, row by row in compiled loops (numba): the
 same arithmetic as numpy's whole-array form, but without an interpreter round trip per
 array operation (about 30 of them a step, on arrays of a few dozen numbers, made a
-decision's rollout 1-3 ms; here it takes tens of microseconds).
+decision's rollout 1-3 ms; here it takes 0.05-0.4 ms, about 0.01 ms a row).
 
 Sums run in numpy's order (``pairwise_sum``: its pairwise summation of a contiguous
 axis), so a row's cost is what the whole-array form gave, to the last bit; a row's cost
@@ -193,15 +193,13 @@ def play(
     gravity,
 ):
     """(rows,) J_s of every row of ``lift`` ((rows, legs) bool) lifted ``delay`` ((rows,)
-    0 or 1) steps from now, and (rows,) each row's reflex passes (support checks of its
-    due legs), from the horizon's arrays (leg_lift._Horizon) and the decider's rules
-    (``weights``: energy, acceleration, velocity, position, workspace)."""
+    0 or 1) steps from now, from the horizon's arrays (leg_lift._Horizon) and the
+    decider's rules (``weights``: energy, acceleration, velocity, position, workspace)."""
     rows, legs = lift.shape
     steps = t.shape[0]
     directions = needed.shape[1]
     spare_legs = legs - min_stance_legs
     costs = np.empty(rows)
-    passes_out = np.zeros(rows, np.int64)
     air = np.empty(legs, np.bool_)
     tried = np.empty(legs, np.bool_)
     land = np.empty(legs)
@@ -232,7 +230,6 @@ def play(
         if delay[row] == 0:
             for i in range(legs):
                 unlandable = unlandable or (lift[row, i] and not now_finite[i])
-        passes = 0
         for k in range(steps):
             for i in range(legs):
                 if air[i] and land[i] <= t[k]:
@@ -277,7 +274,6 @@ def play(
                     due[i] = due[i] and in_air < spare_legs
                     any_due = any_due or due[i]
                 while any_due:
-                    passes += 1
                     for i in range(legs):
                         for p in range(directions):
                             feet[i, p] = projections_at[stands[i], i, p]
@@ -324,7 +320,6 @@ def play(
             signed[k] = shortfall
             for i in range(legs):
                 beyond[k * legs + i] = excess[i] * (0.0 if air[i] else 1.0)
-        passes_out[row] = passes
         # The integrals over the horizon, summed as numpy sums a contiguous axis.
         energy = energy + pairwise_sum(rates) * delta
         # Body balance: the shortfall drives the linear inverted pendulum (clipped at h:
@@ -353,7 +348,7 @@ def play(
             square[j] = beyond[j] * beyond[j]
         workspace = (weights[4] * delta) * pairwise_sum(square)
         costs[row] = np.inf if unlandable else weights[0] * energy + balance + workspace
-    return costs, passes_out
+    return costs
 
 
 def warm_up() -> None:
