@@ -610,18 +610,80 @@ def test_a_rollout_of_rows_the_wrong_shape_is_named():
 def test_no_decision_waits_on_the_compiler():
     """A decider compiles the rollout for the argument types a decision passes when it is
     made (``rollout_kernel.warm_up``): decisions after it, with and without known
-    terrain and a ramping command, compile nothing more."""
+    terrain and a ramping command, on read-only and strided inputs too, and the support
+    checks compile nothing more."""
+    import numba
+
     from smartgait.adaptor import rollout_kernel
 
+    if numba.config.DISABLE_JIT:
+        pytest.skip("NUMBA_DISABLE_JIT is set: nothing is compiled")
+    kernels = (rollout_kernel.play, rollout_kernel.liftable, rollout_kernel.supported)
     d = decider()
-    compiled = [len(f.signatures) for f in (rollout_kernel.play, rollout_kernel.liftable)]
+    compiled = [len(f.signatures) for f in kernels]
     assert min(compiled) >= 1
     for case in range(4):
         d.decide(batch_case(d, case))
     s = batch_case(d, 3)
     s.target, s.acceleration = np.array([0.1, 0.15, 0.0]), np.array([1.0, 1.0, 2.0])
     d.decide(s)
-    assert [len(f.signatures) for f in (rollout_kernel.play, rollout_kernel.liftable)] == compiled
+    for name in ("swinging", "remaining", "swing_time", "swing_cost"):
+        value = np.repeat(np.asarray(getattr(s, name)), 2)[::2]  # strided
+        value.flags.writeable = False
+        setattr(s, name, value)
+    d.decide(s)
+    feet = d.planar(s.feet)
+    directions = d.directions(feet)
+    projections = (feet[:, None] * directions).real
+    centre = d.horizon(s, directions).centre
+    air = np.asarray(s.swinging)
+    land = np.where(air, s.remaining, np.inf)
+    d.supported(projections, air, land, 0.0, centre)
+    d.liftable(projections[None], air[None], land[None], 0.0, s.swing_time, centre)
+    assert [len(f.signatures) for f in kernels] == compiled
+
+
+def test_inputs_the_compiled_loops_would_read_past_are_named():
+    """The compiled loops check no bounds: a per-leg input of another length, or support
+    arrays for another number of legs, is a ValueError naming it (not numbers read from
+    past the array's end)."""
+    d = decider()
+    s = batch_case(d, 0)
+    lift, delay = np.eye(6, dtype=bool), np.zeros(6, int)
+    for name, value in (
+        ("swing_cost", np.array([2.5])),
+        ("swing_time", np.array([0.24])),
+        ("remaining", np.zeros(3)),
+        ("swinging", np.zeros(3, bool)),
+    ):
+        bad = LiftState(**{**vars(s), name: value})
+        with pytest.raises(
+            ValueError, match=rf"{name} has shape \({len(value)},\): must be \(6,\)"
+        ):
+            d.rollout(bad, lift, delay, d.horizon(s))
+    feet = d.planar(s.feet)
+    directions = d.directions(feet)
+    projections = (feet[:, None] * directions).real
+    centre = d.horizon(s, directions).centre
+    air = np.zeros(6, bool)
+    with pytest.raises(ValueError, match=r"projections has shape \(2, 8, \d+\) and air \(2, 6\)"):
+        d.liftable(
+            np.zeros((2, 8, len(directions))),
+            air[None].repeat(2, 0),
+            0.0,
+            0.0,
+            s.swing_time,
+            centre,
+        )
+    with pytest.raises(ValueError, match=r"air \(7,\): must be"):
+        d.supported(projections, np.zeros(7, bool), 0.0, 0.0, centre)
+    with pytest.raises(ValueError, match=r"swing_time has shape \(1,\)"):
+        d.liftable(projections[None], air[None], 0.0, 0.0, np.array([0.2]), centre)
+    # And the support check keeps the leading shape of its arrays.
+    assert d.supported(projections, air, np.inf, 0.0, centre).shape == ()
+    many = np.broadcast_to(air, (2, 3, 6))
+    stacked = np.broadcast_to(projections, (2, 3, *projections.shape))
+    assert d.supported(stacked, many, np.inf, 0.0, centre).shape == (2, 3)
 
 
 # -- eqs. (17)-(20): swing times ---------------------------------------------------------

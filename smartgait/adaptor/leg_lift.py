@@ -119,7 +119,8 @@ stand at every step, the support projections) is numpy, as arrays over the legs 
 steps; the rollout itself, each row's contact sequence step by step under the reflex
 and its integrals, is compiled (``rollout_kernel``, numba: as numpy arrays over the
 candidates it was about 30 interpreter round trips a step, 1-3 ms a decision). A row's
-cost does not depend on the other rows of its batch, to the last bit.
+cost does not depend on the other rows of its batch, to the last bit, and is the
+whole-array form's to the last bit.
 """
 
 from __future__ import annotations
@@ -375,15 +376,44 @@ class LiftDecision:
     candidates: int
 
 
-def _rows_of(projections, air, land) -> tuple:
-    """``supported``'s arrays as rows: (rows, legs, P), (rows, legs), (rows, legs)."""
+def _kernel_array(value, dtype) -> np.ndarray:
+    """``value`` as the compiled loops take it: contiguous and writeable (a read-only or
+    strided array would make numba compile another version, for seconds, in a tick)."""
+    return np.require(value, dtype, ["C", "W"])
+
+
+def _per_leg(value, dtype, name: str, shape: tuple) -> np.ndarray:
+    """A per-leg input for the compiled loops, checked: they index it by leg unchecked."""
+    array = _kernel_array(value, dtype)
+    if array.shape != shape:
+        raise ValueError(f"{name} has shape {array.shape}: must be {shape} (one per leg)")
+    return array
+
+
+def _support_rows(decider, projections, air, land) -> tuple:
+    """``supported``'s and ``liftable``'s arrays, checked, as rows: (rows, legs, P),
+    (rows, legs), (rows, legs), and the leading shape of ``air``."""
     air = np.asarray(air, bool)
-    legs = air.shape[-1]
     projections = np.asarray(projections, float)
+    legs = decider.legs
+    lead = air.shape[:-1]
+    if air.ndim < 1 or air.shape[-1] != legs or projections.shape[:-1] != (*lead, legs):
+        raise ValueError(
+            f"projections has shape {projections.shape} and air {air.shape}: must be "
+            f"(..., {legs}, directions) and (..., {legs})"
+        )
+    try:
+        land = np.broadcast_to(np.asarray(land, float), air.shape)
+    except ValueError:
+        raise ValueError(
+            f"land has shape {np.shape(land)}: must broadcast to air's {air.shape}"
+        ) from None
+    rows = int(np.prod(lead))
     return (
-        np.ascontiguousarray(projections.reshape(-1, legs, projections.shape[-1])),
-        np.ascontiguousarray(air.reshape(-1, legs)),
-        np.ascontiguousarray(np.broadcast_to(np.asarray(land, float), air.shape).reshape(-1, legs)),
+        _kernel_array(projections.reshape(rows, legs, projections.shape[-1]), float),
+        _kernel_array(air.reshape(rows, legs), bool),
+        _kernel_array(land.reshape(rows, legs), float),
+        lead,
     )
 
 
@@ -878,7 +908,7 @@ class LegLiftDecider:
         interval (while the command ramps, nearly: its curve is a parabola); the yaw
         rate is left out, as ``allowed`` leaves it out. (The rollout's own check,
         ``rollout_kernel.supported``, row by row.)"""
-        projections, air, land = _rows_of(projections, air, land)
+        projections, air, land, lead = _support_rows(self, projections, air, land)
         out = np.array(
             [
                 rollout_kernel.supported(
@@ -888,7 +918,7 @@ class LegLiftDecider:
             ],
             bool,
         )
-        return out.reshape(np.shape(air)[:-1])
+        return out.reshape(lead)
 
     def liftable(
         self,
@@ -904,14 +934,14 @@ class LegLiftDecider:
         ``land``, keeps the support rule (``supported``; ``projections`` (rows, legs,
         P)); False for the legs of ``air``. The rollout's reflex asks it
         (``rollout_kernel.liftable``) for the legs it would lift."""
-        projections = np.asarray(projections, float)
-        air = np.asarray(air, bool)
-        land = np.asarray(land, float)
-        swing_time = np.asarray(swing_time, float)
+        if np.ndim(air) != 2:
+            raise ValueError(f"air has shape {np.shape(air)}: must be (rows, {self.legs})")
+        projections, air, land, _ = _support_rows(self, projections, air, land)
+        swing_time = _per_leg(swing_time, float, "swing_time", (self.legs,))
         out = np.zeros(air.shape, bool)
         for row in range(len(air)):
             rollout_kernel.liftable(
-                np.ascontiguousarray(projections[row]),
+                projections[row],
                 air[row],
                 land[row],
                 float(t0),
@@ -974,20 +1004,20 @@ def play_rollout(
     by the compiled loop
     (``rollout_kernel.play``: each row's contact sequence over the horizon's steps, then
     its costs)."""
-    lift = np.ascontiguousarray(lift, bool)
-    delay = np.ascontiguousarray(delay, np.int64)
+    lift, delay = _kernel_array(lift, bool), _kernel_array(delay, np.int64)
     if lift.ndim != 2 or lift.shape[1] != decider.legs or delay.shape != (len(lift),):
         raise ValueError(
             f"lift has shape {lift.shape} and delay {delay.shape}: must be (rows, "
             f"{decider.legs}) and (rows,)"
         )
+    legs = (decider.legs,)
     return rollout_kernel.play(
         lift,
         delay,
-        np.ascontiguousarray(state.swinging, bool),
-        np.ascontiguousarray(state.remaining, float),
-        np.ascontiguousarray(state.swing_time, float),
-        np.ascontiguousarray(state.swing_cost, float),
+        _per_leg(state.swinging, bool, "swinging", legs),
+        _per_leg(state.remaining, float, "remaining", legs),
+        _per_leg(state.swing_time, float, "swing_time", legs),
+        _per_leg(state.swing_cost, float, "swing_cost", legs),
         horizon.t,
         horizon.delta,
         horizon.now_finite,
@@ -1022,7 +1052,7 @@ class Deliberation:
        or the guess was right);
     5. else J+ of the best, a rollout of one row; then eq. (24).
 
-    Work is counted in units of about 0.1 ms on the development machine, from what each
+    Work is counted in units of about 0.12 ms on the development machine, from what each
     piece did, not from a clock: the same state splits the same way on any machine, so a
     simulation is repeatable. The pieces' constants below are their medians measured
     against the clock over the recorded decisions of a stroll, a walk and two trench

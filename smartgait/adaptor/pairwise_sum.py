@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from smartgait.adaptor.compiled import compiled
 
 _BLOCK = 128
 """numpy's pairwise-summation block (PW_BLOCKSIZE)."""
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def block_sum(a, start, n):
     """numpy's pairwise sum of ``a[start:start + n]`` for n <= _BLOCK: eight running sums
     combined as a tree, then the tail (numpy/_core/src/umath/loops_utils.h.src)."""
@@ -37,14 +38,14 @@ def block_sum(a, start, n):
     return res
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def pairwise_sum(a):
     """numpy's sum of the 1-d array ``a``, in its order: blocks of at most _BLOCK, halved
     (at a multiple of 8) until they fit, the halves' sums added. The halving is walked
     with a stack of its own: numba's on-disk cache mishandles a recursive function."""
     n = a.shape[0]
     if n <= _BLOCK:
-        return block_sum(a, 0, n)
+        return 0.0 + block_sum(a, 0, n)  # numpy's reduction starts at +0.0: no -0.0 sum
     depth = 2 * int(math.log2(n)) + 4
     starts = np.empty(depth, np.int64)
     counts = np.empty(depth, np.int64)
@@ -74,4 +75,4 @@ def pairwise_sum(a):
             top -= 1
             kept -= 1
             values[kept - 1] = values[kept - 1] + values[kept]
-    return values[0]
+    return 0.0 + values[0]

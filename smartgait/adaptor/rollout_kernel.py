@@ -10,24 +10,25 @@ decision's rollout 1-3 ms; here it takes 0.05-0.4 ms, about 0.01 ms a row).
 
 Sums run in numpy's order (``pairwise_sum``: its pairwise summation of a contiguous
 axis), so a row's cost is what the whole-array form gave, to the last bit; a row's cost
-depends on no other row. The first call compiles (a few seconds, cached on disk next to
-this file, NUMBA_CACHE_DIR elsewhere); ``warm_up`` does it ahead of a run.
+depends on no other row. The first call compiles (a few seconds; where the machine code
+is kept: ``compiled``); ``warm_up`` does it ahead of a run. The loops trust their
+arrays' shapes (numba checks no bounds): ``leg_lift`` checks them before each call.
 """
 
 from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from smartgait.adaptor.compiled import compiled
 from smartgait.adaptor.pairwise_sum import pairwise_sum
 
 FAR = 1e3
 """[m] A leg in the air projects this far behind every direction (leg_lift._FAR)."""
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _centre(t, p, centre):
     """The body's centre at time ``t`` [s] projected on support direction ``p``
     (leg_lift._Centre; ``centre``: its ``kernel_arguments``)."""
@@ -46,7 +47,7 @@ def _centre(t, p, centre):
     return x * dir_re[p] - y * dir_im[p]
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _furthest(a, b):
     """numpy's maximum: NaN if either is NaN."""
     if math.isnan(a) or math.isnan(b):
@@ -54,7 +55,7 @@ def _furthest(a, b):
     return a if a >= b else b
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _least(a, b):
     """numpy's minimum: NaN if either is NaN."""
     if math.isnan(a) or math.isnan(b):
@@ -62,7 +63,7 @@ def _least(a, b):
     return a if a <= b else b
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def _support(projections, air, p):
     """The support function of the legs down on direction ``p``: their largest
     projection (``projections`` (legs, P)); numpy's max: NaN if any is NaN."""
@@ -76,7 +77,7 @@ def _support(projections, air, p):
     return best
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def supported(projections, air, land, t0, centre, can_stand, min_stance_legs, margin):
     """LegLiftDecider.supported for one row: the legs of ``air`` (legs,) in the air,
     landing at ``land`` (legs,) [s], the feet down projecting ``projections`` (legs, P)."""
@@ -100,7 +101,7 @@ def supported(projections, air, land, t0, centre, can_stand, min_stance_legs, ma
     return down >= min_stance_legs and can_stand[code] and worst <= -margin
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def liftable(
     projections,
     air,
@@ -167,7 +168,7 @@ def liftable(
         out[i] = worst <= -margin
 
 
-@numba.njit(cache=True, nogil=True)
+@compiled
 def play(
     lift,
     delay,
