@@ -57,8 +57,14 @@ from smartgait.station import MakeStation, StationPorts
 from smartgait.timing import SystemTimers
 
 SCENARIOS = Path(__file__).resolve().parent / "scenarios"
-STATION_SYSTEMS = {"foot_contact_forces", "joint_drives", "link_faults"}
-"""Timed systems that belong to the simulated station, not the controller."""
+
+
+def station_systems(scenario: Scenario) -> set[str]:
+    """The names of the simulated station's systems (its drives, contact forces, sensor
+    models and link faults): timed, but not the controller's. Read off the station the
+    scenario builds, so a sensor model added to it is never counted as the controller
+    (the IMU's and encoders' error models were, from 2026-12-23 to 2026-12-24)."""
+    return {system.get_name() for system in MakeStation(scenario).GetSystems()}
 
 
 def physics_only_realtime_factor(scenario: Scenario) -> float:
@@ -97,7 +103,7 @@ def timed_walk(scenario: Scenario) -> tuple:
         run = run_walk(scenario)
     per_tick = timers.per_tick(start_time=run.walk_start)
     per_tick.pop("controller")  # the station's systems are not the controller's
-    station = {name: per_tick.pop(name) for name in STATION_SYSTEMS & set(per_tick)}
+    station = {name: per_tick.pop(name) for name in station_systems(scenario) & set(per_tick)}
     per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
     return run, per_tick, station
 
