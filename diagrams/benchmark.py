@@ -8,9 +8,10 @@ ratios inside a run, not the absolute numbers across machines).
   control tick while walking (its periodic events and output calculations, timed by
   smartgait.timing, minus the time of other timed systems inside them), and
   ``tick_ms.controller``: all of them together, per tick; from a walk of
-  diagrams/scenarios/walk_forward.yaml. ``tick_ms.station.<system>``: the simulated
-  station's own timed systems (drives, link faults, the sim-only contact forces), not
-  part of the controller.
+  diagrams/scenarios/walk_forward.yaml in each round, the medians over the rounds
+  (``tick_ms_rounds``: every round's). ``tick_ms.station.<system>``: the simulated
+  station's own timed systems (drives, link faults, sensor models, the sim-only contact
+  forces), not part of the controller.
 - ``realtime_factor.closed_loop``: the same walk without timers;
   ``realtime_factor.closed_loop_parallel``: the same walk co-simulated (the robot in a
   child process, the controller in this one, in parallel: smartgait.runs.cosimulation);
@@ -26,8 +27,9 @@ ratios inside a run, not the absolute numbers across machines).
   summed over the ticks it is spread over), ``decision_ticks`` (sample to publication,
   median and max), ``candidates`` per decision (median, max), ``tick_ms.gait_adaptor``
   (its own time per tick) and the whole controller's ``tick_ms.controller`` with it,
-  ``controller_p99_to_periodic`` (that p99 over the periodic walk's, the figure to
-  compare across hours), and its failed solves.
+  ``controller_p99_to_periodic`` (that p99 over the same round's periodic walk's, the
+  figure to compare across hours), and its failed solves: the medians over the rounds
+  (``adaptive_rounds``: every round's).
 - ``cosimulation``: where the co-simulated walk's wall time went, per tick
   (CosimulationTiming.summary: the controller side's wait for each state, the robot
   side's advance and its wait for each command), ``wall_ms_per_tick``, and
@@ -108,6 +110,14 @@ def timed_walk(scenario: Scenario) -> tuple:
     return run, per_tick, station
 
 
+def median_over_rounds(figures: list[dict]) -> dict:
+    """The median over the rounds of every number in the rounds' (nested) figures."""
+    first = figures[0]
+    if isinstance(first, dict):
+        return {key: median_over_rounds([f[key] for f in figures]) for key in first}
+    return float(np.median(figures))
+
+
 def percentiles_ms(seconds: np.ndarray) -> dict:
     ms = np.asarray(seconds) * 1e3
     return {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99))}
@@ -121,7 +131,8 @@ def main(argv: list[str] | None = None) -> int:
         "--rounds",
         type=int,
         default=3,
-        help="rounds of the four real-time factors, each back to back (medians reported)",
+        help="rounds of the timed walks and the four real-time factors, each back to back "
+        "(medians reported)",
     )
     args = parser.parse_args(argv)
     if args.rounds < 1:
@@ -129,18 +140,40 @@ def main(argv: list[str] | None = None) -> int:
 
     text = f"duration: {args.duration}"
     walk_scenario = load_scenario(filename=SCENARIOS / "walk_forward.yaml", text=text)
-    _, per_tick, station = timed_walk(walk_scenario)
     # The same walk with the Gait Adaptor timing the lifts: its decisions (every
     # DECISION_PERIOD, from its status) and the whole controller's tick with it.
     adaptive_scenario = load_scenario(
         filename=SCENARIOS / "walk_forward.yaml", text=f"{text}\ngait: {{mode: !Adaptive {{}}}}"
     )
-    adaptive_walk, adaptive_tick, _ = timed_walk(adaptive_scenario)
     standing = load_scenario(text=f"initial_pose: {{kind: standing}}\n{text}")
-    # The machine's speed drifts within minutes (a shared host): each round measures all
-    # four factors back to back, and the ratios are taken within a round.
-    rounds, failed_solves = [], 0
+    # The machine's speed drifts within minutes (a shared host): each round measures the
+    # timed walks (periodic and adaptive) and all four factors back to back, the ratios
+    # are taken within a round and the figures are the medians over the rounds.
+    rounds, timed, failed_solves = [], [], 0
     for _ in range(args.rounds):
+        _, per_tick, station = timed_walk(walk_scenario)
+        adaptive_walk, adaptive_tick, _ = timed_walk(adaptive_scenario)
+        timed.append(
+            {
+                "tick_ms": {name: percentiles_ms(times) for name, times in per_tick.items()}
+                | {f"station.{name}": percentiles_ms(times) for name, times in station.items()},
+                "ticks": int(len(per_tick["controller"])),
+                "adaptive": {
+                    "decision_ms": adaptive_walk.metrics["adaptor"]["decision_ms"],
+                    "decision_ticks": adaptive_walk.metrics["adaptor"]["decision_ticks"],
+                    "candidates": adaptive_walk.metrics["adaptor"]["candidates"],
+                    "tick_ms": {
+                        "controller": percentiles_ms(adaptive_tick["controller"]),
+                        "gait_adaptor": percentiles_ms(adaptive_tick["gait_adaptor"]),
+                    },
+                    "controller_p99_to_periodic": float(
+                        np.percentile(adaptive_tick["controller"], 99)
+                        / np.percentile(per_tick["controller"], 99)
+                    ),
+                    "failed_solves": adaptive_walk.metrics["wbc"]["failed_solves"],
+                },
+            }
+        )
         physics = physics_only_realtime_factor(standing)
         walk = run_walk(walk_scenario)
         parallel = run_walk(walk_scenario, parallel=True)
@@ -158,8 +191,10 @@ def main(argv: list[str] | None = None) -> int:
             walk.metrics["wbc"]["failed_solves"],
             parallel.metrics["wbc"]["failed_solves"],
         )
+    adaptive_rounds = [t["adaptive"] for t in timed]
     figures = {
-        "tick_ms": {name: percentiles_ms(times) for name, times in per_tick.items()},
+        "tick_ms": median_over_rounds([t["tick_ms"] for t in timed]),
+        "tick_ms_rounds": [t["tick_ms"] for t in timed],
         "realtime_factor": {
             kind: float(np.median([r[kind] for r in rounds])) for kind in rounds[0]
         },
@@ -175,27 +210,13 @@ def main(argv: list[str] | None = None) -> int:
             / parallel.metrics["cosimulation"]["ticks"],
             "round_trip_us": 1e6 * round_trip_time(),
         },
-        "ticks": int(len(per_tick["controller"])),
+        "ticks": timed[-1]["ticks"],
         "sim_time_s": args.duration,
         "failed_solves": failed_solves,
-        "adaptive": {
-            "decision_ms": adaptive_walk.metrics["adaptor"]["decision_ms"],
-            "decision_ticks": adaptive_walk.metrics["adaptor"]["decision_ticks"],
-            "candidates": adaptive_walk.metrics["adaptor"]["candidates"],
-            "tick_ms": {
-                "controller": percentiles_ms(adaptive_tick["controller"]),
-                "gait_adaptor": percentiles_ms(adaptive_tick["gait_adaptor"]),
-            },
-            "controller_p99_to_periodic": float(
-                np.percentile(adaptive_tick["controller"], 99)
-                / np.percentile(per_tick["controller"], 99)
-            ),
-            "failed_solves": adaptive_walk.metrics["wbc"]["failed_solves"],
-        },
+        "adaptive": median_over_rounds(adaptive_rounds)
+        | {"failed_solves": max(a["failed_solves"] for a in adaptive_rounds)},
+        "adaptive_rounds": adaptive_rounds,
     }
-    figures["tick_ms"].update(
-        {f"station.{name}": percentiles_ms(times) for name, times in station.items()}
-    )
     print("| system | median [ms] | p99 [ms] |\n| --- | --- | --- |")
     for name, value in sorted(figures["tick_ms"].items(), key=lambda kv: -kv[1]["median"]):
         print(f"| {name} | {value['median']:.3f} | {value['p99']:.3f} |")
@@ -214,13 +235,23 @@ def main(argv: list[str] | None = None) -> int:
             + (f"{ratio:.2f} |" if ratio is not None else "1 |")
         )
     print(f"failed QP solves, every walk: {failed_solves}")
+    print(
+        "adaptive walk, each round: decision median / p99 [ms], the whole controller's "
+        "p99 over the periodic walk's: "
+        + "; ".join(
+            f"{a['decision_ms']['median']:.3f} / {a['decision_ms']['p99']:.3f}, "
+            f"{a['controller_p99_to_periodic']:.2f}x"
+            for a in adaptive_rounds
+        )
+    )
     adaptive = figures["adaptive"]
     print(
-        f"adaptive walk: the Gait Adaptor's decision {adaptive['decision_ms']['median']:.3f} / "
+        "adaptive walk, medians over the rounds: the Gait Adaptor's decision "
+        f"{adaptive['decision_ms']['median']:.3f} / "
         f"{adaptive['decision_ms']['p99']:.3f} ms median / p99 (every 10 ms, over "
         f"{adaptive['decision_ticks']['median']:.0f} ticks median, "
-        f"{adaptive['decision_ticks']['max']} at most; candidates "
-        f"{adaptive['candidates']['median']:.0f} median, {adaptive['candidates']['max']} max); "
+        f"{adaptive['decision_ticks']['max']:.0f} at most; candidates "
+        f"{adaptive['candidates']['median']:.0f} median, {adaptive['candidates']['max']:.0f} max); "
         f"the adaptor {adaptive['tick_ms']['gait_adaptor']['median']:.3f} / "
         f"{adaptive['tick_ms']['gait_adaptor']['p99']:.3f} ms per tick, the whole controller "
         f"{adaptive['tick_ms']['controller']['median']:.3f} / "
