@@ -341,10 +341,6 @@ class _Horizon:
 
     t: np.ndarray  # (N,) step midpoints [s]
     delta: float  # the step [s]
-    blocked: np.ndarray  # (legs,) bool: no lift later (blocked_later)
-    now: np.ndarray  # (legs,) complex: where a lift now lands (NaN: nowhere)
-    later: np.ndarray  # (legs,) complex: where a lift a step later lands
-    has_foothold: np.ndarray  # (N, legs) bool: a lift at step k lands somewhere
     needed: np.ndarray  # (N, P) the needed centre of pressure, projected
     centre: _Centre  # the body's centre at times t, projected
     excess_at: np.ndarray  # (N, S, legs) each place's reach excess at each step
@@ -870,21 +866,16 @@ class LegLiftDecider:
             excess_at = self.excess(
                 np.broadcast_to(places, (steps, *places.shape)), t, state, motion
             )
-        has_foothold = np.isfinite(footholds)
         return _Horizon(
             t=t,
             delta=delta,
-            blocked=blocked,
-            now=now,
-            later=later,
-            has_foothold=has_foothold,
             needed=np.ascontiguousarray((needed[:, None] * directions).real),
             centre=_Centre(motion, directions),
             excess_at=np.ascontiguousarray(excess_at),
             projections_at=np.ascontiguousarray((places[..., None] * directions).real),
             # Where the reflex may lift a leg at each step: it has a foothold then and
             # the terrain does not block it.
-            eligible=has_foothold & ~blocked,
+            eligible=np.isfinite(footholds) & ~blocked,
             now_finite=np.isfinite(now),
             later_finite=np.isfinite(later),
         )

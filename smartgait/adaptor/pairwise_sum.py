@@ -51,9 +51,8 @@ def pairwise_sum(a):
     counts = np.empty(depth, np.int64)
     stages = np.empty(depth, np.int64)  # 0: new; 1: left half summed; 2: both
     values = np.empty(depth)
-    top, kept = 0, 0
     starts[0], counts[0], stages[0] = 0, n, 0
-    top = 1
+    top, kept = 1, 0  # frames on the stack; sums kept
     while top > 0:
         start, count, stage = starts[top - 1], counts[top - 1], stages[top - 1]
         if count <= _BLOCK:

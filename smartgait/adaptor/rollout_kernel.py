@@ -211,7 +211,9 @@ def play(
     free = np.empty(legs, np.bool_)
     excess = np.empty(legs)
     lifted_cost = np.empty(legs)
-    feet = np.empty((legs, directions))  # the projections of the feet where they stand
+    # The support projections of the feet where they stand (stands): set when a row
+    # starts and when a leg lands.
+    feet = np.empty((legs, directions))
     rates = np.empty(steps)
     signed = np.empty(steps)
     beyond = np.empty(steps * legs)
@@ -225,6 +227,8 @@ def play(
             land[i] = remaining[i] if swinging[i] else np.inf
             stands[i] = 0  # each leg's place: where it stands
             lands[i] = 1  # and where it lands
+            for p in range(directions):
+                feet[i, p] = projections_at[0, i, p]
         energy = 0.0  # the swings'; the stance sets' below
         # A row that lifts a leg now with nowhere to land is no candidate.
         unlandable = False
@@ -236,6 +240,8 @@ def play(
                 if air[i] and land[i] <= t[k]:
                     stands[i] = lands[i]
                     air[i] = False
+                    for p in range(directions):
+                        feet[i, p] = projections_at[stands[i], i, p]
             if k <= 1 and delay[row] == k:
                 # The row's own lifts, now (place 2) or a step later (place 3).
                 starts = False
@@ -248,8 +254,6 @@ def play(
                     for i in range(legs):
                         tried[i] = air[i] or due[i]
                         tried_land[i] = delta + swing_time[i] if due[i] else land[i]
-                        for p in range(directions):
-                            feet[i, p] = projections_at[stands[i], i, p]
                     starts = supported(
                         feet, tried, tried_land, delta, centre, can_stand, min_stance_legs, margin
                     )
@@ -275,9 +279,6 @@ def play(
                     due[i] = due[i] and in_air < spare_legs
                     any_due = any_due or due[i]
                 while any_due:
-                    for i in range(legs):
-                        for p in range(directions):
-                            feet[i, p] = projections_at[stands[i], i, p]
                     liftable(
                         feet,
                         air,
@@ -312,8 +313,6 @@ def play(
             for i in range(legs):
                 if air[i]:
                     code |= 1 << i
-                for p in range(directions):
-                    feet[i, p] = projections_at[stands[i], i, p]
             rates[k] = support_rate[code]
             shortfall = -np.inf
             for p in range(directions):

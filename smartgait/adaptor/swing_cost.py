@@ -3,10 +3,10 @@
 ``SwingLibrary.swing_cost`` interpolates one leg in a Python loop over the 16 corners of
 its cell (about 0.3 ms a leg); the adaptor needs all six every decision, so the same
 multilinear interpolation runs here compiled (numba), all legs in one call. As there,
-corners whose optimization failed are left out and the rest renormalized. A query outside the
-library's grid is clamped to it, and the call says so (the adaptor counts it): the
-cost of a swing a little outside the grid is near its edge's, and the decision must go
-on.
+corners whose optimization failed are left out and the rest renormalized. A query
+outside the library's grid is clamped to it, and the call says so (the adaptor counts
+it): the cost of a swing a little outside the grid is near its edge's, and the decision
+must go on.
 """
 
 from __future__ import annotations
