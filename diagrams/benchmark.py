@@ -98,14 +98,15 @@ def physics_only_realtime_factor(scenario: Scenario) -> float:
     return scenario.duration / (time.perf_counter() - start)
 
 
-def timed_walk(scenario: Scenario) -> tuple:
+def timed_walk(scenario: Scenario, station_names: set[str]) -> tuple:
     """The walk under SystemTimers: (the run, each controller system's time per tick from
-    walking on, with ``controller`` their sum; the simulated station's timed systems)."""
+    walking on, with ``controller`` their sum; the simulated station's timed systems,
+    those of ``station_names``)."""
     with SystemTimers(1.0 / scenario.controller.rate) as timers:
         run = run_walk(scenario)
     per_tick = timers.per_tick(start_time=run.walk_start)
     per_tick.pop("controller")  # the station's systems are not the controller's
-    station = {name: per_tick.pop(name) for name in station_systems(scenario) & set(per_tick)}
+    station = {name: per_tick.pop(name) for name in station_names & set(per_tick)}
     per_tick["controller"] = np.sum(list(per_tick.values()), axis=0)
     return run, per_tick, station
 
@@ -146,13 +147,14 @@ def main(argv: list[str] | None = None) -> int:
         filename=SCENARIOS / "walk_forward.yaml", text=f"{text}\ngait: {{mode: !Adaptive {{}}}}"
     )
     standing = load_scenario(text=f"initial_pose: {{kind: standing}}\n{text}")
+    station_names = station_systems(walk_scenario)  # the adaptive walk's station too
     # The machine's speed drifts within minutes (a shared host): each round measures the
     # timed walks (periodic and adaptive) and all four factors back to back, the ratios
     # are taken within a round and the figures are the medians over the rounds.
     rounds, timed, failed_solves = [], [], 0
     for _ in range(args.rounds):
-        _, per_tick, station = timed_walk(walk_scenario)
-        adaptive_walk, adaptive_tick, _ = timed_walk(adaptive_scenario)
+        _, per_tick, station = timed_walk(walk_scenario, station_names)
+        adaptive_walk, adaptive_tick, _ = timed_walk(adaptive_scenario, station_names)
         timed.append(
             {
                 "tick_ms": {name: percentiles_ms(times) for name, times in per_tick.items()}
