@@ -1042,12 +1042,19 @@ def test_a_heavy_decision_spreads_over_the_ticks_to_its_deadline(robot, library,
     for expected, ticks in ((gait_adaptor.SAMPLE_WORK + need.spent, 4), (1.0, None)):
         state = context.get_mutable_abstract_state(int(adaptor._progress))
         state.set_value(dataclasses.replace(state.get_value(), expected=expected))
+        # The same decision worked out at once, with the guess the Context holds now.
+        whole = Deliberation(
+            adaptor.decider, adaptor.lift_state(context)[0], state.get_value().guess
+        )
+        whole.work(math.inf)
         work.clear()
         _, _, status, took = decide(adaptor, context, ticks=True)
         if ticks is None:  # expected light: TICK_WORK a tick, the rest at the deadline
             assert status.decision_ticks == adaptor._deadline + 1 == len(work)
             assert work[0] <= gait_adaptor.TICK_WORK - gait_adaptor.SAMPLE_WORK + 2.5
             assert all(w <= gait_adaptor.TICK_WORK + 2.5 for w in work[1:-1])
+            # The deadline tick did all that was left: the whole decision's work.
+            assert work[-1] > 0 and sum(work) == pytest.approx(whole.spent)
             continue
         share = expected / ticks
         assert took == ticks and status.decision_ticks == ticks
