@@ -176,9 +176,12 @@ def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
     around: that leg never lifts (each refusal counted), the others step as usual."""
     dt = 0.002
     fx, fy = robot.params.standing.footprint["FL"]
-    # 0.3 m either side of the foot along x (out of its reach), 0.1 m along y (clear of
-    # the middle leg's foot).
-    strip = ForbiddenStrip(center=(fx + 0.03, fy), heading=0.0, half_width=0.3, half_length=0.1)
+    # From 0.335 m behind the foot to 0.325 m ahead along x: out of its reach even at the
+    # crossing height the body planner lowers to beside it; 5 cm either side of y 0.15,
+    # clear of the middle leg's foot (y 0.22).
+    strip = ForbiddenStrip(
+        center=(fx - 0.005, 0.15), heading=0.0, half_width=0.33, half_length=0.05
+    )
     assert FootholdMap((strip,)).allowed_xy(
         np.array([robot.params.standing.footprint[leg] for leg in robot.leg_names])
     ).tolist() == [leg != "FL" for leg in robot.leg_names]

@@ -95,6 +95,9 @@ poses:
   # Nominal stance: body centre height above the ground and footprint in the BCS.
   standing:
     body_height: 0.33
+    # Beside forbidden ground the controller knows (a trench), the body walks this low:
+    # a stride spans 0.51 m here against 0.32 m at 0.33 (smartgait/gait/crossing_height.py).
+    crossing_height: 0.26
     footprint:
       BR: [-0.30, -0.18]
       BL: [-0.30, 0.18]

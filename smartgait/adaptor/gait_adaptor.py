@@ -96,12 +96,15 @@ def support_rates(robot: RobotDescription, alpha: float) -> np.ndarray:
     return rates
 
 
-def reach_table(robot: RobotDescription, directions: int = REACH_DIRECTIONS) -> np.ndarray:
+def reach_table(
+    robot: RobotDescription, directions: int = REACH_DIRECTIONS, body_height: float | None = None
+) -> np.ndarray:
     """(legs, directions) each foot's reach [m] from its nominal foothold in the
     directions 2 pi k / directions (BCS): half the stance stroke the table's margin
     allows (stance_stroke_limits, the same as module B's), the least of the strokes
-    within half a bin either side, so the reach polygon of the decider stays inside."""
-    strokes = stance_stroke_limits(robot)
+    within half a bin either side, so the reach polygon of the decider stays inside; the
+    body at ``body_height`` [m] (default: the nominal standing height)."""
+    strokes = stance_stroke_limits(robot, body_height)
     table = []
     for leg in robot.leg_names:
         stroke = 0.5 * np.asarray(strokes[leg])
@@ -284,6 +287,17 @@ class GaitAdaptor(TimedLeafSystem):
         # The scheduler's own foothold rule and terrain map: a lift is judged by where
         # the scheduler will really put the foot.
         self.footholds = FootholdPlanner(robot, foothold_map, short_steps=True)
+        # Beside known forbidden ground the body walks lower (CrossingHeight), where the
+        # legs reach further: each decision's reach polygons and LIP height are the
+        # body planner's height at the estimate's position (the reach tables blended
+        # as the body lowers). With the nominal ones there the decider saw the rear
+        # legs out of reach long before they were, and backing at the crossing height
+        # it kept every leg down while the body went on over the edge.
+        self._crossing = self.footholds.crossing
+        self._reach_tables = (
+            self.decider.reach,
+            reach_table(robot, body_height=self._crossing.crossing),
+        )
         n = len(self._legs)
         self._body = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._q = self.DeclareVectorInputPort("joint_position", robot.num_joints)
@@ -335,6 +349,13 @@ class GaitAdaptor(TimedLeafSystem):
             return None, False, None
         rhythm = self._rhythm.Eval(context)
         body = BodyState.from_vector(x)
+        if self._crossing:
+            share = self._crossing.share(float(body.position[0]), float(body.position[1]))
+            nominal, lowered = self._reach_tables
+            self.decider.reach = nominal + share * (lowered - nominal)
+            self.decider.height = self._crossing.height(
+                float(body.position[0]), float(body.position[1])
+            )
         R = body.rotation.matrix()
         yaw = body.yaw
         c, s = math.cos(yaw), math.sin(yaw)

@@ -1,4 +1,5 @@
-"""The desired body trajectory: the velocity command integrated at the nominal height."""
+"""The desired body trajectory: the velocity command integrated at the walking height (the
+nominal one, lowered beside known forbidden ground)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import math
 
 import numpy as np
 
+from smartgait.gait.crossing_height import CrossingHeight
 from smartgait.geometry import finite_or_zero, heading_to_world
 from smartgait.messages import BODY_STATE_SIZE, BodyState
 from smartgait.timing import TimedLeafSystem
@@ -13,6 +15,9 @@ from smartgait.timing import TimedLeafSystem
 BODY_REFERENCE_SIZE = 12
 """[position (3), roll pitch yaw (3), linear velocity (3), angular velocity (3)], WCS."""
 MAX_YAW_ERROR = 0.2  # the yaw target stays within this of the estimate [rad]
+MAX_HEIGHT_RATE = 0.15
+"""[m/s] The height target moves at most this fast: a walk that starts beside forbidden
+ground lowers the body from the stand-up's height instead of stepping its target down."""
 
 
 class BodyTrajectoryPlanner(TimedLeafSystem):
@@ -20,10 +25,11 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
 
     The horizontal position and yaw targets integrate the command; they are kept within
     ``max_position_error`` (and 0.2 rad) of the estimate, so a push or a stumble does not
-    wind the target up into a lunge. Height is the nominal standing height; roll and pitch
-    are zero. Held in discrete state; the first update anchors it at the estimate, and so
-    does every update in which the optional ``reset`` counter (the estimator's
-    ``resets``) has gone up.
+    wind the target up into a lunge. Height is ``body_height``, or with ``crossing`` the
+    CrossingHeight at the target's position (lowered beside known forbidden ground, so
+    the legs stride across it); roll and pitch are zero. Held in discrete state; the
+    first update anchors it at the estimate, and so does every update in which the
+    optional ``reset`` counter (the estimator's ``resets``) has gone up.
 
     ::
 
@@ -34,10 +40,17 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
                             +-----------------------+
     """
 
-    def __init__(self, body_height: float, max_position_error: float, period: float):
+    def __init__(
+        self,
+        body_height: float,
+        max_position_error: float,
+        period: float,
+        crossing: CrossingHeight | None = None,
+    ):
         super().__init__()
         self.set_name("body_planner")
         self._height = body_height
+        self._crossing = crossing if crossing else None
         self._max_error = max_position_error
         self._dt = period
         self._command = self.DeclareVectorInputPort("command", 3)
@@ -56,6 +69,7 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
         reset = self._reset.Eval(context)[0] if self._reset.HasValue(context) else 0.0
         if anchored < 0.5 or reset > resets:
             reference[:2] = body.position[:2]
+            reference[2] = self._height
             reference[5] = body.yaw
             discrete_state.set_value(self._anchored, [1.0, reset])
         command = finite_or_zero(self._command.Eval(context))
@@ -72,7 +86,12 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
         yaw_next = yaw + float(command[2]) * self._dt
         yaw_error = math.atan2(math.sin(yaw_next - body_yaw), math.cos(yaw_next - body_yaw))
         yaw_next = body_yaw + min(max(yaw_error, -MAX_YAW_ERROR), MAX_YAW_ERROR)
+        height = self._height
+        if self._crossing:
+            step = MAX_HEIGHT_RATE * self._dt
+            previous = float(reference[2])
+            height = min(max(self._crossing.height(x, y), previous - step), previous + step)
         reference = np.array(
-            [x, y, self._height, 0.0, 0.0, yaw_next, vx, vy, 0.0, 0.0, 0.0, float(command[2])]
+            [x, y, height, 0.0, 0.0, yaw_next, vx, vy, 0.0, 0.0, 0.0, float(command[2])]
         )
         discrete_state.set_value(self._reference, reference)

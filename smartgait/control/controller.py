@@ -18,6 +18,7 @@ from smartgait.control.wbc import WholeBodyController
 from smartgait.cycle.period_duty_schedule import PeriodDutySchedule
 from smartgait.cycle.table import PeriodDutyTable
 from smartgait.estimation.state_estimator import StateEstimator
+from smartgait.gait.crossing_height import CrossingHeight
 from smartgait.gait.foothold_map import FootholdMap
 from smartgait.gait.scheduler import GaitScheduler
 from smartgait.gait.swing_planner import SwingPlanner
@@ -110,7 +111,10 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     )
     body_planner = builder.AddSystem(
         BodyTrajectoryPlanner(
-            robot.params.standing.body_height, scenario.controller.max_position_error, period
+            robot.params.standing.body_height,
+            scenario.controller.max_position_error,
+            period,
+            CrossingHeight(robot, foothold_map),
         )
     )
     wbc = builder.AddSystem(

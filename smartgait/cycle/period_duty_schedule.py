@@ -16,11 +16,14 @@ STROKE_MARGIN = STANCE_MARGIN
 table, so straight walking at the table's own pairs is never capped."""
 
 
-def stance_stroke_limits(robot: RobotDescription) -> dict[str, np.ndarray]:
+def stance_stroke_limits(
+    robot: RobotDescription, body_height: float | None = None
+) -> dict[str, np.ndarray]:
     """leg -> the longest stance stroke [m] centred on the nominal foothold, for each of
-    STROKE_DIRECTIONS horizontal directions of the foot's motion (in the BCS)."""
+    STROKE_DIRECTIONS horizontal directions of the foot's motion (in the BCS), the body at
+    ``body_height`` [m] (default: the nominal standing height)."""
     limits = {}
-    nominal = robot.standing_feet_lcs()
+    nominal = robot.standing_feet_lcs(body_height)
     for leg in robot.leg_names:
         kin, p0 = robot.legs[leg], nominal[leg]
         strokes = np.zeros(STROKE_DIRECTIONS)

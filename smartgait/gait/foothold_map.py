@@ -73,6 +73,13 @@ class ForbiddenStrip:
         across, along = self.local(x, y)
         return abs(across) < self.half_width and abs(along) < self.half_length
 
+    def distance(self, x: float, y: float) -> float:
+        """[m] From (x, y) to the nearest point of the strip (0 inside it)."""
+        across, along = self.local(x, y)
+        return math.hypot(
+            max(abs(across) - self.half_width, 0.0), max(abs(along) - self.half_length, 0.0)
+        )
+
     def exits(
         self, x: float, y: float, clearance: float = EDGE_CLEARANCE
     ) -> list[tuple[float, float]]:
@@ -143,6 +150,13 @@ class FootholdMap:
         along = -d[..., 0] * self._axes[:, 1] + d[..., 1] * self._axes[:, 0]
         inside = (np.abs(across) < self._half[:, 0]) & (np.abs(along) < self._half[:, 1])
         return ~inside.any(axis=-1) & finite
+
+    def distance(self, x: float, y: float) -> float:
+        """[m] From (x, y) to the nearest forbidden region (0 inside one, infinite with
+        none; a point that is not finite: infinite)."""
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return math.inf
+        return min((strip.distance(x, y) for strip in self.strips), default=math.inf)
 
     def nearest_allowed(
         self, x: float, y: float, clearance: float = EDGE_CLEARANCE

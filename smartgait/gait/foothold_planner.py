@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from smartgait.gait.crossing_height import CrossingHeight
 from smartgait.gait.foothold_map import EXIT_CLEARANCES, FootholdMap
 from smartgait.robot.description import RobotDescription
 
@@ -39,7 +40,10 @@ class FootholdPlanner:
     (EXIT_CLEARANCES), in the same order. The clearance comes first: a 2 cm exit that
     holds only a short step, or lies across the region, wins over a nearer one that
     holds the whole stance. If there is none, the plan says it is not allowed (the
-    scheduler then keeps the leg down, or its last plan).
+    scheduler then keeps the leg down, or its last plan). The workspace is the leg's at
+    the body height the body planner commands where the body will be at touch-down
+    (``crossing``, CrossingHeight: lower beside forbidden ground, where the legs reach
+    further).
     """
 
     def __init__(
@@ -50,6 +54,7 @@ class FootholdPlanner:
     ):
         self.robot = robot
         self.map = foothold_map or FootholdMap()
+        self.crossing = CrossingHeight(robot, self.map)
         self.short_step_strokes = SHORT_STEP_STROKES if short_steps else (1.0,)
 
     def plan(
@@ -85,10 +90,11 @@ class FootholdPlanner:
         ox = 0.5 * stance * vfx + FOOTHOLD_VELOCITY_GAIN * (float(velocity[0]) - vcx)
         oy = 0.5 * stance * vfy + FOOTHOLD_VELOCITY_GAIN * (float(velocity[1]) - vcy)
         # Keep the foot reachable at touch-down and at the end of its stance stroke (in
-        # the LCS of the body at touch-down, at the nominal height).
+        # the LCS of the body at touch-down, at the height commanded there).
         kin = self.robot.legs[leg]
         hx, hy, hz = self.robot.hip_positions[leg]
-        foot_z = self.robot.params.foot_radius - self.robot.params.standing.body_height - hz
+        height = self.crossing.height(nominal_x - rx, nominal_y - ry)
+        foot_z = self.robot.params.foot_radius - height - hz
         sx = ct * vfx * stance + st * vfy * stance
         sy = -st * vfx * stance + ct * vfy * stance
 

@@ -35,6 +35,7 @@ class LinkParameters:
 class StandingPose:
     body_height: float
     footprint: dict[str, np.ndarray]  # leg -> (x, y) in the BCS
+    crossing_height: float  # the body's height beside known forbidden ground
 
 
 @dataclasses.dataclass(frozen=True)
@@ -454,8 +455,19 @@ def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
     poses = _get(data, "poses", where)
     standing_raw = _get(poses, "standing", "poses")
     footprint_raw = _get(standing_raw, "footprint", "poses.standing")
+    body_height = _positive(standing_raw["body_height"], "poses.standing.body_height")
+    # Optional: a robot file without it never lowers its body.
+    crossing_height = _positive(
+        standing_raw.get("crossing_height", body_height), "poses.standing.crossing_height"
+    )
+    if crossing_height > body_height:
+        raise ParameterError(
+            f"poses.standing.crossing_height = {crossing_height}: must be at most "
+            f"poses.standing.body_height = {body_height} [m]"
+        )
     standing = StandingPose(
-        body_height=_positive(standing_raw["body_height"], "poses.standing.body_height"),
+        body_height=body_height,
+        crossing_height=crossing_height,
         footprint={
             leg: _vector(
                 _get(footprint_raw, leg, "poses.standing.footprint"),
