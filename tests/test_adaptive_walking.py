@@ -64,10 +64,10 @@ def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(dire
     """Experiment 4.5: a 0.25 m gap with 0.05 m virtual margins, known to the controller,
     crossed forward at 0.4 m/s and backing at 0.5 m/s: every foot on the far board, no
     fall, no touch-down in the gap, no failed solve. Inside the margins a foot may still
-    land: 0 forward and 0 backing here since exits land as far past the margin as the leg
-    reaches (1 backing with exits 2 cm past or else on the edge, 6 and 2 with exits on
-    the edge), 0-3 forward and 0-2 backing per clean run over 16 seeded starts
-    (2026-12-24). Not asserted: one start's count is luck within that spread."""
+    land: 0 forward and 0 backing here, 0-4 forward and 0-1 backing per run that did not
+    fall over 16 seeded starts, with the body at the crossing height beside the trench
+    (README, Module C, "The crossing height"). Not asserted: one start's count is luck
+    within that spread."""
     run = run_walk(load_scenario(None, text=f"{OVER_A_TRENCH[direction]}\n{ADAPTIVE}"))
     m = run.metrics
     assert not m["fell"] and m["trench"]["crossed"]
