@@ -1166,8 +1166,10 @@ def test_the_controller_runs_the_scheduler_on_the_adaptor_when_asked(robot):
 
 def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robot, library):
     """Walking forward with every foot 9 cm back, the free adaptor lifts a back leg;
-    with the ground forbidden around their footholds, wider than they reach across (the
-    scheduler could not place them), it lifts no back leg: they leave the allowable set."""
+    with the ground forbidden around their footholds, wider than they reach across even
+    at the crossing height the body is lowered to beside it (the scheduler could not
+    place them), it lifts no back leg: they leave the allowable set. (The strip ends
+    2 cm short of the middle feet's y, 0.22 m.)"""
     from smartgait.adaptor.gait_adaptor import GaitAdaptor
     from smartgait.gait.foothold_map import FootholdMap, ForbiddenStrip
 
@@ -1177,7 +1179,7 @@ def test_the_adaptor_does_not_lift_a_leg_the_terrain_leaves_no_foothold_for(robo
         free, fixed_context(robot, free, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
     )
     assert lift[back].any()
-    behind = ForbiddenStrip(center=(-0.2, 0.0), heading=0.0, half_width=0.2, half_length=0.5)
+    behind = ForbiddenStrip(center=(-0.35, 0.0), heading=0.0, half_width=0.4, half_length=0.2)
     mapped = GaitAdaptor(robot, library, foothold_map=FootholdMap((behind,)))
     context = fixed_context(robot, mapped, [0.3, 0, 0], feet_shift=(-0.09, 0.0))
     lift, _, status = decide(mapped, context)
@@ -1453,3 +1455,58 @@ def test_the_adaptor_shortens_a_ready_legs_swing_only_as_far_as_its_foot_speed_a
     assert np.all((at_limit | np.isclose(limited.swing_time, benchmark))[ready])
     # The right legs, not shortened, keep T_sw.
     np.testing.assert_allclose(limited.swing_time[~left], benchmark)
+
+
+def test_a_decision_reads_the_reach_and_height_its_state_carries():
+    """Beside forbidden ground the adaptor puts the reach polygons and LIP height of the
+    lowered body into the LiftState (the decider's stay the nominal ones), so a recorded
+    state decides the same wherever it is replayed. Feet a centimetre beyond the
+    decider's reach lift; the same feet 11 cm inside a longer reach the state carries
+    wait, as fresh footholds do."""
+    d = decider()
+    v = np.array([0.3, 0.0])
+    back = NOMINAL - [REACH + 0.01, 0.0]
+    assert d.decide(state(velocity=v, feet=back)).lift.any()
+    longer = np.full((6, 12), REACH + 0.12)
+    assert not d.decide(state(velocity=v, feet=back, reach=longer)).lift.any()
+    assert d.reach.max() == REACH  # the decider's own is untouched
+    assert d.height_of(state()) == 0.33 and d.height_of(state(body_height=0.26)) == 0.26
+    with pytest.raises(ValueError, match=r"LiftState.reach has shape \(6, 4\)"):
+        d.decide(state(velocity=v, feet=back, reach=np.full((6, 4), REACH)))
+
+
+def test_beside_a_trench_the_adaptor_plans_at_the_body_planners_height(robot, library):
+    """The adaptor's LiftState at the body planner's height target: at the nominal
+    height no reach of its own (the decider's), at the crossing height the reach table
+    there, halfway down the blend of the two."""
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor, reach_table
+    from smartgait.gait.foothold_map import FootholdMap
+    from smartgait.scenario import Terrain, Trench
+
+    terrain = Terrain(trench=Trench(center=[0.9, 0.0], width=0.25, known=True))
+    beside = GaitAdaptor(robot, library, foothold_map=FootholdMap.from_terrain(terrain, 0.05))
+    context = fixed_context(robot, beside, [0.3, 0.0, 0.0])
+    standing = robot.params.standing
+    nominal, lowered = reach_table(robot), reach_table(robot, body_height=0.26)
+    for height, reach in (
+        (standing.body_height, nominal),
+        (standing.crossing_height, lowered),
+        (0.5 * (standing.body_height + standing.crossing_height), 0.5 * (nominal + lowered)),
+    ):
+        beside.GetInputPort("body_reference").FixValue(context, np.r_[0, 0, height, np.zeros(9)])
+        lift_state = beside.lift_state(context)[0]
+        assert np.allclose(lift_state.reach, reach) and lift_state.body_height == pytest.approx(
+            height
+        )
+    assert np.array_equal(beside.decider.reach, nominal)  # never changed by a sample
+    # No terrain known: the decider's own, always.
+    assert adaptor_state_reach(robot, library) is None
+
+
+def adaptor_state_reach(robot, library):
+    from smartgait.adaptor.gait_adaptor import GaitAdaptor
+
+    flat = GaitAdaptor(robot, library)
+    context = fixed_context(robot, flat, [0.3, 0.0, 0.0])
+    flat.GetInputPort("body_reference").FixValue(context, np.r_[0, 0, 0.26, np.zeros(9)])
+    return flat.lift_state(context)[0].reach

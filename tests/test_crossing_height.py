@@ -3,6 +3,7 @@ legs stride across it, the same height in the body planner, the scheduler's foot
 and the Gait Adaptor."""
 
 import math
+import shutil
 
 import numpy as np
 import pytest
@@ -12,12 +13,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from smartgait.adaptor.gait_adaptor import reach_table
-from smartgait.control.body_planner import MAX_HEIGHT_RATE, BodyTrajectoryPlanner
-from smartgait.gait.crossing_height import LOWERING_DISTANCE, CrossingHeight
+from smartgait.control.body_planner import BodyTrajectoryPlanner
+from smartgait.gait.crossing_height import LOWERING_DISTANCE, MAX_HEIGHT_RATE, CrossingHeight
 from smartgait.gait.foothold_map import LANDING_CLEARANCE, FootholdMap
 from smartgait.gait.foothold_planner import WORKSPACE_MARGIN, FootholdPlanner
 from smartgait.messages import BodyState
-from smartgait.robot.description import models_directory
+from smartgait.robot.description import RobotDescription, models_directory
 from smartgait.robot.parameters import ParameterError, load_robot_parameters
 from smartgait.scenario import Terrain, Trench
 
@@ -111,6 +112,31 @@ def test_the_foothold_rule_plans_with_the_reach_at_the_crossing_height(robot):
     at = robot.params.foot_radius - hz
     assert kin.in_workspace((*local, at - crossing), WORKSPACE_MARGIN)
     assert not kin.in_workspace((*local, at - robot.params.standing.body_height), 0.0)
+    # With the body planner's target still at the nominal height and the touch-down now,
+    # the body will not be down by then: no exit is in reach.
+    nominal = robot.params.standing.body_height
+    assert not planner.plan("FL", position, 0.0, np.zeros(3), np.zeros(3), 0.0, 0.3, nominal)[2]
+    assert planner.plan("FL", position, 0.0, np.zeros(3), np.zeros(3), 0.0, 0.3, crossing)[2]
+
+
+def test_the_planned_height_follows_the_body_planners_target_at_its_rate(robot):
+    crossing = CrossingHeight(robot, trench_map())
+    standing = robot.params.standing
+    # Beside the trench from a target still at the nominal height: down at the rate.
+    down = crossing.planned(1.0, 0.0, standing.body_height, 0.2)
+    assert down == pytest.approx(standing.body_height - MAX_HEIGHT_RATE * 0.2)
+    assert crossing.planned(1.0, 0.0, standing.body_height, 5.0) == standing.crossing_height
+    assert crossing.planned(-5.0, 0.0, standing.crossing_height, 0.1) == pytest.approx(
+        standing.crossing_height + MAX_HEIGHT_RATE * 0.1
+    )
+    # No target yet (None, not finite, or the planner's state before its first update):
+    # the height there.
+    for now in (None, math.nan, 0.0):
+        assert crossing.planned(1.0, 0.0, now, 0.2) == standing.crossing_height
+    assert crossing.share_of(standing.crossing_height) == 1.0
+    assert crossing.share_of(standing.body_height) == 0.0
+    assert crossing.share_of(0.1) == 1.0 and crossing.share_of(math.nan) == 0.0
+    assert CrossingHeight(robot).share_of(standing.crossing_height) == 0.0
 
 
 def run_planner(robot, footholds, command, duration, start_x=0.0):
@@ -125,7 +151,7 @@ def run_planner(robot, footholds, command, duration, start_x=0.0):
     for name, value in (("command", command), ("body_state", body.to_vector())):
         source = builder.AddSystem(ConstantVectorSource(np.asarray(value, float)))
         builder.Connect(source.get_output_port(), planner.GetInputPort(name))
-    log = LogVectorOutput(planner.get_output_port(), builder, dt)
+    log = LogVectorOutput(planner.GetOutputPort("body_reference"), builder, dt)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(duration)
@@ -149,6 +175,15 @@ def test_the_body_planner_lowers_the_body_target_at_most_max_height_rate(robot):
     # Without forbidden ground: the nominal height throughout.
     flat = run_planner(robot, FootholdMap(), [0.3, 0.0, 0.0], 0.5)[1:, 2]
     assert np.all(flat == standing.body_height)
+    # The target's vertical velocity is its rate of change.
+    reference = run_planner(robot, trench_map(), [0.0, 0.0, 0.0], 0.3, start_x=1.0)[1:]
+    assert np.allclose(reference[1:, 8], np.diff(reference[:, 2]) / 0.002)
+    assert reference[5, 8] == pytest.approx(-MAX_HEIGHT_RATE)
+
+
+def test_the_body_planner_refuses_a_height_the_crossing_height_disagrees_with(robot):
+    with pytest.raises(ValueError, match="body_height = 0.3 m.*0.33 m"):
+        BodyTrajectoryPlanner(0.3, 0.1, 0.002, CrossingHeight(robot, trench_map()))
 
 
 def test_a_crossing_height_above_the_standing_height_is_a_clear_error(tmp_path):
@@ -161,3 +196,13 @@ def test_a_crossing_height_above_the_standing_height_is_a_clear_error(tmp_path):
         load_robot_parameters(tmp_path / "bad")
     params = load_robot_parameters(tmp_path / "missing")
     assert params.standing.crossing_height == params.standing.body_height  # never lowered
+    # A height the legs cannot stand at is named where the height is first used.
+    low = tmp_path / "low"
+    shutil.copytree(models_directory() / "littlestrong", low)
+    (low / "robot.yaml").write_text(
+        source.replace("crossing_height: 0.26", "crossing_height: 0.08")
+    )
+    with pytest.raises(
+        ValueError, match="crossing_height = 0.08 m: the nominal footholds of .*ML.* out of reach"
+    ):
+        CrossingHeight(RobotDescription.load(str(low)), trench_map())

@@ -288,16 +288,21 @@ class GaitAdaptor(TimedLeafSystem):
         # the scheduler will really put the foot.
         self.footholds = FootholdPlanner(robot, foothold_map, short_steps=True)
         # Beside known forbidden ground the body walks lower (CrossingHeight), where the
-        # legs reach further: each decision's reach polygons and LIP height are the
-        # body planner's height at the estimate's position (the reach tables blended
-        # as the body lowers). With the nominal ones there the decider saw the rear
+        # legs reach further: each decision's reach polygons and LIP height are at the
+        # body planner's height target (the reach tables blended as the body lowers),
+        # and so are its footholds. With the nominal ones there the decider saw the rear
         # legs out of reach long before they were, and backing at the crossing height
         # it kept every leg down while the body went on over the edge.
         self._crossing = self.footholds.crossing
-        self._reach_tables = (
-            self.decider.reach,
-            reach_table(robot, body_height=self._crossing.crossing),
-        )
+        self._reach_tables = None
+        if self._crossing:
+            lowered = reach_table(robot, body_height=self._crossing.crossing)
+            if not (np.isfinite(lowered).all() and (lowered > 0).all()):
+                raise ValueError(
+                    f"poses.standing.crossing_height = {self._crossing.crossing} m: a leg "
+                    "cannot reach its nominal foothold with a stance stroke there"
+                )
+            self._reach_tables = (self.decider.reach, lowered)
         n = len(self._legs)
         self._body = self.DeclareVectorInputPort("body_state", BODY_STATE_SIZE)
         self._q = self.DeclareVectorInputPort("joint_position", robot.num_joints)
@@ -349,12 +354,14 @@ class GaitAdaptor(TimedLeafSystem):
             return None, False, None
         rhythm = self._rhythm.Eval(context)
         body = BodyState.from_vector(x)
+        height_now = float(reference[2])
+        reach = body_height = None
         if self._crossing:
-            share = self._crossing.share(float(body.position[0]), float(body.position[1]))
+            share = self._crossing.share_of(height_now)
             nominal, lowered = self._reach_tables
-            self.decider.reach = nominal + share * (lowered - nominal)
-            self.decider.height = self._crossing.height(
-                float(body.position[0]), float(body.position[1])
+            reach = nominal + share * (lowered - nominal)
+            body_height = self._crossing.nominal + share * (
+                self._crossing.crossing - self._crossing.nominal
             )
         R = body.rotation.matrix()
         yaw = body.yaw
@@ -400,7 +407,7 @@ class GaitAdaptor(TimedLeafSystem):
             for i in np.flatnonzero(ready):
                 leg, t_sw = self._legs[i], float(swing_times[i])
                 foothold, _, allowed = self.footholds.plan(
-                    leg, body.position, yaw, body.linear_velocity, command, t_sw, stance
+                    leg, body.position, yaw, body.linear_velocity, command, t_sw, stance, height_now
                 )
                 # The foot's mean speed within the limit: a longer swing lands further
                 # on, so the plan and its limit again, until they agree (each pass
@@ -412,7 +419,14 @@ class GaitAdaptor(TimedLeafSystem):
                     if limited <= t_sw + 1e-4:
                         break
                     longer = self.footholds.plan(
-                        leg, body.position, yaw, body.linear_velocity, command, limited, stance
+                        leg,
+                        body.position,
+                        yaw,
+                        body.linear_velocity,
+                        command,
+                        limited,
+                        stance,
+                        height_now,
                     )
                     if not longer[2]:
                         break
@@ -430,6 +444,7 @@ class GaitAdaptor(TimedLeafSystem):
                     command,
                     t_sw,
                     stance,
+                    height_now,
                 )[2]
         forbidden = None
         if self.footholds.map:
@@ -466,6 +481,8 @@ class GaitAdaptor(TimedLeafSystem):
             acceleration=None if target is None else self._acceleration,
             still=still,
             yaw_rate_error=float(body.angular_velocity[2] - command[2]),
+            reach=reach,
+            body_height=body_height,
         )
         if landing is None:
             # No terrain known: the scheduler's rule is where the feet land (the

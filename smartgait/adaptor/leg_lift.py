@@ -225,6 +225,10 @@ class LiftState:
             sliding): at rest, the ones a settling step may correct
             (``LegLiftDecider.excess``); None: not known, no settling steps.
         yaw_rate_error: estimated minus commanded yaw rate [rad/s].
+        reach: (legs, K) this decision's reach polygons (the decider's ``reach`` at
+            another body height: the body lowered beside forbidden ground); None: the
+            decider's.
+        body_height: this decision's body height for the LIP [m]; None: the decider's.
     """
 
     swinging: np.ndarray
@@ -247,6 +251,8 @@ class LiftState:
     acceleration: np.ndarray | None = None
     still: np.ndarray | None = None
     yaw_rate_error: float = 0.0
+    reach: np.ndarray | None = None
+    body_height: float | None = None
 
 
 class CommandMotion:
@@ -729,7 +735,10 @@ class LegLiftDecider:
         CommandMotion, if already at hand."""
         motion = motion if motion is not None else CommandMotion(state)
         displaced = self._displaced(points, t, motion)
-        along = (displaced[..., None] * self._reach_directions).real - self.reach
+        reach = self.reach if state.reach is None else state.reach
+        if reach.shape != self.reach.shape:
+            raise ValueError(f"LiftState.reach has shape {reach.shape}: must be {self.reach.shape}")
+        along = (displaced[..., None] * self._reach_directions).real - reach
         return along.max(axis=-1)
 
     def reachable(
@@ -743,6 +752,10 @@ class LegLiftDecider:
         inside its leg's reach polygon about the nominal foothold with the body where it
         is at ``t`` (same shape) [s]."""
         return self._beyond_reach(points, t, state, motion) <= 1e-9
+
+    def height_of(self, state: LiftState) -> float:
+        """The body height [m] of ``state``'s decision (its own, else the decider's)."""
+        return self.height if state.body_height is None else float(state.body_height)
 
     def later_footholds(self, state: LiftState, t_land: np.ndarray) -> np.ndarray:
         """Where lifts of later decisions land ((..., legs) complex, heading frame now),
@@ -849,7 +862,7 @@ class LegLiftDecider:
             later = np.where(known, given + rule[1] - rule[0], later)
         later = np.where(blocked, complex(np.nan, np.nan), later)
         # The needed centre of pressure on the support directions, per step: (N, P).
-        h, g = self.height, self.gravity
+        h, g = self.height_of(state), self.gravity
         offset = math.sqrt(h / g) * complex(
             state.velocity_error[0], state.velocity_error[1]
         ) + h * complex(state.tilt[1], -state.tilt[0])
@@ -1021,7 +1034,7 @@ def play_rollout(
         *decider.support_rules,
         decider.support_rate,
         decider._kernel_weights,
-        decider.height,
+        decider.height_of(state),
         decider.gravity,
     )
 

@@ -15,9 +15,6 @@ from smartgait.timing import TimedLeafSystem
 BODY_REFERENCE_SIZE = 12
 """[position (3), roll pitch yaw (3), linear velocity (3), angular velocity (3)], WCS."""
 MAX_YAW_ERROR = 0.2  # the yaw target stays within this of the estimate [rad]
-MAX_HEIGHT_RATE = 0.15
-"""[m/s] The height target moves at most this fast: a walk that starts beside forbidden
-ground lowers the body from the stand-up's height instead of stepping its target down."""
 
 
 class BodyTrajectoryPlanner(TimedLeafSystem):
@@ -27,16 +24,19 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
     ``max_position_error`` (and 0.2 rad) of the estimate, so a push or a stumble does not
     wind the target up into a lunge. Height is ``body_height``, or with ``crossing`` the
     CrossingHeight at the target's position (lowered beside known forbidden ground, so
-    the legs stride across it); roll and pitch are zero. Held in discrete state; the
-    first update anchors it at the estimate, and so does every update in which the
-    optional ``reset`` counter (the estimator's ``resets``) has gone up.
+    the legs stride across it), the target moving at most MAX_HEIGHT_RATE from
+    ``body_height`` at the anchor (crossing_height.MAX_HEIGHT_RATE), with its vertical
+    velocity; roll and pitch are zero. Held in discrete state; the first update anchors
+    it at the estimate, and so does every update in which the optional ``reset``
+    counter (the estimator's ``resets``) has gone up. ``body_height`` is the height
+    target alone (for the scheduler's foothold rule).
 
     ::
 
                             +-----------------------+
         command (3) ------->|                       |
         body_state (13) --->| BodyTrajectoryPlanner |--> body_reference (12)
-        reset (1) --------->|                       |
+        reset (1) --------->|                       |--> body_height (1)
                             +-----------------------+
     """
 
@@ -51,6 +51,11 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
         self.set_name("body_planner")
         self._height = body_height
         self._crossing = crossing if crossing else None
+        if self._crossing and self._crossing.nominal != body_height:
+            raise ValueError(
+                f"body_height = {body_height} m: the crossing height's nominal height is "
+                f"{self._crossing.nominal} m (the robot's poses.standing.body_height)"
+            )
         self._max_error = max_position_error
         self._dt = period
         self._command = self.DeclareVectorInputPort("command", 3)
@@ -60,6 +65,15 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
         # [anchored (1/0), the reset count it anchored at]
         self._anchored = self.DeclareDiscreteState(2)
         self.DeclareStateOutputPort("body_reference", self._reference)
+        # The height target alone, for the scheduler's foothold rule (CrossingHeight).
+        self.DeclareVectorOutputPort(
+            "body_height",
+            1,
+            lambda context, output: output.SetAtIndex(
+                0, context.get_discrete_state(self._reference).GetAtIndex(2)
+            ),
+            prerequisites_of_calc={self.discrete_state_ticket(self._reference)},
+        )
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _update(self, context, discrete_state) -> None:
@@ -86,12 +100,12 @@ class BodyTrajectoryPlanner(TimedLeafSystem):
         yaw_next = yaw + float(command[2]) * self._dt
         yaw_error = math.atan2(math.sin(yaw_next - body_yaw), math.cos(yaw_next - body_yaw))
         yaw_next = body_yaw + min(max(yaw_error, -MAX_YAW_ERROR), MAX_YAW_ERROR)
-        height = self._height
+        height, vz = self._height, 0.0
         if self._crossing:
-            step = MAX_HEIGHT_RATE * self._dt
             previous = float(reference[2])
-            height = min(max(self._crossing.height(x, y), previous - step), previous + step)
+            height = self._crossing.planned(x, y, previous, self._dt)
+            vz = (height - previous) / self._dt
         reference = np.array(
-            [x, y, height, 0.0, 0.0, yaw_next, vx, vy, 0.0, 0.0, 0.0, float(command[2])]
+            [x, y, height, 0.0, 0.0, yaw_next, vx, vy, vz, 0.0, 0.0, float(command[2])]
         )
         discrete_state.set_value(self._reference, reference)

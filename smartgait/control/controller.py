@@ -205,12 +205,19 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     if gait_adaptor:
         builder.Connect(body_state, adaptor.GetInputPort("body_state"))
         builder.Connect(rhythm, adaptor.GetInputPort("rhythm"))
-        builder.Connect(body_planner.get_output_port(), adaptor.GetInputPort("body_reference"))
+        builder.Connect(
+            body_planner.GetOutputPort("body_reference"), adaptor.GetInputPort("body_reference")
+        )
         builder.Connect(command.GetOutputPort("command"), adaptor.GetInputPort("command"))
         builder.Connect(command.GetOutputPort("target"), adaptor.GetInputPort("command_target"))
         builder.Connect(period_duty_port, adaptor.GetInputPort("period_duty"))
         builder.ExportOutput(adaptor.GetOutputPort("status"), "adaptor_status")
-    builder.Connect(body_planner.get_output_port(), wbc.GetInputPort("body_reference"))
+    builder.Connect(
+        body_planner.GetOutputPort("body_reference"), wbc.GetInputPort("body_reference")
+    )
+    builder.Connect(
+        body_planner.GetOutputPort("body_height"), scheduler.GetInputPort("body_height")
+    )
     builder.Connect(swing.GetOutputPort("foot_reference"), wbc.GetInputPort("foot_reference"))
     for source, name in (
         (wbc.GetOutputPort("joint_torque_commanded"), "wbc_torque"),

@@ -66,12 +66,16 @@ class FootholdPlanner:
         command: np.ndarray,
         remaining: float,
         stance: float,
+        height_now: float | None = None,
     ) -> tuple[np.ndarray, bool, bool]:
         """(foothold, clamped, allowed): the touch-down foot centre (WCS) of ``leg`` for
         a body at ``position`` (WCS) heading ``yaw`` [rad] moving at ``velocity`` (WCS,
         estimated), under ``command`` (vx, vy, wz; heading frame), ``remaining`` [s]
         before touch-down and a coming stance of ``stance`` [s]; whether it had to be
-        clamped into the workspace; whether the foothold map allows it.
+        clamped into the workspace; whether the foothold map allows it. The workspace
+        is the leg's at the body height the body planner will command at touch-down
+        (CrossingHeight.planned from ``height_now``, its target now [m]; None: the height
+        at the body's position then).
 
         Every vector here is horizontal but the body's position, so the arithmetic is on
         scalars (it runs for each swinging leg every tick)."""
@@ -93,7 +97,7 @@ class FootholdPlanner:
         # the LCS of the body at touch-down, at the height commanded there).
         kin = self.robot.legs[leg]
         hx, hy, hz = self.robot.hip_positions[leg]
-        height = self.crossing.height(nominal_x - rx, nominal_y - ry)
+        height = self.crossing.planned(nominal_x - rx, nominal_y - ry, height_now, remaining)
         foot_z = self.robot.params.foot_radius - height - hz
         sx = ct * vfx * stance + st * vfy * stance
         sy = -st * vfx * stance + ct * vfy * stance

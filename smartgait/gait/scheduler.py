@@ -60,6 +60,7 @@ class GaitScheduler(TimedLeafSystem):
         swing_time (6) ---->|               |
         stand (1) --------->|               |
         reset (1) --------->|               |
+        body_height (1) --->|               |
                             +---------------+
 
     ``lift_request`` and ``swing_time`` may stay unconnected in periodic mode. ``stand``
@@ -69,6 +70,10 @@ class GaitScheduler(TimedLeafSystem):
     the same phase when ``stand`` clears. Unconnected, the gait runs from the start.
     ``reset`` (optional; the estimator's ``resets``): when it goes up, every standing
     leg's foothold is taken again from where its foot is now (after a re-stand).
+    ``body_height`` (optional; the body planner's height target): footholds are planned
+    with the legs' reach at the height it will command at touch-down (CrossingHeight:
+    lower beside known forbidden ground); unconnected, at the height where the body will
+    be then.
     """
 
     def __init__(
@@ -100,6 +105,7 @@ class GaitScheduler(TimedLeafSystem):
         self._swing_time = self.DeclareVectorInputPort("swing_time", n_legs)
         self._stand = self.DeclareVectorInputPort("stand", 1)
         self._reset = self.DeclareVectorInputPort("reset", 1)
+        self._body_height = self.DeclareVectorInputPort("body_height", 1)
         initial = GaitRhythm(legs={leg: LegRhythm() for leg in self._legs})
         self._rhythm = self.DeclareAbstractState(AbstractValue.Make(initial))
         self.DeclareStateOutputPort("rhythm", self._rhythm)
@@ -135,11 +141,25 @@ class GaitScheduler(TimedLeafSystem):
         return {leg: body.position + body.rotation @ p for leg, p in feet.items()}
 
     def plan_foothold(
-        self, leg: str, body: BodyState, command: np.ndarray, remaining: float, stance: float
+        self,
+        leg: str,
+        body: BodyState,
+        command: np.ndarray,
+        remaining: float,
+        stance: float,
+        height_now: float | None = None,
     ) -> tuple[np.ndarray, bool, bool]:
-        """(foothold WCS, clamped, allowed): FootholdPlanner.plan, for ``body``."""
+        """(foothold WCS, clamped, allowed): FootholdPlanner.plan, for ``body`` (and the
+        body planner's height target ``height_now``, if known)."""
         return self.footholds.plan(
-            leg, body.position, body.yaw, body.linear_velocity, command, remaining, stance
+            leg,
+            body.position,
+            body.yaw,
+            body.linear_velocity,
+            command,
+            remaining,
+            stance,
+            height_now,
         )
 
     # -- events --------------------------------------------------------------------------
@@ -172,6 +192,9 @@ class GaitScheduler(TimedLeafSystem):
         )
         walking = not standing_still
         body = BodyState.from_vector(self._body.Eval(context))
+        height_now = None
+        if self._body_height.HasValue(context):
+            height_now = float(self._body_height.Eval(context)[0])
         feet = None
         reset = self._reset.Eval(context)[0] if self._reset.HasValue(context) else 0.0
         if reset > rhythm.resets:
@@ -217,7 +240,7 @@ class GaitScheduler(TimedLeafSystem):
                     continue
                 remaining = (1.0 - leg_rhythm.progress) * leg_rhythm.swing_duration
                 foothold, clamped, allowed = self.plan_foothold(
-                    leg, body, command, remaining, duty * period
+                    leg, body, command, remaining, duty * period, height_now
                 )
                 if allowed:  # else the last plan stands (allowed when the leg lifted)
                     leg_rhythm.touch_down_position = foothold
@@ -231,7 +254,7 @@ class GaitScheduler(TimedLeafSystem):
                 rhythm.refused_lifts += 1  # never leave the body on fewer feet
                 continue
             foothold, clamped, allowed = self.plan_foothold(
-                leg, body, command, swing_time, duty * period
+                leg, body, command, swing_time, duty * period, height_now
             )
             if not allowed:
                 rhythm.blocked_lifts += 1  # no allowed foothold in reach: stay down
