@@ -189,11 +189,19 @@ def test_the_body_planner_refuses_a_height_the_crossing_height_disagrees_with(ro
 def test_a_crossing_height_above_the_standing_height_is_a_clear_error(tmp_path):
     source = (models_directory() / "littlestrong" / "robot.yaml").read_text()
     assert "crossing_height: 0.26" in source
-    for name, value in (("bad", "crossing_height: 0.40"), ("missing", "")):
+    variants = {
+        "bad": source.replace("crossing_height: 0.26", "crossing_height: 0.40"),
+        "missing": source.replace("crossing_height: 0.26", ""),
+        "no_height": source.replace("    body_height: 0.33\n", ""),
+    }
+    assert variants["no_height"] != source
+    for name, text in variants.items():
         (tmp_path / name).mkdir()
-        (tmp_path / name / "robot.yaml").write_text(source.replace("crossing_height: 0.26", value))
+        (tmp_path / name / "robot.yaml").write_text(text)
     with pytest.raises(ParameterError, match="crossing_height = 0.4.*body_height = 0.33"):
         load_robot_parameters(tmp_path / "bad")
+    with pytest.raises(ParameterError, match="poses.standing: missing field 'body_height'"):
+        load_robot_parameters(tmp_path / "no_height")
     params = load_robot_parameters(tmp_path / "missing")
     assert params.standing.crossing_height == params.standing.body_height  # never lowered
     # A height the legs cannot stand at is named where the height is first used.

@@ -455,7 +455,9 @@ def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
     poses = _get(data, "poses", where)
     standing_raw = _get(poses, "standing", "poses")
     footprint_raw = _get(standing_raw, "footprint", "poses.standing")
-    body_height = _positive(standing_raw["body_height"], "poses.standing.body_height")
+    body_height = _positive(
+        _get(standing_raw, "body_height", "poses.standing"), "poses.standing.body_height"
+    )
     # Optional: a robot file without it never lowers its body.
     crossing_height = _positive(
         standing_raw.get("crossing_height", body_height), "poses.standing.crossing_height"
@@ -479,9 +481,13 @@ def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
     )
     lying_raw = _get(poses, "lying", "poses")
     lying = LyingPose(
-        body_height=_positive(lying_raw["body_height"], "poses.lying.body_height"),
-        lateral_spread=float(lying_raw["lateral_spread"]),
-        foot_lift=float(lying_raw["foot_lift"]),
+        body_height=_positive(
+            _get(lying_raw, "body_height", "poses.lying"), "poses.lying.body_height"
+        ),
+        lateral_spread=_number(
+            _get(lying_raw, "lateral_spread", "poses.lying"), "poses.lying.lateral_spread"
+        ),
+        foot_lift=_number(_get(lying_raw, "foot_lift", "poses.lying"), "poses.lying.foot_lift"),
     )
     hanging = HangingPose(
         clearance=_positive(_get(poses, "hanging", "poses")["clearance"], "poses.hanging.clearance")
