@@ -15,8 +15,9 @@ planner commands at its reference's position, its target moving at most MAX_HEIG
 (a walk that starts beside forbidden ground lowers the body from the stand-up's height;
 faster than about 0.64 m/s the blend asks for more). The scheduler's foothold rule and
 the Gait Adaptor plan with the legs' reach at the height the planner will command: from
-its target now (the ``body_reference`` they read), toward the height at the body's
-position then, at most MAX_HEIGHT_RATE (``planned``).
+its target now (the scheduler reads the planner's ``body_height``, the adaptor its
+``body_reference``), toward the height at the body's position then, at most
+MAX_HEIGHT_RATE (``planned``).
 """
 
 from __future__ import annotations

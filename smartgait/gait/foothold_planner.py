@@ -41,9 +41,8 @@ class FootholdPlanner:
     holds only a short step, or lies across the region, wins over a nearer one that
     holds the whole stance. If there is none, the plan says it is not allowed (the
     scheduler then keeps the leg down, or its last plan). The workspace is the leg's at
-    the body height the body planner commands where the body will be at touch-down
-    (``crossing``, CrossingHeight: lower beside forbidden ground, where the legs reach
-    further).
+    the body height the body planner will command at touch-down (``crossing``,
+    CrossingHeight.planned: lower beside forbidden ground, where the legs reach further).
     """
 
     def __init__(
