@@ -231,3 +231,57 @@ def test_orientation_error_is_the_rotation_vector_of_the_difference():
         )
     np.testing.assert_allclose(orientation_error([0.1, 0, 0], [1.0, 0, 0, 0]), [0.1, 0, 0])
     np.testing.assert_allclose(orientation_error([0, 0, 0], [1.0, 0, 0, 0]), [0, 0, 0])
+
+
+def foot_loads_torques(problem, loads):
+    """The joint torques that hold feet carrying ``loads`` ((legs, 3) [N], WCS) at the
+    problem's state with no acceleration: the joint rows of h - J^T f."""
+    return problem.bias[6:] - (problem.foot_jacobian.T @ np.asarray(loads).ravel())[6:]
+
+
+def run_ticks(wbc, context, ticks):
+    for _ in range(ticks):
+        update = wbc.EvalUniquePeriodicDiscreteUpdate(context)
+        context.SetDiscreteState(update)
+    return update
+
+
+def test_the_foot_force_estimate_reads_each_foots_force_from_the_measured_torques(robot):
+    """At rest, the joint torques that hold six different loads (one with a sideways
+    pull) read back as those loads: a leg's joints feel its own foot's force alone, and
+    the filter settles on it. Without the measured torques the estimate stays zero."""
+    _, problem, _ = logged_problem(robot)
+    loads = np.zeros((6, 3))
+    loads[:, 2] = [20.0, 30.0, 40.0, 50.0, 35.0, 45.0]
+    loads[2, 1] = -8.0
+    wbc, context = standing_wbc(robot)
+    wbc.GetInputPort("joint_torque_measured").FixValue(context, foot_loads_torques(problem, loads))
+    update = run_ticks(wbc, context, 200)  # 0.4 s: 40 of the filter's time constants
+    port = wbc.GetOutputPort("foot_force_estimate")
+    np.testing.assert_allclose(port.Eval(context).reshape(6, 3), loads, atol=1e-3)
+    assert WbcStatus(update.get_vector(1).get_value()).failed_solves == 0.0
+    unmeasured, context = standing_wbc(robot)
+    run_ticks(unmeasured, context, 5)
+    assert np.all(unmeasured.GetOutputPort("foot_force_estimate").Eval(context) == 0.0)
+
+
+def test_a_leg_at_a_joint_limit_keeps_its_last_force_estimate(robot):
+    """A joint limit's reaction is a generalized force the estimate cannot tell from
+    the foot's: a leg with a joint at its limit keeps the estimate it had."""
+    _, problem, _ = logged_problem(robot)
+    loads = np.zeros((6, 3))
+    loads[:, 2] = 40.0
+    wbc, context = standing_wbc(robot)
+    torque = wbc.GetInputPort("joint_torque_measured")
+    torque.FixValue(context, foot_loads_torques(problem, loads))
+    run_ticks(wbc, context, 200)
+    port = wbc.GetOutputPort("foot_force_estimate")
+    settled = port.Eval(context).copy()
+    q = wbc.GetInputPort("joint_position").Eval(context).copy()
+    q[3 * 3 + 2] = robot.params.joint_limits["shank"][0]  # FL's shank at its limit
+    wbc.GetInputPort("joint_position").FixValue(context, q)
+    torque.FixValue(context, np.zeros(robot.num_joints))  # every foot unloaded, by the torques
+    run_ticks(wbc, context, 100)
+    estimate = port.Eval(context).reshape(6, 3)
+    np.testing.assert_allclose(estimate[3], settled.reshape(6, 3)[3], atol=1e-12)
+    assert np.all(np.abs(np.delete(estimate, 3, axis=0)[:, 2]) < 20.0)  # the others follow

@@ -58,13 +58,13 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     *after* its reset, and its count changes in the same update as that pose.
 
     Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
-    ``imu_orientation_measured``, ``imu_angular_velocity_measured``,
-    ``imu_linear_acceleration_measured``, ``station_fault``; outputs
-    ``{robot}.joint_torque_commanded``, ``{robot}.joint_pd_commanded``, ``command``,
-    ``command_fresh``,
+    ``joint_torque_measured`` (the WBC's foot force estimate), ``imu_orientation_measured``,
+    ``imu_angular_velocity_measured``, ``imu_linear_acceleration_measured``,
+    ``station_fault``; outputs ``{robot}.joint_torque_commanded``,
+    ``{robot}.joint_pd_commanded``, ``command``, ``command_fresh``,
     ``body_state_estimate``, ``rhythm``, ``rhythm_vector``, ``wbc_status`` (WbcStatus),
-    ``library_fallback``, ``standup_status`` (StandUpStatus), ``supervisor_status``
-    (SupervisorStatus).
+    ``foot_force_estimate`` (3 per leg, WCS [N]), ``library_fallback``,
+    ``standup_status`` (StandUpStatus), ``supervisor_status`` (SupervisorStatus).
 
     ``gait: {mode: !Adaptive {}}``: the gait comes from the Gait Adaptor (module C)
     instead of the periodic pattern: the scheduler runs in event mode on the adaptor's
@@ -177,6 +177,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         wbc.GetInputPort("joint_velocity"),
         standup.GetInputPort("joint_velocity_measured"),
     )
+    export_input(ports.joint_torque_measured, wbc.GetInputPort("joint_torque_measured"))
     export_input(ports.station_fault, supervisor.GetInputPort("station_fault"))
     export_input(
         ports.imu_orientation_measured,
@@ -248,6 +249,7 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     builder.ExportOutput(rhythm, "rhythm")
     builder.ExportOutput(scheduler.GetOutputPort("rhythm_vector"), "rhythm_vector")
     builder.ExportOutput(wbc.GetOutputPort("status"), "wbc_status")
+    builder.ExportOutput(wbc.GetOutputPort("foot_force_estimate"), "foot_force_estimate")
     builder.ExportOutput(swing.GetOutputPort("library_fallback"), "library_fallback")
     builder.ExportOutput(standup.GetOutputPort("status"), "standup_status")
     diagram = builder.Build()

@@ -45,6 +45,12 @@ MIN_HELD_STANCE = 3
 """A slipping foot leaves the stance set only while at least this many others stand."""
 CONTACT_DAMPING = 20.0
 """Stance feet: commanded foot acceleration = -this x foot velocity [1/s]."""
+FORCE_ESTIMATE_BANDWIDTH = 100.0
+"""[1/s] The foot force estimate's low-pass filter (a 10 ms time constant)."""
+JOINT_LIMIT_MARGIN = 0.03
+"""[rad] A leg with a joint this near its limit keeps its last force estimate: the
+limit's reaction is a generalized force the estimate would take for its foot's (a
+shank swung against its limit read 800 N on a foot in the air)."""
 
 # The status vector's entries, by position: looked up by name once, written directly (the
 # namedview's attribute access cost more than the rest of the status handling).
@@ -108,13 +114,21 @@ class WholeBodyController(TimedLeafSystem):
         joint_position (18) ---->|                     |--> joint_torque_commanded (18)
         joint_velocity (18) ---->| WholeBodyController |--> status (WbcStatus)
         rhythm ----------------->|                     |
-        foot_reference (9xlegs)->|                     |
-        active (1, optional) --->|                     |
-                                 +---------------------+
+        foot_reference (9xlegs)->|                     |--> foot_force_estimate
+        active (1, optional) --->|                     |    (3 x legs)
+        joint_torque_measured -->|                     |
+          (18, optional)         +---------------------+
 
     While ``active`` is connected and 0 (the safety supervisor has the joints: damping
     or a re-stand) no QP is solved and the torque output holds; the solve time status is
     0. That keeps a robot lying in damping from slowing the controller down.
+
+    ``foot_force_estimate``: each foot's ground force [N] (WCS, 3 per leg), estimated
+    from ``joint_torque_measured`` and the dynamics every tick the WBC is active (see
+    _estimate_foot_forces; it holds otherwise, and stays zero with the torques
+    unconnected). Nothing in the controller acts on it yet: it is there for the logs and
+    for contact-aware control (within a few newtons of the ground truth over a walk,
+    with a 10 ms lag: tests/test_wbc_qp.py).
 
     Scratch space lives in the system, not in the Context: the control plant's context,
     the QPs' arrays and the solver workspaces. Each tick overwrites what it reads of it,
@@ -199,6 +213,27 @@ class WholeBodyController(TimedLeafSystem):
         self.problem_log: list[WbcProblem] | None = None
         self._slipping = np.zeros(nl, bool)  # this tick's, from the context's (_update)
         self._hold_torques = np.zeros(nj)
+        # The foot force estimate's scratch (_estimate_foot_forces): this tick's values,
+        # from and back to the context's state.
+        self._forces = np.zeros((nl, 3))
+        self._previous_velocity = np.zeros(nv + 1)  # the last tick's v, then 1.0 if set
+        self._measured_torque = np.zeros(nj)
+        self._has_torque = False
+        self._force_alpha = FORCE_ESTIMATE_BANDWIDTH * self._period
+        self._force_alpha /= 1.0 + self._force_alpha
+        kinds = [name.rsplit("_", 1)[1] for name in robot.joint_names]  # hip, thigh, shank
+        limits = np.array([robot.params.joint_limits[kind] for kind in kinds])
+        self._joint_lower = limits[:, 0] + JOINT_LIMIT_MARGIN
+        self._joint_upper = limits[:, 1] - JOINT_LIMIT_MARGIN
+        self._joint_damping = robot.params.joint_damping
+        # Index of each leg's 3 x 3 block of its foot's Jacobian on its own joints,
+        # transposed, in the (legs, 3, nv) view of the stacked Jacobian.
+        legs = np.arange(nl)[:, None, None]
+        self._leg_blocks = (
+            legs,
+            np.arange(3)[None, None, :],
+            6 + 3 * legs + np.arange(3)[None, :, None],
+        )
 
         # Scratch space, written in place each tick (see the class docstring).
         self._plant_context = plant.CreateDefaultContext()
@@ -272,11 +307,15 @@ class WholeBodyController(TimedLeafSystem):
             "foot_reference", FOOT_REFERENCE_SIZE * nl
         )
         self._active = self.DeclareVectorInputPort("active", 1)
+        self._torque_measured = self.DeclareVectorInputPort("joint_torque_measured", nj)
         self._torque = self.DeclareDiscreteState(nj)
         self._status = self.DeclareDiscreteState(len(WbcStatus.get_fields()))
         self._slip_state = self.DeclareDiscreteState(nl)  # 1.0: the foot is slipping
+        self._force_estimate = self.DeclareDiscreteState(3 * nl)
+        self._velocity_memory = self.DeclareDiscreteState(nv + 1)
         self.DeclareStateOutputPort("joint_torque_commanded", self._torque)
         self.DeclareStateOutputPort("status", self._status)
+        self.DeclareStateOutputPort("foot_force_estimate", self._force_estimate)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._update)
 
     # -- the control law -----------------------------------------------------------------
@@ -286,13 +325,22 @@ class WholeBodyController(TimedLeafSystem):
         # status is changed in place, the torques hold unless a solve replaces them.
         status = discrete_state.get_mutable_vector(self._status).get_mutable_value()
         slip_state = discrete_state.get_mutable_vector(self._slip_state).get_mutable_value()
+        memory = discrete_state.get_mutable_vector(self._velocity_memory).get_mutable_value()
         if self._active.HasValue(context) and self._active.Eval(context)[0] < 0.5:
-            # Someone else has the joints: no foot is held, none carries over.
+            # Someone else has the joints: no foot is held, none carries over; the force
+            # estimate holds, and starts again from the velocity of the WBC's next tick.
             slip_state[:] = 0.0
+            memory[-1] = 0.0
             status[_SLIPPING_FEET] = 0.0
             status[_SOLVE_TIME] = 0.0
             return
         self._slipping[:] = slip_state > 0.5
+        forces = discrete_state.get_mutable_vector(self._force_estimate).get_mutable_value()
+        self._forces.reshape(-1)[:] = forces
+        np.copyto(self._previous_velocity, memory)
+        self._has_torque = self._torque_measured.HasValue(context)
+        if self._has_torque:
+            np.copyto(self._measured_torque, self._torque_measured.Eval(context))
         try:
             torques = self._solve(context)
         except (RuntimeError, ValueError, np.linalg.LinAlgError):
@@ -307,6 +355,8 @@ class WholeBodyController(TimedLeafSystem):
             status[_FAILED_SOLVES] += 1.0
             status[_CONSECUTIVE_FAILURES] += 1.0
         slip_state[:] = self._slipping
+        forces[:] = self._forces.reshape(-1)
+        memory[:] = self._previous_velocity
         status[_SLIPPING_FEET] = float(np.count_nonzero(self._slipping))
         status[_SOLVE_TIME] = time.perf_counter() - start
 
@@ -319,9 +369,11 @@ class WholeBodyController(TimedLeafSystem):
             self._body_reference.Eval(context),
             self._foot_reference.Eval(context),
         ):
+            self._previous_velocity[-1] = 0.0  # the next tick has no velocity to difference
             return None
         problem = self._problem
         self._set_dynamics_and_feet(problem, self._rhythm.Eval(context), context.get_time())
+        self._estimate_foot_forces(problem)
         self._set_foot_targets(problem)
         self._set_holds(problem)
         self._set_body_target(problem)
@@ -400,6 +452,37 @@ class WholeBodyController(TimedLeafSystem):
         else:
             slipping[:] = False
         self._slipping[:] = slipping
+
+    def _estimate_foot_forces(self, problem: WbcProblem) -> None:
+        """Each foot's ground force (WCS) from the measured joint torques: a leg's joints
+        feel its own foot's force alone, so on the joint rows of the dynamics, with the
+        accelerations differenced from the last tick's velocity and the joints' viscous
+        friction, J_leg,i^T f_i = (M vdot + h)_leg + d qdot_leg - tau_leg, solved through
+        the leg's 3 x 3 block of its foot's Jacobian (the contact point's in stance),
+        low-pass filtered (FORCE_ESTIMATE_BANDWIDTH). A leg near a joint limit keeps its
+        last estimate (JOINT_LIMIT_MARGIN). Nothing without the measured torques."""
+        if not self._has_torque:
+            return
+        nv = len(problem.mass_matrix)
+        v = self._state[len(self._state) - nv :]
+        previous = self._previous_velocity
+        if previous[-1] > 0.5:
+            vdot = (v - previous[:nv]) / self._period
+            joint_velocity = v[6:]
+            residual = problem.mass_matrix[6:] @ vdot + problem.bias[6:] - self._measured_torque
+            residual += self._joint_damping * joint_velocity
+            q = self._state[7 : 7 + len(joint_velocity)]
+            clear = ((q > self._joint_lower) & (q < self._joint_upper)).reshape(self._nl, 3)
+            # Every leg's block J_leg,i^T at once, (legs, 3, 3): one batched solve.
+            blocks = problem.foot_jacobian.reshape(self._nl, 3, nv)[self._leg_blocks]
+            try:
+                force = np.linalg.solve(blocks, residual.reshape(self._nl, 3, 1))[..., 0]
+            except np.linalg.LinAlgError:  # a singular leg: every leg keeps its estimate
+                force = self._forces
+            gain = self._force_alpha * clear.all(axis=1)  # 0: the leg keeps its estimate
+            self._forces += gain[:, None] * (force - self._forces)
+        previous[:nv] = v
+        previous[-1] = 1.0
 
     def _set_foot_targets(self, problem: WbcProblem) -> None:
         """Each foot's J_i vdot: the swing PD plus the reference's acceleration for a

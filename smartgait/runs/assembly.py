@@ -34,6 +34,7 @@ CONTROLLER_LOGS = (
     "body_state_estimate",
     "rhythm_vector",
     "wbc_status",
+    "foot_force_estimate",
     "library_fallback",
     "standup_status",
     "supervisor_status",
