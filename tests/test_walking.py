@@ -230,19 +230,23 @@ def test_a_collapse_onto_a_box_mid_walk_stands_up_level_and_walks_on():
 def test_forward_walk_foot_force_estimate_tracks_the_ground_truth(forward):
     """The WBC's foot force estimate (the measured torques through the joint rows of the
     dynamics) against the feet's true contact forces over the walk, at the estimate's
-    10 ms lag: each foot's normal force within 2 N at the median sample and 20 N at the
-    95th percentile (0.4 and 14 N when written); a foot carrying more than 20 N reads
-    above 10 N in 99.5% of samples (99.98%), a foot carrying nothing below 10 N in 93%
-    (95%: the rest are at lift-off and touch-down, within the swings' first and last
-    15% or as stance begins)."""
+    10 ms lag. Feet carrying more than 20 N: the normal force within 5% at the median
+    sample and 30% at the 90th percentile (0.8% and 18% when written), the horizontal
+    force within 3 N at the median (1.1-1.4 N), and read above 10 N in 99.5% of samples
+    (99.98%). Feet carrying nothing read below 10 N in 93% (95%: the rest are at
+    lift-off and touch-down, within the swings' first and last 15% or as stance
+    begins)."""
     times, estimate = forward.logs["foot_force_estimate"]
     record = forward.record
     walking = (times >= forward.walk_start) & (times <= record.time[-1])
-    times, estimate = times[walking], estimate[walking]
+    times, estimate = times[walking], estimate[walking].reshape(-1, 6, 3)
     truth = record.foot_forces[np.searchsorted(record.time, times - 0.01 - 1e-9)]
-    normal, true_normal = estimate[:, 2::3], truth[:, 2::3]
-    error = np.abs(normal - true_normal)
-    assert np.median(error) < 2.0
-    assert np.percentile(error, 95) < 20.0
-    assert np.mean(normal[true_normal > 20.0] > 10.0) > 0.995
-    assert np.mean(normal[true_normal == 0.0] < 10.0) > 0.93
+    truth = truth.reshape(-1, 6, 3)
+    loaded, free = truth[..., 2] > 20.0, truth[..., 2] == 0.0
+    relative = np.abs(estimate[..., 2] - truth[..., 2])[loaded] / truth[..., 2][loaded]
+    assert np.median(relative) < 0.05
+    assert np.percentile(relative, 90) < 0.30
+    horizontal = np.abs(estimate[..., :2] - truth[..., :2])[loaded]
+    assert np.all(np.median(horizontal, axis=0) < 3.0)
+    assert np.mean(estimate[..., 2][loaded] > 10.0) > 0.995
+    assert np.mean(estimate[..., 2][free] < 10.0) > 0.93

@@ -265,9 +265,16 @@ def test_the_foot_force_estimate_reads_each_foots_force_from_the_measured_torque
     assert np.all(unmeasured.GetOutputPort("foot_force_estimate").Eval(context) == 0.0)
 
 
-def test_a_leg_at_a_joint_limit_keeps_its_last_force_estimate(robot):
+@pytest.mark.parametrize(
+    "thigh, shank",
+    [(None, "limit"), (0.7, 1.9425)],
+    ids=["shank at its limit", "foot on the hip's axis"],
+)
+def test_a_leg_the_estimate_cannot_read_keeps_its_last_force_estimate(robot, thigh, shank):
     """A joint limit's reaction is a generalized force the estimate cannot tell from
-    the foot's: a leg with a joint at its limit keeps the estimate it had."""
+    the foot's, and a leg whose foot lies near its hip's axis (the 3 x 3 block's
+    smallest singular value 4e-4 m) turns torque errors into huge forces: such a leg
+    keeps the estimate it had, while the others follow the torques."""
     _, problem, _ = logged_problem(robot)
     loads = np.zeros((6, 3))
     loads[:, 2] = 40.0
@@ -278,10 +285,72 @@ def test_a_leg_at_a_joint_limit_keeps_its_last_force_estimate(robot):
     port = wbc.GetOutputPort("foot_force_estimate")
     settled = port.Eval(context).copy()
     q = wbc.GetInputPort("joint_position").Eval(context).copy()
-    q[3 * 3 + 2] = robot.params.joint_limits["shank"][0]  # FL's shank at its limit
+    if thigh is not None:
+        q[3 * 3 + 1] = thigh
+    q[3 * 3 + 2] = robot.params.joint_limits["shank"][0] if shank == "limit" else shank
     wbc.GetInputPort("joint_position").FixValue(context, q)
     torque.FixValue(context, np.zeros(robot.num_joints))  # every foot unloaded, by the torques
     run_ticks(wbc, context, 100)
     estimate = port.Eval(context).reshape(6, 3)
     np.testing.assert_allclose(estimate[3], settled.reshape(6, 3)[3], atol=1e-12)
     assert np.all(np.abs(np.delete(estimate, 3, axis=0)[:, 2]) < 20.0)  # the others follow
+
+
+def test_the_foot_force_estimate_is_the_dynamics_of_a_moving_robot(robot):
+    """Two ticks of a robot in motion (body and joints moving, accelerating between the
+    ticks) with the torques that, by the dynamics with the joints' friction, give feet
+    carrying known forces: after the second tick the estimate is those forces, one
+    filter step of the way from zero (the first tick has no velocity to difference)."""
+    rng = np.random.default_rng(7)
+    nj = robot.num_joints
+    wbc, context = standing_wbc(robot, body_velocity=(0.2, -0.1, 0.05))
+    body = wbc.GetInputPort("body_state").Eval(context).copy()
+    joint_velocity = rng.normal(scale=0.5, size=nj)
+    wbc.GetInputPort("joint_velocity").FixValue(context, joint_velocity)
+    wbc.GetInputPort("joint_torque_measured").FixValue(context, np.zeros(nj))
+    context.SetDiscreteState(wbc.EvalUniquePeriodicDiscreteUpdate(context))
+    np.testing.assert_array_equal(wbc.GetOutputPort("foot_force_estimate").Eval(context), 0.0)
+    # The second tick's state, and the accelerations that led to it.
+    body[7:13] += rng.normal(scale=0.02, size=6)  # [v, w] of the body state
+    later = joint_velocity + rng.normal(scale=0.05, size=nj)
+    wbc.GetInputPort("body_state").FixValue(context, body)
+    wbc.GetInputPort("joint_velocity").FixValue(context, later)
+    wbc.problem_log = []
+    wbc.EvalUniquePeriodicDiscreteUpdate(context)  # for the problem at the second state
+    problem = wbc.problem_log[0]
+    state = wbc._state
+    v_now = state[len(state) - wbc.qp.nv :].copy()
+    previous = context.get_discrete_state(wbc._velocity_memory).get_value()[:-1]
+    vdot = (v_now - previous) / wbc._period
+    loads = rng.uniform([-10, -10, 10], [10, 10, 60], size=(6, 3))
+    torque = (problem.mass_matrix @ vdot + problem.bias - problem.foot_jacobian.T @ loads.ravel())[
+        6:
+    ] + robot.params.joint_damping * v_now[6:]
+    wbc.GetInputPort("joint_torque_measured").FixValue(context, torque)
+    context.SetDiscreteState(wbc.EvalUniquePeriodicDiscreteUpdate(context))
+    estimate = wbc.GetOutputPort("foot_force_estimate").Eval(context).reshape(6, 3)
+    np.testing.assert_allclose(estimate, wbc._force_alpha * loads, atol=1e-9)
+    assert robot.params.joint_damping > 0  # the friction term is exercised
+
+
+def test_a_torque_that_is_not_finite_leaves_the_estimate_as_it_was(robot):
+    """A measured torque that is not finite for a tick changes nothing (no NaN kept in
+    the filter for good), and the ticks after it estimate again."""
+    _, problem, _ = logged_problem(robot)
+    loads = np.zeros((6, 3))
+    loads[:, 2] = 40.0
+    wbc, context = standing_wbc(robot)
+    port = wbc.GetInputPort("joint_torque_measured")
+    good = foot_loads_torques(problem, loads)
+    port.FixValue(context, good)
+    run_ticks(wbc, context, 100)
+    before = wbc.GetOutputPort("foot_force_estimate").Eval(context).copy()
+    bad = good.copy()
+    bad[0] = np.nan
+    port.FixValue(context, bad)
+    run_ticks(wbc, context, 1)
+    np.testing.assert_array_equal(wbc.GetOutputPort("foot_force_estimate").Eval(context), before)
+    port.FixValue(context, good)
+    run_ticks(wbc, context, 200)
+    estimate = wbc.GetOutputPort("foot_force_estimate").Eval(context).reshape(6, 3)
+    np.testing.assert_allclose(estimate, loads, atol=1e-3)

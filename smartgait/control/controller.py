@@ -58,7 +58,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     *after* its reset, and its count changes in the same update as that pose.
 
     Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
-    ``joint_torque_measured`` (the WBC's foot force estimate), ``imu_orientation_measured``,
+    ``joint_torque_measured`` (which the WBC estimates the feet's forces from),
+    ``imu_orientation_measured``,
     ``imu_angular_velocity_measured``, ``imu_linear_acceleration_measured``,
     ``station_fault``; outputs ``{robot}.joint_torque_commanded``,
     ``{robot}.joint_pd_commanded``, ``command``, ``command_fresh``,

@@ -51,6 +51,11 @@ JOINT_LIMIT_MARGIN = 0.03
 """[rad] A leg with a joint this near its limit keeps its last force estimate: the
 limit's reaction is a generalized force the estimate would take for its foot's (a
 shank swung against its limit read 800 N on a foot in the air)."""
+MIN_LEG_JACOBIAN_SINGULAR_VALUE = 0.01
+"""[m] A leg whose 3 x 3 foot Jacobian block may have a smallest singular value below
+this (by a lower bound on it, 2 |det| / |B|_F^2) keeps its last force estimate: a
+torque error of 0.1 N m would read as 10 N and more (a leg folded to a shank angle of
+2.65 rad comes down to 1e-5 m; 0.07 m standing)."""
 
 # The status vector's entries, by position: looked up by name once, written directly (the
 # namedview's attribute access cost more than the rest of the status handling).
@@ -128,7 +133,7 @@ class WholeBodyController(TimedLeafSystem):
     _estimate_foot_forces; it holds otherwise, and stays zero with the torques
     unconnected). Nothing in the controller acts on it yet: it is there for the logs and
     for contact-aware control (within a few newtons of the ground truth over a walk,
-    with a 10 ms lag: tests/test_wbc_qp.py).
+    with a 10 ms lag: tests/test_walking.py).
 
     Scratch space lives in the system, not in the Context: the control plant's context,
     the QPs' arrays and the solver workspaces. Each tick overwrites what it reads of it,
@@ -347,6 +352,7 @@ class WholeBodyController(TimedLeafSystem):
             # A solver or dynamics error is a failed solve like any other: never let it
             # escape into the simulator and leave the robot without a command.
             torques = None
+            self._previous_velocity[-1] = 0.0  # no velocity of this tick to difference
         if torques is not None:
             discrete_state.set_value(self._torque, torques)
             status[_SOLVED], status[_CONSECUTIVE_FAILURES] = 1.0, 0.0
@@ -458,14 +464,24 @@ class WholeBodyController(TimedLeafSystem):
         feel its own foot's force alone, so on the joint rows of the dynamics, with the
         accelerations differenced from the last tick's velocity and the joints' viscous
         friction, J_leg,i^T f_i = (M vdot + h)_leg + d qdot_leg - tau_leg, solved through
-        the leg's 3 x 3 block of its foot's Jacobian (the contact point's in stance),
-        low-pass filtered (FORCE_ESTIMATE_BANDWIDTH). A leg near a joint limit keeps its
-        last estimate (JOINT_LIMIT_MARGIN). Nothing without the measured torques."""
-        if not self._has_torque:
-            return
+        the leg's 3 x 3 block of its foot's Jacobian (the contact point's for a foot in
+        the QP's stance set; the foot centre's, 2 cm higher, for a swinging or slipping
+        one), low-pass filtered (FORCE_ESTIMATE_BANDWIDTH). A leg near a joint limit
+        (JOINT_LIMIT_MARGIN) or nearly singular (MIN_LEG_JACOBIAN_SINGULAR_VALUE) keeps
+        its last estimate. Without measured torques, or with one not finite, nothing
+        changes and the next tick does not difference against this one.
+
+        Timing: the torque measured at this tick was applied since the last one (the WBC's
+        output of the tick before, held), and the velocity difference spans the same
+        interval; the body's velocity is the estimator's, of its last update. On the
+        one-process simulation the drives apply a new command from the tick on, so at a
+        step in the torques the estimate is off by part of the step for one tick."""
         nv = len(problem.mass_matrix)
-        v = self._state[len(self._state) - nv :]
         previous = self._previous_velocity
+        if not (self._has_torque and math.isfinite(self._measured_torque.sum())):
+            previous[-1] = 0.0  # nothing to difference against next tick either
+            return
+        v = self._state[len(self._state) - nv :]
         if previous[-1] > 0.5:
             vdot = (v - previous[:nv]) / self._period
             joint_velocity = v[6:]
@@ -473,14 +489,20 @@ class WholeBodyController(TimedLeafSystem):
             residual += self._joint_damping * joint_velocity
             q = self._state[7 : 7 + len(joint_velocity)]
             clear = ((q > self._joint_lower) & (q < self._joint_upper)).reshape(self._nl, 3)
-            # Every leg's block J_leg,i^T at once, (legs, 3, 3): one batched solve.
+            # Every leg's block J_leg,i^T at once, (legs, 3, 3): one batched solve of the
+            # legs whose blocks are well conditioned.
             blocks = problem.foot_jacobian.reshape(self._nl, 3, nv)[self._leg_blocks]
-            try:
-                force = np.linalg.solve(blocks, residual.reshape(self._nl, 3, 1))[..., 0]
-            except np.linalg.LinAlgError:  # a singular leg: every leg keeps its estimate
-                force = self._forces
-            gain = self._force_alpha * clear.all(axis=1)  # 0: the leg keeps its estimate
-            self._forces += gain[:, None] * (force - self._forces)
+            # A lower bound on each block's smallest singular value, without an SVD:
+            # s1 s2 <= (s1^2 + s2^2) / 2 <= |B|_F^2 / 2, so s3 >= 2 |det B| / |B|_F^2.
+            smallest = 2.0 * np.abs(np.linalg.det(blocks)) / np.einsum("lij,lij->l", blocks, blocks)
+            update = clear.all(axis=1) & (smallest > MIN_LEG_JACOBIAN_SINGULAR_VALUE)
+            if update.any():
+                force = np.linalg.solve(blocks[update], residual.reshape(self._nl, 3, 1)[update])[
+                    ..., 0
+                ]
+                if math.isfinite(force.sum()):
+                    estimate = self._forces[update]
+                    self._forces[update] = estimate + self._force_alpha * (force - estimate)
         previous[:nv] = v
         previous[-1] = 1.0
 
