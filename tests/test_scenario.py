@@ -52,6 +52,10 @@ def test_text_overrides_the_file():
         ("terrain: {slope: {angle: 1.6}}", r"terrain.slope.angle = 1.6: must be in \[0, 1.5708\)"),
         ("terrain: {slope: {angle: -0.1}}", r"terrain.slope.angle = -0.1: must be in \[0, "),
         ("terrain: {slope: {angel: 0.2}}", "terrain.slope: unknown field 'angel'"),
+        (
+            "controller: {foot_force_estimate: 1}",
+            "controller.foot_force_estimate: expected true or false, got 1",
+        ),
         ("terrain: {slope: {origin: [1.0]}}", r"terrain.slope.origin = \[1.0\]: must have 2"),
         (
             "terrain: {slope: {}, trench: {}}",

@@ -45,7 +45,8 @@ def mean_velocity(run, start, end):
 
 @pytest.fixture(scope="module")
 def forward():
-    return walk("walk_forward.yaml")
+    # With the foot force estimate on: nothing acts on it, the walk is the same.
+    return walk("walk_forward.yaml", "controller: {foot_force_estimate: true}")
 
 
 def test_forward_walk_tracks_the_command(forward):
@@ -236,7 +237,7 @@ def test_forward_walk_foot_force_estimate_tracks_the_ground_truth(forward):
     (99.98%). Feet carrying nothing read below 10 N in 93% (95%: the rest are at
     lift-off and touch-down, within the swings' first and last 15% or as stance
     begins)."""
-    times, estimate = forward.logs["foot_force_estimate"]
+    times, estimate = forward.logs["foot_force_estimate"]  # controller.foot_force_estimate
     record = forward.record
     walking = (times >= forward.walk_start) & (times <= record.time[-1])
     times, estimate = times[walking], estimate[walking].reshape(-1, 6, 3)

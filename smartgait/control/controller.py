@@ -58,8 +58,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
     *after* its reset, and its count changes in the same update as that pose.
 
     Exported: inputs ``{robot}.joint_position_measured``, ``joint_velocity_measured``,
-    ``joint_torque_measured`` (which the WBC estimates the feet's forces from),
-    ``imu_orientation_measured``,
+    ``joint_torque_measured`` (with ``controller.foot_force_estimate``: the WBC
+    estimates the feet's forces from it), ``imu_orientation_measured``,
     ``imu_angular_velocity_measured``, ``imu_linear_acceleration_measured``,
     ``station_fault``; outputs ``{robot}.joint_torque_commanded``,
     ``{robot}.joint_pd_commanded``, ``command``, ``command_fresh``,
@@ -178,7 +178,8 @@ def MakeController(robot: RobotDescription, scenario: Scenario) -> Diagram:
         wbc.GetInputPort("joint_velocity"),
         standup.GetInputPort("joint_velocity_measured"),
     )
-    export_input(ports.joint_torque_measured, wbc.GetInputPort("joint_torque_measured"))
+    if scenario.controller.foot_force_estimate:
+        export_input(ports.joint_torque_measured, wbc.GetInputPort("joint_torque_measured"))
     export_input(ports.station_fault, supervisor.GetInputPort("station_fault"))
     export_input(
         ports.imu_orientation_measured,

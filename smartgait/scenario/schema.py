@@ -414,6 +414,11 @@ class ControllerConfig:
     """Least normal force on a stance foot [N]."""
     max_position_error: float = 0.05
     """The horizontal body position target stays within this of the estimate [m]."""
+    foot_force_estimate: bool = False
+    """Estimate each foot's ground force from the measured joint torques (the WBC's
+    ``foot_force_estimate`` output, logged with the walk; zero when false). Nothing acts
+    on it yet, so it is off by default: in simulation it costs the WBC's tick a fifth
+    or more (README, The controller)."""
 
 
 @dataclasses.dataclass

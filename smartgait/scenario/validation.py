@@ -336,6 +336,11 @@ def validate_scenario(
         "controller.min_normal_force",
         "newtons: on three legs a foot carries about 75 N",
     )
+    if not isinstance(control.foot_force_estimate, bool):
+        raise ScenarioError(
+            f"controller.foot_force_estimate = {control.foot_force_estimate!r}: must be true "
+            "or false"
+        )
     hardware = scenario.hardware
     _check_keys(hardware)
     for name in ("state_endpoint", "command_endpoint", "remote_command_endpoint"):
