@@ -226,10 +226,8 @@ class WholeBodyController(TimedLeafSystem):
         self._has_torque = False
         self._force_alpha = FORCE_ESTIMATE_BANDWIDTH * self._period
         self._force_alpha /= 1.0 + self._force_alpha
-        kinds = [name.rsplit("_", 1)[1] for name in robot.joint_names]  # hip, thigh, shank
-        limits = np.array([robot.params.joint_limits[kind] for kind in kinds])
-        self._joint_lower = limits[:, 0] + JOINT_LIMIT_MARGIN
-        self._joint_upper = limits[:, 1] - JOINT_LIMIT_MARGIN
+        self._joint_lower = robot.position_lower + JOINT_LIMIT_MARGIN
+        self._joint_upper = robot.position_upper - JOINT_LIMIT_MARGIN
         self._joint_damping = robot.params.joint_damping
         # Index of each leg's 3 x 3 block of its foot's Jacobian on its own joints,
         # transposed, in the (legs, 3, nv) view of the stacked Jacobian.
@@ -340,11 +338,12 @@ class WholeBodyController(TimedLeafSystem):
             status[_SOLVE_TIME] = 0.0
             return
         self._slipping[:] = slip_state > 0.5
-        forces = discrete_state.get_mutable_vector(self._force_estimate).get_mutable_value()
-        self._forces.reshape(-1)[:] = forces
-        np.copyto(self._previous_velocity, memory)
+        # The force estimate's state, only with the measured torques (else it stays zero).
         self._has_torque = self._torque_measured.HasValue(context)
         if self._has_torque:
+            forces = discrete_state.get_mutable_vector(self._force_estimate).get_mutable_value()
+            self._forces.reshape(-1)[:] = forces
+            np.copyto(self._previous_velocity, memory)
             np.copyto(self._measured_torque, self._torque_measured.Eval(context))
         try:
             torques = self._solve(context)
@@ -361,8 +360,9 @@ class WholeBodyController(TimedLeafSystem):
             status[_FAILED_SOLVES] += 1.0
             status[_CONSECUTIVE_FAILURES] += 1.0
         slip_state[:] = self._slipping
-        forces[:] = self._forces.reshape(-1)
-        memory[:] = self._previous_velocity
+        if self._has_torque:
+            forces[:] = self._forces.reshape(-1)
+            memory[:] = self._previous_velocity
         status[_SLIPPING_FEET] = float(np.count_nonzero(self._slipping))
         status[_SOLVE_TIME] = time.perf_counter() - start
 
