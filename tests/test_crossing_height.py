@@ -3,6 +3,7 @@ legs stride across it, the same height in the body planner, the scheduler's foot
 and the Gait Adaptor."""
 
 import math
+import re
 import shutil
 
 import numpy as np
@@ -193,8 +194,9 @@ def test_a_crossing_height_above_the_standing_height_is_a_clear_error(tmp_path):
         "bad": source.replace("crossing_height: 0.26", "crossing_height: 0.40"),
         "missing": source.replace("crossing_height: 0.26", ""),
         "no_height": source.replace("    body_height: 0.33\n", ""),
+        "no_clearance": re.sub(r"\n( *)clearance: [^\n]*", "", source, count=1),
     }
-    assert variants["no_height"] != source
+    assert variants["no_height"] != source and variants["no_clearance"] != source
     for name, text in variants.items():
         (tmp_path / name).mkdir()
         (tmp_path / name / "robot.yaml").write_text(text)
@@ -202,6 +204,8 @@ def test_a_crossing_height_above_the_standing_height_is_a_clear_error(tmp_path):
         load_robot_parameters(tmp_path / "bad")
     with pytest.raises(ParameterError, match="poses.standing: missing field 'body_height'"):
         load_robot_parameters(tmp_path / "no_height")
+    with pytest.raises(ParameterError, match="poses.hanging: missing field 'clearance'"):
+        load_robot_parameters(tmp_path / "no_clearance")
     params = load_robot_parameters(tmp_path / "missing")
     assert params.standing.crossing_height == params.standing.body_height  # never lowered
     # A height the legs cannot stand at is named where the height is first used.

@@ -490,7 +490,10 @@ def load_robot_parameters(model_directory: str | Path) -> RobotParameters:
         foot_lift=_number(_get(lying_raw, "foot_lift", "poses.lying"), "poses.lying.foot_lift"),
     )
     hanging = HangingPose(
-        clearance=_positive(_get(poses, "hanging", "poses")["clearance"], "poses.hanging.clearance")
+        clearance=_positive(
+            _get(_get(poses, "hanging", "poses"), "clearance", "poses.hanging"),
+            "poses.hanging.clearance",
+        )
     )
     standup_raw = _get(data, "standup", where)
     standup = StandUpParameters(
