@@ -7,6 +7,7 @@ Keys are documented in the README ("Metrics").
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 
@@ -343,7 +344,8 @@ def gait_events(leg_names, times, swing_mask) -> dict:
 
 
 def estimator_errors(record: RunRecord, estimate: np.ndarray, window: np.ndarray) -> dict:
-    """RMS errors of the estimated body velocity, height and tilt against ground truth."""
+    """RMS errors of the estimated body velocity, height and tilt against ground truth,
+    and how far the estimate's horizontal travel over the window is off the body's."""
     truth = [BodyState.from_plant_state(x) for x in record.state[window]]
     est = [BodyState.from_vector(x) for x in estimate[window]]
     v_err = np.array(
@@ -353,9 +355,16 @@ def estimator_errors(record: RunRecord, estimate: np.ndarray, window: np.ndarray
     w_err = np.array(
         [e.angular_velocity - t.angular_velocity for e, t in zip(est, truth, strict=True)]
     )
+    # The odometry's drift: the estimate's travel over the window less the body's (the
+    # estimate's frame is its start-up one, so positions themselves do not compare).
+    travel_error = math.nan
+    if est:
+        travel = (est[-1].position - est[0].position) - (truth[-1].position - truth[0].position)
+        travel_error = float(np.hypot(travel[0], travel[1]))
     return {
         "velocity_rms_mps": float(np.sqrt(np.mean(np.sum(v_err[:, :2] ** 2, axis=1)))),
         "velocity_rms_per_axis_mps": np.sqrt(np.mean(v_err**2, axis=0)).tolist(),
         "height_rms_m": float(np.sqrt(np.mean(z_err**2))),
         "angular_velocity_rms_radps": float(np.sqrt(np.mean(np.sum(w_err**2, axis=1)))),
+        "travel_error_m": travel_error,
     }
