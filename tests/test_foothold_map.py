@@ -213,6 +213,43 @@ def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
     assert final.blocked_lifts >= 2  # FL's turn came at least twice in 2 s (T = 0.7 s)
 
 
+def test_a_swing_landing_beside_forbidden_ground_is_a_precise_landing(robot):
+    """The tripod on a standing robot with a strip 5 cm ahead of the front-left foot's
+    ground: that leg's swings are marked ``precise_landing`` at lift-off (their footholds
+    lie within PRECISE_LANDING_DISTANCE of it), the others' are not; with no map, none."""
+    dt = 0.002
+    fx, fy = robot.params.standing.footprint["FL"]
+    strip = ForbiddenStrip(center=(fx + 0.1, fy), heading=0.0, half_width=0.05, half_length=0.05)
+    for foothold_map, precise_legs in ((FootholdMap((strip,)), {"FL"}), (FootholdMap(), set())):
+        builder = DiagramBuilder()
+        scheduler = builder.AddSystem(
+            GaitScheduler(robot, robot.params.gaits["tripod"], dt, foothold_map)
+        )
+        for name, value in (
+            ("command", np.zeros(3)),
+            ("body_state", standing_body().to_vector()),
+            ("joint_position", robot.standing_joint_positions()),
+            ("lift_request", np.zeros(6)),
+            ("swing_time", np.zeros(6)),
+            ("period_duty", np.array([0.7, 0.55])),
+        ):
+            source = builder.AddSystem(ConstantVectorSource(value))
+            builder.Connect(source.get_output_port(), scheduler.GetInputPort(name))
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = scheduler.GetMyContextFromRoot(simulator.get_context())
+        marked = {leg: set() for leg in robot.leg_names}
+        for k in range(1, 71):  # 1.4 s: two periods, every leg swings twice
+            simulator.AdvanceTo(0.02 * k)
+            rhythm = scheduler.GetOutputPort("rhythm").Eval(context)
+            for leg, leg_rhythm in rhythm.legs.items():
+                if leg_rhythm.swinging:
+                    marked[leg].add(leg_rhythm.precise_landing)
+        assert all(marked[leg] for leg in robot.leg_names)  # every leg swung
+        for leg in robot.leg_names:
+            assert marked[leg] == {leg in precise_legs}, leg
+
+
 def test_a_non_finite_foothold_is_never_allowed(robot):
     footholds = trench_map()
     assert not footholds.allowed(np.nan, 0.3) and not FootholdMap().allowed(0.3, np.inf)

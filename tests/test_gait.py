@@ -11,7 +11,12 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from smartgait.control.wbc import WholeBodyController
 from smartgait.gait.scheduler import GaitScheduler
-from smartgait.gait.swing_planner import HORIZONTAL_ARRIVAL, library_swing_reference
+from smartgait.gait.swing_planner import (
+    HORIZONTAL_ARRIVAL,
+    PRECISE_HORIZONTAL_ARRIVAL,
+    SwingPlanner,
+    library_swing_reference,
+)
 from smartgait.messages import BodyState, GaitRhythm, LegRhythm, WbcStatus
 from smartgait.scenario import ControllerConfig
 from smartgait.swing.baseline_curves import swing_reference
@@ -74,6 +79,59 @@ def test_a_library_swing_is_done_moving_across_before_it_comes_down(robot, leg, 
         (p0, v0, a0), (p1, v1, _) = at(s), at(s + ds)
         np.testing.assert_allclose((p1 - p0) / (ds * duration), v0, rtol=1e-4, atol=1e-4)
         np.testing.assert_allclose((v1 - v0) / (ds * duration), a0, rtol=1e-3, atol=1e-2)
+
+
+def test_a_precise_landing_is_done_moving_across_earlier_and_well_above_the_ground(robot):
+    """A swing marked ``precise_landing`` (beside known forbidden ground) finishes its
+    horizontal motion by PRECISE_HORIZONTAL_ARRIVAL, with the foot still centimetres
+    above its foothold (a foot running a centimetre or two below its reference comes
+    down on the foothold, not short of it); the swing planner picks it by the flag."""
+    duration, duty = 0.21, 0.65
+    nodes, _ = SwingLibrary.load(robot).lookup("FL", 0.4, 0.0, duration, duty)
+    rhythm = LegRhythm(
+        swinging=True,
+        swing_duration=duration,
+        lift_off_position=np.array([0.8, 0.2, 0.02]),
+        touch_down_position=np.array([1.22, 0.2, 0.015]),
+        lift_off_velocity=np.array([0.4, 0.0]),
+    )
+    arrived = library_swing_reference(nodes, rhythm, duration, PRECISE_HORIZONTAL_ARRIVAL, 0.7)
+    np.testing.assert_allclose(arrived[0][:2], rhythm.touch_down_position[:2], atol=1e-9)
+    assert arrived[0][2] > rhythm.touch_down_position[2] + 0.015
+    # The usual swing is 3 cm and more short of its foothold by then, and lower.
+    usual = library_swing_reference(nodes, rhythm, duration, PRECISE_HORIZONTAL_ARRIVAL)
+    assert rhythm.touch_down_position[0] - usual[0][0] > 0.03
+    for s in (0.0, 1.0):  # the same ends, at rest
+        np.testing.assert_allclose(
+            library_swing_reference(nodes, rhythm, duration, s, 0.7)[0],
+            library_swing_reference(nodes, rhythm, duration, s)[0],
+            atol=1e-9,
+        )
+    with pytest.raises(ValueError, match="arrival = 0.0"):
+        library_swing_reference(nodes, rhythm, duration, 0.5, 0.0)
+    with pytest.raises(ValueError, match="arrival = nan"):
+        library_swing_reference(nodes, rhythm, duration, 0.5, float("nan"))
+
+    # The planner: the flag picks the share.
+    planner = SwingPlanner(robot.leg_names, "optimized", 0.06, SwingLibrary.load(robot))
+    context = planner.CreateDefaultContext()
+    for precise, arrival in ((False, HORIZONTAL_ARRIVAL), (True, PRECISE_HORIZONTAL_ARRIVAL)):
+        leg = LegRhythm(
+            swinging=True,
+            progress=0.7,
+            swing_duration=duration,
+            lift_off_position=rhythm.lift_off_position,
+            touch_down_position=rhythm.touch_down_position,
+            lift_off_velocity=rhythm.lift_off_velocity,
+            precise_landing=precise,
+        )
+        gait = GaitRhythm(legs={name: LegRhythm() for name in robot.leg_names}, duty=duty)
+        gait.legs["FL"] = leg
+        planner.get_input_port().FixValue(context, AbstractValue.Make(gait))
+        reference = planner.GetOutputPort("foot_reference").Eval(context)
+        i = robot.leg_names.index("FL")
+        expected = library_swing_reference(nodes, leg, duration, 0.7, arrival)[0]
+        np.testing.assert_allclose(reference[9 * i : 9 * i + 3], expected, atol=1e-9)
 
 
 def scheduler_run(robot, period_schedule, duration=3.0):

@@ -24,6 +24,12 @@ STAND_STILL_SPEED = 1e-3
 """A command below this on every axis [m/s, rad/s] counts as zero for ``stand``."""
 MIN_STANCE_LEGS = 3
 """A lift that would leave fewer legs than this on the ground is refused (and counted)."""
+PRECISE_LANDING_DISTANCE = 0.1
+"""[m] A swing whose touch-down is planned at lift-off within this of known forbidden
+ground is a precise landing (``LegRhythm.precise_landing``: the swing planner finishes
+its horizontal motion earlier). It covers the exits past a trench's strip (2 cm out)
+and the last footholds before it with room for a foot that lands several centimetres
+off."""
 
 
 class GaitScheduler(TimedLeafSystem):
@@ -44,7 +50,9 @@ class GaitScheduler(TimedLeafSystem):
     ``foothold_map`` (the terrain the controller knows), a touch-down the map forbids
     moves straight across the forbidden region, as far past an edge as the leg reaches,
     up to 2 cm in 5 mm steps, else onto it (FootholdPlanner); a leg with none does not lift
-    (``blocked_lifts``), and a swing whose new plan has none keeps its last one.
+    (``blocked_lifts``), and a swing whose new plan has none keeps its last one. A swing
+    planned at lift-off to land within PRECISE_LANDING_DISTANCE of forbidden ground is
+    marked ``precise_landing`` for the swing planner.
 
     The rhythm is abstract state, updated every ``period``: a zero-order hold with no
     algebraic loop.
@@ -270,6 +278,11 @@ class GaitScheduler(TimedLeafSystem):
             leg_rhythm.lift_off_velocity = np.array(command[:2], float)
             leg_rhythm.lift_off_yaw = body.yaw
             leg_rhythm.touch_down_position = foothold
+            # Decided once, at lift-off: the swing's horizontal timing may not change
+            # under way (the reference would jump).
+            leg_rhythm.precise_landing = bool(
+                self.footholds.map.distance(foothold[0], foothold[1]) < PRECISE_LANDING_DISTANCE
+            )
             rhythm.clamped_footholds += int(clamped)
             rhythm.lift_offs += 1
         self._set(state, rhythm)

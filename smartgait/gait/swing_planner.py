@@ -33,9 +33,27 @@ foothold. At the arrival the horizontal reference comes to rest (at the library'
 speeds exactly; between them its end velocity is off by up to 6 cm/s, as it was at
 touch-down before), and its acceleration feed-forward drops to zero in one step, while
 the foot is a few millimetres above the ground."""
+PRECISE_HORIZONTAL_ARRIVAL = 0.7
+"""The share of a library swing by which its horizontal motion is done when it lands
+beside known forbidden ground (``LegRhythm.precise_landing``): there a foot a few
+centimetres short of its foothold is a foot in the trench's margin. On a long step
+across a trench's strip at the crossing height the foot ran 1.5 cm below its reference
+(0.7 cm of tracking, the rest the estimate's attitude error on a front foot), touched
+the ground at 74% of the swing while its horizontal reference still had 6 cm to go, and
+stopped there, 2-7 cm short: over 16 seeded starts forward over 0.25 m, half of the
+walks of either gait put a foot in the margins. At 70% the reference is still about
+3 cm above the touch-down, twice that error (earlier, 60%, the faster horizontal motion
+lands worse again). Elsewhere the 90% of HORIZONTAL_ARRIVAL stands: its slower
+horizontal motion costs less, and a centimetre does not matter on open ground."""
 
 
-def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: float):
+def library_swing_reference(
+    curve,
+    leg_rhythm: LegRhythm,
+    duration: float,
+    s: float,
+    arrival: float = HORIZONTAL_ARRIVAL,
+):
     """A library curve (LCS; its nodes or a TwoSegmentBezier) placed in the WCS between
     the actual lift-off and touch-down points (paper eq. 10, with the body moving at the
     commanded velocity).
@@ -43,16 +61,18 @@ def library_swing_reference(curve, leg_rhythm: LegRhythm, duration: float, s: fl
     The LCS curve plus the body's travel gives the WCS curve, at rest at both ends; the
     difference between where it ends and the planned touch-down is blended in with
     3 s^2 - 2 s^3, whose zero end slopes keep both ends at rest. The horizontal
-    components run ahead, on s / HORIZONTAL_ARRIVAL (done and at rest from then on):
-    the foot comes down onto its foothold instead of sliding into it."""
+    components run ahead, on s / ``arrival`` (done and at rest from then on): the foot
+    comes down onto its foothold instead of sliding into it. ``arrival`` in (0, 1]."""
+    if not 0.0 < arrival <= 1.0:
+        raise ValueError(f"arrival = {arrival!r}: must be in (0, 1] (a share of the swing)")
     if not isinstance(curve, TwoSegmentBezier):
         curve = TwoSegmentBezier(curve, duration)
     # On Python floats: R is a rotation about z by the lift-off yaw, so only x and y mix;
     # a dozen numpy calls on 3-vectors cost more than this arithmetic (every swinging
     # leg, every tick).
     (_, _, plz), (_, _, vlz), (_, _, alz) = (v.tolist() for v in curve.evaluate(s * duration))
-    s_z, s = s, min(s / HORIZONTAL_ARRIVAL, 1.0)  # z's progress, and x and y's
-    rate = 1.0 / HORIZONTAL_ARRIVAL if s < 1.0 else 0.0  # ds/ds_z
+    s_z, s = s, min(s / arrival, 1.0)  # z's progress, and x and y's
+    rate = 1.0 / arrival if s < 1.0 else 0.0  # ds/ds_z
     t = s * duration
     (plx, ply, _), (vlx, vly, _), (alx, aly, _) = (v.tolist() for v in curve.evaluate(t))
     (sx, sy, sz), (ex, ey, ez) = curve.start.tolist(), curve.end.tolist()
@@ -102,8 +122,10 @@ class SwingPlanner(TimedLeafSystem):
     A swinging leg follows its curve from its lift-off point to its planned touch-down
     point. ``optimized`` (module A): the swing library's curve for the leg, the commanded
     velocity at lift-off, the swing time and the duty, mapped from the LCS to the WCS
-    (paper eq. 10, see library_swing_reference); a swing outside the library falls back
-    to the cycloid and raises its ``library_fallback`` flag. ``cycloid`` and
+    (paper eq. 10, see library_swing_reference), its horizontal motion done by
+    HORIZONTAL_ARRIVAL of the swing, or by PRECISE_HORIZONTAL_ARRIVAL for a swing the
+    scheduler marked ``precise_landing`` (beside known forbidden ground); a swing outside
+    the library falls back to the cycloid and raises its ``library_fallback`` flag. ``cycloid`` and
     ``polynomial``: the baseline families, defined in the WCS (smartgait.swing.baseline_curves). A
     stance leg's reference is its foothold, at rest. Legs in the robot's order.
 
@@ -152,7 +174,13 @@ class SwingPlanner(TimedLeafSystem):
             if curve is not None:
                 return (
                     *library_swing_reference(
-                        curve, leg_rhythm, leg_rhythm.swing_duration, leg_rhythm.progress
+                        curve,
+                        leg_rhythm,
+                        leg_rhythm.swing_duration,
+                        leg_rhythm.progress,
+                        PRECISE_HORIZONTAL_ARRIVAL
+                        if leg_rhythm.precise_landing
+                        else HORIZONTAL_ARRIVAL,
                     ),
                     False,
                 )

@@ -32,6 +32,9 @@ class LegRhythm:
         touch_down_time: when the last swing ended [s].
         lift_off_velocity: commanded body (vx, vy) in the heading frame at lift-off.
         lift_off_yaw: body heading at lift-off [rad].
+        precise_landing: the swing lands beside known forbidden ground, decided at
+            lift-off: the swing planner finishes its horizontal motion earlier, so the
+            foot comes down on its foothold even a little low (SwingPlanner).
     """
 
     swinging: bool = False
@@ -43,6 +46,7 @@ class LegRhythm:
     touch_down_time: float = -np.inf
     lift_off_velocity: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(2))
     lift_off_yaw: float = 0.0
+    precise_landing: bool = False
 
     def copy(self) -> LegRhythm:
         copied = _shallow_copy(self)
