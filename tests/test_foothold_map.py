@@ -16,7 +16,7 @@ from smartgait.gait.foothold_map import (
     ForbiddenStrip,
 )
 from smartgait.gait.foothold_planner import FootholdPlanner
-from smartgait.gait.scheduler import GaitScheduler
+from smartgait.gait.scheduler import PRECISE_LANDING_DISTANCE, GaitScheduler
 from smartgait.messages import BodyState, rhythm_vector_view
 from smartgait.scenario import ScenarioError, Terrain, Trench, load_scenario
 
@@ -214,13 +214,26 @@ def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
 
 
 def test_a_swing_landing_beside_forbidden_ground_is_a_precise_landing(robot):
-    """The tripod on a standing robot with a strip 5 cm ahead of the front-left foot's
-    ground: that leg's swings are marked ``precise_landing`` at lift-off (their footholds
-    lie within PRECISE_LANDING_DISTANCE of it), the others' are not; with no map, none."""
+    """The tripod on a standing robot with small strips ahead of the front feet's ground,
+    1 cm nearer than PRECISE_LANDING_DISTANCE to the front-left foothold and 1 cm further
+    from the front-right one: the front-left leg's swings are marked ``precise_landing``
+    at lift-off, the others' are not; with no map, none is."""
     dt = 0.002
-    fx, fy = robot.params.standing.footprint["FL"]
-    strip = ForbiddenStrip(center=(fx + 0.1, fy), heading=0.0, half_width=0.05, half_length=0.05)
-    for foothold_map, precise_legs in ((FootholdMap((strip,)), {"FL"}), (FootholdMap(), set())):
+    strips = []
+    for leg, gap in (
+        ("FL", PRECISE_LANDING_DISTANCE - 0.01),
+        ("FR", PRECISE_LANDING_DISTANCE + 0.01),
+    ):
+        fx, fy = robot.params.standing.footprint[leg]
+        strips.append(
+            ForbiddenStrip(
+                center=(fx + gap + 0.02, fy), heading=0.0, half_width=0.02, half_length=0.02
+            )
+        )
+    for foothold_map, precise_legs in (
+        (FootholdMap(tuple(strips)), {"FL"}),
+        (FootholdMap(), set()),
+    ):
         builder = DiagramBuilder()
         scheduler = builder.AddSystem(
             GaitScheduler(robot, robot.params.gaits["tripod"], dt, foothold_map)

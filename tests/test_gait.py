@@ -95,15 +95,16 @@ def test_a_precise_landing_is_done_moving_across_earlier_and_well_above_the_grou
         touch_down_position=np.array([1.22, 0.2, 0.015]),
         lift_off_velocity=np.array([0.4, 0.0]),
     )
-    arrived = library_swing_reference(nodes, rhythm, duration, PRECISE_HORIZONTAL_ARRIVAL, 0.7)
+    precise = PRECISE_HORIZONTAL_ARRIVAL
+    arrived = library_swing_reference(nodes, rhythm, duration, precise, precise)
     np.testing.assert_allclose(arrived[0][:2], rhythm.touch_down_position[:2], atol=1e-9)
     assert arrived[0][2] > rhythm.touch_down_position[2] + 0.015
     # The usual swing is 3 cm and more short of its foothold by then, and lower.
-    usual = library_swing_reference(nodes, rhythm, duration, PRECISE_HORIZONTAL_ARRIVAL)
+    usual = library_swing_reference(nodes, rhythm, duration, precise)
     assert rhythm.touch_down_position[0] - usual[0][0] > 0.03
     for s in (0.0, 1.0):  # the same ends, at rest
         np.testing.assert_allclose(
-            library_swing_reference(nodes, rhythm, duration, s, 0.7)[0],
+            library_swing_reference(nodes, rhythm, duration, s, precise)[0],
             library_swing_reference(nodes, rhythm, duration, s)[0],
             atol=1e-9,
         )
@@ -118,7 +119,7 @@ def test_a_precise_landing_is_done_moving_across_earlier_and_well_above_the_grou
     for precise, arrival in ((False, HORIZONTAL_ARRIVAL), (True, PRECISE_HORIZONTAL_ARRIVAL)):
         leg = LegRhythm(
             swinging=True,
-            progress=0.7,
+            progress=0.75,
             swing_duration=duration,
             lift_off_position=rhythm.lift_off_position,
             touch_down_position=rhythm.touch_down_position,
@@ -130,7 +131,7 @@ def test_a_precise_landing_is_done_moving_across_earlier_and_well_above_the_grou
         planner.get_input_port().FixValue(context, AbstractValue.Make(gait))
         reference = planner.GetOutputPort("foot_reference").Eval(context)
         i = robot.leg_names.index("FL")
-        expected = library_swing_reference(nodes, leg, duration, 0.7, arrival)[0]
+        expected = library_swing_reference(nodes, leg, duration, 0.75, arrival)[0]
         np.testing.assert_allclose(reference[9 * i : 9 * i + 3], expected, atol=1e-9)
 
 

@@ -18,17 +18,18 @@ ACCEL_NOISE = 1.0  # process noise of the accelerometer-driven prediction [m/s^2
 ODOMETRY_GATE = 0.2
 """[m/s] A stance leg (by the gait rhythm) whose body-velocity measurement is further
 than this from the stance legs' median, horizontally, is left out of that tick's
-correction: its foot is not at rest on the ground (a swing's end still coming down and
-moving on, a foot landing late, a foot slipping). The median of three or more stance
-legs is the majority's view: one leg off cannot move it. With every stance leg in, the
-estimate fell behind the body by 6.6-21 mm over the 4 s walks of the scenario files
-and by 1.5-2.7 cm at a trench's far side (most of it in the crossing's long steps,
-whose feet land late), and feet landed that far past their footholds, in the trench's
-margins; with the gate, 1.1-6.2 mm on the walks. A gate of 0.1 m/s (twice the velocity
-noise of a planted foot's measurement here, a few cm/s) cut the walks' drift to
-0.5-3.0 mm, but the adaptive robot then fell under the 100 N foot drag, a run on the
-edge (0.15 m/s: up with 191 failed solves; 0.3: with 70), where the legs slide with the
-dragged body and more of them were left out."""
+correction, its height measurement too: its foot is not at rest on the ground (a swing's
+end still moving across, a foot landing late, a foot slipping). Horizontally, because
+that is what the odometry integrates into a drifting position; a foot coming straight
+down passes. The median is the stance legs' middle view: one leg far off moves it
+little (by half the gap between the two middle values with an even count). With every
+stance leg in, the estimate fell behind the body by 6.6-21 mm over the 4 s walks of the
+scenario files and by 1.5-2.7 cm at a trench's far side (most of it in the crossing's
+long steps, whose feet land late), and feet landed that far past their footholds, in the
+trench's margins; with the gate, 1.1-6.2 mm on the walks. A gate of 0.1 m/s cut the
+walks' drift to 0.5-3.0 mm, but the adaptive robot then fell under the 100 N foot drag,
+a run on the edge (0.15 m/s: up with 191 failed solves; 0.3: with 70), where the legs
+slide with the dragged body and more of them were left out."""
 VELOCITY_NOISE = 0.08  # leg-odometry velocity measurement, per axis [m/s]
 HEIGHT_NOISE = 0.005  # stance-foot height measurement [m]
 
@@ -128,7 +129,9 @@ class StateEstimator(TimedLeafSystem):
     def _odometry_legs(per_leg: np.ndarray, stance: np.ndarray, count: int) -> tuple:
         """(legs, count): the stance legs whose body-velocity measurement (``per_leg``,
         (legs, 3)) is within ODOMETRY_GATE of the stance legs' median, horizontally;
-        all of them when fewer than 3 stand or fewer than 2 would be left."""
+        all of them when fewer than 3 stand or fewer than 2 would be left (the legs at
+        odds with each other: no view to prefer). A measurement that is not finite is
+        never within the gate."""
         if count < 3:
             return stance, count
         median = np.median(per_leg[stance], axis=0)

@@ -243,6 +243,7 @@ class GaitScheduler(TimedLeafSystem):
                 if leg_rhythm.progress >= 1.0 - 1e-9:
                     leg_rhythm.swinging = False
                     leg_rhythm.progress = 0.0
+                    leg_rhythm.precise_landing = False
                     leg_rhythm.touch_down_time = t
                     rhythm.touch_downs += 1
                     continue
@@ -279,7 +280,8 @@ class GaitScheduler(TimedLeafSystem):
             leg_rhythm.lift_off_yaw = body.yaw
             leg_rhythm.touch_down_position = foothold
             # Decided once, at lift-off: the swing's horizontal timing may not change
-            # under way (the reference would jump).
+            # under way (the reference would jump), so a foothold replanned beside
+            # forbidden ground later in the swing lands at the usual timing.
             leg_rhythm.precise_landing = bool(
                 self.footholds.map.distance(foothold[0], foothold[1]) < PRECISE_LANDING_DISTANCE
             )

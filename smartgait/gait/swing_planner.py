@@ -43,8 +43,10 @@ the ground at 74% of the swing while its horizontal reference still had 6 cm to 
 stopped there, 2-7 cm short: over 16 seeded starts forward over 0.25 m, half of the
 walks of either gait put a foot in the margins. At 70% the reference is still about
 3 cm above the touch-down, twice that error (earlier, 60%, the faster horizontal motion
-lands worse again). Elsewhere the 90% of HORIZONTAL_ARRIVAL stands: its slower
-horizontal motion costs less, and a centimetre does not matter on open ground."""
+lands worse again). The price: the horizontal motion is 9/7 as fast, its peak
+acceleration feed-forward about 1.6 times (on a 0.42 m step in 0.21 s). Elsewhere the
+90% of HORIZONTAL_ARRIVAL stands: its slower horizontal motion costs less, and a
+centimetre does not matter on open ground."""
 
 
 def library_swing_reference(

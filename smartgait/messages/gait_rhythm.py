@@ -33,8 +33,9 @@ class LegRhythm:
         lift_off_velocity: commanded body (vx, vy) in the heading frame at lift-off.
         lift_off_yaw: body heading at lift-off [rad].
         precise_landing: the swing lands beside known forbidden ground, decided at
-            lift-off: the swing planner finishes its horizontal motion earlier, so the
-            foot comes down on its foothold even a little low (SwingPlanner).
+            lift-off (False again at touch-down): a library swing finishes its
+            horizontal motion earlier, so the foot comes down on its foothold even a
+            little low (SwingPlanner; the baseline curves take no notice).
     """
 
     swinging: bool = False

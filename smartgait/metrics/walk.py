@@ -7,7 +7,6 @@ Keys are documented in the README ("Metrics").
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
@@ -357,14 +356,11 @@ def estimator_errors(record: RunRecord, estimate: np.ndarray, window: np.ndarray
     )
     # The odometry's drift: the estimate's travel over the window less the body's (the
     # estimate's frame is its start-up one, so positions themselves do not compare).
-    travel_error = math.nan
-    if est:
-        travel = (est[-1].position - est[0].position) - (truth[-1].position - truth[0].position)
-        travel_error = float(np.hypot(travel[0], travel[1]))
+    travel = (est[-1].position - est[0].position) - (truth[-1].position - truth[0].position)
     return {
         "velocity_rms_mps": float(np.sqrt(np.mean(np.sum(v_err[:, :2] ** 2, axis=1)))),
         "velocity_rms_per_axis_mps": np.sqrt(np.mean(v_err**2, axis=0)).tolist(),
         "height_rms_m": float(np.sqrt(np.mean(z_err**2))),
         "angular_velocity_rms_radps": float(np.sqrt(np.mean(np.sum(w_err**2, axis=1)))),
-        "travel_error_m": travel_error,
+        "travel_error_m": float(np.hypot(travel[0], travel[1])),
     }
