@@ -64,10 +64,9 @@ def test_the_adaptive_gait_crosses_a_known_trench_without_a_foot_in_the_gap(dire
     """Experiment 4.5: a 0.25 m gap with 0.05 m virtual margins, known to the controller,
     crossed forward at 0.4 m/s and backing at 0.5 m/s: every foot on the far board, no
     fall, no touch-down in the gap, no failed solve. Inside the margins a foot may still
-    land: 0 forward and 2 backing here (3-4 mm deep), 0 forward and 0-2 backing per run
-    over 16 seeded starts, with precise landings and the odometry gate (README, Module
-    C, "Precise landings and the odometry's drift"). Not asserted: one start's count is
-    luck within that spread."""
+    land: 1 forward (7.6 mm deep) and 0 backing here, 0-2 each way per run over 16
+    seeded starts, with precise landings (README, Module C, "Precise landings and the
+    odometry's drift"). Not asserted: one start's count is luck within that spread."""
     run = run_walk(load_scenario(None, text=f"{OVER_A_TRENCH[direction]}\n{ADAPTIVE}"))
     m = run.metrics
     assert not m["fell"] and m["trench"]["crossed"]

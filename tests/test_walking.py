@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 from test_standup import LEVEL_LIMIT
 
-from smartgait.estimation.state_estimator import ODOMETRY_GATE, StateEstimator
 from smartgait.runs import run_walk
 from smartgait.scenario import ScenarioError, load_scenario
 
@@ -63,35 +62,8 @@ def test_forward_walk_tracks_the_command(forward):
 def test_forward_walk_estimator_is_accurate(forward):
     estimator = forward.metrics["estimator"]
     assert estimator["velocity_rms_mps"] < 0.05
-    # The odometry's drift over the walk: 2.1 mm with the stance legs that disagree left
-    # out (StateEstimator, ODOMETRY_GATE), 10.2 mm with every stance leg in.
-    assert estimator["travel_error_m"] < 0.005
-
-
-def test_the_estimator_leaves_out_a_stance_leg_whose_foot_is_not_at_rest():
-    """ODOMETRY_GATE: a stance leg whose body-velocity measurement is more than the gate
-    from the stance legs' median (a foot still moving, a foot slipping) is left out; with
-    fewer than three stance legs, or fewer than two agreeing, every one counts."""
-    odometry_legs = StateEstimator._odometry_legs
-    per_leg = np.zeros((6, 3))
-    per_leg[:, 0] = 0.3  # the body at 0.3 m/s by every leg
-    stance = np.array([True, True, True, False, True, True])
-    per_leg[1, 0] += 0.9 * ODOMETRY_GATE  # within the gate
-    per_leg[2, :2] += 0.8 * ODOMETRY_GATE  # beyond it: 1.13 x the gate, diagonally
-    per_leg[3, 0] += 5.0  # in the air: not a stance leg anyway
-    legs, count = odometry_legs(per_leg, stance, int(stance.sum()))
-    assert legs.tolist() == [True, True, False, False, True, True] and count == 4
-    # Vertical disagreement is not gated (the height has its own measurement).
-    per_leg[4, 2] += 1.0
-    assert odometry_legs(per_leg, stance, 5)[0].tolist() == legs.tolist()
-    # Two stance legs: both count, however they disagree.
-    two = np.array([True, False, True, False, False, False])
-    assert odometry_legs(per_leg, two, 2)[0].tolist() == two.tolist()
-    # Three legs all at odds: no majority, every one counts.
-    three = np.array([True, False, False, False, True, True])
-    spread = per_leg.copy()
-    spread[[0, 4, 5], 1] = (-1.0, 0.0, 1.0)
-    assert odometry_legs(spread, three, 3)[0].tolist() == three.tolist()
+    # The leg odometry's drift over the 4 s walk (1.2 m): 10.2 mm; within 2 cm.
+    assert estimator["travel_error_m"] < 0.02
 
 
 def test_forward_walk_is_a_tripod_gait(forward):

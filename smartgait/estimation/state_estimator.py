@@ -15,21 +15,6 @@ from smartgait.robot.description import RobotDescription
 from smartgait.timing import TimedLeafSystem
 
 ACCEL_NOISE = 1.0  # process noise of the accelerometer-driven prediction [m/s^2]
-ODOMETRY_GATE = 0.2
-"""[m/s] A stance leg (by the gait rhythm) whose body-velocity measurement is further
-than this from the stance legs' median, horizontally, is left out of that tick's
-correction, its height measurement too: its foot is not at rest on the ground (a swing's
-end still moving across, a foot landing late, a foot slipping). Horizontally, because
-that is what the odometry integrates into a drifting position; a foot coming straight
-down passes. The median is the stance legs' middle view: one leg far off moves it
-little (by half the gap between the two middle values with an even count). With every
-stance leg in, the estimate fell behind the body by 6.6-21 mm over the 4 s walks of the
-scenario files and by 1.5-2.7 cm at a trench's far side (most of it in the crossing's
-long steps, whose feet land late), and feet landed that far past their footholds, in the
-trench's margins; with the gate, 1.1-6.2 mm on the walks. A gate of 0.1 m/s cut the
-walks' drift to 0.5-3.0 mm, but the adaptive robot then fell under the 100 N foot drag,
-a run on the edge (0.15 m/s: up with 191 failed solves; 0.3: with 70), where the legs
-slide with the dragged body and more of them were left out."""
 VELOCITY_NOISE = 0.08  # leg-odometry velocity measurement, per axis [m/s]
 HEIGHT_NOISE = 0.005  # stance-foot height measurement [m]
 
@@ -42,10 +27,8 @@ class StateEstimator(TimedLeafSystem):
     prediction and each measurement act on one axis, with independent noise), so it
     runs as three two-state filters [p_i, v_i] on scalars. Prediction integrates the world
     acceleration R a_imu + g. Each stance leg (per the gait rhythm) gives two
-    measurements, unless its velocity measurement disagrees with the other stance legs'
-    (ODOMETRY_GATE: its foot is not at rest on the ground). Velocity: the shank's
-    material point at the ground contact is at rest (the foot sphere rolls, so its centre
-    is not), which gives
+    measurements. Velocity: the shank's material point at the ground contact is at rest
+    (the foot sphere rolls, so its centre is not), which gives
     v = -w x (R r_c) - R v_c(q, q_dot), r_c the contact point and v_c its velocity relative
     to the body. Height: the foot centre stands at the foot radius above flat ground,
     so p_z = r_foot - (R r)_z; terrain that is not flat needs a terrain height here.
@@ -124,21 +107,6 @@ class StateEstimator(TimedLeafSystem):
             )
         ).reshape(3, 3)  # fmt: skip
         return R, [w, x, y, z]
-
-    @staticmethod
-    def _odometry_legs(per_leg: np.ndarray, stance: np.ndarray, count: int) -> tuple:
-        """(legs, count): the stance legs whose body-velocity measurement (``per_leg``,
-        (legs, 3)) is within ODOMETRY_GATE of the stance legs' median, horizontally;
-        all of them when fewer than 3 stand or fewer than 2 would be left (the legs at
-        odds with each other: no view to prefer). A measurement that is not finite is
-        never within the gate."""
-        if count < 3:
-            return stance, count
-        median = np.median(per_leg[stance], axis=0)
-        off = np.hypot(per_leg[:, 0] - median[0], per_leg[:, 1] - median[1])
-        agreeing = stance & (off <= ODOMETRY_GATE)
-        kept = int(agreeing.sum())
-        return (agreeing, kept) if kept >= 2 else (stance, count)
 
     @staticmethod
     def _correct(x: list, P: list, axis: int, of_position: bool, z: float, r: float):
@@ -238,17 +206,13 @@ class StateEstimator(TimedLeafSystem):
             count = int(stance.sum())
             if count:
                 # The foot sphere rolls: the shank's point at the ground contact is the
-                # one at rest, not the sphere's centre: v = -w x (R r_c) - R v_c, for
-                # every leg at once (w x r for every row is r @ W^T with W the
-                # cross-product matrix of w). Then the mean over the stance legs whose
-                # measurement agrees with the others' (ODOMETRY_GATE), for the velocity
-                # and the height alike: a foot still moving is not down yet.
+                # one at rest, not the sphere's centre: v = -w x (R r_c) - R v_c. The
+                # stance legs' mean as one weighted sum: w x r for every row is r @ W^T
+                # with W the cross-product matrix of w.
                 wx, wy, wz = omega.tolist()
                 W_T = np.array((0.0, wz, -wy, -wz, 0.0, wx, wy, -wx, 0.0)).reshape(3, 3)
-                per_leg = -(r_world + self._down) @ W_T - v_rel @ Rm.T  # (legs, 3)
-                agreeing, count = self._odometry_legs(per_leg, stance, count)
-                mean = agreeing / count
-                velocity = (mean @ per_leg).tolist()
+                mean = stance / count
+                velocity = (-(mean @ (r_world + self._down)) @ W_T - (mean @ v_rel) @ Rm.T).tolist()
                 height = float(mean @ (holds[:, 2] - r_world[:, 2]))
                 for axis in range(3):
                     self._correct(
