@@ -171,6 +171,26 @@ def test_a_short_step_at_a_clearance_comes_before_a_smaller_clearance(robot):
     assert landed(short, w_whole + 0.001) == pytest.approx(LANDING_CLEARANCE)
 
 
+def tripod_on_a_standing_robot(robot, dt: float, foothold_map: FootholdMap):
+    """(builder, scheduler): the tripod's scheduler with ``foothold_map``, fed a standing
+    robot, a zero command and T = 0.7 s, duty 0.55, in a builder not yet built."""
+    builder = DiagramBuilder()
+    scheduler = builder.AddSystem(
+        GaitScheduler(robot, robot.params.gaits["tripod"], dt, foothold_map)
+    )
+    for name, value in (
+        ("command", np.zeros(3)),
+        ("body_state", standing_body().to_vector()),
+        ("joint_position", robot.standing_joint_positions()),
+        ("lift_request", np.zeros(6)),
+        ("swing_time", np.zeros(6)),
+        ("period_duty", np.array([0.7, 0.55])),
+    ):
+        source = builder.AddSystem(ConstantVectorSource(value))
+        builder.Connect(source.get_output_port(), scheduler.GetInputPort(name))
+    return builder, scheduler
+
+
 def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
     """The tripod on a standing robot, with the front-left foot's ground forbidden all
     around: that leg never lifts (each refusal counted), the others step as usual."""
@@ -185,23 +205,9 @@ def test_a_leg_with_no_allowed_foothold_in_reach_does_not_lift(robot):
     assert FootholdMap((strip,)).allowed_xy(
         np.array([robot.params.standing.footprint[leg] for leg in robot.leg_names])
     ).tolist() == [leg != "FL" for leg in robot.leg_names]
-    builder = DiagramBuilder()
-    scheduler = builder.AddSystem(
-        GaitScheduler(robot, robot.params.gaits["tripod"], dt, FootholdMap((strip,)))
-    )
-    for name, value in (
-        ("command", np.zeros(3)),
-        ("body_state", standing_body().to_vector()),
-        ("joint_position", robot.standing_joint_positions()),
-        ("lift_request", np.zeros(6)),
-        ("swing_time", np.zeros(6)),
-        ("period_duty", np.array([0.7, 0.55])),
-    ):
-        source = builder.AddSystem(ConstantVectorSource(value))
-        builder.Connect(source.get_output_port(), scheduler.GetInputPort(name))
+    builder, scheduler = tripod_on_a_standing_robot(robot, dt, FootholdMap((strip,)))
     log = LogVectorOutput(scheduler.GetOutputPort("rhythm_vector"), builder, dt)
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
+    simulator = Simulator(builder.Build())
     simulator.AdvanceTo(2.0)
     data = log.FindLog(simulator.get_context()).data().T
     view = rhythm_vector_view(robot.leg_names)
@@ -234,22 +240,8 @@ def test_a_swing_landing_beside_forbidden_ground_is_a_precise_landing(robot):
         (FootholdMap(tuple(strips)), {"FL"}),
         (FootholdMap(), set()),
     ):
-        builder = DiagramBuilder()
-        scheduler = builder.AddSystem(
-            GaitScheduler(robot, robot.params.gaits["tripod"], dt, foothold_map)
-        )
-        for name, value in (
-            ("command", np.zeros(3)),
-            ("body_state", standing_body().to_vector()),
-            ("joint_position", robot.standing_joint_positions()),
-            ("lift_request", np.zeros(6)),
-            ("swing_time", np.zeros(6)),
-            ("period_duty", np.array([0.7, 0.55])),
-        ):
-            source = builder.AddSystem(ConstantVectorSource(value))
-            builder.Connect(source.get_output_port(), scheduler.GetInputPort(name))
-        diagram = builder.Build()
-        simulator = Simulator(diagram)
+        builder, scheduler = tripod_on_a_standing_robot(robot, dt, foothold_map)
+        simulator = Simulator(builder.Build())
         context = scheduler.GetMyContextFromRoot(simulator.get_context())
         marked = {leg: set() for leg in robot.leg_names}
         for k in range(1, 71):  # 1.4 s: two periods, every leg swings twice
